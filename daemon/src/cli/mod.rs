@@ -1,0 +1,3 @@
+//! One module per `leg` subcommand.
+
+pub mod sim;

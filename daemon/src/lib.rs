@@ -1,0 +1,4 @@
+//! The `leg` command-line tool and the `legd` daemon. Each `leg` subcommand lives in its own module under
+//! [`cli`]; the binaries in `src/bin/` only parse arguments and dispatch.
+
+pub mod cli;

@@ -1,0 +1,22 @@
+//! Physics, sensors and the simulated bench for the underactuated two-link leg.
+//!
+//! * [`model`] — planar chains linear in their parameters: the laboratory leg of thesis section 3.5 and
+//!   the 3-link walker of section 3.4, with inverse/forward dynamics and regressors.
+//! * [`integrate`] — fixed-step RK4 with sub-steps and zero-order-hold input.
+//! * [`config`] — the rig configuration (TOML), with errors that name the file and key.
+//! * [`sensors`] — optical encoder, Hall encoders, current shunt and IMU models.
+//! * [`bench`] — the simulated bench: plant, optional unmodelled effects and sensors stepped at a fixed rate.
+//! * [`excitation`] — knee excitation signals (multisine).
+//! * [`interchange`] — the interchange CSV format shared by `leg sim`, `leg import` and `leg export`.
+//!
+//! Sign conventions are those of `docs/conventions.md`.
+
+pub mod bench;
+pub mod config;
+pub mod excitation;
+pub mod integrate;
+pub mod interchange;
+pub mod model;
+pub mod sensors;
+
+pub use config::RigConfig;
