@@ -1,1 +1,8 @@
-//! placeholder
+//! Device drivers of the bench: CAN transports with a CANopen CiA 402 master for the knee drive, the
+//! sensor-board serial link, and mocked devices driven by the simulated bench.
+//!
+//! Protocols are sans-IO state machines (pure functions of bytes/frames and time); the async drivers
+//! around them are thin.
+
+pub mod mock;
+pub mod pty;

@@ -34,7 +34,7 @@ impl Multisine {
     /// phases, amplitudes chosen so the default rig stays well inside its limits.
     pub fn default_knee_torque() -> Self {
         let freqs = [0.31, 0.67, 1.13, 1.79, 2.71];
-        let amps = [0.50, 0.35, 0.25, 0.18, 0.12];
+        let amps = [0.250, 0.175, 0.125, 0.090, 0.060];
         let k = freqs.len() as f64;
         let components = freqs
             .iter()

@@ -7,6 +7,7 @@
 //! heap allocation, so the same code can run inside the control cycle.
 
 pub mod leg;
+pub mod urdf;
 pub mod walker;
 
 use nalgebra::{SMatrix, SVector};

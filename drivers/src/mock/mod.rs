@@ -1,0 +1,2 @@
+//! Mocked devices driven by the simulated bench ([`leg_estimator::bench::Bench`]), reached through the
+//! same transports and driver code as the real devices.

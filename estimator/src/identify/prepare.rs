@@ -1,0 +1,151 @@
+//! Preprocessing shared by every estimator: zero-phase low-pass filtering, decimation and filtered
+//! central differences, trimmed to the samples where all derivatives are genuine.
+
+use super::diff::{central_difference, decimate, fcd, valid_range};
+use super::filter::{butter_lowpass, filtfilt};
+use super::{Dataset, IdentifyError};
+
+/// Preprocessing settings.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PrepSettings {
+    /// Butterworth order.
+    pub order: usize,
+    /// Cut-off (−3 dB of one pass) of the low-pass applied to every signal [Hz].
+    pub cutoff_hz: f64,
+    /// Half-width n_cd of the central differences (3.83)–(3.84), in (decimated) samples.
+    pub n_cd: usize,
+    /// Keep every `decimate`-th sample after filtering (1 = none).
+    pub decimate: usize,
+}
+
+impl Default for PrepSettings {
+    fn default() -> Self {
+        Self {
+            order: 4,
+            cutoff_hz: 20.0,
+            n_cd: 2,
+            decimate: 1,
+        }
+    }
+}
+
+/// Preprocessed session on the trimmed grid.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Prepared {
+    /// Sampling period after decimation [s].
+    pub ts: f64,
+    /// g [m/s²].
+    pub g: f64,
+    /// l_s [m].
+    pub l_s: f64,
+    /// Time [s].
+    pub t: Vec<f64>,
+    /// Measured knee torque, unfiltered [N·m].
+    pub tau2: Vec<f64>,
+    /// Measured knee torque, low-passed like the kinematics [N·m].
+    pub tau2_f: Vec<f64>,
+    /// Knee angle (optical, filtered) [rad].
+    pub q2: Vec<f64>,
+    /// q̇2 by filtered central differences [rad/s].
+    pub qd2: Vec<f64>,
+    /// q̈2 by filtered central differences [rad/s²].
+    pub qdd2: Vec<f64>,
+    /// Pivot angle (Hall, filtered) [rad] — benchmark only.
+    pub q1_hall: Vec<f64>,
+    /// q̇1 from the Hall encoder [rad/s] — benchmark only.
+    pub qd1_hall: Vec<f64>,
+    /// q̈1 from the Hall encoder [rad/s²] — benchmark only.
+    pub qdd1_hall: Vec<f64>,
+    /// Knee angle (Hall, filtered) [rad] — benchmark only.
+    pub q2_hall: Vec<f64>,
+    /// Accelerometer x_s, unfiltered [m/s²].
+    pub ax: Vec<f64>,
+    /// Accelerometer y_s, unfiltered [m/s²].
+    pub ay: Vec<f64>,
+    /// Gyroscope z_s, unfiltered [rad/s].
+    pub gz: Vec<f64>,
+    /// Filtered gyroscope z_s: the IMU's q̇1 [rad/s].
+    pub qd1_imu: Vec<f64>,
+    /// Central difference of the filtered gyroscope: the IMU's q̈1 [rad/s²].
+    pub qdd1_imu: Vec<f64>,
+    /// sin q1 from the measurement model, (a_x,f − l_s q̈1)/g.
+    pub s1_imu: Vec<f64>,
+    /// cos q1 from the measurement model, (a_y,f − l_s q̇1²)/g.
+    pub c1_imu: Vec<f64>,
+}
+
+impl Prepared {
+    /// Filter, decimate, differentiate and trim `data`.
+    pub fn new(data: &Dataset, s: &PrepSettings) -> Result<Self, IdentifyError> {
+        let fs = 1.0 / data.ts;
+        let tf = butter_lowpass(s.order, s.cutoff_hz, fs)?;
+        let f = |x: &[f64]| -> Result<Vec<f64>, IdentifyError> {
+            Ok(decimate(&filtfilt(&tf, x)?, s.decimate))
+        };
+        let d = |x: &[f64]| decimate(x, s.decimate);
+        let ts = data.ts * s.decimate.max(1) as f64;
+        let q2 = f(&data.q2_opt)?;
+        let (qd2, qdd2) = fcd(&q2, s.n_cd, ts);
+        let q1_hall = f(&data.q1_hall)?;
+        let (qd1_hall, qdd1_hall) = fcd(&q1_hall, s.n_cd, ts);
+        let q2_hall = f(&data.q2_hall)?;
+        let ax_f = f(&data.ax)?;
+        let ay_f = f(&data.ay)?;
+        let qd1_imu = f(&data.gz)?;
+        let qdd1_imu = central_difference(&qd1_imu, s.n_cd, ts);
+        let (g, l_s) = (data.g, data.l_s);
+        let s1_imu: Vec<f64> = ax_f
+            .iter()
+            .zip(&qdd1_imu)
+            .map(|(a, qdd)| (a - l_s * qdd) / g)
+            .collect();
+        let c1_imu: Vec<f64> = ay_f
+            .iter()
+            .zip(&qd1_imu)
+            .map(|(a, qd)| (a - l_s * qd * qd) / g)
+            .collect();
+        let tau2_f = f(&data.tau2)?;
+        let r = valid_range(q2.len(), s.n_cd);
+        if r.len() < 10 {
+            return Err(IdentifyError::Settings(format!(
+                "session too short: {} samples after decimation by {} and n_cd = {}",
+                q2.len(),
+                s.decimate,
+                s.n_cd
+            )));
+        }
+        let cut = |v: Vec<f64>| v[r.clone()].to_vec();
+        Ok(Self {
+            ts,
+            g,
+            l_s,
+            t: cut(d(&data.t)),
+            tau2: cut(d(&data.tau2)),
+            tau2_f: cut(tau2_f),
+            q2: cut(q2),
+            qd2: cut(qd2),
+            qdd2: cut(qdd2),
+            q1_hall: cut(q1_hall),
+            qd1_hall: cut(qd1_hall),
+            qdd1_hall: cut(qdd1_hall),
+            q2_hall: cut(q2_hall),
+            ax: cut(d(&data.ax)),
+            ay: cut(d(&data.ay)),
+            gz: cut(d(&data.gz)),
+            qd1_imu: cut(qd1_imu),
+            qdd1_imu: cut(qdd1_imu),
+            s1_imu: cut(s1_imu),
+            c1_imu: cut(c1_imu),
+        })
+    }
+
+    /// Number of samples.
+    pub fn len(&self) -> usize {
+        self.t.len()
+    }
+
+    /// Whether there are no samples.
+    pub fn is_empty(&self) -> bool {
+        self.t.is_empty()
+    }
+}
