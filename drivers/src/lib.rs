@@ -6,3 +6,7 @@
 
 pub mod mock;
 pub mod pty;
+pub mod sensor_board;
+pub mod can;
+pub mod canopen;
+pub mod cia402;

@@ -508,7 +508,7 @@ impl Default for SimulationConfig {
         Self {
             rate_hz: 1000.0,
             substeps: 10,
-            coulomb_smoothing_rad_s: 0.01,
+            coulomb_smoothing_rad_s: 0.1,
             initial_q1_rad: 0.0,
             initial_q2_rad: 0.0,
         }

@@ -7,6 +7,7 @@
 //! * [`sensors`] — optical encoder, Hall encoders, current shunt and IMU models.
 //! * [`bench`] — the simulated bench: plant, optional unmodelled effects and sensors stepped at a fixed rate.
 //! * [`excitation`] — knee excitation signals (multisine).
+//! * [`identify`] — identification of β from sessions: preprocessing, WLS, latent-q1 ML, validation.
 //! * [`interchange`] — the interchange CSV format shared by `leg sim`, `leg import` and `leg export`.
 //!
 //! Sign conventions are those of `docs/conventions.md`.
@@ -14,6 +15,7 @@
 pub mod bench;
 pub mod config;
 pub mod excitation;
+pub mod identify;
 pub mod integrate;
 pub mod interchange;
 pub mod model;

@@ -36,7 +36,7 @@ fn ideal_sensors_are_exact() {
         assert_eq!(s.si.q2_hall_rad, t.q[1]);
         assert_eq!(s.si.q2_opt_rad, t.q[1]);
         assert_eq!(s.si.tau2_meas_nm, s.tau_applied_nm);
-        let (a, w) = imu_kinematics(t.q[0], t.qd[0], t.qdd[0], l_s, g);
+        let (a, w) = imu_kinematics(t.q[0], t.qd[0], t.qdd1_imu, l_s, g);
         assert_eq!(s.si.accel_m_s2, a);
         assert_eq!(s.si.gyro_rad_s, w);
     }

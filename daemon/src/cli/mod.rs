@@ -1,3 +1,4 @@
 //! One module per `leg` subcommand.
 
+pub mod identify;
 pub mod sim;

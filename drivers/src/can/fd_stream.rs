@@ -22,7 +22,10 @@ impl FdStream {
         let flags = fcntl(&fd, FcntlArg::F_GETFL).map_err(io::Error::from)?;
         let flags = OFlag::from_bits_truncate(flags) | OFlag::O_NONBLOCK;
         fcntl(&fd, FcntlArg::F_SETFL(flags)).map_err(io::Error::from)?;
-        Ok(Self { fd: AsyncFd::new(fd)? })
+        // SAFETY: an `OwnedFd` is a valid open descriptor that stays open, referring to the same file,
+        // for as long as the `AsyncFd` owns it, and `as_raw_fd` always returns that descriptor.
+        let fd = unsafe { AsyncFd::register(fd) }.map_err(io::Error::from)?;
+        Ok(Self { fd })
     }
 }
 

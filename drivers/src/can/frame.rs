@@ -59,6 +59,16 @@ impl CanFrame {
         Ok(Self { id, extended, remote: true, len: dlc, data: [0; 8] })
     }
 
+    /// A standard data frame from an identifier and payload that are valid by construction; the id is
+    /// masked to 11 bits and the payload cut to 8 bytes (used by the protocol layers, whose COB-IDs
+    /// and payload sizes are fixed).
+    pub(crate) fn fixed(id: u16, data: &[u8]) -> Self {
+        let n = data.len().min(8);
+        let mut d = [0u8; 8];
+        d[..n].copy_from_slice(&data[..n]);
+        Self { id: u32::from(id) & MAX_STANDARD_ID, extended: false, remote: false, len: n as u8, data: d }
+    }
+
     /// The identifier (11 or 29 bits).
     pub fn id(&self) -> u32 {
         self.id

@@ -1,8 +1,11 @@
 //! The plant-side unmodelled effects of the simulated bench and its simulation friction.
 //!
 //! Coulomb friction is simulated regularized: F_c·tanh(q̇/v_s) with v_s =
-//! `simulation.coulomb_smoothing_rad_s` (default 0.01 rad/s). Below ~v_s the friction torque falls
-//! smoothly to zero instead of sticking; with the default 10 RK4 sub-steps per 1 ms step the stiffness
+//! `simulation.coulomb_smoothing_rad_s` (default 0.1 rad/s: 76 % of F_c at 0.1 rad/s, 96 % at 0.2 rad/s).
+//! A sharper switch makes q̈ change within a fraction of a 1 ms step at every velocity reversal, which no
+//! sampled sensor or finite difference resolves; 0.1 rad/s keeps the noise-free IMU channels consistent
+//! with central differences of the joint angles to ~0.15 % of their range. With the default 10 RK4
+//! sub-steps per step the stiffness
 //! F_c/v_s this introduces is integrated stably. Estimators use the ideal sign() of (3.89).
 
 use nalgebra::Vector2;

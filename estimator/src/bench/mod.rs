@@ -43,8 +43,10 @@ pub struct Truth {
     pub q: [f64; 2],
     /// q̇1, q̇2 [rad/s].
     pub qd: [f64; 2],
-    /// q̈1, q̈2 [rad/s²] under the torque applied from this instant on.
+    /// q̈1, q̈2 [rad/s²] under the torque applied from this instant on (right limit).
     pub qdd: [f64; 2],
+    /// q̈1 the IMU samples: the mean of the left and right limits at this instant.
+    pub qdd1_imu: f64,
     /// Motor-side knee angle (differs from q2 only with backlash) [rad].
     pub motor_q2: f64,
 }
@@ -125,6 +127,7 @@ pub struct Bench {
     imu_every: u64,
     imu_queue: VecDeque<ImuValue>,
     imu_held: Option<(ImuValue, [i16; 3], [i16; 3])>,
+    prev_tau: Option<f64>,
 }
 
 impl Bench {
@@ -155,6 +158,7 @@ impl Bench {
             imu_every,
             imu_queue: VecDeque::with_capacity(cfg.effects.imu_delay.delay_steps as usize + 2),
             imu_held: None,
+            prev_tau: None,
         }
     }
 
@@ -191,6 +195,7 @@ impl Bench {
     /// Overwrite the true state (tests, scenario set-up).
     pub fn set_state(&mut self, state: ChainState<2>) {
         self.state = state;
+        self.prev_tau = None;
     }
 
     /// True accelerations at (q, q̇) under knee torque `u`, with every enabled plant effect.
@@ -215,7 +220,15 @@ impl Bench {
         let qdd = self
             .plant_acceleration(&x.q, &x.qd, tau_nm)
             .ok_or_else(diverged)?;
-        let sample = self.sample(t_s, tau_nm, &x, &qdd);
+        // The torque steps at t_k (zero-order hold), so q̈ jumps there. The IMU samples the mean of the
+        // one-sided accelerations, i.e. the acceleration under the mean of the torques before and after
+        // t_k (q̈ is affine in the torque at a fixed state) — what a symmetric anti-aliasing window sees.
+        let tau_imu = self.prev_tau.map_or(tau_nm, |p| 0.5 * (p + tau_nm));
+        let qdd_imu = self
+            .plant_acceleration(&x.q, &x.qd, tau_imu)
+            .ok_or_else(diverged)?;
+        let sample = self.sample(t_s, tau_nm, &x, &qdd, qdd_imu[0]);
+        self.prev_tau = Some(tau_nm);
         let (leg, beta, eff) = (self.leg, self.beta, self.effects);
         let next = rk4_zoh(&x, self.dt, self.cfg.simulation.substeps, |q, qd| {
             plant_accel(&leg, &beta, &eff, q, qd, tau_nm)
@@ -229,7 +242,7 @@ impl Bench {
         Ok(sample)
     }
 
-    fn sample(&mut self, t_s: f64, tau: f64, x: &ChainState<2>, qdd: &Vector2<f64>) -> BenchSample {
+    fn sample(&mut self, t_s: f64, tau: f64, x: &ChainState<2>, qdd: &Vector2<f64>, qdd1_imu: f64) -> BenchSample {
         let cfg = &self.cfg;
         let e = &cfg.effects;
         let cal = self.cal;
@@ -270,7 +283,7 @@ impl Bench {
         // IMU: exact kinematics, delayed stream, effects, noise; sampled at the IMU rate and held.
         let imu = &cfg.sensors.imu;
         let (a_true, w_true) =
-            imu_kinematics(q1, x.qd[0], qdd[0], imu.distance_m, cfg.leg.gravity_m_s2);
+            imu_kinematics(q1, x.qd[0], qdd1_imu, imu.distance_m, cfg.leg.gravity_m_s2);
         self.imu_queue.push_back(ImuValue {
             accel: a_true,
             gyro: w_true,
@@ -289,7 +302,7 @@ impl Bench {
         });
         let rate_fs = imu.rate_hz;
         let bias_step = imu.gyro_bias_random_walk_rad_s2_rthz * (1.0 / rate_fs).sqrt();
-        let fresh = self.step % self.imu_every == 0 || self.imu_held.is_none();
+        let fresh = self.step.is_multiple_of(self.imu_every) || self.imu_held.is_none();
         if fresh {
             let mut a = delayed.accel;
             if e.accel_misalignment.enabled {
@@ -364,6 +377,7 @@ impl Bench {
                 q: [q1, q2],
                 qd: [x.qd[0], x.qd[1]],
                 qdd: [qdd[0], qdd[1]],
+                qdd1_imu,
                 motor_q2,
             },
             raw,

@@ -16,15 +16,24 @@ pub struct PrepSettings {
     pub n_cd: usize,
     /// Keep every `decimate`-th sample after filtering (1 = none).
     pub decimate: usize,
+    /// Samples discarded at each end beyond the central-difference margin, in periods of the
+    /// cut-off (1/f_c): the forward–backward filter's edge transients, harmless on the signals
+    /// themselves, are amplified by the differences.
+    pub edge_periods: f64,
+    /// Coulomb shape of the model: 0 = sign() as in (3.89); v_s > 0 = tanh(q̇/v_s) (the simulated
+    /// bench's regularization, `simulation.coulomb_smoothing_rad_s`) [rad/s].
+    pub coulomb_smoothing_rad_s: f64,
 }
 
 impl Default for PrepSettings {
     fn default() -> Self {
         Self {
             order: 4,
-            cutoff_hz: 20.0,
-            n_cd: 2,
+            cutoff_hz: 10.0,
+            n_cd: 5,
             decimate: 1,
+            edge_periods: 3.0,
+            coulomb_smoothing_rad_s: 0.0,
         }
     }
 }
@@ -38,6 +47,8 @@ pub struct Prepared {
     pub g: f64,
     /// l_s [m].
     pub l_s: f64,
+    /// Coulomb shape v_s of the model (0 = sign()) [rad/s].
+    pub coulomb_vs: f64,
     /// Time [s].
     pub t: Vec<f64>,
     /// Measured knee torque, unfiltered [N·m].
@@ -58,6 +69,8 @@ pub struct Prepared {
     pub qdd1_hall: Vec<f64>,
     /// Knee angle (Hall, filtered) [rad] — benchmark only.
     pub q2_hall: Vec<f64>,
+    /// q̇2 from the Hall encoder [rad/s] — benchmark only.
+    pub qd2_hall: Vec<f64>,
     /// Accelerometer x_s, unfiltered [m/s²].
     pub ax: Vec<f64>,
     /// Accelerometer y_s, unfiltered [m/s²].
@@ -89,6 +102,7 @@ impl Prepared {
         let q1_hall = f(&data.q1_hall)?;
         let (qd1_hall, qdd1_hall) = fcd(&q1_hall, s.n_cd, ts);
         let q2_hall = f(&data.q2_hall)?;
+        let qd2_hall = central_difference(&q2_hall, s.n_cd, ts);
         let ax_f = f(&data.ax)?;
         let ay_f = f(&data.ay)?;
         let qd1_imu = f(&data.gz)?;
@@ -105,8 +119,10 @@ impl Prepared {
             .map(|(a, qd)| (a - l_s * qd * qd) / g)
             .collect();
         let tau2_f = f(&data.tau2)?;
-        let r = valid_range(q2.len(), s.n_cd);
-        if r.len() < 10 {
+        let r0 = valid_range(q2.len(), s.n_cd);
+        let extra = (s.edge_periods.max(0.0) / (s.cutoff_hz * ts)).ceil() as usize;
+        let r = (r0.start + extra)..r0.end.saturating_sub(extra);
+        if r.end < r.start + 10 {
             return Err(IdentifyError::Settings(format!(
                 "session too short: {} samples after decimation by {} and n_cd = {}",
                 q2.len(),
@@ -119,6 +135,7 @@ impl Prepared {
             ts,
             g,
             l_s,
+            coulomb_vs: s.coulomb_smoothing_rad_s.max(0.0),
             t: cut(d(&data.t)),
             tau2: cut(d(&data.tau2)),
             tau2_f: cut(tau2_f),
@@ -129,6 +146,7 @@ impl Prepared {
             qd1_hall: cut(qd1_hall),
             qdd1_hall: cut(qdd1_hall),
             q2_hall: cut(q2_hall),
+            qd2_hall: cut(qd2_hall),
             ax: cut(d(&data.ax)),
             ay: cut(d(&data.ay)),
             gz: cut(d(&data.gz)),

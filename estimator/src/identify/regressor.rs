@@ -23,9 +23,30 @@ pub struct Sample {
     pub qdd2: f64,
 }
 
+/// The Coulomb friction shape: sign(v) of (3.89) when `vs <= 0`, otherwise the regularized
+/// tanh(v / vs) the simulated bench uses.
+pub fn coulomb(v: f64, vs: f64) -> f64 {
+    if vs > 0.0 { (v / vs).tanh() } else { sign(v) }
+}
+
+/// d coulomb(v, vs)/dv (0 for sign()).
+pub fn coulomb_slope(v: f64, vs: f64) -> f64 {
+    if vs > 0.0 {
+        let t = (v / vs).tanh();
+        (1.0 - t * t) / vs
+    } else {
+        0.0
+    }
+}
+
 /// Rows (pivot, knee) of Z with Z β = D q̈ + C q̇ + G + F, identical to
 /// [`crate::model::PlanarChain::regressor`] of the leg when (s1, c1) = (sin q1, cos q1).
 pub fn rows(x: &Sample, g: f64) -> ([f64; 9], [f64; 9]) {
+    rows_vs(x, g, 0.0)
+}
+
+/// [`rows`] with the Coulomb shape [`coulomb`]`(·, vs)`.
+pub fn rows_vs(x: &Sample, g: f64, vs: f64) -> ([f64; 9], [f64; 9]) {
     let (s2, c2) = x.q2.sin_cos();
     let s12 = x.s1 * c2 + x.c1 * s2;
     let pivot = [
@@ -36,7 +57,7 @@ pub fn rows(x: &Sample, g: f64) -> ([f64; 9], [f64; 9]) {
         g * s12,
         x.qd1,
         0.0,
-        sign(x.qd1),
+        coulomb(x.qd1, vs),
         0.0,
     ];
     let knee = [
@@ -48,20 +69,20 @@ pub fn rows(x: &Sample, g: f64) -> ([f64; 9], [f64; 9]) {
         0.0,
         x.qd2,
         0.0,
-        sign(x.qd2),
+        coulomb(x.qd2, vs),
     ];
     (pivot, knee)
 }
 
 /// Partial derivatives of (Z β)_pivot and (Z β)_knee with respect to (q1, q̇1, q̈1), with
-/// (s1, c1) = (sin q1, cos q1); the sign() terms are treated as locally constant.
-pub fn d_torque_d_pivot(x: &Sample, beta: &[f64; 9], g: f64) -> ([f64; 3], [f64; 3]) {
+/// (s1, c1) = (sin q1, cos q1); sign() terms are locally constant, tanh terms are differentiated.
+pub fn d_torque_d_pivot(x: &Sample, beta: &[f64; 9], g: f64, vs: f64) -> ([f64; 3], [f64; 3]) {
     let (s2, c2) = x.q2.sin_cos();
     let c12 = x.c1 * c2 - x.s1 * s2;
     let b = beta;
     let pivot = [
         b[3] * g * x.c1 + b[4] * g * c12,
-        -2.0 * b[2] * s2 * x.qd2 + b[5],
+        -2.0 * b[2] * s2 * x.qd2 + b[5] + b[7] * coulomb_slope(x.qd1, vs),
         b[0] + b[1] + 2.0 * b[2] * c2,
     ];
     let knee = [

@@ -2,7 +2,7 @@
 //!
 //! The plane of motion (x right, y up, pivot axis +z towards the viewer) is mapped onto the usual
 //! z-up robotics frame as x → X, y → Z, so the pivot axis +z becomes −Y: both joints are revolute
-//! about (0, −1, 0) and the links hang along −Z at q = 0. Gravity is (0, 0, −g).
+//! (with limits far outside the motion, so Pinocchio treats them as plain 1-DoF revolute joints) about (0, −1, 0) and the links hang along −Z at q = 0. Gravity is (0, 0, −g).
 
 use super::leg::LegParams;
 
@@ -23,12 +23,12 @@ pub fn leg_urdf(p: &LegParams, robot_name: &str) -> String {
     s.push_str(&link("link1", p.m1, p.lc1, p.i1));
     s.push_str(&link("link2", p.m2, p.lc2, p.i2));
     s.push_str(
-        "  <joint name=\"pivot\" type=\"continuous\">\n    <parent link=\"base\"/>\n    <child link=\"link1\"/>\n    \
-         <origin xyz=\"0 0 0\" rpy=\"0 0 0\"/>\n    <axis xyz=\"0 -1 0\"/>\n  </joint>\n",
+        "  <joint name=\"pivot\" type=\"revolute\">\n    <parent link=\"base\"/>\n    <child link=\"link1\"/>\n    \
+         <origin xyz=\"0 0 0\" rpy=\"0 0 0\"/>\n    <axis xyz=\"0 -1 0\"/>\n    <limit lower=\"-1000\" upper=\"1000\" effort=\"1000\" velocity=\"1000\"/>\n  </joint>\n",
     );
     s.push_str(&format!(
-        "  <joint name=\"knee\" type=\"continuous\">\n    <parent link=\"link1\"/>\n    <child link=\"link2\"/>\n    \
-         <origin xyz=\"0 0 {z:e}\" rpy=\"0 0 0\"/>\n    <axis xyz=\"0 -1 0\"/>\n  </joint>\n",
+        "  <joint name=\"knee\" type=\"revolute\">\n    <parent link=\"link1\"/>\n    <child link=\"link2\"/>\n    \
+         <origin xyz=\"0 0 {z:e}\" rpy=\"0 0 0\"/>\n    <axis xyz=\"0 -1 0\"/>\n    <limit lower=\"-1000\" upper=\"1000\" effort=\"1000\" velocity=\"1000\"/>\n  </joint>\n",
         z = -p.l1
     ));
     s.push_str("</robot>\n");

@@ -1,0 +1,396 @@
+//! The async CANopen master: runs the sans-IO state machines on a [`CanTransport`].
+//!
+//! Three background tasks: a receiver that routes frames (SDO responses to the waiting transfer,
+//! TPDOs into a latest-value store, heartbeats and EMCYs into [`MasterEvent`]s), a sender draining a
+//! bounded queue, and a heartbeat watchdog. The cyclic path is non-blocking and usable from a
+//! real-time thread: [`Master::try_send`] queues a frame without waiting and [`Master::latest_pdo`]
+//! reads the newest TPDO under a short lock.
+
+use std::collections::HashMap;
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use tokio::sync::{Notify, broadcast, mpsc};
+use tokio::task::JoinHandle;
+
+use super::NodeId;
+use super::cob::{CobKind, classify};
+use super::emcy::Emergency;
+use super::heartbeat::{HeartbeatConsumer, HeartbeatEvent, HeartbeatLost};
+use super::nmt::{NmtCommand, NmtState};
+use super::pdo::PdoMapping;
+use super::sdo::{SdoClient, SdoError};
+use crate::can::{CanError, CanFrame, CanTransport, ReceivedFrame};
+
+/// Frames the send queue holds before [`Master::try_send`] reports it full.
+pub const TX_QUEUE: usize = 512;
+/// Period of the heartbeat watchdog.
+pub const WATCHDOG_PERIOD: Duration = Duration::from_millis(5);
+
+/// Errors of the master.
+#[derive(Debug, thiserror::Error)]
+pub enum MasterError {
+    /// An SDO transfer failed (abort codes are decoded in the message).
+    #[error(transparent)]
+    Sdo(#[from] SdoError),
+    /// The transport failed.
+    #[error(transparent)]
+    Can(#[from] CanError),
+    /// The send queue is full (the link does not keep up).
+    #[error("CAN send queue full ({TX_QUEUE} frames): the link does not keep up")]
+    TxQueueFull,
+    /// The background tasks stopped (link closed).
+    #[error("CANopen master stopped: {0}")]
+    Stopped(String),
+    /// An SDO read returned the wrong number of bytes for the expected type.
+    #[error("reading {index:#06x}:{subindex:02x} on node {node}: expected {expected} bytes, got {got}")]
+    UnexpectedLength {
+        /// Node.
+        node: u8,
+        /// Index.
+        index: u16,
+        /// Sub-index.
+        subindex: u8,
+        /// Expected bytes.
+        expected: usize,
+        /// Received bytes.
+        got: usize,
+    },
+    /// Configuring a PDO failed at one step.
+    #[error("configuring PDO {cob_id:#05x} on node {node}: could not {purpose}: {source}")]
+    PdoConfig {
+        /// Node.
+        node: u8,
+        /// The PDO's COB-ID.
+        cob_id: u16,
+        /// The failing step.
+        purpose: &'static str,
+        /// Why.
+        #[source]
+        source: Box<MasterError>,
+    },
+}
+
+/// Something the master observed on the bus.
+#[derive(Debug, Clone)]
+pub enum MasterEvent {
+    /// An EMCY message.
+    Emergency {
+        /// Sending node.
+        node: NodeId,
+        /// Decoded message.
+        emcy: Emergency,
+        /// Reception time.
+        at: Instant,
+    },
+    /// A monitored node's heartbeat changed (boot-up, new state, recovery).
+    Heartbeat {
+        /// Node.
+        node: NodeId,
+        /// What changed.
+        event: HeartbeatEvent,
+    },
+    /// A monitored node missed its heartbeat timeout.
+    HeartbeatLost(HeartbeatLost),
+    /// The link closed or failed; nothing more will be received.
+    LinkDown(String),
+}
+
+struct Inner {
+    transport: Arc<dyn CanTransport>,
+    sdo_routes: Mutex<HashMap<u8, mpsc::UnboundedSender<ReceivedFrame>>>,
+    pdos: Mutex<HashMap<u16, ReceivedFrame>>,
+    pdo_notify: Notify,
+    heartbeats: Mutex<HashMap<u8, HeartbeatConsumer>>,
+    events: broadcast::Sender<MasterEvent>,
+    down: Mutex<Option<String>>,
+}
+
+fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
+    m.lock().unwrap_or_else(|p| p.into_inner())
+}
+
+struct SdoChannel {
+    client: SdoClient,
+    rx: mpsc::UnboundedReceiver<ReceivedFrame>,
+}
+
+struct Tasks(Vec<JoinHandle<()>>);
+
+impl Drop for Tasks {
+    fn drop(&mut self) {
+        for t in &self.0 {
+            t.abort();
+        }
+    }
+}
+
+/// A CANopen master on one CAN link. Cheap to clone; the background tasks stop when the last clone
+/// is dropped.
+#[derive(Clone)]
+pub struct Master {
+    inner: Arc<Inner>,
+    tx: mpsc::Sender<CanFrame>,
+    sdo: Arc<tokio::sync::Mutex<HashMap<u8, Arc<tokio::sync::Mutex<SdoChannel>>>>>,
+    sdo_timeout: Duration,
+    _tasks: Arc<Tasks>,
+}
+
+impl Master {
+    /// Start a master on `transport` (must be called within a tokio runtime).
+    pub fn new(transport: Arc<dyn CanTransport>, sdo_timeout: Duration) -> Self {
+        let (events, _) = broadcast::channel(1024);
+        let inner = Arc::new(Inner {
+            transport,
+            sdo_routes: Mutex::new(HashMap::new()),
+            pdos: Mutex::new(HashMap::new()),
+            pdo_notify: Notify::new(),
+            heartbeats: Mutex::new(HashMap::new()),
+            events,
+            down: Mutex::new(None),
+        });
+        let (tx, rx) = mpsc::channel(TX_QUEUE);
+        let tasks = vec![
+            tokio::spawn(rx_task(inner.clone())),
+            tokio::spawn(tx_task(inner.clone(), rx)),
+            tokio::spawn(watchdog_task(inner.clone())),
+        ];
+        Self { inner, tx, sdo: Arc::default(), sdo_timeout, _tasks: Arc::new(Tasks(tasks)) }
+    }
+
+    /// Description of the link.
+    pub fn link(&self) -> String {
+        self.inner.transport.describe()
+    }
+
+    /// Subscribe to bus events (EMCY, heartbeat changes and losses, link failure).
+    pub fn subscribe(&self) -> broadcast::Receiver<MasterEvent> {
+        self.inner.events.subscribe()
+    }
+
+    fn check_up(&self) -> Result<(), MasterError> {
+        match lock(&self.inner.down).clone() {
+            Some(why) => Err(MasterError::Stopped(why)),
+            None => Ok(()),
+        }
+    }
+
+    /// Queue a frame without waiting (for the control cycle). Fails if the queue is full or the
+    /// link is down.
+    pub fn try_send(&self, frame: CanFrame) -> Result<(), MasterError> {
+        self.check_up()?;
+        self.tx.try_send(frame).map_err(|e| match e {
+            mpsc::error::TrySendError::Full(_) => MasterError::TxQueueFull,
+            mpsc::error::TrySendError::Closed(_) => MasterError::Stopped("send task ended".into()),
+        })
+    }
+
+    /// Queue a frame, waiting for queue space.
+    pub async fn send(&self, frame: CanFrame) -> Result<(), MasterError> {
+        self.check_up()?;
+        self.tx.send(frame).await.map_err(|_| MasterError::Stopped("send task ended".into()))
+    }
+
+    /// Send an NMT command to `node` (`None`: all nodes).
+    pub async fn nmt(&self, cmd: NmtCommand, node: Option<NodeId>) -> Result<(), MasterError> {
+        self.send(cmd.frame(node)).await
+    }
+
+    /// Start monitoring `node`'s heartbeat with `timeout` from now (replaces earlier monitoring).
+    pub fn monitor_heartbeat(&self, node: NodeId, timeout: Duration) {
+        lock(&self.inner.heartbeats).insert(node.get(), HeartbeatConsumer::new(node, timeout, Instant::now()));
+    }
+
+    /// Stop monitoring `node`'s heartbeat.
+    pub fn unmonitor_heartbeat(&self, node: NodeId) {
+        lock(&self.inner.heartbeats).remove(&node.get());
+    }
+
+    /// The last NMT state `node`'s heartbeat reported, if monitored and seen.
+    pub fn heartbeat_state(&self, node: NodeId) -> Option<NmtState> {
+        lock(&self.inner.heartbeats).get(&node.get()).and_then(HeartbeatConsumer::state)
+    }
+
+    /// Time of `node`'s last heartbeat, if monitored.
+    pub fn last_heartbeat(&self, node: NodeId) -> Option<Instant> {
+        lock(&self.inner.heartbeats).get(&node.get()).map(HeartbeatConsumer::last_seen)
+    }
+
+    /// The newest frame received on PDO COB-ID `cob_id` (non-blocking).
+    pub fn latest_pdo(&self, cob_id: u16) -> Option<ReceivedFrame> {
+        lock(&self.inner.pdos).get(&cob_id).copied()
+    }
+
+    /// Wait until a PDO on `cob_id` received after `after` is available, up to `timeout`.
+    pub async fn wait_pdo(&self, cob_id: u16, after: Instant, timeout: Duration) -> Option<ReceivedFrame> {
+        let deadline = tokio::time::Instant::now() + timeout;
+        loop {
+            let notified = self.inner.pdo_notify.notified();
+            tokio::pin!(notified);
+            notified.as_mut().enable();
+            if let Some(f) = self.latest_pdo(cob_id).filter(|f| f.host_time > after) {
+                return Some(f);
+            }
+            if tokio::time::timeout_at(deadline, notified).await.is_err() {
+                return None;
+            }
+        }
+    }
+
+    async fn sdo_channel(&self, node: NodeId) -> Arc<tokio::sync::Mutex<SdoChannel>> {
+        let mut map = self.sdo.lock().await;
+        map.entry(node.get())
+            .or_insert_with(|| {
+                let (tx, rx) = mpsc::unbounded_channel();
+                lock(&self.inner.sdo_routes).insert(node.get(), tx);
+                Arc::new(tokio::sync::Mutex::new(SdoChannel { client: SdoClient::new(node, self.sdo_timeout), rx }))
+            })
+            .clone()
+    }
+
+    async fn sdo_transfer(&self, node: NodeId, upload: bool, index: u16, sub: u8, data: &[u8]) -> Result<Vec<u8>, MasterError> {
+        self.check_up()?;
+        let ch = self.sdo_channel(node).await;
+        let mut ch = ch.lock().await;
+        let ch = &mut *ch;
+        if ch.client.is_busy() {
+            // A previous transfer was cancelled mid-way: abort it on the bus.
+            if let Some(f) = ch.client.cancel().send {
+                self.send(f).await?;
+            }
+        }
+        while ch.rx.try_recv().is_ok() {}
+        let now = Instant::now();
+        let first = if upload { ch.client.upload(index, sub, now)? } else { ch.client.download(index, sub, data, now)? };
+        self.send(first).await?;
+        loop {
+            let deadline = ch.client.deadline().unwrap_or_else(Instant::now);
+            let step = match tokio::time::timeout_at(deadline.into(), ch.rx.recv()).await {
+                Ok(Some(f)) => ch.client.on_frame(&f.frame, Instant::now()),
+                Ok(None) => return Err(MasterError::Stopped("receive task ended".into())),
+                Err(_) => ch.client.poll(Instant::now()),
+            };
+            if let Some(f) = step.send {
+                self.send(f).await?;
+            }
+            if let Some(done) = step.done {
+                return Ok(done?);
+            }
+        }
+    }
+
+    /// SDO upload (read) of `index:sub`.
+    pub async fn sdo_upload(&self, node: NodeId, index: u16, sub: u8) -> Result<Vec<u8>, MasterError> {
+        self.sdo_transfer(node, true, index, sub, &[]).await
+    }
+
+    /// SDO download (write) of `data` to `index:sub`.
+    pub async fn sdo_download(&self, node: NodeId, index: u16, sub: u8, data: &[u8]) -> Result<(), MasterError> {
+        self.sdo_transfer(node, false, index, sub, data).await.map(|_| ())
+    }
+
+    async fn read_n<const N: usize>(&self, node: NodeId, index: u16, sub: u8) -> Result<[u8; N], MasterError> {
+        let v = self.sdo_upload(node, index, sub).await?;
+        <[u8; N]>::try_from(v.as_slice()).map_err(|_| MasterError::UnexpectedLength {
+            node: node.get(),
+            index,
+            subindex: sub,
+            expected: N,
+            got: v.len(),
+        })
+    }
+
+    /// Read an UNSIGNED8.
+    pub async fn read_u8(&self, node: NodeId, index: u16, sub: u8) -> Result<u8, MasterError> {
+        Ok(self.read_n::<1>(node, index, sub).await?[0])
+    }
+    /// Read an UNSIGNED16.
+    pub async fn read_u16(&self, node: NodeId, index: u16, sub: u8) -> Result<u16, MasterError> {
+        Ok(u16::from_le_bytes(self.read_n(node, index, sub).await?))
+    }
+    /// Read an UNSIGNED32.
+    pub async fn read_u32(&self, node: NodeId, index: u16, sub: u8) -> Result<u32, MasterError> {
+        Ok(u32::from_le_bytes(self.read_n(node, index, sub).await?))
+    }
+    /// Read an INTEGER32.
+    pub async fn read_i32(&self, node: NodeId, index: u16, sub: u8) -> Result<i32, MasterError> {
+        Ok(i32::from_le_bytes(self.read_n(node, index, sub).await?))
+    }
+
+    /// Configure a PDO by SDO the CiA 301 way (see [`PdoMapping::configuration_writes`]).
+    pub async fn configure_pdo(&self, node: NodeId, pdo: &PdoMapping) -> Result<(), MasterError> {
+        for w in pdo.configuration_writes() {
+            self.sdo_download(node, w.index, w.subindex, &w.data).await.map_err(|e| MasterError::PdoConfig {
+                node: node.get(),
+                cob_id: pdo.cob_id,
+                purpose: w.purpose,
+                source: Box::new(e),
+            })?;
+        }
+        Ok(())
+    }
+}
+
+async fn rx_task(inner: Arc<Inner>) {
+    loop {
+        let f = match inner.transport.recv().await {
+            Ok(f) => f,
+            Err(e) => {
+                let why = format!("{}: {e}", inner.transport.describe());
+                *lock(&inner.down) = Some(why.clone());
+                let _ = inner.events.send(MasterEvent::LinkDown(why));
+                return;
+            }
+        };
+        if f.frame.is_extended() {
+            continue;
+        }
+        match classify(f.frame.id()) {
+            CobKind::SdoTx(node) => {
+                if let Some(tx) = lock(&inner.sdo_routes).get(&node.get()) {
+                    let _ = tx.send(f);
+                }
+            }
+            CobKind::Tpdo(..) => {
+                lock(&inner.pdos).insert(f.frame.id() as u16, f);
+                inner.pdo_notify.notify_waiters();
+            }
+            CobKind::Emcy(node) => {
+                if let Some(emcy) = Emergency::decode(&f.frame) {
+                    let _ = inner.events.send(MasterEvent::Emergency { node, emcy, at: f.host_time });
+                }
+            }
+            CobKind::Heartbeat(node) => {
+                let ev = lock(&inner.heartbeats).get_mut(&node.get()).and_then(|c| c.on_frame(&f.frame, f.host_time));
+                if let Some(event) = ev {
+                    let _ = inner.events.send(MasterEvent::Heartbeat { node, event });
+                }
+            }
+            _ => {}
+        }
+    }
+}
+
+async fn tx_task(inner: Arc<Inner>, mut rx: mpsc::Receiver<CanFrame>) {
+    while let Some(f) = rx.recv().await {
+        if let Err(e) = inner.transport.send(f).await {
+            let why = format!("{}: {e}", inner.transport.describe());
+            *lock(&inner.down) = Some(why.clone());
+            let _ = inner.events.send(MasterEvent::LinkDown(why));
+            return;
+        }
+    }
+}
+
+async fn watchdog_task(inner: Arc<Inner>) {
+    let mut tick = tokio::time::interval(WATCHDOG_PERIOD);
+    tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
+    loop {
+        tick.tick().await;
+        let now = Instant::now();
+        let lost: Vec<HeartbeatLost> = lock(&inner.heartbeats).values_mut().filter_map(|c| c.check(now)).collect();
+        for l in lost {
+            let _ = inner.events.send(MasterEvent::HeartbeatLost(l));
+        }
+    }
+}

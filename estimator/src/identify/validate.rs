@@ -1,0 +1,182 @@
+//! Validation by simulation (thesis Table 3.5): the identified model runs open-loop with the measured
+//! knee torque and is compared with the Hall benchmark.
+//!
+//! A double pendulum with an unactuated pivot is chaotic, so long open-loop runs diverge whatever the
+//! parameters. The simulation is therefore windowed: every `window_s` seconds the state is reset to
+//! the Hall benchmark state (q from the filtered Hall angles, q̇ from their central differences) and
+//! the model is integrated (RK4, zero-order-hold torque) to the end of the window. `window_s = ∞`
+//! gives a single open-loop run from the first sample. Coulomb friction is simulated as
+//! F_c·tanh(q̇/v_s) (the bench's regularization) to keep the integration non-stiff.
+
+use nalgebra::Vector2;
+use serde::Serialize;
+
+use super::Prepared;
+use super::regressor::{Sample, dot, rows_vs};
+use crate::integrate::{ChainState, rk4_zoh};
+use crate::model::PlanarChain;
+use crate::model::leg::{Beta, Leg};
+
+/// Settings of the validation.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ValidateSettings {
+    /// Re-initialization period W [s] (`f64::INFINITY` = one open-loop run).
+    pub window_s: f64,
+    /// Coulomb smoothing velocity v_s [rad/s].
+    pub coulomb_smoothing_rad_s: f64,
+    /// RK4 sub-steps per sample.
+    pub substeps: u32,
+}
+
+impl Default for ValidateSettings {
+    fn default() -> Self {
+        Self {
+            window_s: 1.0,
+            coulomb_smoothing_rad_s: 0.01,
+            substeps: 2,
+        }
+    }
+}
+
+/// Scores of one simulated channel.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize)]
+pub struct ChannelScore {
+    /// Σ e² over the validation samples (at the validation sampling rate).
+    pub sse: f64,
+    /// RMS error / standard deviation of the reference.
+    pub nrmse: f64,
+    /// Fit % = 100 (1 − ‖e‖ / ‖ref − mean(ref)‖).
+    pub fit_percent: f64,
+}
+
+impl ChannelScore {
+    fn new(sim: &[f64], reference: &[f64]) -> Self {
+        let n = reference.len().max(1) as f64;
+        let mean = reference.iter().sum::<f64>() / n;
+        let sse: f64 = sim.iter().zip(reference).map(|(s, r)| (s - r).powi(2)).sum();
+        let var: f64 = reference.iter().map(|r| (r - mean).powi(2)).sum();
+        let nrmse = (sse / var.max(f64::MIN_POSITIVE)).sqrt();
+        Self {
+            sse,
+            nrmse,
+            fit_percent: 100.0 * (1.0 - nrmse),
+        }
+    }
+}
+
+/// Validation result of one parameter set.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Validation {
+    /// Window W used [s] (∞ serialized as null).
+    pub window_s: Option<f64>,
+    /// Number of windows simulated.
+    pub windows: usize,
+    /// Windows whose simulation diverged (non-finite state or singular D); their samples are excluded.
+    pub failed_windows: usize,
+    /// q1 vs Hall q1.
+    pub q1: ChannelScore,
+    /// q2 vs Hall q2.
+    pub q2: ChannelScore,
+    /// q̇1 vs Hall q̇1.
+    pub qd1: ChannelScore,
+    /// q̇2 vs Hall q̇2.
+    pub qd2: ChannelScore,
+    /// RMS of the predicted pivot torque Z_pivot β on Hall kinematics (should be 0) [N·m].
+    pub tau1_rms_nm: f64,
+    /// RMS of predicted − measured (filtered) knee torque [N·m].
+    pub tau2_rms_error_nm: f64,
+    /// Fit % of the predicted knee torque.
+    pub tau2_fit_percent: f64,
+    /// Simulated trajectories (q1, q2, q̇1, q̇2) per sample; NaN where a window failed.
+    #[serde(skip)]
+    pub simulated: Vec<[f64; 4]>,
+}
+
+/// Simulate `beta` on the validation data `p` and score it against the Hall benchmark.
+pub fn validate(beta: &Beta, p: &Prepared, s: &ValidateSettings) -> Validation {
+    let n = p.len();
+    let leg = Leg::new(p.g);
+    let win = if s.window_s.is_finite() && s.window_s > 0.0 {
+        ((s.window_s / p.ts).round() as usize).max(1)
+    } else {
+        n.max(1)
+    };
+    let vs = s.coulomb_smoothing_rad_s.max(1e-9);
+    let accel = |q: &Vector2<f64>, qd: &Vector2<f64>, u: f64| -> Vector2<f64> {
+        let fr = Vector2::new(
+            beta[5] * qd[0] + beta[7] * (qd[0] / vs).tanh(),
+            beta[6] * qd[1] + beta[8] * (qd[1] / vs).tanh(),
+        );
+        let tau = Vector2::new(0.0, u) - fr;
+        leg.acceleration(beta, q, qd, &tau)
+            .unwrap_or_else(|| Vector2::repeat(f64::NAN))
+    };
+    let mut sim = vec![[f64::NAN; 4]; n];
+    let (mut windows, mut failed) = (0, 0);
+    let mut start = 0;
+    while start < n {
+        windows += 1;
+        let end = (start + win).min(n);
+        let mut x = ChainState {
+            q: Vector2::new(p.q1_hall[start], p.q2_hall[start]),
+            qd: Vector2::new(p.qd1_hall[start], p.qd2_hall[start]),
+        };
+        let mut ok = true;
+        let mut buf = Vec::with_capacity(end - start);
+        for k in start..end {
+            buf.push([x.q[0], x.q[1], x.qd[0], x.qd[1]]);
+            let u = p.tau2[k];
+            x = rk4_zoh(&x, p.ts, s.substeps, |q, qd| accel(q, qd, u));
+            if !x.is_finite() || x.qd.amax() > 1e3 {
+                ok = false;
+                break;
+            }
+        }
+        if ok {
+            sim[start..end].copy_from_slice(&buf);
+        } else {
+            failed += 1;
+        }
+        start = end;
+    }
+    let idx: Vec<usize> = (0..n).filter(|&k| sim[k][0].is_finite()).collect();
+    let pick = |f: &dyn Fn(usize) -> f64| idx.iter().map(|&k| f(k)).collect::<Vec<_>>();
+    let score = |c: usize, r: &[f64]| {
+        ChannelScore::new(&pick(&|k| sim[k][c]), &pick(&|k| r[k]))
+    };
+    let bt: [f64; 9] = std::array::from_fn(|i| beta[i]);
+    let (mut t1, mut t2e) = (0.0, 0.0);
+    let mut t2_pred = Vec::with_capacity(n);
+    for k in 0..n {
+        let (s1, c1) = p.q1_hall[k].sin_cos();
+        let x = Sample {
+            s1,
+            c1,
+            qd1: p.qd1_hall[k],
+            qdd1: p.qdd1_hall[k],
+            q2: p.q2[k],
+            qd2: p.qd2[k],
+            qdd2: p.qdd2[k],
+        };
+        let (z1, z2) = rows_vs(&x, p.g, p.coulomb_vs);
+        let a = dot(&z1, &bt);
+        let b = dot(&z2, &bt);
+        t1 += a * a;
+        t2e += (b - p.tau2_f[k]).powi(2);
+        t2_pred.push(b);
+    }
+    let nn = n.max(1) as f64;
+    Validation {
+        window_s: s.window_s.is_finite().then_some(s.window_s),
+        windows,
+        failed_windows: failed,
+        q1: score(0, &p.q1_hall),
+        q2: score(1, &p.q2_hall),
+        qd1: score(2, &p.qd1_hall),
+        qd2: score(3, &p.qd2_hall),
+        tau1_rms_nm: (t1 / nn).sqrt(),
+        tau2_rms_error_nm: (t2e / nn).sqrt(),
+        tau2_fit_percent: ChannelScore::new(&t2_pred, &p.tau2_f).fit_percent,
+        simulated: sim,
+    }
+}

@@ -1,0 +1,74 @@
+//! Errors of the recorder crate.
+
+use std::path::PathBuf;
+
+/// Everything that can go wrong while writing, reading or recovering a recording.
+#[derive(Debug, thiserror::Error)]
+pub enum RecorderError {
+    /// File-system failure.
+    #[error("{path}: {source}")]
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// Cause.
+        source: std::io::Error,
+    },
+    /// The MCAP library reported an error.
+    #[error("{path}: MCAP: {source}")]
+    Mcap {
+        /// The file.
+        path: PathBuf,
+        /// Cause.
+        source: mcap::McapError,
+    },
+    /// A message could not be decoded with its channel's schema.
+    #[error("{path}: channel `{topic}`, message #{index}: {source}")]
+    Decode {
+        /// The file.
+        path: PathBuf,
+        /// The channel.
+        topic: String,
+        /// 0-based index of the message on its channel.
+        index: usize,
+        /// Cause.
+        source: prost::DecodeError,
+    },
+    /// The file is damaged (truncated, crashed writer) and must be recovered first.
+    #[error("{path}: damaged recording after {offset_bytes} bytes ({reason}); run `leg recover` on it")]
+    Damaged {
+        /// The file.
+        path: PathBuf,
+        /// Bytes of valid records before the damage.
+        offset_bytes: u64,
+        /// What the scan reported.
+        reason: String,
+    },
+    /// The recording's content is not what a leg session should contain.
+    #[error("{path}: {message}")]
+    Invalid {
+        /// The file.
+        path: PathBuf,
+        /// What is wrong.
+        message: String,
+    },
+    /// The writer thread of a [`crate::Recorder`] stopped (its error, or a panic).
+    #[error("recorder writer thread: {0}")]
+    WriterThread(String),
+}
+
+impl RecorderError {
+    /// An [`RecorderError::Io`] for `path`.
+    pub fn io(path: impl Into<PathBuf>, source: std::io::Error) -> Self {
+        Self::Io {
+            path: path.into(),
+            source,
+        }
+    }
+    /// An [`RecorderError::Mcap`] for `path`.
+    pub fn mcap(path: impl Into<PathBuf>, source: mcap::McapError) -> Self {
+        Self::Mcap {
+            path: path.into(),
+            source,
+        }
+    }
+}

@@ -1,0 +1,266 @@
+//! [`SessionWriter`]: the synchronous MCAP writer of a session.
+//!
+//! The file is written as `NAME.tmp` (e.g. `session.mcap.tmp`) and renamed to `NAME` by
+//! [`SessionWriter::finish`]. Messages go into compressed chunks; [`SessionWriter::flush_if_due`] closes
+//! the open chunk and hands it to the OS at least every [`WriterOptions::flush_interval`], so a crashed
+//! writer loses at most that much data (see `leg recover`). Metadata and attachments are written at the
+//! start, so they survive a crash too.
+
+use std::borrow::Cow;
+use std::collections::BTreeMap;
+use std::fs::File;
+use std::io::BufWriter;
+use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant};
+
+use crate::error::RecorderError;
+use crate::info::{META_RECORDER, SessionInfo};
+use crate::record::Record;
+use crate::schema::{FILE_DESCRIPTOR_SET, MESSAGE_ENCODING, SCHEMA_ENCODING, Topic, pb};
+
+/// Chunk compression.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ChunkCompression {
+    /// Zstandard (the default: best ratio at the rates the bench produces).
+    Zstd,
+    /// LZ4 (cheaper CPU, larger files).
+    Lz4,
+    /// No compression.
+    None,
+}
+
+/// Options of a [`SessionWriter`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct WriterOptions {
+    /// Chunk compression.
+    pub compression: ChunkCompression,
+    /// A chunk is closed when its uncompressed size reaches this many bytes.
+    pub chunk_size: u64,
+    /// The open chunk is closed and handed to the OS at least this often.
+    pub flush_interval: Duration,
+}
+
+impl Default for WriterOptions {
+    fn default() -> Self {
+        Self {
+            compression: ChunkCompression::Zstd,
+            chunk_size: 1 << 20,
+            flush_interval: Duration::from_millis(500),
+        }
+    }
+}
+
+/// What a finished recording contains.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct WriteSummary {
+    /// Final path.
+    pub path: PathBuf,
+    /// Messages written per channel, in [`Topic::ALL`] order.
+    pub per_topic: [u64; 8],
+    /// Total messages written.
+    pub messages: u64,
+    /// Messages dropped by the producer's queue (reported by the caller).
+    pub dropped: u64,
+    /// File size in bytes.
+    pub bytes: u64,
+}
+
+/// The temporary name a recording to `path` is written under: `path` + `.tmp`.
+pub fn temp_path(path: &Path) -> PathBuf {
+    let mut s = path.as_os_str().to_os_string();
+    s.push(".tmp");
+    PathBuf::from(s)
+}
+
+/// Synchronous writer of one session.
+pub struct SessionWriter {
+    path: PathBuf,
+    tmp: PathBuf,
+    mcap: mcap::Writer<BufWriter<File>>,
+    channel_ids: [u16; 8],
+    sequence: [u32; 8],
+    per_topic: [u64; 8],
+    buf: Vec<u8>,
+    flush_interval: Duration,
+    last_flush: Instant,
+}
+
+impl std::fmt::Debug for SessionWriter {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("SessionWriter")
+            .field("path", &self.path)
+            .field("per_topic", &self.per_topic)
+            .finish_non_exhaustive()
+    }
+}
+
+impl SessionWriter {
+    /// Create `path.tmp`, register every channel and write the metadata and attachments of `info`.
+    pub fn create(
+        path: &Path,
+        info: &SessionInfo,
+        opts: &WriterOptions,
+    ) -> Result<Self, RecorderError> {
+        let tmp = temp_path(path);
+        let file = File::create(&tmp).map_err(|e| RecorderError::io(&tmp, e))?;
+        let mcap_err = |e| RecorderError::mcap(&tmp, e);
+        let compression = match opts.compression {
+            ChunkCompression::Zstd => Some(mcap::Compression::Zstd),
+            ChunkCompression::Lz4 => Some(mcap::Compression::Lz4),
+            ChunkCompression::None => None,
+        };
+        let mut mcap = mcap::WriteOptions::new()
+            .profile("")
+            .library(concat!("leg-recorder ", env!("CARGO_PKG_VERSION")))
+            .compression(compression)
+            .chunk_size(Some(opts.chunk_size))
+            .create(BufWriter::with_capacity(256 * 1024, file))
+            .map_err(mcap_err)?;
+        let mut channel_ids = [0u16; 8];
+        let no_meta = BTreeMap::new();
+        for t in Topic::ALL {
+            let schema = mcap
+                .add_schema(t.schema_name(), SCHEMA_ENCODING, FILE_DESCRIPTOR_SET)
+                .map_err(mcap_err)?;
+            channel_ids[t.index()] = mcap
+                .add_channel(schema, t.name(), MESSAGE_ENCODING, &no_meta)
+                .map_err(mcap_err)?;
+        }
+        for (name, metadata) in info.metadata_records() {
+            mcap.write_metadata(&mcap::records::Metadata { name, metadata })
+                .map_err(mcap_err)?;
+        }
+        for a in &info.attachments {
+            mcap.attach(&mcap::Attachment {
+                log_time: 0,
+                create_time: 0,
+                name: a.name.clone(),
+                media_type: a.media_type.clone(),
+                data: Cow::Borrowed(&a.data),
+            })
+            .map_err(mcap_err)?;
+        }
+        // Make the header, channels and metadata durable in the OS right away.
+        mcap.flush().map_err(mcap_err)?;
+        Ok(Self {
+            path: path.to_path_buf(),
+            tmp,
+            mcap,
+            channel_ids,
+            sequence: [0; 8],
+            per_topic: [0; 8],
+            buf: Vec::with_capacity(512),
+            flush_interval: opts.flush_interval,
+            last_flush: Instant::now(),
+        })
+    }
+
+    /// The final path (the file is at [`temp_path`] until [`SessionWriter::finish`]).
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
+    /// Messages written so far, all channels.
+    pub fn messages_written(&self) -> u64 {
+        self.per_topic.iter().sum()
+    }
+
+    /// Write one record; log time = host time, publish time = device time.
+    pub fn write(&mut self, record: &Record) -> Result<(), RecorderError> {
+        let t = record.topic().index();
+        self.buf.clear();
+        record.encode_into(&mut self.buf);
+        let header = mcap::records::MessageHeader {
+            channel_id: self.channel_ids[t],
+            sequence: self.sequence[t],
+            log_time: record.host_time_ns(),
+            publish_time: record.device_time_ns(),
+        };
+        self.mcap
+            .write_to_known_channel(&header, &self.buf)
+            .map_err(|e| RecorderError::mcap(&self.tmp, e))?;
+        self.sequence[t] = self.sequence[t].wrapping_add(1);
+        self.per_topic[t] += 1;
+        Ok(())
+    }
+
+    /// Close the open chunk and hand it to the OS if the flush interval has elapsed; true if it did.
+    pub fn flush_if_due(&mut self) -> Result<bool, RecorderError> {
+        if self.last_flush.elapsed() >= self.flush_interval {
+            self.flush()?;
+            return Ok(true);
+        }
+        Ok(false)
+    }
+
+    /// Close the open chunk and hand everything written so far to the OS.
+    pub fn flush(&mut self) -> Result<(), RecorderError> {
+        self.mcap
+            .flush()
+            .map_err(|e| RecorderError::mcap(&self.tmp, e))?;
+        self.last_flush = Instant::now();
+        Ok(())
+    }
+
+    /// Write the `recorder` metadata (counts, `dropped`), the summary section, sync the file and
+    /// rename it to its final name.
+    pub fn finish(mut self, dropped: u64) -> Result<WriteSummary, RecorderError> {
+        let mut meta = BTreeMap::new();
+        let messages = self.messages_written();
+        meta.insert("messages_written".into(), messages.to_string());
+        meta.insert("messages_dropped".into(), dropped.to_string());
+        meta.insert("clean_finish".into(), "true".into());
+        for t in Topic::ALL {
+            meta.insert(
+                format!("count:{}", t.name()),
+                self.per_topic[t.index()].to_string(),
+            );
+        }
+        let mcap_err = |e| RecorderError::mcap(&self.tmp, e);
+        self.mcap
+            .write_metadata(&mcap::records::Metadata {
+                name: META_RECORDER.into(),
+                metadata: meta,
+            })
+            .map_err(mcap_err)?;
+        self.mcap.finish().map_err(mcap_err)?;
+        let file = self
+            .mcap
+            .into_inner()
+            .into_inner()
+            .map_err(|e| RecorderError::io(&self.tmp, e.into_error()))?;
+        file.sync_all().map_err(|e| RecorderError::io(&self.tmp, e))?;
+        let bytes = file
+            .metadata()
+            .map_err(|e| RecorderError::io(&self.tmp, e))?
+            .len();
+        drop(file);
+        std::fs::rename(&self.tmp, &self.path).map_err(|e| RecorderError::io(&self.path, e))?;
+        Ok(WriteSummary {
+            path: self.path,
+            per_topic: self.per_topic,
+            messages,
+            dropped,
+            bytes,
+        })
+    }
+
+    /// A statistics message for the given counters (host time = now).
+    pub fn stats_record(&self, dropped: u64, high_water: u64, capacity: u64) -> Record {
+        Record::Stats(pb::RecorderStats {
+            host_time_ns: unix_now_ns(),
+            messages_written: self.messages_written(),
+            messages_dropped: dropped,
+            queue_high_water: high_water,
+            queue_capacity: capacity,
+        })
+    }
+}
+
+/// Nanoseconds since the Unix epoch (0 if the clock is before it).
+pub fn unix_now_ns() -> u64 {
+    std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map(|d| d.as_nanos() as u64)
+        .unwrap_or(0)
+}
