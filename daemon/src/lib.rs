@@ -2,3 +2,7 @@
 //! [`cli`]; the binaries in `src/bin/` only parse arguments and dispatch.
 
 pub mod cli;
+pub mod experiment;
+pub mod live;
+pub mod rt;
+pub mod safety;

@@ -55,7 +55,12 @@ struct Line {
 }
 
 fn build(pieces: &[Piece], payloads: &[SensorPayload], seq0: u32, t0: u64) -> Line {
-    let mut line = Line { bytes: Vec::new(), intact: Vec::new(), damaged: 0, non_intact_pieces: 0 };
+    let mut line = Line {
+        bytes: Vec::new(),
+        intact: Vec::new(),
+        damaged: 0,
+        non_intact_pieces: 0,
+    };
     let mut seq = seq0;
     let mut next_frame = |k: usize| {
         let f = SensorFrame {
@@ -67,7 +72,9 @@ fn build(pieces: &[Piece], payloads: &[SensorPayload], seq0: u32, t0: u64) -> Li
         f
     };
     // Always start and end with an intact frame, so that every lost sequence number is visible.
-    let all = std::iter::once(&Piece::Intact).chain(pieces).chain(std::iter::once(&Piece::Intact));
+    let all = std::iter::once(&Piece::Intact)
+        .chain(pieces)
+        .chain(std::iter::once(&Piece::Intact));
     for (k, p) in all.enumerate() {
         match p {
             Piece::Intact => {

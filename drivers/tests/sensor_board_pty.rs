@@ -2,6 +2,8 @@
 //! of a running simulated bench at 1 kHz, with damage injected in the middle; the link must
 //! deliver exactly the frames sent intact and count the rest.
 
+use std::sync::Arc;
+use std::sync::atomic::{AtomicUsize, Ordering};
 use std::time::Duration;
 
 use leg_drivers::mock::sensor_board::{BoardClock, MockSensorBoard};
@@ -26,29 +28,57 @@ fn garbage(n: usize, seed: u64) -> Vec<u8> {
 async fn bench_stream_over_pty_arrives_intact_after_injected_damage() {
     let cfg = RigConfig::default();
     let mut bench = Bench::new(&cfg, 11);
-    let clock = BoardClock { offset_us: 5_000_000, drift_ppm: 60.0 };
-    let mut mock = MockSensorBoard::on_pty(bench.calibration(), clock).expect("mock board on a pty");
-    let mut link = SensorBoardLink::open(mock.path(), DEFAULT_BAUD).expect("open the pty with tokio-serial");
+    let clock = BoardClock {
+        offset_us: 5_000_000,
+        drift_ppm: 60.0,
+    };
+    let mut mock =
+        MockSensorBoard::on_pty(bench.calibration(), clock).expect("mock board on a pty");
+    let mut link =
+        SensorBoardLink::open(mock.path(), DEFAULT_BAUD).expect("open the pty with tokio-serial");
+    let received = Arc::new(AtomicUsize::new(0));
+    let counter = Arc::clone(&received);
     let collector = tokio::spawn(async move {
         let mut got: Vec<ReceivedSample> = Vec::new();
         while let Some(s) = link.recv().await {
             got.push(s);
+            counter.store(got.len(), Ordering::Release);
         }
         (got, link)
     });
 
     let mut torque = |t: f64| 0.4 * (std::f64::consts::TAU * 1.3 * t).sin();
-    let mut sent = mock.stream_bench(&mut bench, 1000, &mut torque).await.expect("first second");
+    let mut sent = mock
+        .stream_bench(&mut bench, 1000, &mut torque)
+        .await
+        .expect("first second");
     // Damage: line noise (with zeros), a frame cut short, noise without zeros, a flipped bit.
-    mock.send_garbage(&garbage(300, 0x1234_5678)).await.expect("garbage");
+    mock.send_garbage(&garbage(300, 0x1234_5678))
+        .await
+        .expect("garbage");
     let s = bench.step(0.0).expect("step");
     let lost_a = mock.send_truncated(&s, 20).await.expect("truncated");
     mock.send_garbage(&[0x55; 40]).await.expect("garbage");
     let s = bench.step(0.0).expect("step");
     let lost_b = mock.send_bit_flipped(&s, 77).await.expect("bit flip");
-    sent.extend(mock.stream_bench(&mut bench, 1000, &mut torque).await.expect("second second"));
-    // Give the reader time to drain, then close the line.
-    tokio::time::sleep(Duration::from_millis(200)).await;
+    sent.extend(
+        mock.stream_bench(&mut bench, 1000, &mut torque)
+            .await
+            .expect("second second"),
+    );
+    // Let the reader drain (a pty drops unread input on hang-up), then close the line.
+    let drained = tokio::time::timeout(Duration::from_secs(20), async {
+        while received.load(Ordering::Acquire) < sent.len() {
+            tokio::time::sleep(Duration::from_millis(10)).await;
+        }
+    })
+    .await;
+    assert!(
+        drained.is_ok(),
+        "only {} of {} frames arrived",
+        received.load(Ordering::Acquire),
+        sent.len()
+    );
     mock.close();
 
     let (got, link) = tokio::time::timeout(Duration::from_secs(30), collector)
@@ -58,7 +88,11 @@ async fn bench_stream_over_pty_arrives_intact_after_injected_damage() {
     let frames: Vec<_> = got.iter().map(|s| s.frame).collect();
     assert_eq!(frames.len(), sent.len(), "every intact frame received");
     assert_eq!(frames, sent, "received frames equal the frames sent");
-    assert!(!frames.iter().any(|f| f.seq == lost_a.seq || f.seq == lost_b.seq));
+    assert!(
+        !frames
+            .iter()
+            .any(|f| f.seq == lost_a.seq || f.seq == lost_b.seq)
+    );
 
     // The payload carries the bench's raw readings; check one against the calibration too.
     let cal = *bench.calibration();
@@ -72,13 +106,24 @@ async fn bench_stream_over_pty_arrives_intact_after_injected_damage() {
     let st = link.stats();
     assert_eq!(st.line, LineState::Closed);
     assert_eq!(st.decoder.frames, sent.len() as u64);
-    assert_eq!(st.decoder.frames_missed, 2, "the truncated and the flipped frame");
+    assert_eq!(
+        st.decoder.frames_missed, 2,
+        "the truncated and the flipped frame"
+    );
     assert_eq!(st.decoder.seq_gaps, 1);
-    assert!(st.decoder.rejected() >= 2, "rejected segments: {:?}", st.decoder);
+    assert!(
+        st.decoder.rejected() >= 2,
+        "rejected segments: {:?}",
+        st.decoder
+    );
     assert!(st.decoder.resyncs >= 1);
     assert_eq!(st.stream_overflows, 0);
     assert!(st.last_rx.is_some() && st.last_frame_rx.is_some());
-    assert_eq!(link.latest().map(|s| s.frame), sent.last().copied(), "latest() is the last sample");
+    assert_eq!(
+        link.latest().map(|s| s.frame),
+        sent.last().copied(),
+        "latest() is the last sample"
+    );
 
     // Host timing: receive times are monotonic; mapped sample times are reported for the docs.
     assert!(got.windows(2).all(|w| w[0].rx_time <= w[1].rx_time));
@@ -92,20 +137,25 @@ async fn bench_stream_over_pty_arrives_intact_after_injected_damage() {
             }
         })
         .collect();
-    let mean = lead.iter().sum::<f64>() / lead.len() as f64;
+    let mut sorted = lead.clone();
+    sorted.sort_by(f64::total_cmp);
+    let pct = |q: f64| sorted[((sorted.len() - 1) as f64 * q) as usize] * 1e6;
     eprintln!(
-        "pty run: {} frames, stats {:?}, drift estimate {:?} ppm (board +{} ppm), mean rx − mapped {:.0} µs",
+        "pty run: {} frames, stats {:?}, drift estimate {:?} ppm (board +{} ppm), rx − mapped p1/p50/p99 {:.0}/{:.0}/{:.0} µs",
         frames.len(),
         st.decoder,
         st.board_drift_ppm,
         clock.drift_ppm,
-        mean * 1e6
+        pct(0.01),
+        pct(0.5),
+        pct(0.99)
     );
 }
 
 #[tokio::test]
 async fn opening_a_missing_port_names_the_path() {
-    let err = SensorBoardLink::open("/dev/does-not-exist-leg", DEFAULT_BAUD).expect_err("must fail");
+    let err =
+        SensorBoardLink::open("/dev/does-not-exist-leg", DEFAULT_BAUD).expect_err("must fail");
     assert!(matches!(err, LinkError::Open { .. }));
     assert!(err.to_string().contains("/dev/does-not-exist-leg"), "{err}");
 }

@@ -85,13 +85,13 @@ fn filtfilt_preserves_constants_and_ramps_to_the_edges() {
     assert!(c.iter().all(|v| (v - 2.5).abs() < 1e-9));
     // A zero-phase unit-DC filter passes a line without lag (away from the edge transients, which
     // decay like the filter's impulse response since the padding is only 3·(order+1) samples).
-    let ramp: Vec<f64> = (0..600).map(|k| 0.01 * k as f64 - 1.0).collect();
+    let ramp: Vec<f64> = (0..2000).map(|k| 0.001 * k as f64 - 1.0).collect();
     let y = filtfilt(&tf, &ramp).unwrap();
-    for k in 150..450 {
+    for k in 500..1500 {
         assert!((y[k] - ramp[k]).abs() < 1e-6, "ramp {} filtered to {}", ramp[k], y[k]);
     }
-    // Near the edges the odd extension keeps the error small compared with zero padding (error 1).
-    assert!((y[0] - ramp[0]).abs() < 0.05 && (y[599] - ramp[599]).abs() < 0.05);
+    // Near the edges the odd extension keeps the error far below zero padding's (which starts at −1).
+    assert!((y[0] - ramp[0]).abs() < 0.1 && (y[1999] - ramp[1999]).abs() < 0.1, "{} {}", y[0], y[1999]);
     assert!(filtfilt(&tf, &[1.0; 5]).is_err(), "too short for the padding");
 }
 

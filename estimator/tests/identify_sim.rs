@@ -4,38 +4,133 @@ use leg_estimator::RigConfig;
 use leg_estimator::identify::dataset::simulate_session;
 use leg_estimator::identify::validate::{ValidateSettings, validate};
 use leg_estimator::identify::{
-    Dataset, IdentifySettings, Method, Prepared, relative_errors, run_method,
+    Dataset, Estimate, IdentifySettings, Method, Prepared, relative_errors, run_method,
 };
+use leg_estimator::model::leg::Beta;
 
 fn rig() -> RigConfig {
     RigConfig::load_or_default(None).unwrap()
 }
 
+/// Settings whose Coulomb model matches the bench (tanh with the rig's v_s).
+fn matched(rig: &RigConfig) -> IdentifySettings {
+    let mut st = IdentifySettings::default();
+    st.prep.coulomb_smoothing_rad_s = rig.simulation.coulomb_smoothing_rad_s;
+    st
+}
+
+fn identify(rig: &RigConfig, seconds: f64, seed: u64, noise: bool, m: Method) -> (Estimate, Beta) {
+    let rows = simulate_session(rig, seconds, seed, noise).unwrap();
+    let ds = Dataset::from_rows(&rows, rig).unwrap();
+    let st = matched(rig);
+    let p = Prepared::new(&ds, &st.prep).unwrap();
+    (run_method(m, &p, &st).unwrap(), rig.leg.params().beta())
+}
+
+fn assert_within(est: &Estimate, truth: &Beta, idx: std::ops::Range<usize>, tol: f64) {
+    let rel = relative_errors(&est.beta, truth);
+    for i in idx {
+        assert!(
+            rel[i].abs() < tol,
+            "{}: β{} = {} vs true {} ({:+.2} %, tolerance {} %); all: {:?}",
+            est.method.id(),
+            i + 1,
+            est.beta[i],
+            truth[i],
+            100.0 * rel[i],
+            100.0 * tol,
+            rel.map(|r| (r * 1e4).round() / 100.0)
+        );
+    }
+}
+
 #[test]
-fn explore() {
-    for (noise, fc, ncd, vs) in [(true, 20.0, 2, 0.01), (true, 20.0, 2, 0.0), (true, 10.0, 5, 0.01), (true, 30.0, 2, 0.01)] {
-    println!("==== noise {noise} fc {fc} ncd {ncd} vs {vs}");
+fn wls_recovers_beta_from_ideal_sensors() {
     let rig = rig();
-    let truth = rig.leg.params().beta();
-    let rows = simulate_session(&rig, 20.0, 7, noise).unwrap();
+    for m in [Method::WlsHall, Method::WlsImu] {
+        let (e, truth) = identify(&rig, 10.0, 1, false, m);
+        assert_within(&e, &truth, 0..5, 0.005);
+        assert!(e.consistency.consistent, "{:?}", e.consistency);
+        assert!(e.sigma.iter().all(|s| s.is_finite() && *s >= 0.0));
+    }
+}
+
+#[test]
+fn ml_latent_recovers_beta_from_noisy_sensors() {
+    let rig = rig();
+    let (e, truth) = identify(&rig, 15.0, 3, true, Method::MlLatent);
+    assert_within(&e, &truth, 0..5, 0.01);
+    assert_within(&e, &truth, 6..7, 0.10);
+    assert!(e.consistency.consistent, "{:?}", e.consistency);
+    assert!(e.iterations >= 1);
+    // The CRB spread is reported and is small for the well-excited inertial parameters.
+    for i in 0..5 {
+        assert!(e.sigma[i] > 0.0 && e.sigma[i] < 0.01 * truth[i], "σ(β{}) = {}", i + 1, e.sigma[i]);
+    }
+    // The implied link length β3/β5 is l1.
+    assert!((e.consistency.implied_l1_m - rig.leg.l1_m).abs() < 0.01 * rig.leg.l1_m);
+}
+
+#[test]
+fn ml_latent_estimates_a_gyro_bias() {
+    let mut rig = rig();
+    rig.effects.gyro_bias.enabled = true;
+    rig.effects.gyro_bias.bias_rad_s = 0.02;
+    let (e, truth) = identify(&rig, 10.0, 5, true, Method::MlLatent);
+    let b = e.gyro_bias_rad_s.unwrap();
+    // The bench adds a small random-walk bias on top of the constant one.
+    assert!((b - 0.02).abs() < 0.003, "estimated gyro bias {b}");
+    assert_within(&e, &truth, 0..5, 0.01);
+}
+
+#[test]
+fn validation_ranks_ml_latent_near_the_hall_benchmark() {
+    let rig = rig();
+    let rows = simulate_session(&rig, 20.0, 11, true).unwrap();
     let ds = Dataset::from_rows(&rows, &rig).unwrap();
     let (id, val) = ds.split(0.7);
-    let mut st = IdentifySettings::default();
-    st.prep.cutoff_hz = fc;
-    st.prep.n_cd = ncd;
-    st.prep.coulomb_smoothing_rad_s = vs;
+    let st = matched(&rig);
     let p = Prepared::new(&id, &st.prep).unwrap();
     let pv = Prepared::new(&val, &st.prep).unwrap();
-    println!("truth {:?}", truth.as_slice());
-    for m in Method::ALL {
+    let vs = ValidateSettings::default();
+    let score = |m| {
         let e = run_method(m, &p, &st).unwrap();
-        let r = relative_errors(&e.beta, &truth);
-        println!("{} it {} t {:.3}s rel {:?}", m.id(), e.iterations, e.runtime_s, r.map(|v| (v * 1e3).round() / 10.0));
-        println!("   sigma/|b| {:?}", (0..9).map(|i| (e.sigma[i] / truth[i].abs() * 1e3).round() / 10.0).collect::<Vec<_>>());
-        let v = validate(&e.beta, &pv, &ValidateSettings::default());
-        println!("   val q1 {:.4} q2 {:.4} qd1 {:.3} qd2 {:.3} tau1 {:.4} tau2 {:.4} fail {}", v.q1.sse, v.q2.sse, v.qd1.sse, v.qd2.sse, v.tau1_rms_nm, v.tau2_rms_error_nm, v.failed_windows);
-    }
-    let v = validate(&truth, &pv, &ValidateSettings::default());
-    println!("truth val q1 {:.4} q2 {:.4} qd1 {:.3} qd2 {:.3}", v.q1.sse, v.q2.sse, v.qd1.sse, v.qd2.sse);
-    }
+        validate(&e.beta, &pv, &vs)
+    };
+    let hall = score(Method::WlsHall);
+    let ml = score(Method::MlLatent);
+    assert_eq!(ml.failed_windows, 0);
+    assert!(ml.q1.sse <= 1.2 * hall.q1.sse, "q1: ML {} vs Hall {}", ml.q1.sse, hall.q1.sse);
+    assert!(ml.q2.sse <= 1.2 * hall.q2.sse, "q2: ML {} vs Hall {}", ml.q2.sse, hall.q2.sse);
+    // The true parameters simulate better than a clearly wrong set, and fit most of the motion.
+    let truth = rig.leg.params().beta();
+    let good = validate(&truth, &pv, &vs);
+    let mut wrong = truth;
+    wrong[0] *= 1.2;
+    wrong[3] *= 0.8;
+    let bad = validate(&wrong, &pv, &vs);
+    assert!(good.q1.sse < bad.q1.sse && good.q2.sse < bad.q2.sse);
+    assert!(good.q1.fit_percent > 80.0 && good.q2.fit_percent > 80.0, "{good:?}");
+    // The pivot torque predicted with the true model on Hall kinematics is small (no pivot torque).
+    assert!(good.tau1_rms_nm < 0.05, "τ1 rms {}", good.tau1_rms_nm);
+}
+
+#[test]
+fn split_partitions_the_samples() {
+    let rig = rig();
+    let rows = simulate_session(&rig, 1.0, 1, false).unwrap();
+    let ds = Dataset::from_rows(&rows, &rig).unwrap();
+    let (a, b) = ds.split(0.25);
+    assert_eq!(a.len() + b.len(), ds.len());
+    assert_eq!(a.len(), 250);
+    assert_eq!(b.t[0], ds.t[250]);
+    assert!((ds.ts - 1e-3).abs() < 1e-12);
+}
+
+#[test]
+fn dataset_rejects_non_uniform_sampling() {
+    let rig = rig();
+    let mut rows = simulate_session(&rig, 0.1, 1, false).unwrap();
+    rows[50].t += 0.0004;
+    assert!(Dataset::from_rows(&rows, &rig).is_err());
 }

@@ -289,7 +289,10 @@ mod tests {
         let out = session_rows(&s).unwrap();
         assert_eq!(out.len(), input.len());
         for (a, b) in input.iter().zip(&out) {
-            assert_eq!(a.values().map(f64::to_bits), b.values().map(f64::to_bits));
+            // Bit-exact, except that proto3 does not encode a zero, so −0.0 comes back as +0.0.
+            let norm = |r: &InterchangeRow| r.values().map(|v| (v + 0.0).to_bits());
+            assert_eq!(norm(a), norm(b));
+            assert_eq!(a.values(), b.values());
         }
         assert_eq!(s.rig().unwrap(), rig);
         assert!(s.drive.iter().all(|d| !d.raw_valid && d.qd2_opt_rad_s.is_nan()));

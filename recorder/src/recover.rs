@@ -167,12 +167,14 @@ mod tests {
                 w.flush().unwrap();
             }
         }
-        w.flush().unwrap();
         let tmp = temp_path(&path);
+        let first_part = std::fs::metadata(&tmp).unwrap().len() as usize;
+        w.flush().unwrap();
         let full = std::fs::read(&tmp).unwrap();
         // Not finished: the temporary file lacks the summary and end magic. Cut it mid-way through
-        // the last chunk as well.
-        let cut = full.len() - 100;
+        // the second chunk (its header is ~60 bytes; its data follows) as well.
+        let cut = first_part + 100;
+        assert!(cut < full.len());
         let damaged = dir.path().join("damaged.mcap.tmp");
         std::fs::write(&damaged, &full[..cut]).unwrap();
         drop(w);

@@ -20,6 +20,25 @@ enum Command {
     Sim(cli::sim::SimArgs),
     /// Identify β1…β9 from a session and validate the models against the Hall benchmark.
     Identify(cli::identify::IdentifyArgs),
+    /// Import an interchange CSV into a session recording (MCAP).
+    Import(cli::import::ImportArgs),
+    /// Export a session recording (MCAP) as an interchange CSV.
+    Export(cli::export::ExportArgs),
+    /// Show a session's channels, counts, rates, duration, gaps and metadata.
+    Inspect(cli::inspect::InspectArgs),
+    /// Restore a truncated recording (crashed writer) into a valid MCAP file.
+    Recover(cli::recover::RecoverArgs),
+    /// Benchmark the recorder: sustained messages/s, CPU per message, RSS growth.
+    BenchRecorder(cli::bench_recorder::BenchRecorderArgs),
+    /// Show the daemon's live state (read-only) in the terminal.
+    Watch(cli::watch::WatchArgs),
+    /// Benchmark live state: publish cost and publish→subscriber latency.
+    BenchLive(cli::bench_live::BenchLiveArgs),
+    /// Commission and check a CiA 402 drive over CAN (`leg drive check`).
+    Drive(cli::drive::DriveArgs),
+    /// Publish deterministic demo live state and events (for tests and client development).
+    #[command(hide = true)]
+    LiveDemo(cli::live_demo::LiveDemoArgs),
 }
 
 fn main() -> ExitCode {
@@ -42,5 +61,14 @@ fn dispatch(cli: &Cli) -> Result<()> {
     match &cli.command {
         Command::Sim(a) => cli::sim::run(a),
         Command::Identify(a) => cli::identify::run(a),
+        Command::Import(a) => cli::import::run(a),
+        Command::Export(a) => cli::export::run(a),
+        Command::Inspect(a) => cli::inspect::run(a),
+        Command::Recover(a) => cli::recover::run(a),
+        Command::BenchRecorder(a) => cli::bench_recorder::run(a),
+        Command::Watch(a) => cli::watch::run(a),
+        Command::BenchLive(a) => cli::bench_live::run(a),
+        Command::LiveDemo(a) => cli::live_demo::run(a),
+        Command::Drive(a) => cli::drive::run(a),
     }
 }

@@ -67,7 +67,9 @@ pub fn run(args: &BenchRecorderArgs) -> Result<()> {
     }
     let path = match &args.output {
         Some(p) => p.clone(),
-        None => std::env::temp_dir().join(format!("leg-bench-recorder-{}.mcap", std::process::id())),
+        None => {
+            std::env::temp_dir().join(format!("leg-bench-recorder-{}.mcap", std::process::id()))
+        }
     };
     let writer = WriterOptions {
         compression: match args.compression {
@@ -83,15 +85,32 @@ pub fn run(args: &BenchRecorderArgs) -> Result<()> {
         queue: args.queue,
         writer,
     })?;
-    println!("recorder benchmark: {} messages of {} B (protobuf payload), {:?} chunks", r.messages, r.payload_bytes, args.compression);
+    println!(
+        "recorder benchmark: {} messages of {} B (protobuf payload), {:?} chunks",
+        r.messages, r.payload_bytes, args.compression
+    );
     println!("  wall time          {:.3} s", r.seconds);
     println!("  sustained rate     {:.0} messages/s", r.messages_per_s);
-    println!("  CPU per message    {:.0} ns (process user+sys, {:.2} cores busy)", r.cpu_ns_per_message, r.cpu_utilisation);
+    println!(
+        "  CPU per message    {:.0} ns (process user+sys, {:.2} cores busy)",
+        r.cpu_ns_per_message, r.cpu_utilisation
+    );
     println!("  RSS start          {} KiB", r.rss_start_kib);
     println!("  RSS after 10 %     {} KiB", r.rss_warm_kib);
-    println!("  RSS end            {} KiB (peak {} KiB)", r.rss_end_kib, r.rss_peak_kib);
-    println!("  RSS growth         {} KiB from start, {} KiB after warm-up", r.rss_end_kib.saturating_sub(r.rss_start_kib), r.rss_end_kib.saturating_sub(r.rss_warm_kib));
-    println!("  file               {} bytes ({:.1} B/message)", r.file_bytes, r.file_bytes as f64 / r.messages.max(1) as f64);
+    println!(
+        "  RSS end            {} KiB (peak {} KiB)",
+        r.rss_end_kib, r.rss_peak_kib
+    );
+    println!(
+        "  RSS growth         {} KiB from start, {} KiB after warm-up",
+        r.rss_end_kib.saturating_sub(r.rss_start_kib),
+        r.rss_end_kib.saturating_sub(r.rss_warm_kib)
+    );
+    println!(
+        "  file               {} bytes ({:.1} B/message)",
+        r.file_bytes,
+        r.file_bytes as f64 / r.messages.max(1) as f64
+    );
     println!("  dropped            {}", r.dropped);
     if args.output.is_none() {
         let _ = std::fs::remove_file(&path);

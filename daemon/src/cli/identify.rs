@@ -8,9 +8,7 @@ use anyhow::{Context, Result, bail};
 use clap::Args;
 use leg_estimator::RigConfig;
 use leg_estimator::identify::validate::{ValidateSettings, Validation, validate};
-use leg_estimator::identify::{
-    Dataset, Estimate, IdentifySettings, Method, Prepared, run_method,
-};
+use leg_estimator::identify::{Dataset, Estimate, IdentifySettings, Method, Prepared, run_method};
 use leg_estimator::interchange::{InterchangeRow, read_csv_file};
 use leg_estimator::model::leg::{BETA_NAMES, BETA_UNITS};
 use serde_json::{Value, json};
@@ -105,7 +103,11 @@ pub fn run(args: &IdentifyArgs) -> Result<()> {
             let (vrows, _) = load_session(p)?;
             let v = Dataset::from_rows(&vrows, &rig)
                 .with_context(|| format!("validation session {}", p.display()))?;
-            (full, v, json!({"kind": "file", "path": p.display().to_string()}))
+            (
+                full,
+                v,
+                json!({"kind": "file", "path": p.display().to_string()}),
+            )
         }
         None => {
             let f = args.split.unwrap_or(0.7);
@@ -138,8 +140,10 @@ pub fn run(args: &IdentifyArgs) -> Result<()> {
         coulomb_smoothing_rad_s: rig.simulation.coulomb_smoothing_rad_s,
         ..ValidateSettings::default()
     };
-    let p_id = Prepared::new(&ident, &settings.prep).context("preprocessing the identification data")?;
-    let p_val = Prepared::new(&valid, &settings.prep).context("preprocessing the validation data")?;
+    let p_id =
+        Prepared::new(&ident, &settings.prep).context("preprocessing the identification data")?;
+    let p_val =
+        Prepared::new(&valid, &settings.prep).context("preprocessing the validation data")?;
 
     let mut results: Vec<(Method, Result<(Estimate, Validation), String>)> = Vec::new();
     let bar = indicatif::ProgressBar::new(methods.len() as u64);
@@ -263,8 +267,17 @@ fn print_table(
     );
     println!(
         "{:<14} {:>10} {:>10} {:>10} {:>10} {:>8} {:>8} {:>9} {:>9} {:>5} {:>6}",
-        "method", "Σe²(q1)", "Σe²(q2)", "Σe²(q̇1)", "Σe²(q̇2)", "fit q1%", "fit q2%",
-        "τ1 rms", "τ2 err", "iter", "time s"
+        "method",
+        "Σe²(q1)",
+        "Σe²(q2)",
+        "Σe²(q̇1)",
+        "Σe²(q̇2)",
+        "fit q1%",
+        "fit q2%",
+        "τ1 rms",
+        "τ2 err",
+        "iter",
+        "time s"
     );
     for (m, r) in results {
         match r {

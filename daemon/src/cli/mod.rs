@@ -1,4 +1,13 @@
 //! One module per `leg` subcommand.
 
+pub mod bench_live;
+pub mod bench_recorder;
+pub mod drive;
+pub mod export;
 pub mod identify;
+pub mod import;
+pub mod inspect;
+pub mod live_demo;
+pub mod recover;
 pub mod sim;
+pub mod watch;

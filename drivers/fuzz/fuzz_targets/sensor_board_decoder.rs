@@ -32,7 +32,11 @@ fuzz_target!(|data: &[u8]| {
     let marker = SensorFrame {
         seq: 0xDEAD_BEEF,
         board_time_us: 42,
-        payload: SensorPayload { shunt_code: 7, status: StatusFlags(1), ..Default::default() },
+        payload: SensorPayload {
+            shunt_code: 7,
+            status: StatusFlags(1),
+            ..Default::default()
+        },
     };
     let tail = d.feed_collect(&encode_frame_vec(&marker));
     assert_eq!(tail, vec![marker]);

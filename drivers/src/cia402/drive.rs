@@ -101,6 +101,18 @@ pub enum DriveError {
         /// Last statusword.
         statusword: u16,
     },
+    /// The command does not apply in the drive's present state.
+    #[error("drive {node}: {command} does not apply in state \"{state}\" (statusword {statusword:#06x})")]
+    NotApplicable {
+        /// Node.
+        node: u8,
+        /// The command.
+        command: Command,
+        /// The present state.
+        state: State,
+        /// Statusword.
+        statusword: u16,
+    },
     /// The drive reports a rated torque of zero (0x6076), so torque cannot be scaled.
     #[error("drive {0} reports rated torque 0x6076 = 0: torque cannot be scaled")]
     NoRatedTorque(u8),
@@ -268,7 +280,17 @@ impl Drive {
     pub async fn command(&self, cmd: Command) -> Result<State, DriveError> {
         let sw = self.statusword().await?;
         let from = State::from_statusword(sw);
-        let expected = cmd.target(from).unwrap_or(from);
+        let Some(expected) = cmd.target(from) else {
+            if from == State::Fault {
+                return Err(DriveError::Faulted {
+                    node: self.node().get(),
+                    command: cmd,
+                    statusword: sw,
+                    error_code: self.last_error_code().await,
+                });
+            }
+            return Err(DriveError::NotApplicable { node: self.node().get(), command: cmd, state: from, statusword: sw });
+        };
         if cmd == Command::FaultReset {
             // A rising edge of bit 7 is needed: clear it first.
             self.write_controlword(0).await?;

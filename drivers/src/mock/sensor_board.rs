@@ -9,7 +9,7 @@ use std::time::Duration;
 
 use leg_estimator::bench::{Bench, BenchError, BenchSample};
 use leg_estimator::sensors::calibration::Calibration;
-use tokio::io::AsyncWriteExt;
+use tokio::io::unix::AsyncFd;
 
 use crate::pty::{PtyError, open_raw_pty};
 use crate::sensor_board::frame::{self, SensorFrame, SensorPayload, StatusFlags};
@@ -25,7 +25,10 @@ pub struct BoardClock {
 
 impl Default for BoardClock {
     fn default() -> Self {
-        Self { offset_us: 3_141_592, drift_ppm: 40.0 }
+        Self {
+            offset_us: 3_141_592,
+            drift_ppm: 40.0,
+        }
     }
 }
 
@@ -74,7 +77,10 @@ impl SimSensorBoard {
             .with(StatusFlags::IMU_FRESH, r.imu_fresh)
             .with(StatusFlags::HALL_PIVOT_FAULT, hall[0].is_none())
             .with(StatusFlags::HALL_KNEE_FAULT, hall[1].is_none())
-            .with(StatusFlags::SHUNT_SATURATED, r.shunt_code == 0 || r.shunt_code >= self.shunt_max)
+            .with(
+                StatusFlags::SHUNT_SATURATED,
+                r.shunt_code == 0 || r.shunt_code >= self.shunt_max,
+            )
             .with(StatusFlags::BOARD_RESET, !self.started);
         self.started = true;
         let f = SensorFrame {
@@ -95,6 +101,14 @@ impl SimSensorBoard {
     }
 }
 
+fn set_nonblocking(fd: &OwnedFd) -> Result<(), MockBoardError> {
+    use nix::fcntl::{FcntlArg, OFlag, fcntl};
+    let flags =
+        OFlag::from_bits_truncate(fcntl(fd, FcntlArg::F_GETFL).map_err(std::io::Error::from)?);
+    fcntl(fd, FcntlArg::F_SETFL(flags | OFlag::O_NONBLOCK)).map_err(std::io::Error::from)?;
+    Ok(())
+}
+
 /// Errors of the mocked board.
 #[derive(Debug, thiserror::Error)]
 pub enum MockBoardError {
@@ -113,8 +127,8 @@ pub enum MockBoardError {
 /// real link (e.g. [`crate::sensor_board::SensorBoardLink::open`]).
 #[derive(Debug)]
 pub struct MockSensorBoard {
-    out: Option<tokio::fs::File>,
-    _device: Option<OwnedFd>,
+    out: Option<AsyncFd<OwnedFd>>,
+    device: Option<OwnedFd>,
     path: PathBuf,
     board: SimSensorBoard,
 }
@@ -123,9 +137,12 @@ impl MockSensorBoard {
     /// Create a pty and a board writing into it. Must be called within a tokio runtime.
     pub fn on_pty(cal: &Calibration, clock: BoardClock) -> Result<Self, MockBoardError> {
         let p = open_raw_pty()?;
+        set_nonblocking(&p.controller)?;
         Ok(Self {
-            out: Some(tokio::fs::File::from_std(std::fs::File::from(p.controller))),
-            _device: Some(p.device),
+            // SAFETY: an `OwnedFd` is a valid, open descriptor and keeps returning the same one
+            // until the `AsyncFd` owning it is dropped.
+            out: Some(unsafe { AsyncFd::register(p.controller) }.map_err(std::io::Error::from)?),
+            device: Some(p.device),
             path: p.path,
             board: SimSensorBoard::new(cal, clock),
         })
@@ -145,8 +162,17 @@ impl MockSensorBoard {
         let out = self.out.as_mut().ok_or_else(|| {
             std::io::Error::new(std::io::ErrorKind::BrokenPipe, "line closed by the mock")
         })?;
-        out.write_all(bytes).await?;
-        out.flush().await?;
+        let mut rest = bytes;
+        while !rest.is_empty() {
+            let mut ready = out.writable().await?;
+            match ready
+                .try_io(|fd| nix::unistd::write(fd.get_ref(), rest).map_err(std::io::Error::from))
+            {
+                Ok(Ok(n)) => rest = &rest[n..],
+                Ok(Err(e)) => return Err(e.into()),
+                Err(_would_block) => continue,
+            }
+        }
         Ok(())
     }
 
@@ -171,7 +197,8 @@ impl MockSensorBoard {
     ) -> Result<SensorFrame, MockBoardError> {
         let f = self.board.frame(s);
         let w = frame::encode_frame_vec(&f);
-        self.write(&w[..keep.min(w.len().saturating_sub(1))]).await?;
+        self.write(&w[..keep.min(w.len().saturating_sub(1))])
+            .await?;
         Ok(f)
     }
 
@@ -228,7 +255,7 @@ impl MockSensorBoard {
     /// Close the line (the client then sees end of stream / EIO).
     pub fn close(&mut self) {
         self.out = None;
-        self._device = None;
+        self.device = None;
     }
 }
 
@@ -243,7 +270,10 @@ mod tests {
     fn frames_carry_the_raw_readings_and_the_board_clock() {
         let cfg = RigConfig::default();
         let mut bench = Bench::new(&cfg, 7);
-        let clock = BoardClock { offset_us: 1000, drift_ppm: 100.0 };
+        let clock = BoardClock {
+            offset_us: 1000,
+            drift_ppm: 100.0,
+        };
         let mut board = SimSensorBoard::new(bench.calibration(), clock);
         let mut dec = Decoder::new();
         for k in 0..50u32 {
@@ -255,10 +285,16 @@ mod tests {
             assert_eq!(f.payload.gyro_counts, s.raw.gyro_counts);
             assert_eq!(f.payload.hall_counts.map(u32::from), s.raw.hall_counts);
             assert_eq!(f.payload.shunt_code, s.raw.shunt_code);
-            assert_eq!(f.payload.status.contains(StatusFlags::IMU_FRESH), s.raw.imu_fresh);
+            assert_eq!(
+                f.payload.status.contains(StatusFlags::IMU_FRESH),
+                s.raw.imu_fresh
+            );
             assert_eq!(f.payload.status.contains(StatusFlags::BOARD_RESET), k == 0);
             let a = f.payload.accel_m_s2();
-            let want = s.raw.accel_counts.map(|c| bench.calibration().accel_m_s2(c));
+            let want = s
+                .raw
+                .accel_counts
+                .map(|c| bench.calibration().accel_m_s2(c));
             for i in 0..3 {
                 assert!((a[i] - want[i]).abs() <= want[i].abs() * 1e-6 + 1e-9);
             }

@@ -73,7 +73,10 @@ pub fn decode_into(segment: &[u8], out: &mut Vec<u8>, capacity: usize) -> Result
         let run = usize::from(code) - 1;
         let end = i + 1 + run;
         if end > segment.len() {
-            return Err(CobsError::Overrun { offset: i, missing: end - segment.len() });
+            return Err(CobsError::Overrun {
+                offset: i,
+                missing: end - segment.len(),
+            });
         }
         let chunk = &segment[i + 1..end];
         if let Some(z) = chunk.iter().position(|&b| b == 0) {
@@ -110,8 +113,14 @@ mod tests {
         assert_eq!(enc(&[]), vec![0x01]);
         assert_eq!(enc(&[0x00]), vec![0x01, 0x01]);
         assert_eq!(enc(&[0x00, 0x00]), vec![0x01, 0x01, 0x01]);
-        assert_eq!(enc(&[0x11, 0x22, 0x00, 0x33]), vec![0x03, 0x11, 0x22, 0x02, 0x33]);
-        assert_eq!(enc(&[0x11, 0x00, 0x00, 0x00]), vec![0x02, 0x11, 0x01, 0x01, 0x01]);
+        assert_eq!(
+            enc(&[0x11, 0x22, 0x00, 0x33]),
+            vec![0x03, 0x11, 0x22, 0x02, 0x33]
+        );
+        assert_eq!(
+            enc(&[0x11, 0x00, 0x00, 0x00]),
+            vec![0x02, 0x11, 0x01, 0x01, 0x01]
+        );
         let run: Vec<u8> = (1..=254).collect();
         let mut want = vec![0xFF];
         want.extend_from_slice(&run);
@@ -124,10 +133,19 @@ mod tests {
         let mut out = Vec::new();
         assert_eq!(
             decode_into(&[0x05, 1, 2], &mut out, 100),
-            Err(CobsError::Overrun { offset: 0, missing: 2 })
+            Err(CobsError::Overrun {
+                offset: 0,
+                missing: 2
+            })
         );
-        assert_eq!(decode_into(&[0x02, 1, 0], &mut out, 100), Err(CobsError::ZeroInside { offset: 2 }));
-        assert_eq!(decode_into(&[0x03, 1, 2, 0x01], &mut out, 1), Err(CobsError::TooLong { capacity: 1 }));
+        assert_eq!(
+            decode_into(&[0x02, 1, 0], &mut out, 100),
+            Err(CobsError::ZeroInside { offset: 2 })
+        );
+        assert_eq!(
+            decode_into(&[0x03, 1, 2, 0x01], &mut out, 1),
+            Err(CobsError::TooLong { capacity: 1 })
+        );
     }
 
     proptest! {

@@ -128,7 +128,10 @@ impl Decoder {
         }
         let seg_len = self.segment.len() as u64;
         let parsed = if self.overflow {
-            Err(FrameError::Length { got: MAX_FRAME_LEN + 1, expected: 0 })
+            Err(FrameError::Length {
+                got: MAX_FRAME_LEN + 1,
+                expected: 0,
+            })
         } else {
             cobs::decode_into(&self.segment, &mut self.message, MAX_FRAME_LEN)
                 .map_err(FrameError::from)
@@ -190,7 +193,10 @@ mod tests {
         SensorFrame {
             seq,
             board_time_us: u64::from(seq) * 1000,
-            payload: SensorPayload { shunt_code: seq as u16, ..Default::default() },
+            payload: SensorPayload {
+                shunt_code: seq as u16,
+                ..Default::default()
+            },
         }
     }
 
@@ -205,7 +211,10 @@ mod tests {
             let got: Vec<_> = wire.chunks(chunk).flat_map(|c| d.feed_collect(c)).collect();
             assert_eq!(got, (0..20).map(frame).collect::<Vec<_>>(), "chunk {chunk}");
             let s = d.stats();
-            assert_eq!((s.rejected(), s.seq_gaps, s.resyncs, s.discarded_bytes), (0, 0, 0, 0));
+            assert_eq!(
+                (s.rejected(), s.seq_gaps, s.resyncs, s.discarded_bytes),
+                (0, 0, 0, 0)
+            );
         }
     }
 
@@ -234,7 +243,10 @@ mod tests {
         assert_eq!(s.seq_gaps, 2);
         assert_eq!(s.frames_missed, 2);
         assert_eq!(s.rejected(), 2);
-        assert_eq!(s.resyncs, 1, "consecutive bad segments are one loss of sync");
+        assert_eq!(
+            s.resyncs, 1,
+            "consecutive bad segments are one loss of sync"
+        );
     }
 
     #[test]

@@ -58,7 +58,11 @@ impl StatusFlags {
 
     /// These flags with `mask` set or cleared.
     pub fn with(self, mask: u16, on: bool) -> Self {
-        if on { Self(self.0 | mask) } else { Self(self.0 & !mask) }
+        if on {
+            Self(self.0 | mask)
+        } else {
+            Self(self.0 & !mask)
+        }
     }
 }
 
@@ -84,12 +88,14 @@ pub struct SensorPayload {
 impl SensorPayload {
     /// Proper acceleration [m/s²] (counts × scale).
     pub fn accel_m_s2(&self) -> [f64; 3] {
-        self.accel_counts.map(|c| f64::from(c) * f64::from(self.accel_scale_m_s2))
+        self.accel_counts
+            .map(|c| f64::from(c) * f64::from(self.accel_scale_m_s2))
     }
 
     /// Angular rate [rad/s] (counts × scale).
     pub fn gyro_rad_s(&self) -> [f64; 3] {
-        self.gyro_counts.map(|c| f64::from(c) * f64::from(self.gyro_scale_rad_s))
+        self.gyro_counts
+            .map(|c| f64::from(c) * f64::from(self.gyro_scale_rad_s))
     }
 }
 
@@ -181,12 +187,18 @@ fn le_u16(b: &[u8], at: usize) -> u16 {
 /// Parse a decoded message (COBS already removed). Never panics.
 pub fn parse_message(msg: &[u8]) -> Result<SensorFrame, FrameError> {
     if msg.len() < HEADER_LEN + CRC_LEN {
-        return Err(FrameError::Length { got: msg.len(), expected: 0 });
+        return Err(FrameError::Length {
+            got: msg.len(),
+            expected: 0,
+        });
     }
     let payload_len = usize::from(msg[1]);
     let expected = HEADER_LEN + payload_len + CRC_LEN;
     if msg.len() != expected {
-        return Err(FrameError::Length { got: msg.len(), expected });
+        return Err(FrameError::Length {
+            got: msg.len(),
+            expected,
+        });
     }
     let (body, crc_bytes) = msg.split_at(msg.len() - CRC_LEN);
     let carried = u32::from_le_bytes([crc_bytes[0], crc_bytes[1], crc_bytes[2], crc_bytes[3]]);
@@ -295,13 +307,19 @@ mod tests {
         assert!(matches!(parse_message(&bad), Err(FrameError::Crc { .. })));
         assert!(matches!(
             parse_message(&m[..m.len() - 1]),
-            Err(FrameError::Length { got: 45, expected: 46 })
+            Err(FrameError::Length {
+                got: 45,
+                expected: 46
+            })
         ));
         let mut v2 = m.clone();
         v2[0] = 2;
         let crc = CRC.checksum(&v2[..42]);
         v2[42..].copy_from_slice(&crc.to_le_bytes());
         assert_eq!(parse_message(&v2), Err(FrameError::Version(2)));
-        assert!(matches!(parse_message(&[1, 0]), Err(FrameError::Length { got: 2, .. })));
+        assert!(matches!(
+            parse_message(&[1, 0]),
+            Err(FrameError::Length { got: 2, .. })
+        ));
     }
 }

@@ -67,9 +67,13 @@ pub struct SensorBoardReader<R> {
 
 fn at_offset(epoch: Instant, s: f64) -> Instant {
     if s >= 0.0 {
-        epoch.checked_add(Duration::from_secs_f64(s)).unwrap_or(epoch)
+        epoch
+            .checked_add(Duration::from_secs_f64(s))
+            .unwrap_or(epoch)
     } else {
-        epoch.checked_sub(Duration::from_secs_f64(-s)).unwrap_or(epoch)
+        epoch
+            .checked_sub(Duration::from_secs_f64(-s))
+            .unwrap_or(epoch)
     }
 }
 
@@ -114,7 +118,11 @@ impl<R: AsyncRead + Unpin> SensorBoardReader<R> {
             if let Some((frame, rx_time)) = self.pending.pop_front() {
                 let host = self.mapper.map(frame.board_time_us);
                 let sample_time = host.map_or(rx_time, |s| at_offset(self.epoch, s));
-                return Ok(Some(ReceivedSample { frame, rx_time, sample_time }));
+                return Ok(Some(ReceivedSample {
+                    frame,
+                    rx_time,
+                    sample_time,
+                }));
             }
             let n = self.io.read(&mut self.buf[..]).await?;
             if n == 0 {
@@ -123,7 +131,8 @@ impl<R: AsyncRead + Unpin> SensorBoardReader<R> {
             let rx_time = Instant::now();
             self.last_rx = Some(rx_time);
             let host_s = rx_time.duration_since(self.epoch).as_secs_f64();
-            let (decoder, mapper, pending) = (&mut self.decoder, &mut self.mapper, &mut self.pending);
+            let (decoder, mapper, pending) =
+                (&mut self.decoder, &mut self.mapper, &mut self.pending);
             decoder.feed(&self.buf[..n], |f| {
                 mapper.observe(f.board_time_us, host_s);
                 pending.push_back((f, rx_time));
@@ -192,7 +201,11 @@ impl SensorBoardLink {
             .stop_bits(tokio_serial::StopBits::One)
             .flow_control(tokio_serial::FlowControl::None)
             .open_native_async()
-            .map_err(|source| LinkError::Open { path: path.to_owned(), baud, source })?;
+            .map_err(|source| LinkError::Open {
+                path: path.to_owned(),
+                baud,
+                source,
+            })?;
         Ok(Self::from_reader(port))
     }
 

@@ -19,5 +19,7 @@ pub mod time_map;
 
 pub use decoder::{Decoder, DecoderStats};
 pub use frame::{SensorFrame, SensorPayload, StatusFlags, encode_frame, encode_frame_vec};
-pub use link::{LineState, LinkError, LinkStats, ReceivedSample, SensorBoardLink, SensorBoardReader};
+pub use link::{
+    LineState, LinkError, LinkStats, ReceivedSample, SensorBoardLink, SensorBoardReader,
+};
 pub use time_map::{TimeMapper, TimeMapperConfig};

@@ -30,11 +30,23 @@ pub struct TimeMapperConfig {
     pub window_buckets: usize,
     /// A board timestamp this far behind the last one [µs] means the board restarted: start over.
     pub reset_backstep_us: u64,
+    /// Until the observations span this much board time [µs], only the offset is estimated
+    /// (drift 0): over short spans the slope of the envelope is dominated by its noise.
+    pub min_drift_span_us: u64,
+    /// Largest plausible rate error of the board clock [ppm]; steeper envelopes (a sender that
+    /// falls behind, a short window) are clamped to it, keeping the line below every point.
+    pub max_drift_ppm: f64,
 }
 
 impl Default for TimeMapperConfig {
     fn default() -> Self {
-        Self { bucket_us: 100_000, window_buckets: 300, reset_backstep_us: 1_000_000 }
+        Self {
+            bucket_us: 100_000,
+            window_buckets: 300,
+            reset_backstep_us: 1_000_000,
+            min_drift_span_us: 1_000_000,
+            max_drift_ppm: 1000.0,
+        }
     }
 }
 
@@ -110,7 +122,10 @@ impl TimeMapper {
         let (b0, h0) = *self.origin.get_or_insert((board_us, host_s));
         self.last_board_us = self.last_board_us.max(board_us);
         let x = (board_us as f64 - b0 as f64) * 1e-6;
-        let p = Point { x, y: (host_s - h0) - x };
+        let p = Point {
+            x,
+            y: (host_s - h0) - x,
+        };
         let bucket = board_us / self.cfg.bucket_us;
         match &mut self.current {
             Some((b, cur)) if *b == bucket => {
@@ -161,21 +176,46 @@ impl TimeMapper {
     /// Board clock rate error [ppm]: positive when the board clock runs fast against the host's.
     /// `None` until two buckets have been seen.
     pub fn board_drift_ppm(&self) -> Option<f64> {
-        if self.closed.is_empty() {
+        if !self.drift_estimated() {
             return None;
         }
         let s = self.fit?.slope;
         Some((1.0 / (1.0 + s) - 1.0) * 1e6)
     }
 
+    fn drift_estimated(&self) -> bool {
+        match (self.closed.front(), self.current) {
+            (Some(first), Some((_, last))) => {
+                last.x - first.x >= self.cfg.min_drift_span_us as f64 * 1e-6
+            }
+            _ => false,
+        }
+    }
+
     fn points(&self) -> impl Iterator<Item = Point> + '_ {
-        self.closed.iter().copied().chain(self.current.map(|(_, p)| p))
+        self.closed
+            .iter()
+            .copied()
+            .chain(self.current.map(|(_, p)| p))
     }
 
     fn refit(&mut self) {
         let n = self.points().count();
         if n == 0 {
             self.fit = None;
+            return;
+        }
+        if !self.drift_estimated() {
+            // Warm-up: offset only, from the lowest point.
+            let low = self.points().fold(None::<Point>, |m, p| match m {
+                Some(m) if m.y <= p.y => Some(m),
+                _ => Some(p),
+            });
+            self.fit = low.map(|p| Line {
+                x0: p.x,
+                y0: p.y,
+                slope: 0.0,
+            });
             return;
         }
         let mean_x = self.points().map(|p| p.x).sum::<f64>() / n as f64;
@@ -195,7 +235,11 @@ impl TimeMapper {
         }
         let line = match hull.as_slice() {
             [] => return,
-            [p] => Line { x0: p.x, y0: p.y, slope: 0.0 },
+            [p] => Line {
+                x0: p.x,
+                y0: p.y,
+                slope: 0.0,
+            },
             _ => {
                 let k = hull
                     .windows(2)
@@ -204,7 +248,25 @@ impl TimeMapper {
                 let (a, b) = (hull[k], hull[k + 1]);
                 let dx = b.x - a.x;
                 let slope = if dx > 0.0 { (b.y - a.y) / dx } else { 0.0 };
-                Line { x0: a.x, y0: a.y, slope }
+                let max = self.cfg.max_drift_ppm.abs() * 1e-6;
+                if slope.abs() <= max {
+                    Line {
+                        x0: a.x,
+                        y0: a.y,
+                        slope,
+                    }
+                } else {
+                    let slope = slope.clamp(-max, max);
+                    let y0 = hull
+                        .iter()
+                        .map(|p| p.y - slope * (p.x - mean_x))
+                        .fold(f64::INFINITY, f64::min);
+                    Line {
+                        x0: mean_x,
+                        y0,
+                        slope,
+                    }
+                }
             }
         };
         self.fit = Some(line);
@@ -219,13 +281,22 @@ mod tests {
     fn exact_pairs_give_the_exact_offset_and_drift() {
         let mut m = TimeMapper::default();
         let ppm = 50.0;
-        for k in 0..5000u64 {
+        for k in 0..10_000u64 {
             let t = k as f64 * 1e-3;
             let board = 7_000_000 + (t * (1.0 + ppm * 1e-6) * 1e6).round() as u64;
             m.observe(board, 100.0 + t);
         }
         let d = m.board_drift_ppm().unwrap_or(f64::NAN);
         assert!((d - ppm).abs() < 0.5, "drift {d}");
+        let mut short = TimeMapper::default();
+        for k in 0..800u64 {
+            short.observe(k * 1000, k as f64 * 1e-3);
+        }
+        assert_eq!(
+            short.board_drift_ppm(),
+            None,
+            "no drift estimate over 0.8 s"
+        );
         let board = 7_000_000 + (4.0 * (1.0 + ppm * 1e-6) * 1e6).round() as u64;
         let h = m.map(board).unwrap_or(f64::NAN);
         assert!((h - 104.0).abs() < 3e-6, "mapped {h}");
@@ -240,6 +311,24 @@ mod tests {
         }
         let h = m.map(2_000_000).unwrap_or(f64::NAN);
         assert!((h - 2.0).abs() < 1e-9, "mapped {h}");
+    }
+
+    #[test]
+    fn implausible_drift_is_clamped_and_the_line_stays_below() {
+        let mut m = TimeMapper::default();
+        // A sender falling behind by 1 % looks like a 1 % slow board clock.
+        for k in 0..3000u64 {
+            m.observe(k * 1000, k as f64 * 1.01e-3);
+        }
+        let d = m.board_drift_ppm().unwrap_or(f64::NAN);
+        assert!((d + 1000.0).abs() < 1.0, "clamped drift {d}");
+        for k in (0..3000u64).step_by(100) {
+            let h = m.map(k * 1000).unwrap_or(f64::NAN);
+            assert!(
+                h <= k as f64 * 1.01e-3 + 1e-9,
+                "mapped time above an observation at {k}"
+            );
+        }
     }
 
     #[test]

@@ -356,10 +356,17 @@ pub fn ml_latent(p: &Prepared, s: &LatentSettings) -> Result<Estimate, IdentifyE
     prob.sigma = prob.group_rms(&st).map(floor);
     let mut iterations = 0;
     let mut schur = [[0.0; NG]; NG];
-    for pass in 0..s.passes.max(1) {
+    let passes = s.passes.max(1);
+    for pass in 0..passes {
         if pass > 0 {
             prob.sigma = prob.group_rms(&st).map(floor);
         }
+        // Early passes only need to get the variances right; the last one converges tightly.
+        let tol = if pass + 1 < passes {
+            s.tolerance.max(1e-6)
+        } else {
+            s.tolerance
+        };
         let mut lambda = 1e-6;
         for _ in 0..s.max_iterations {
             iterations += 1;
@@ -385,7 +392,7 @@ pub fn ml_latent(p: &Prepared, s: &LatentSettings) -> Result<Estimate, IdentifyE
                 }
                 lambda *= 8.0;
             }
-            if !accepted || (c0 - cost) <= s.tolerance * c0 {
+            if !accepted || (c0 - cost) <= tol * c0 {
                 break;
             }
         }

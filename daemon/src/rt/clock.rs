@@ -1,0 +1,53 @@
+//! CLOCK_MONOTONIC in nanoseconds and absolute-deadline sleeps (`clock_nanosleep` with TIMER_ABSTIME).
+//! tokio's timers have millisecond granularity and are not used for the control cycle.
+
+/// Nanoseconds on CLOCK_MONOTONIC.
+pub fn now_ns() -> u64 {
+    let mut ts = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
+    // SAFETY: `ts` is a valid, writable timespec; CLOCK_MONOTONIC always exists on Linux.
+    unsafe {
+        libc::clock_gettime(libc::CLOCK_MONOTONIC, &mut ts);
+    }
+    (ts.tv_sec as u64) * 1_000_000_000 + ts.tv_nsec as u64
+}
+
+/// Sleep until CLOCK_MONOTONIC reaches `deadline_ns` (returns at once if it has passed). Interrupted sleeps
+/// are resumed, so the call returns only at or after the deadline.
+pub fn sleep_until_ns(deadline_ns: u64) {
+    let ts = libc::timespec {
+        tv_sec: (deadline_ns / 1_000_000_000) as libc::time_t,
+        tv_nsec: (deadline_ns % 1_000_000_000) as libc::c_long,
+    };
+    loop {
+        // SAFETY: `ts` is a valid timespec; with TIMER_ABSTIME the remainder pointer may be null.
+        let rc = unsafe {
+            libc::clock_nanosleep(
+                libc::CLOCK_MONOTONIC,
+                libc::TIMER_ABSTIME,
+                &ts,
+                std::ptr::null_mut(),
+            )
+        };
+        if rc != libc::EINTR {
+            return;
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn sleeps_until_at_least_the_deadline() {
+        let start = now_ns();
+        let deadline = start + 3_000_000;
+        sleep_until_ns(deadline);
+        assert!(now_ns() >= deadline);
+        // A deadline in the past returns immediately (no assertion on how fast: VMs stall).
+        sleep_until_ns(start);
+    }
+}

@@ -1,0 +1,97 @@
+//! `leg identify` end to end: a simulated session in, a Table-3.5-style table and a JSON report out
+//! whose schema matches `docs/identify.md`.
+
+use std::process::Command;
+
+fn leg() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_leg"))
+}
+
+#[test]
+fn identify_writes_the_documented_json() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let csv = dir.path().join("s.csv");
+    let st = leg()
+        .args(["sim", "--seconds", "8", "--seed", "4", "-o"])
+        .arg(&csv)
+        .status()
+        .expect("run leg sim");
+    assert!(st.success());
+    let json = dir.path().join("r.json");
+    let out = leg()
+        .arg("identify")
+        .arg(&csv)
+        .args(["--split", "0.6", "--coulomb-smoothing", "rig", "--json"])
+        .arg(&json)
+        .output()
+        .expect("run leg identify");
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "stderr: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    for label in ["WLS-Hall", "WLS-IMU", "ML-latent-q1", "Σe²(q1)"] {
+        assert!(stdout.contains(label), "table lacks {label}:\n{stdout}");
+    }
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&json).expect("json file"))
+            .expect("valid JSON");
+    assert_eq!(v["schema"], "leg-identify/1");
+    assert_eq!(v["validation_source"]["kind"], "split");
+    assert_eq!(v["beta_names"].as_array().expect("names").len(), 9);
+    let methods = v["methods"].as_array().expect("methods");
+    let ids: Vec<&str> = methods
+        .iter()
+        .map(|m| m["id"].as_str().expect("id"))
+        .collect();
+    assert_eq!(ids, ["wls_hall", "wls_imu", "ml_latent"]);
+    let truth = leg_estimator::RigConfig::default().leg.params().beta();
+    for m in methods {
+        assert!(m["error"].is_null(), "{m}");
+        let beta = m["beta"].as_array().expect("beta");
+        assert_eq!(beta.len(), 9);
+        assert_eq!(m["sigma"].as_array().expect("sigma").len(), 9);
+        // β4 (first mass moment, dominant in gravity) is recovered by every method within 5 %.
+        let b4 = beta[3].as_f64().expect("β4");
+        assert!(
+            (b4 - truth[3]).abs() < 0.05 * truth[3],
+            "{}: β4 = {b4}",
+            m["id"]
+        );
+        for ch in ["q1", "q2", "qd1", "qd2"] {
+            let sse = m["validation"]["sse"][ch].as_f64().expect("sse");
+            assert!(sse.is_finite() && sse >= 0.0);
+        }
+        assert!(m["runtime_s"].as_f64().expect("runtime") >= 0.0);
+        assert!(m["iterations"].as_u64().expect("iterations") >= 1);
+        assert!(m["consistency"]["d_positive_definite"].is_boolean());
+    }
+}
+
+#[test]
+fn identify_rejects_unknown_methods_and_formats() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let csv = dir.path().join("s.csv");
+    assert!(
+        leg()
+            .args(["sim", "--seconds", "2", "-o"])
+            .arg(&csv)
+            .status()
+            .expect("sim")
+            .success()
+    );
+    let out = leg()
+        .arg("identify")
+        .arg(&csv)
+        .args(["--methods", "nope"])
+        .output()
+        .expect("run");
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("unknown method `nope`"));
+    let txt = dir.path().join("s.txt");
+    std::fs::write(&txt, "x").expect("write");
+    let out = leg().arg("identify").arg(&txt).output().expect("run");
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("unsupported session format"));
+}
