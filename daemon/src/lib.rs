@@ -2,6 +2,7 @@
 //! [`cli`]; the binaries in `src/bin/` only parse arguments and dispatch.
 
 pub mod cli;
+pub mod control;
 pub mod experiment;
 pub mod live;
 pub mod rt;

@@ -176,7 +176,8 @@ async fn a_refused_transition_names_the_state_reached() {
         stderr.contains("\"Ready to switch on\"") && stderr.contains("switch on"),
         "{stderr}"
     );
-    assert_eq!(s.mock.with(|d| d.syncs()), 0, "no torque cycle ran");
+    let log = s.mock.with(|d| d.torque_log().to_vec());
+    assert!(log.iter().all(|&t| t == 0.0), "no torque was ever applied: {log:?}");
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]

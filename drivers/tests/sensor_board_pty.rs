@@ -159,3 +159,50 @@ async fn opening_a_missing_port_names_the_path() {
     assert!(matches!(err, LinkError::Open { .. }));
     assert!(err.to_string().contains("/dev/does-not-exist-leg"), "{err}");
 }
+
+#[tokio::test]
+async fn watchdog_stats_update_on_garbage_alone_and_latest_never_blocks() {
+    use leg_drivers::sensor_board::{SensorFrame, encode_frame_vec};
+    use tokio::io::AsyncWriteExt;
+
+    let (mut board, host) = tokio::io::duplex(4096);
+    let link = SensorBoardLink::from_reader(host);
+    assert_eq!(link.latest(), None, "nothing received yet, and no blocking");
+    let f = SensorFrame {
+        seq: 7,
+        board_time_us: 1234,
+        ..Default::default()
+    };
+    board
+        .write_all(&encode_frame_vec(&f))
+        .await
+        .expect("write frame");
+    // Two damaged segments and no valid frame after them.
+    board
+        .write_all(&[0x03, 0x11, 0x22, 0x00, 0x7F, 0x00])
+        .await
+        .expect("write garbage");
+    let seen = tokio::time::timeout(Duration::from_secs(20), async {
+        loop {
+            let st = link.stats();
+            if st.decoder.rejected() >= 2 {
+                return st;
+            }
+            tokio::time::sleep(Duration::from_millis(5)).await;
+        }
+    })
+    .await
+    .expect("stats reflect the garbage without waiting for another frame");
+    assert_eq!(seen.decoder.frames, 1);
+    assert_eq!(seen.line, LineState::Open);
+    assert_eq!(link.latest().map(|s| s.frame), Some(f));
+    drop(board);
+    let closed = tokio::time::timeout(Duration::from_secs(20), async {
+        while link.stats().line == LineState::Open {
+            tokio::time::sleep(Duration::from_millis(5)).await;
+        }
+    })
+    .await;
+    assert!(closed.is_ok());
+    assert_eq!(link.stats().line, LineState::Closed);
+}

@@ -115,29 +115,43 @@ impl<R: AsyncRead + Unpin> SensorBoardReader<R> {
     /// when the future is dropped.
     pub async fn next(&mut self) -> Result<Option<ReceivedSample>, LinkError> {
         loop {
-            if let Some((frame, rx_time)) = self.pending.pop_front() {
-                let host = self.mapper.map(frame.board_time_us);
-                let sample_time = host.map_or(rx_time, |s| at_offset(self.epoch, s));
-                return Ok(Some(ReceivedSample {
-                    frame,
-                    rx_time,
-                    sample_time,
-                }));
+            if let Some(s) = self.pop() {
+                return Ok(Some(s));
             }
-            let n = self.io.read(&mut self.buf[..]).await?;
-            if n == 0 {
+            if !self.read_chunk().await? {
                 return Ok(None);
             }
-            let rx_time = Instant::now();
-            self.last_rx = Some(rx_time);
-            let host_s = rx_time.duration_since(self.epoch).as_secs_f64();
-            let (decoder, mapper, pending) =
-                (&mut self.decoder, &mut self.mapper, &mut self.pending);
-            decoder.feed(&self.buf[..n], |f| {
-                mapper.observe(f.board_time_us, host_s);
-                pending.push_back((f, rx_time));
-            });
         }
+    }
+
+    /// A sample already decoded, if any (never reads).
+    pub fn pop(&mut self) -> Option<ReceivedSample> {
+        let (frame, rx_time) = self.pending.pop_front()?;
+        let host = self.mapper.map(frame.board_time_us);
+        let sample_time = host.map_or(rx_time, |s| at_offset(self.epoch, s));
+        Some(ReceivedSample {
+            frame,
+            rx_time,
+            sample_time,
+        })
+    }
+
+    /// Read one chunk of bytes and decode it (samples go to [`Self::pop`]); `Ok(false)` at end
+    /// of stream. Cancel-safe.
+    pub async fn read_chunk(&mut self) -> Result<bool, LinkError> {
+        let n = self.io.read(&mut self.buf[..]).await?;
+        if n == 0 {
+            return Ok(false);
+        }
+        let rx_time = Instant::now();
+        self.last_rx = Some(rx_time);
+        let host_s = rx_time.duration_since(self.epoch).as_secs_f64();
+        let (decoder, mapper, pending) = (&mut self.decoder, &mut self.mapper, &mut self.pending);
+        decoder.feed(&self.buf[..n], |f| {
+            mapper.observe(f.board_time_us, host_s);
+            pending.push_back((f, rx_time));
+        });
+        Ok(true)
     }
 }
 
@@ -252,20 +266,21 @@ async fn run<R: AsyncRead + Unpin>(
     tx: mpsc::Sender<ReceivedSample>,
 ) {
     loop {
-        let r = reader.next().await;
+        let r = reader.read_chunk().await;
         let mut sh = lock(&shared);
         sh.stats.decoder = reader.stats();
         sh.stats.last_rx = reader.last_rx();
         sh.stats.board_drift_ppm = reader.mapper().board_drift_ppm();
-        match r {
-            Ok(Some(s)) => {
-                sh.latest = Some(s);
-                sh.stats.last_frame_rx = Some(s.rx_time);
-                if tx.try_send(s).is_err() {
-                    sh.stats.stream_overflows += 1;
-                }
+        while let Some(s) = reader.pop() {
+            sh.latest = Some(s);
+            sh.stats.last_frame_rx = Some(s.rx_time);
+            if tx.try_send(s).is_err() {
+                sh.stats.stream_overflows += 1;
             }
-            Ok(None) => {
+        }
+        match r {
+            Ok(true) => {}
+            Ok(false) => {
                 sh.stats.line = LineState::Closed;
                 return;
             }

@@ -36,7 +36,9 @@ pub struct LatentSettings {
     pub passes: usize,
     /// Iteration limit per pass.
     pub max_iterations: usize,
-    /// Relative cost decrease below which a pass has converged.
+    /// Decrease of the cost ½χ² below which the last pass has converged (absolute; a decrease of
+    /// 0.5 is one standard deviation of the likelihood-ratio statistic, so 1e-3 is converged far
+    /// beyond statistical relevance). Earlier passes stop at a decrease of 1.
     pub tolerance: f64,
 }
 
@@ -46,7 +48,7 @@ impl Default for LatentSettings {
             gyro_bias: true,
             passes: 3,
             max_iterations: 30,
-            tolerance: 1e-10,
+            tolerance: 1e-3,
         }
     }
 }
@@ -363,7 +365,7 @@ pub fn ml_latent(p: &Prepared, s: &LatentSettings) -> Result<Estimate, IdentifyE
         }
         // Early passes only need to get the variances right; the last one converges tightly.
         let tol = if pass + 1 < passes {
-            s.tolerance.max(1e-6)
+            s.tolerance.max(1.0)
         } else {
             s.tolerance
         };
@@ -392,7 +394,7 @@ pub fn ml_latent(p: &Prepared, s: &LatentSettings) -> Result<Estimate, IdentifyE
                 }
                 lambda *= 8.0;
             }
-            if !accepted || (c0 - cost) <= tol * c0 {
+            if !accepted || (c0 - cost) <= tol {
                 break;
             }
         }

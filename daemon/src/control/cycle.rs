@@ -1,0 +1,231 @@
+//! The control loop: SYNC → latest feedback and sample → state → safety → command → records, once per
+//! period on absolute deadlines. Late wake-ups are counted; missed grid points are skipped, never sent in
+//! a burst; a stall longer than the configured limit ends the experiment through the fault path.
+//!
+//! The loop allocates nothing per cycle: records go to a [`CycleSink`] by value (the implementations push
+//! into bounded lock-free queues and never block).
+
+use std::sync::atomic::{AtomicU8, Ordering};
+
+use crate::experiment::control::{ControlState, KneeController};
+use crate::rt::clock::{now_ns, sleep_until_ns};
+use crate::rt::grid::DeadlineGrid;
+use crate::rt::timing::CycleStats;
+use crate::safety::{FaultCause, Observation, SafetyLayer, StopReason, Verdict};
+
+use super::links::{DriveFeedback, DriveLink, SensorLink, SensorReading};
+
+/// Experiment phase, as published and recorded.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[repr(u32)]
+pub enum Phase {
+    /// Not started.
+    Idle = 0,
+    /// Exciting.
+    Running = 1,
+    /// Finished normally (ramped out).
+    Finished = 2,
+    /// Ended by a fault (or stop request).
+    Faulted = 3,
+}
+
+/// Everything one cycle produced, handed to the recorder and the live-state publisher.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CycleRecord {
+    /// Cycle index on the deadline grid.
+    pub cycle: u64,
+    /// Experiment time of the cycle's grid point [s].
+    pub t_s: f64,
+    /// Wake-up time [ns].
+    pub wake_ns: u64,
+    /// Lateness of the wake-up [ns].
+    pub lateness_ns: u64,
+    /// Grid points skipped before this cycle.
+    pub skipped: u64,
+    /// Work time from wake-up to command sent [ns].
+    pub work_ns: u64,
+    /// Drive feedback used.
+    pub drive: DriveFeedback,
+    /// Sensor sample used (if any arrived yet).
+    pub sensor: Option<SensorReading>,
+    /// Torque the controller asked for [N·m].
+    pub requested_nm: f64,
+    /// Torque sent [N·m].
+    pub commanded_nm: f64,
+    /// The safety verdict.
+    pub verdict: Verdict,
+    /// Phase after this cycle.
+    pub phase: Phase,
+}
+
+/// Receiver of cycle records. Must not block or allocate.
+pub trait CycleSink {
+    /// Take one record.
+    fn cycle(&mut self, rec: &CycleRecord);
+    /// A fault latched (called once, in the cycle it happened).
+    fn fault(&mut self, rec: &CycleRecord, cause: &FaultCause);
+}
+
+/// Stop request shared with signal handlers and the command interface (0 = none).
+#[derive(Debug, Default)]
+pub struct StopFlag(AtomicU8);
+
+impl StopFlag {
+    /// Request a stop.
+    pub fn request(&self, reason: StopReason) {
+        let code = match reason {
+            StopReason::Interrupt => 1,
+            StopReason::Terminate => 2,
+            StopReason::Client => 3,
+        };
+        self.0.store(code, Ordering::SeqCst);
+    }
+
+    /// The pending request, if any.
+    pub fn get(&self) -> Option<StopReason> {
+        match self.0.load(Ordering::SeqCst) {
+            1 => Some(StopReason::Interrupt),
+            2 => Some(StopReason::Terminate),
+            3 => Some(StopReason::Client),
+            _ => None,
+        }
+    }
+}
+
+/// Timing of the loop.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LoopConfig {
+    /// Cycle period [ns] (1 ms = 1 kHz).
+    pub period_ns: u64,
+}
+
+/// How an experiment ended.
+#[derive(Debug, Clone)]
+pub struct Outcome {
+    /// Cycles served.
+    pub cycles: u64,
+    /// The fault that ended it, if any.
+    pub fault: Option<FaultCause>,
+    /// Timing statistics.
+    pub stats: CycleStats,
+    /// Cycles whose torque was clamped by the safety layer.
+    pub clamped_cycles: u64,
+}
+
+/// Hook for tests: called at the end of each cycle's work, before sleeping (e.g. to inject a stall).
+pub trait CycleHook {
+    /// Called with the cycle index.
+    fn after_cycle(&mut self, cycle: u64);
+}
+
+/// No hook.
+pub struct NoHook;
+
+impl CycleHook for NoHook {
+    fn after_cycle(&mut self, _cycle: u64) {}
+}
+
+/// Run an experiment of `duration_s` to completion or until a fault. On a fault the drive gets torque zero
+/// in the same cycle and a quick stop, the sink is told, and the loop returns.
+#[allow(clippy::too_many_arguments)]
+pub fn run_experiment(
+    cfg: LoopConfig,
+    duration_s: f64,
+    controller: &KneeController,
+    safety: &mut SafetyLayer,
+    drive: &mut impl DriveLink,
+    sensor: &mut impl SensorLink,
+    sink: &mut impl CycleSink,
+    stop: &StopFlag,
+    hook: &mut impl CycleHook,
+) -> Outcome {
+    let period_s = cfg.period_ns as f64 * 1e-9;
+    let total_cycles = (duration_s / period_s).round() as u64;
+    let start = now_ns() + cfg.period_ns;
+    let mut grid = DeadlineGrid::new(start, cfg.period_ns);
+    let mut stats = CycleStats::default();
+    let mut served = 0u64;
+    let mut fault = None;
+    loop {
+        sleep_until_ns(grid.next_deadline_ns());
+        let wake_ns = now_ns();
+        let wake = grid.on_wake(wake_ns);
+        stats.lateness.record(wake.lateness_ns);
+        if wake.lateness_ns >= cfg.period_ns {
+            stats.late_cycles += 1;
+        }
+        stats.skipped_cycles += wake.skipped;
+        let t_s = wake.cycle as f64 * period_s;
+        let done = wake.cycle >= total_cycles;
+
+        let fb = drive.sync(wake_ns);
+        let sample = sensor.latest();
+        let sensor_age_ns = sample.map_or(u64::MAX, |s| wake_ns.saturating_sub(s.rx_ns));
+        let obs = Observation {
+            q2_opt_rad: fb.q2_rad,
+            qd2_rad_s: fb.qd2_rad_s,
+            q1_hall_rad: sample.map(|s| s.q1_hall_rad),
+            q2_hall_rad: sample.map(|s| s.q2_hall_rad),
+            qd1_gyro_rad_s: sample.map(|s| s.gyro_rad_s[2]),
+            heartbeat_age_ns: fb.heartbeat_age_ns,
+            // Before the first sample arrives the watchdog counts from the start of the experiment.
+            sensor_age_ns: if sample.is_some() { sensor_age_ns } else { wake_ns.saturating_sub(start) },
+            emcy_code: fb.emcy_code,
+            drive_fault_statusword: fb.fault.then_some(fb.statusword),
+            cycle_lateness_ns: wake.lateness_ns,
+            stop: stop.get(),
+        };
+        let state = ControlState {
+            q: [sample.map_or(0.0, |s| s.q1_hall_rad), fb.q2_rad],
+            qd: [sample.map_or(0.0, |s| s.gyro_rad_s[2]), fb.qd2_rad_s],
+        };
+        let requested = if done { 0.0 } else { controller.torque(t_s, &state) };
+        let verdict = safety.evaluate(requested, &obs);
+        let commanded = verdict.torque_nm();
+        let send = drive.send_torque(commanded);
+        let verdict = match (verdict, send) {
+            (Verdict::Torque { .. }, Err(_)) => safety.trip(FaultCause::NonFinite { what: "drive link (command not sent)" }),
+            (v, _) => v,
+        };
+        let newly_faulted = matches!(verdict, Verdict::Fault { new: true, .. });
+        if newly_faulted {
+            // Torque zero was sent above in this same cycle; now the drive's quick stop.
+            let _ = drive.quick_stop();
+        }
+        let work_ns = now_ns().saturating_sub(wake_ns);
+        stats.work.record(work_ns);
+        let phase = match verdict {
+            Verdict::Fault { .. } => Phase::Faulted,
+            _ if done => Phase::Finished,
+            _ => Phase::Running,
+        };
+        let rec = CycleRecord {
+            cycle: wake.cycle,
+            t_s,
+            wake_ns,
+            lateness_ns: wake.lateness_ns,
+            skipped: wake.skipped,
+            work_ns,
+            drive: fb,
+            sensor: sample,
+            requested_nm: requested,
+            commanded_nm: commanded,
+            verdict,
+            phase,
+        };
+        sink.cycle(&rec);
+        served += 1;
+        if let Verdict::Fault { cause, new } = verdict {
+            if new {
+                sink.fault(&rec, &cause);
+            }
+            fault = Some(cause);
+            break;
+        }
+        if done {
+            break;
+        }
+        hook.after_cycle(wake.cycle);
+    }
+    Outcome { cycles: served, fault, stats, clamped_cycles: safety.clamped_cycles() }
+}
