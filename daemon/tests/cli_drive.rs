@@ -177,7 +177,10 @@ async fn a_refused_transition_names_the_state_reached() {
         "{stderr}"
     );
     let log = s.mock.with(|d| d.torque_log().to_vec());
-    assert!(log.iter().all(|&t| t == 0.0), "no torque was ever applied: {log:?}");
+    assert!(
+        log.iter().all(|&t| t == 0.0),
+        "no torque was ever applied: {log:?}"
+    );
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]

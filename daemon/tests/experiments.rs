@@ -99,3 +99,26 @@ fn bad_experiment_files_name_the_key() {
         .to_string();
     assert!(e.contains("excitation.b"), "{e}");
 }
+
+#[test]
+fn designed_excitation_is_feasible_and_better_conditioned_than_a_single_harmonic() {
+    use leg_daemon::experiment::design::{Criterion, DesignOptions, design};
+    let rig = RigConfig::default();
+    let o = DesignOptions {
+        harmonics: 3,
+        base_freq_hz: 0.2,
+        duration_s: 10.0,
+        ramp_s: 1.0,
+        limit_margin: 0.8,
+        criterion: Criterion::Condition,
+        evaluations: 40,
+        seed: 3,
+    };
+    let d = design(&o, &rig).expect("design");
+    check(&d.spec, &rig).expect("designed experiment passes pre-flight");
+    assert!(d.condition.is_finite() && d.condition >= 1.0);
+    assert!(d.evaluations <= 40);
+    // A single-harmonic reference excites the friction and gravity columns poorly.
+    let single = design(&DesignOptions { harmonics: 1, evaluations: 10, ..o }, &rig).expect("design");
+    assert!(d.condition < single.condition, "3 harmonics {} vs 1 harmonic {}", d.condition, single.condition);
+}

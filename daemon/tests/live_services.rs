@@ -145,6 +145,8 @@ fn events_reach_late_joiners_in_order_and_wake_listeners() {
         ))
         .unwrap();
     let sub = EventSubscriber::new(&cfg).unwrap();
+    // The daemon's housekeeping does this periodically; it hands the history to the late joiner.
+    events.update_connections().unwrap();
     let got: Vec<LiveEvent> = std::iter::from_fn(|| sub.try_next().unwrap()).collect();
     assert_eq!(got.iter().map(|e| e.seq).collect::<Vec<_>>(), vec![0, 1, 2]);
     assert_eq!(got[0].event_kind(), Some(EventKind::ExperimentStarted));

@@ -26,7 +26,14 @@ async fn python_canopen_drive_over_slcan_on_a_pty() {
     let script = leg_tests::workspace_root().join("tests/python/can_cia402_peer.py");
     let mut child = Command::new(leg_tests::python())
         .arg(&script)
-        .args(["--port", pty.path.to_str().unwrap(), "--node", "5", "--timeout", "120"])
+        .args([
+            "--port",
+            pty.path.to_str().unwrap(),
+            "--node",
+            "5",
+            "--timeout",
+            "120",
+        ])
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
         .spawn()
@@ -46,8 +53,14 @@ async fn python_canopen_drive_over_slcan_on_a_pty() {
 
     let node = NodeId::new(5).unwrap();
     let stream = FdStream::new(pty.controller).unwrap();
-    let link = SlcanTransport::open_stream(stream, "slcan:pty-controller".into(), 1_000_000).await.unwrap();
-    assert_eq!(link.peer(), leg_drivers::can::slcan::PeerKind::Silent, "python-can sends no acknowledgements");
+    let link = SlcanTransport::open_stream(stream, "slcan:pty-controller".into(), 1_000_000)
+        .await
+        .unwrap();
+    assert_eq!(
+        link.peer(),
+        leg_drivers::can::slcan::PeerKind::Silent,
+        "python-can sends no acknowledgements"
+    );
     let stats = link.stats();
     let master = Master::new(Arc::new(link), Duration::from_millis(1000));
     let mut events = master.subscribe();
@@ -59,7 +72,10 @@ async fn python_canopen_drive_over_slcan_on_a_pty() {
         if let Ok(Some(_)) = child.try_wait() {
             panic!("Python peer exited early:\n{}", err_thread.join().unwrap());
         }
-        assert!(t0.elapsed() < Duration::from_secs(60), "no boot-up from the Python peer");
+        assert!(
+            t0.elapsed() < Duration::from_secs(60),
+            "no boot-up from the Python peer"
+        );
         tokio::time::sleep(Duration::from_millis(10)).await;
     }
 
@@ -84,20 +100,37 @@ async fn python_canopen_drive_over_slcan_on_a_pty() {
         let tau = 0.25 + 0.1 * ((k % 40) as f64 / 40.0);
         let t = Instant::now();
         sent.push(cyc.send_torque(tau).unwrap());
-        let fb = cyc.wait_feedback(t, Duration::from_secs(3)).await.unwrap_or_else(|| panic!("no TPDO1 for cycle {k}"));
-        assert_eq!(fb.state, State::OperationEnabled, "cycle {k}: statusword {:#06x}", fb.statusword);
+        let fb = cyc
+            .wait_feedback(t, Duration::from_secs(3))
+            .await
+            .unwrap_or_else(|| panic!("no TPDO1 for cycle {k}"));
+        assert_eq!(
+            fb.state,
+            State::OperationEnabled,
+            "cycle {k}: statusword {:#06x}",
+            fb.statusword
+        );
         first_pos.get_or_insert(fb.position_counts);
         last_pos = fb.position_counts;
     }
-    assert!(last_pos > first_pos.unwrap() + 1000, "positive torque must move the knee: {first_pos:?} → {last_pos}");
+    assert!(
+        last_pos > first_pos.unwrap() + 1000,
+        "positive torque must move the knee: {first_pos:?} → {last_pos}"
+    );
     assert!((scale.permille_to_knee_nm(sent[0]) - 0.25).abs() < scale.rated_knee_nm() * 1e-3);
 
     // Heartbeat loss.
     while events.try_recv().is_ok() {}
-    master.sdo_download(node, 0x2000, 0, &1u32.to_le_bytes()).await.unwrap();
+    master
+        .sdo_download(node, 0x2000, 0, &1u32.to_le_bytes())
+        .await
+        .unwrap();
     let asked = Instant::now();
     let lost = loop {
-        match tokio::time::timeout(Duration::from_secs(10), events.recv()).await.expect("heartbeat loss reported") {
+        match tokio::time::timeout(Duration::from_secs(10), events.recv())
+            .await
+            .expect("heartbeat loss reported")
+        {
             Ok(MasterEvent::HeartbeatLost(l)) => break l,
             Ok(_) => continue,
             Err(e) => panic!("event stream: {e}"),
@@ -105,26 +138,52 @@ async fn python_canopen_drive_over_slcan_on_a_pty() {
     };
     let detected_after = asked.elapsed();
     assert_eq!(lost.node, node);
-    assert!(lost.silent_for >= cfg.heartbeat_timeout, "declared lost too early: {:?}", lost.silent_for);
+    assert!(
+        lost.silent_for >= cfg.heartbeat_timeout,
+        "declared lost too early: {:?}",
+        lost.silent_for
+    );
     // Generous bound for a preempted VM: the loss is declared once the timeout passes, not much later.
-    assert!(lost.silent_for < cfg.heartbeat_timeout + Duration::from_secs(2), "late detection: {:?}", lost.silent_for);
-    eprintln!("heartbeat loss: silent for {:?} when declared, {:?} after the stop request", lost.silent_for, detected_after);
+    assert!(
+        lost.silent_for < cfg.heartbeat_timeout + Duration::from_secs(2),
+        "late detection: {:?}",
+        lost.silent_for
+    );
+    eprintln!(
+        "heartbeat loss: silent for {:?} when declared, {:?} after the stop request",
+        lost.silent_for, detected_after
+    );
 
     let end = drive.safe_stop().await;
     assert_eq!(end, Some(State::SwitchOnDisabled));
-    let _ = master.sdo_download(node, 0x2000, 0, &2u32.to_le_bytes()).await;
+    let _ = master
+        .sdo_download(node, 0x2000, 0, &2u32.to_le_bytes())
+        .await;
 
-    let status = tokio::task::spawn_blocking(move || child.wait()).await.unwrap().unwrap();
+    let status = tokio::task::spawn_blocking(move || child.wait())
+        .await
+        .unwrap()
+        .unwrap();
     let out = out_thread.join().unwrap();
     let err = err_thread.join().unwrap();
     assert!(status.success(), "Python peer failed ({status}):\n{err}");
-    let report: serde_json::Value = serde_json::from_str(out.trim()).unwrap_or_else(|e| panic!("peer report {e}: {out}\n{err}"));
+    let report: serde_json::Value = serde_json::from_str(out.trim())
+        .unwrap_or_else(|e| panic!("peer report {e}: {out}\n{err}"));
 
     // The peer saw every cycle's SYNC and the exact torque set-points.
-    let torques: Vec<i64> = report["torques"].as_array().unwrap().iter().map(|v| v.as_i64().unwrap()).collect();
+    let torques: Vec<i64> = report["torques"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_i64().unwrap())
+        .collect();
     assert!(torques.len() >= CYCLES, "peer saw {} SYNCs", torques.len());
     let sent64: Vec<i64> = sent.iter().map(|&p| i64::from(p)).collect();
-    assert_eq!(&torques[..CYCLES], &sent64[..], "torque commands arrive unchanged");
+    assert_eq!(
+        &torques[..CYCLES],
+        &sent64[..],
+        "torque commands arrive unchanged"
+    );
     assert_eq!(report["mode"], 10);
     assert_eq!(report["max_torque"], rep.max_torque_permille);
 
@@ -133,7 +192,12 @@ async fn python_canopen_drive_over_slcan_on_a_pty() {
         .as_array()
         .unwrap()
         .iter()
-        .map(|p| (p[0].as_str().unwrap().to_string(), p[1].as_str().unwrap().to_string()))
+        .map(|p| {
+            (
+                p[0].as_str().unwrap().to_string(),
+                p[1].as_str().unwrap().to_string(),
+            )
+        })
         .collect();
     let expect = [
         ("SWITCH_ON_DISABLED", "READY"),
@@ -152,7 +216,13 @@ async fn python_canopen_drive_over_slcan_on_a_pty() {
         .as_array()
         .unwrap()
         .iter()
-        .map(|w| (w[0].as_u64().unwrap(), w[1].as_u64().unwrap(), w[2].as_str().unwrap().to_string()))
+        .map(|w| {
+            (
+                w[0].as_u64().unwrap(),
+                w[1].as_u64().unwrap(),
+                w[2].as_str().unwrap().to_string(),
+            )
+        })
         .collect();
     let mut expected_writes = Vec::new();
     for pdo in [&std_set.rpdo1, &std_set.tpdo1, &std_set.tpdo2] {
@@ -163,14 +233,33 @@ async fn python_canopen_drive_over_slcan_on_a_pty() {
     }
     assert_eq!(writes, expected_writes);
     let map_of = |key: &str| -> Vec<(u64, u64, u64)> {
-        report[key].as_array().unwrap().iter().map(|e| (e[0].as_u64().unwrap(), e[1].as_u64().unwrap(), e[2].as_u64().unwrap())).collect()
+        report[key]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|e| {
+                (
+                    e[0].as_u64().unwrap(),
+                    e[1].as_u64().unwrap(),
+                    e[2].as_u64().unwrap(),
+                )
+            })
+            .collect()
     };
     let std_map = |m: &leg_drivers::canopen::pdo::PdoMapping| -> Vec<(u64, u64, u64)> {
-        m.objects.iter().map(|o| (u64::from(o.index), u64::from(o.subindex), u64::from(o.bits))).collect()
+        m.objects
+            .iter()
+            .map(|o| (u64::from(o.index), u64::from(o.subindex), u64::from(o.bits)))
+            .collect()
     };
     assert_eq!(map_of("tpdo1_map"), std_map(&std_set.tpdo1));
     assert_eq!(map_of("tpdo2_map"), std_map(&std_set.tpdo2));
     assert_eq!(map_of("rpdo1_map"), std_map(&std_set.rpdo1));
-    assert_eq!(stats.invalid_lines.load(std::sync::atomic::Ordering::Relaxed), 0);
+    assert_eq!(
+        stats
+            .invalid_lines
+            .load(std::sync::atomic::Ordering::Relaxed),
+        0
+    );
     drop(pty.device);
 }

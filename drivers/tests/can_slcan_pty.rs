@@ -53,16 +53,35 @@ async fn acknowledging_adapter_on_a_tty() {
         }
         lines
     });
-    let spec: CanSpec = format!("slcan:{}@115200", pty.path.display()).parse().unwrap();
-    let CanSpec::Slcan { port, baud } = &spec else { panic!() };
-    let t = SlcanTransport::open_serial(port, *baud, 500_000).await.unwrap();
+    let spec: CanSpec = format!("slcan:{}@115200", pty.path.display())
+        .parse()
+        .unwrap();
+    let CanSpec::Slcan { port, baud } = &spec else {
+        panic!()
+    };
+    let t = SlcanTransport::open_serial(port, *baud, 500_000)
+        .await
+        .unwrap();
     assert_eq!(t.peer(), PeerKind::Acknowledging);
-    t.send(CanFrame::new(0x601, &[0x40]).unwrap()).await.unwrap();
-    let got = tokio::time::timeout(Duration::from_secs(5), t.recv()).await.unwrap().unwrap();
+    t.send(CanFrame::new(0x601, &[0x40]).unwrap())
+        .await
+        .unwrap();
+    let got = tokio::time::timeout(Duration::from_secs(5), t.recv())
+        .await
+        .unwrap()
+        .unwrap();
     assert_eq!(got.frame, CanFrame::new(0x581, &[0xAA]).unwrap());
     assert_eq!(got.device_time_ms, Some(1), "adapter timestamp kept");
     let lines = emu.await.unwrap();
-    assert_eq!(lines, vec!["C".to_string(), "S6".into(), "O".into(), "t601140".to_string()]);
+    assert_eq!(
+        lines,
+        vec![
+            "C".to_string(),
+            "S6".into(),
+            "O".into(),
+            "t601140".to_string()
+        ]
+    );
     let st = t.stats();
     assert!(st.acks.load(Ordering::Relaxed) >= 3);
     assert_eq!(st.transmit_acks.load(Ordering::Relaxed), 1);
@@ -74,9 +93,15 @@ async fn master_brings_up_the_mock_drive_through_tokio_serial() {
     let pty = open_raw_pty().unwrap();
     let rig = RigConfig::default();
     let node = NodeId::new(4).unwrap();
-    let mock_link = SlcanTransport::without_setup(FdStream::new(pty.controller).unwrap(), "mock".into());
-    let mock =
-        spawn_mock_drive(Arc::new(mock_link), MockDrive::new(MockDriveConfig::for_rig(node, &rig), Bench::with_noise(&rig, 3, true)));
+    let mock_link =
+        SlcanTransport::without_setup(FdStream::new(pty.controller).unwrap(), "mock".into());
+    let mock = spawn_mock_drive(
+        Arc::new(mock_link),
+        MockDrive::new(
+            MockDriveConfig::for_rig(node, &rig),
+            Bench::with_noise(&rig, 3, true),
+        ),
+    );
     let spec: CanSpec = format!("slcan:{}", pty.path.display()).parse().unwrap();
     let link = leg_drivers::can::open(&spec).await.unwrap();
     let master = Master::new(link, Duration::from_millis(500));
@@ -87,7 +112,10 @@ async fn master_brings_up_the_mock_drive_through_tokio_serial() {
     for _ in 0..100 {
         let t = Instant::now();
         cyc.send_torque(0.2).unwrap();
-        let fb = cyc.wait_feedback(t, Duration::from_secs(3)).await.expect("feedback");
+        let fb = cyc
+            .wait_feedback(t, Duration::from_secs(3))
+            .await
+            .expect("feedback");
         assert_eq!(fb.state, State::OperationEnabled);
     }
     let fb = cyc.feedback().unwrap();

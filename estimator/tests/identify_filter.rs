@@ -7,7 +7,11 @@ use leg_estimator::identify::filter::{butter_lowpass, filtfilt, lfilter, lfilter
 fn butter_matches_published_coefficients() {
     // butter(2, 0.2) as printed by MATLAB/SciPy: b = [0.0675 0.1349 0.0675], a = [1 −1.1430 0.4128].
     let tf = butter_lowpass(2, 0.2 * 500.0, 1000.0).unwrap();
-    let b = [0.067_455_273_889_07, 0.134_910_547_778_14, 0.067_455_273_889_07];
+    let b = [
+        0.067_455_273_889_07,
+        0.134_910_547_778_14,
+        0.067_455_273_889_07,
+    ];
     let a = [1.0, -1.142_980_502_539_9, 0.412_801_598_096_19];
     for (x, y) in tf.b.iter().zip(b) {
         assert!((x - y).abs() < 1e-9, "b {x} vs {y}");
@@ -26,7 +30,10 @@ fn butter_has_unit_dc_gain_and_minus_3db_at_cutoff_for_any_order() {
             assert!((dc - 1.0).abs() < 1e-9, "order {order}: DC gain {dc}");
             let wc = std::f64::consts::TAU * fc / fs;
             let hc = tf.response(wc).norm();
-            assert!((hc - 0.5f64.sqrt()).abs() < 1e-6, "order {order} fc {fc}: |H(fc)| = {hc}");
+            assert!(
+                (hc - 0.5f64.sqrt()).abs() < 1e-6,
+                "order {order} fc {fc}: |H(fc)| = {hc}"
+            );
             // Maximally flat and monotone: the gain decreases with frequency.
             let mut last = 1.0 + 1e-12;
             for i in 1..50 {
@@ -37,7 +44,10 @@ fn butter_has_unit_dc_gain_and_minus_3db_at_cutoff_for_any_order() {
             // Roll-off of order·20 dB/decade: at 4·fc (when below Nyquist/2) the gain is ≤ (1/4)^order·1.5.
             if 8.0 * fc < fs {
                 let g4 = tf.response(4.0 * wc).norm();
-                assert!(g4 < 1.5 * 0.25f64.powi(order as i32), "order {order}: |H(4fc)| = {g4}");
+                assert!(
+                    g4 < 1.5 * 0.25f64.powi(order as i32),
+                    "order {order}: |H(4fc)| = {g4}"
+                );
             }
         }
     }
@@ -56,7 +66,10 @@ fn lfilter_zi_is_the_step_steady_state() {
     let zi = lfilter_zi(&tf).unwrap();
     let y = lfilter(&tf, &[1.0; 50], &zi);
     for v in y {
-        assert!((v - 1.0).abs() < 1e-9, "step response with zi starts off steady: {v}");
+        assert!(
+            (v - 1.0).abs() < 1e-9,
+            "step response with zi starts off steady: {v}"
+        );
     }
 }
 
@@ -73,7 +86,12 @@ fn filtfilt_is_zero_phase_with_squared_magnitude() {
         let h2 = tf.response(std::f64::consts::TAU * f / fs).norm_sqr();
         // Interior only: the response is the input scaled by |H|², with no delay.
         for k in 1000..3000 {
-            assert!((y[k] - h2 * x[k]).abs() < 1e-6, "f = {f}: y = {}, |H|² x = {}", y[k], h2 * x[k]);
+            assert!(
+                (y[k] - h2 * x[k]).abs() < 1e-6,
+                "f = {f}: y = {}, |H|² x = {}",
+                y[k],
+                h2 * x[k]
+            );
         }
     }
 }
@@ -88,11 +106,24 @@ fn filtfilt_preserves_constants_and_ramps_to_the_edges() {
     let ramp: Vec<f64> = (0..2000).map(|k| 0.001 * k as f64 - 1.0).collect();
     let y = filtfilt(&tf, &ramp).unwrap();
     for k in 500..1500 {
-        assert!((y[k] - ramp[k]).abs() < 1e-6, "ramp {} filtered to {}", ramp[k], y[k]);
+        assert!(
+            (y[k] - ramp[k]).abs() < 1e-6,
+            "ramp {} filtered to {}",
+            ramp[k],
+            y[k]
+        );
     }
     // Near the edges the odd extension keeps the error far below zero padding's (which starts at −1).
-    assert!((y[0] - ramp[0]).abs() < 0.1 && (y[1999] - ramp[1999]).abs() < 0.1, "{} {}", y[0], y[1999]);
-    assert!(filtfilt(&tf, &[1.0; 5]).is_err(), "too short for the padding");
+    assert!(
+        (y[0] - ramp[0]).abs() < 0.1 && (y[1999] - ramp[1999]).abs() < 0.1,
+        "{} {}",
+        y[0],
+        y[1999]
+    );
+    assert!(
+        filtfilt(&tf, &[1.0; 5]).is_err(),
+        "too short for the padding"
+    );
 }
 
 #[test]
@@ -102,7 +133,9 @@ fn filtfilt_reduces_white_noise() {
     let mut s = 12345u64;
     let x: Vec<f64> = (0..5000)
         .map(|_| {
-            s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            s = s
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
             ((s >> 11) as f64 / (1u64 << 53) as f64) - 0.5
         })
         .collect();

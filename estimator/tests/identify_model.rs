@@ -1,9 +1,9 @@
 //! The identification's regressor and consistency check against the model crate.
 
 use leg_estimator::RigConfig;
+use leg_estimator::identify::dataset::simulate_session;
 use leg_estimator::identify::regressor::{Sample, d_torque_d_pivot, dot, rows};
 use leg_estimator::identify::{Consistency, Dataset, PrepSettings, Prepared};
-use leg_estimator::identify::dataset::simulate_session;
 use leg_estimator::model::PlanarChain;
 use leg_estimator::model::leg::{Beta, Leg};
 use nalgebra::Vector2;
@@ -63,7 +63,11 @@ proptest! {
 fn prepared() -> Prepared {
     let rig = RigConfig::default();
     let rows = simulate_session(&rig, 3.0, 1, false).unwrap();
-    Prepared::new(&Dataset::from_rows(&rows, &rig).unwrap(), &PrepSettings::default()).unwrap()
+    Prepared::new(
+        &Dataset::from_rows(&rows, &rig).unwrap(),
+        &PrepSettings::default(),
+    )
+    .unwrap()
 }
 
 #[test]
@@ -71,7 +75,10 @@ fn consistency_accepts_the_true_parameters_and_flags_unphysical_ones() {
     let p = prepared();
     let truth: Beta = RigConfig::default().leg.params().beta();
     let ok = Consistency::check(&truth, &p);
-    assert!(ok.consistent && ok.d_positive_definite && ok.min_det_d > 0.0, "{ok:?}");
+    assert!(
+        ok.consistent && ok.d_positive_definite && ok.min_det_d > 0.0,
+        "{ok:?}"
+    );
     assert!((ok.implied_l1_m - RigConfig::default().leg.l1_m).abs() < 1e-12);
 
     let mut neg_friction = truth;
@@ -95,7 +102,15 @@ fn prepared_imu_signals_reproduce_sin_and_cos_of_the_pivot_angle() {
     let p = prepared();
     for k in 0..p.len() {
         let (s, c) = p.q1_hall[k].sin_cos();
-        assert!((p.s1_imu[k] - s).abs() < 2e-3, "sin at {k}: {} vs {s}", p.s1_imu[k]);
-        assert!((p.c1_imu[k] - c).abs() < 2e-3, "cos at {k}: {} vs {c}", p.c1_imu[k]);
+        assert!(
+            (p.s1_imu[k] - s).abs() < 2e-3,
+            "sin at {k}: {} vs {s}",
+            p.s1_imu[k]
+        );
+        assert!(
+            (p.c1_imu[k] - c).abs() < 2e-3,
+            "cos at {k}: {} vs {c}",
+            p.c1_imu[k]
+        );
     }
 }

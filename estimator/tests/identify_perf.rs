@@ -29,7 +29,9 @@ fn ml_latent_on_a_minute_at_1khz() {
             e.runtime_s,
             e.cost,
             rel.map(|r| (r * 1e4).round() / 100.0),
-            (0..9).map(|i| (e.sigma[i] / truth[i] * 1e4).round() / 100.0).collect::<Vec<_>>()
+            (0..9)
+                .map(|i| (e.sigma[i] / truth[i] * 1e4).round() / 100.0)
+                .collect::<Vec<_>>()
         );
         if m == Method::MlLatent {
             for i in 0..5 {

@@ -64,11 +64,19 @@ fn ml_latent_recovers_beta_from_noisy_sensors() {
     // The pivot friction (β6, β8) is weakly identifiable and may come out slightly negative; the
     // inertial part must be physical.
     let c = &e.consistency;
-    assert!(c.d_positive_definite && c.inertias_positive && c.mass_moments_nonnegative, "{c:?}");
+    assert!(
+        c.d_positive_definite && c.inertias_positive && c.mass_moments_nonnegative,
+        "{c:?}"
+    );
     assert!(e.iterations >= 1);
     // The CRB spread is reported and is small for the well-excited inertial parameters.
     for i in 0..5 {
-        assert!(e.sigma[i] > 0.0 && e.sigma[i] < 0.01 * truth[i], "σ(β{}) = {}", i + 1, e.sigma[i]);
+        assert!(
+            e.sigma[i] > 0.0 && e.sigma[i] < 0.01 * truth[i],
+            "σ(β{}) = {}",
+            i + 1,
+            e.sigma[i]
+        );
     }
     // The implied link length β3/β5 is l1.
     assert!((e.consistency.implied_l1_m - rig.leg.l1_m).abs() < 0.01 * rig.leg.l1_m);
@@ -103,8 +111,18 @@ fn validation_ranks_ml_latent_near_the_hall_benchmark() {
     let hall = score(Method::WlsHall);
     let ml = score(Method::MlLatent);
     assert_eq!(ml.failed_windows, 0);
-    assert!(ml.q1.sse <= 1.2 * hall.q1.sse, "q1: ML {} vs Hall {}", ml.q1.sse, hall.q1.sse);
-    assert!(ml.q2.sse <= 1.2 * hall.q2.sse, "q2: ML {} vs Hall {}", ml.q2.sse, hall.q2.sse);
+    assert!(
+        ml.q1.sse <= 1.2 * hall.q1.sse,
+        "q1: ML {} vs Hall {}",
+        ml.q1.sse,
+        hall.q1.sse
+    );
+    assert!(
+        ml.q2.sse <= 1.2 * hall.q2.sse,
+        "q2: ML {} vs Hall {}",
+        ml.q2.sse,
+        hall.q2.sse
+    );
     // The true parameters simulate better than a clearly wrong set, and fit most of the motion.
     let truth = rig.leg.params().beta();
     let good = validate(&truth, &pv, &vs);
@@ -113,7 +131,10 @@ fn validation_ranks_ml_latent_near_the_hall_benchmark() {
     wrong[3] *= 0.8;
     let bad = validate(&wrong, &pv, &vs);
     assert!(good.q1.sse < bad.q1.sse && good.q2.sse < bad.q2.sse);
-    assert!(good.q1.fit_percent > 80.0 && good.q2.fit_percent > 80.0, "{good:?}");
+    assert!(
+        good.q1.fit_percent > 80.0 && good.q2.fit_percent > 80.0,
+        "{good:?}"
+    );
     // The pivot torque predicted with the true model on Hall kinematics is small (no pivot torque).
     assert!(good.tau1_rms_nm < 0.05, "τ1 rms {}", good.tau1_rms_nm);
 }

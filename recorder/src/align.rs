@@ -247,7 +247,11 @@ mod tests {
         assert_eq!(a.rows.len(), 500);
         // Outside the hole the grid picks exactly the sample of that instant.
         for (k, r) in a.rows.iter().enumerate() {
-            let expect = if (200..220).contains(&k) { 199.0 } else { k as f64 };
+            let expect = if (200..220).contains(&k) {
+                199.0
+            } else {
+                k as f64
+            };
             assert_eq!(r.q1_hall, expect, "grid point {k}");
             assert_eq!(r.q2_opt, -expect);
         }

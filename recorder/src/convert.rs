@@ -159,7 +159,11 @@ pub fn row_records(row: &InterchangeRow, k: u64, t_origin: f64, rig: &RigConfig)
         tau2_cmd_nm: row.tau2,
         limited: row.tau2.abs() > rig.limits.knee_torque_nm,
     };
-    [Record::Sensor(sensor), Record::Drive(drive), Record::Torque(torque)]
+    [
+        Record::Sensor(sensor),
+        Record::Drive(drive),
+        Record::Torque(torque),
+    ]
 }
 
 /// An experiment event record.
@@ -182,7 +186,12 @@ pub fn import_rows(
     let mut w = SessionWriter::create(path, info, &WriterOptions::default())?;
     let t_origin = rows.first().map_or(0.0, |r| r.t.min(0.0));
     if let Some(first) = rows.first() {
-        w.write(&event(host_ns(first.t - t_origin), first.t, "start", "import"))?;
+        w.write(&event(
+            host_ns(first.t - t_origin),
+            first.t,
+            "start",
+            "import",
+        ))?;
     }
     for (k, row) in rows.iter().enumerate() {
         for r in row_records(row, k as u64, t_origin, rig) {
@@ -284,7 +293,10 @@ mod tests {
         info.rig = Some(rig.clone());
         let input = rows(2500);
         let sum = import_rows(&path, &input, &rig, &info).unwrap();
-        assert_eq!(sum.per_topic[crate::schema::Topic::SensorBoard.index()], 2500);
+        assert_eq!(
+            sum.per_topic[crate::schema::Topic::SensorBoard.index()],
+            2500
+        );
         let s = Session::load(&path).unwrap();
         let out = session_rows(&s).unwrap();
         assert_eq!(out.len(), input.len());
@@ -295,6 +307,10 @@ mod tests {
             assert_eq!(a.values(), b.values());
         }
         assert_eq!(s.rig().unwrap(), rig);
-        assert!(s.drive.iter().all(|d| !d.raw_valid && d.qd2_opt_rad_s.is_nan()));
+        assert!(
+            s.drive
+                .iter()
+                .all(|d| !d.raw_valid && d.qd2_opt_rad_s.is_nan())
+        );
     }
 }

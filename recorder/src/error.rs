@@ -34,7 +34,9 @@ pub enum RecorderError {
         source: prost::DecodeError,
     },
     /// The file is damaged (truncated, crashed writer) and must be recovered first.
-    #[error("{path}: damaged recording after {offset_bytes} bytes ({reason}); run `leg recover` on it")]
+    #[error(
+        "{path}: damaged recording after {offset_bytes} bytes ({reason}); run `leg recover` on it"
+    )]
     Damaged {
         /// The file.
         path: PathBuf,

@@ -95,7 +95,10 @@ pub fn calibration_map(rig: &RigConfig) -> BTreeMap<String, String> {
     let mut put = |k: &str, v: String| {
         m.insert(k.to_string(), v);
     };
-    put("optical_counts_per_rad", c.optical_counts_per_rad.to_string());
+    put(
+        "optical_counts_per_rad",
+        c.optical_counts_per_rad.to_string(),
+    );
     put("hall_span", c.hall_span.to_string());
     put("hall_pivot_zero", c.hall_pivot_zero.to_string());
     put("hall_knee_zero", c.hall_knee_zero.to_string());

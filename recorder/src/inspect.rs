@@ -12,10 +12,26 @@ const MAX_VALUE_CHARS: usize = 80;
 /// Host times (ns) and sequence numbers of a periodic channel.
 fn periodic(session: &Session, topic: Topic) -> Option<(Vec<u64>, Vec<u64>)> {
     let (t, s): (Vec<u64>, Vec<u64>) = match topic {
-        Topic::SensorBoard => session.sensors.iter().map(|m| (m.host_time_ns, m.seq)).unzip(),
-        Topic::DriveFeedback => session.drive.iter().map(|m| (m.host_time_ns, m.seq)).unzip(),
-        Topic::TorqueCommand => session.torque.iter().map(|m| (m.host_time_ns, m.seq)).unzip(),
-        Topic::LoopTiming => session.timing.iter().map(|m| (m.host_time_ns, m.seq)).unzip(),
+        Topic::SensorBoard => session
+            .sensors
+            .iter()
+            .map(|m| (m.host_time_ns, m.seq))
+            .unzip(),
+        Topic::DriveFeedback => session
+            .drive
+            .iter()
+            .map(|m| (m.host_time_ns, m.seq))
+            .unzip(),
+        Topic::TorqueCommand => session
+            .torque
+            .iter()
+            .map(|m| (m.host_time_ns, m.seq))
+            .unzip(),
+        Topic::LoopTiming => session
+            .timing
+            .iter()
+            .map(|m| (m.host_time_ns, m.seq))
+            .unzip(),
         _ => return None,
     };
     Some((t, s))
@@ -135,13 +151,7 @@ pub fn report(session: &Session) -> String {
     }
     let _ = writeln!(o, "attachments:");
     for a in &session.attachments {
-        let _ = writeln!(
-            o,
-            "  {} ({}, {} bytes)",
-            a.name,
-            a.media_type,
-            a.data.len()
-        );
+        let _ = writeln!(o, "  {} ({}, {} bytes)", a.name, a.media_type, a.data.len());
     }
     if !session.unknown_topics.is_empty() {
         let _ = writeln!(o, "unknown channels: {:?}", session.unknown_topics);

@@ -92,7 +92,8 @@ impl Session {
             e.2 = Some(e.2.map_or(m.log_time, |v: u64| v.max(m.log_time)));
         }
         for (id, c) in &scan.channels {
-            let (count, first_ns, last_ns) = per_channel.get(id).copied().unwrap_or((0, None, None));
+            let (count, first_ns, last_ns) =
+                per_channel.get(id).copied().unwrap_or((0, None, None));
             s.channels.push(ChannelSummary {
                 topic: c.topic.clone(),
                 schema: scan
@@ -151,12 +152,11 @@ impl Session {
                 path: self.path.clone(),
                 message: "no `rig` metadata record with a `toml` key".into(),
             })?;
-        RigConfig::from_toml_str(toml, &format!("{} (metadata `rig`)", self.path.display())).map_err(
-            |e| RecorderError::Invalid {
+        RigConfig::from_toml_str(toml, &format!("{} (metadata `rig`)", self.path.display()))
+            .map_err(|e| RecorderError::Invalid {
                 path: self.path.clone(),
                 message: e.to_string(),
-            },
-        )
+            })
     }
 
     /// Messages the recorder reported as dropped: from the `recorder` metadata of a clean finish,

@@ -52,7 +52,11 @@ pub fn recover(input: &Path, output: &Path) -> Result<RecoveryReport, RecorderEr
     let file = File::create(&tmp).map_err(|e| RecorderError::io(&tmp, e))?;
     let mut w = mcap::WriteOptions::new()
         .profile("")
-        .library(concat!("leg-recorder ", env!("CARGO_PKG_VERSION"), " (recover)"))
+        .library(concat!(
+            "leg-recorder ",
+            env!("CARGO_PKG_VERSION"),
+            " (recover)"
+        ))
         .compression(Some(mcap::Compression::Zstd))
         .create(BufWriter::new(file))
         .map_err(mcap_err)?;

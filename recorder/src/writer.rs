@@ -229,7 +229,8 @@ impl SessionWriter {
             .into_inner()
             .into_inner()
             .map_err(|e| RecorderError::io(&self.tmp, e.into_error()))?;
-        file.sync_all().map_err(|e| RecorderError::io(&self.tmp, e))?;
+        file.sync_all()
+            .map_err(|e| RecorderError::io(&self.tmp, e))?;
         let bytes = file
             .metadata()
             .map_err(|e| RecorderError::io(&self.tmp, e))?

@@ -18,6 +18,8 @@ struct Cli {
 enum Command {
     /// Run the simulated bench with a knee excitation and write the session.
     Sim(cli::sim::SimArgs),
+    /// Check an experiment against the rig's limits, or design a Fourier excitation.
+    Excite(cli::excite::ExciteArgs),
     /// Identify β1…β9 from a session and validate the models against the Hall benchmark.
     Identify(cli::identify::IdentifyArgs),
     /// Import an interchange CSV into a session recording (MCAP).
@@ -60,6 +62,7 @@ fn main() -> ExitCode {
 fn dispatch(cli: &Cli) -> Result<()> {
     match &cli.command {
         Command::Sim(a) => cli::sim::run(a),
+        Command::Excite(a) => cli::excite::run(a),
         Command::Identify(a) => cli::identify::run(a),
         Command::Import(a) => cli::import::run(a),
         Command::Export(a) => cli::export::run(a),

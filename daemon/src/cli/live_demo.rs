@@ -95,6 +95,8 @@ pub fn run(args: &LiveDemoArgs) -> Result<()> {
         publisher
             .publish(&state)
             .map_err(|e| anyhow::anyhow!("{e}"))?;
+        // Late event subscribers get the event history without waiting for the next event.
+        events.update_connections()?;
         if cycle == 0 {
             // Tests wait for this line: the service exists and holds a sample.
             println!(

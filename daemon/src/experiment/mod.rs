@@ -4,6 +4,7 @@
 //! limits ([`preflight`]).
 
 pub mod control;
+pub mod design;
 pub mod preflight;
 pub mod signal;
 pub mod spec;

@@ -346,6 +346,20 @@ impl EventPublisher {
         })
     }
 
+    /// Attach event subscribers that joined since the last call and hand them the event history.
+    /// `emit` does this too; call it periodically (e.g. from housekeeping at a few Hz) so a client
+    /// that joins between events still receives the recent ones.
+    pub fn update_connections(&self) -> Result<(), LiveError> {
+        use iceoryx2::port::update_connections::UpdateConnections;
+        self.publisher
+            .update_connections()
+            .map_err(|e| LiveError::Transfer {
+                op: "updating connections",
+                service: self.service_name.clone(),
+                reason: format!("{e:?}"),
+            })
+    }
+
     /// Publish `event` (its `seq` is assigned here) and notify listeners with the event id = its kind.
     /// Returns the sequence number given to the event.
     pub fn emit(&self, mut event: LiveEvent) -> Result<u64, LiveError> {

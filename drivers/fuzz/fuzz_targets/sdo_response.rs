@@ -11,7 +11,9 @@ use leg_drivers::canopen::sdo::{MAX_UPLOAD, SdoClient};
 use libfuzzer_sys::fuzz_target;
 
 fuzz_target!(|data: &[u8]| {
-    let Some((&op, rest)) = data.split_first() else { return };
+    let Some((&op, rest)) = data.split_first() else {
+        return;
+    };
     let Ok(node) = NodeId::new(5) else { return };
     let t0 = Instant::now();
     let mut c = SdoClient::new(node, Duration::from_millis(100));
@@ -34,7 +36,9 @@ fuzz_target!(|data: &[u8]| {
             c.poll(now)
         } else {
             let id = if ctl & 0x40 != 0 { 0x585 } else { 0x586 };
-            let Ok(f) = CanFrame::new(id, &body[..body.len().min(8)]) else { continue };
+            let Ok(f) = CanFrame::new(id, &body[..body.len().min(8)]) else {
+                continue;
+            };
             c.on_frame(&f, now)
         };
         if let Some(f) = step.send {

@@ -16,7 +16,13 @@ fuzz_target!(|data: &[u8]| {
             let mut d2 = SlcanDecoder::new();
             let mut back = Vec::new();
             d2.push_slice(&line, &mut back);
-            assert_eq!(back, vec![SlcanEvent::Frame { frame, timestamp_ms: None }]);
+            assert_eq!(
+                back,
+                vec![SlcanEvent::Frame {
+                    frame,
+                    timestamp_ms: None
+                }]
+            );
         }
     }
 });

@@ -47,7 +47,13 @@ impl CanFrame {
         }
         let mut d = [0u8; 8];
         d[..data.len()].copy_from_slice(data);
-        Ok(Self { id, extended, remote: false, len: data.len() as u8, data: d })
+        Ok(Self {
+            id,
+            extended,
+            remote: false,
+            len: data.len() as u8,
+            data: d,
+        })
     }
 
     /// A remote transmission request with data length code `dlc` (0…8).
@@ -56,7 +62,13 @@ impl CanFrame {
         if dlc > 8 {
             return Err(FrameError::TooLong(usize::from(dlc)));
         }
-        Ok(Self { id, extended, remote: true, len: dlc, data: [0; 8] })
+        Ok(Self {
+            id,
+            extended,
+            remote: true,
+            len: dlc,
+            data: [0; 8],
+        })
     }
 
     /// A standard data frame from an identifier and payload that are valid by construction; the id is
@@ -66,7 +78,13 @@ impl CanFrame {
         let n = data.len().min(8);
         let mut d = [0u8; 8];
         d[..n].copy_from_slice(&data[..n]);
-        Self { id: u32::from(id) & MAX_STANDARD_ID, extended: false, remote: false, len: n as u8, data: d }
+        Self {
+            id: u32::from(id) & MAX_STANDARD_ID,
+            extended: false,
+            remote: false,
+            len: n as u8,
+            data: d,
+        }
     }
 
     /// The identifier (11 or 29 bits).
@@ -91,12 +109,20 @@ impl CanFrame {
 
     /// The data bytes (empty for remote frames).
     pub fn data(&self) -> &[u8] {
-        if self.remote { &[] } else { &self.data[..usize::from(self.len)] }
+        if self.remote {
+            &[]
+        } else {
+            &self.data[..usize::from(self.len)]
+        }
     }
 }
 
 fn check_id(id: u32, extended: bool) -> Result<(), FrameError> {
-    let max = if extended { MAX_EXTENDED_ID } else { MAX_STANDARD_ID };
+    let max = if extended {
+        MAX_EXTENDED_ID
+    } else {
+        MAX_STANDARD_ID
+    };
     if id > max {
         return Err(FrameError::IdOutOfRange { id, extended });
     }
@@ -118,7 +144,11 @@ pub struct ReceivedFrame {
 impl ReceivedFrame {
     /// A frame received now, without an interface timestamp.
     pub fn now(frame: CanFrame) -> Self {
-        Self { frame, host_time: Instant::now(), device_time_ms: None }
+        Self {
+            frame,
+            host_time: Instant::now(),
+            device_time_ms: None,
+        }
     }
 }
 

@@ -61,7 +61,10 @@ pub enum CanError {
 impl CanError {
     /// An [`CanError::Io`] with context.
     pub fn io(context: impl Into<String>, source: std::io::Error) -> Self {
-        Self::Io { context: context.into(), source }
+        Self::Io {
+            context: context.into(),
+            source,
+        }
     }
 }
 
@@ -83,7 +86,9 @@ pub const DEFAULT_BITRATE: u32 = 1_000_000;
 /// Open the transport a spec names.
 pub async fn open(spec: &CanSpec) -> Result<Arc<dyn CanTransport>, CanError> {
     Ok(match spec {
-        CanSpec::SocketCan { interface } => Arc::new(socketcan::SocketCanTransport::open(interface)?),
+        CanSpec::SocketCan { interface } => {
+            Arc::new(socketcan::SocketCanTransport::open(interface)?)
+        }
         CanSpec::Slcan { port, baud } => {
             Arc::new(slcan::SlcanTransport::open_serial(port, *baud, DEFAULT_BITRATE).await?)
         }

@@ -74,7 +74,12 @@ impl SlcanTransport<tokio_serial::SerialStream> {
         use tokio_serial::SerialPortBuilderExt;
         let stream = tokio_serial::new(port, baud)
             .open_native_async()
-            .map_err(|e| CanError::io(format!("opening serial port {port}"), std::io::Error::other(e)))?;
+            .map_err(|e| {
+                CanError::io(
+                    format!("opening serial port {port}"),
+                    std::io::Error::other(e),
+                )
+            })?;
         Self::open_stream(stream, format!("slcan:{port}@{baud}"), bitrate).await
     }
 }
@@ -133,9 +138,15 @@ impl<S: SlcanStream> SlcanTransport<S> {
         {
             let mut tx = self.tx.lock().await;
             let w = &mut tx.0;
-            w.write_all(cmd.as_bytes()).await.map_err(|e| CanError::io(format!("{}: writing {cmd:?}", self.name), e))?;
-            w.write_all(b"\r").await.map_err(|e| CanError::io(format!("{}: writing {cmd:?}", self.name), e))?;
-            w.flush().await.map_err(|e| CanError::io(format!("{}: flushing", self.name), e))?;
+            w.write_all(cmd.as_bytes())
+                .await
+                .map_err(|e| CanError::io(format!("{}: writing {cmd:?}", self.name), e))?;
+            w.write_all(b"\r")
+                .await
+                .map_err(|e| CanError::io(format!("{}: writing {cmd:?}", self.name), e))?;
+            w.flush()
+                .await
+                .map_err(|e| CanError::io(format!("{}: flushing", self.name), e))?;
         }
         let deadline = Instant::now() + SETUP_REPLY_WAIT;
         let mut rx = self.rx.lock().await;
@@ -168,7 +179,10 @@ impl<S: SlcanStream> SlcanTransport<S> {
                 Some(true) => return Ok(PeerKind::Acknowledging),
                 Some(false) if refusal_ok => return Ok(PeerKind::Acknowledging),
                 Some(false) => {
-                    return Err(CanError::AdapterRefused { port: self.name.clone(), command: cmd.to_string() });
+                    return Err(CanError::AdapterRefused {
+                        port: self.name.clone(),
+                        command: cmd.to_string(),
+                    });
                 }
                 None => {}
             }
@@ -178,9 +192,16 @@ impl<S: SlcanStream> SlcanTransport<S> {
     fn note(&self, ev: SlcanEvent, queue: &mut VecDeque<ReceivedFrame>) {
         let s = &self.stats;
         match ev {
-            SlcanEvent::Frame { frame, timestamp_ms } => {
+            SlcanEvent::Frame {
+                frame,
+                timestamp_ms,
+            } => {
                 s.frames_rx.fetch_add(1, Ordering::Relaxed);
-                queue.push_back(ReceivedFrame { frame, host_time: Instant::now(), device_time_ms: timestamp_ms });
+                queue.push_back(ReceivedFrame {
+                    frame,
+                    host_time: Instant::now(),
+                    device_time_ms: timestamp_ms,
+                });
             }
             SlcanEvent::Ack => {
                 s.acks.fetch_add(1, Ordering::Relaxed);
@@ -208,8 +229,12 @@ impl<S: SlcanStream> SlcanTransport<S> {
         let (w, buf) = &mut *tx;
         buf.clear();
         encode_frame(&frame, buf);
-        w.write_all(buf).await.map_err(|e| CanError::io(format!("{}: sending frame", self.name), e))?;
-        w.flush().await.map_err(|e| CanError::io(format!("{}: flushing", self.name), e))?;
+        w.write_all(buf)
+            .await
+            .map_err(|e| CanError::io(format!("{}: sending frame", self.name), e))?;
+        w.flush()
+            .await
+            .map_err(|e| CanError::io(format!("{}: flushing", self.name), e))?;
         self.stats.frames_tx.fetch_add(1, Ordering::Relaxed);
         Ok(())
     }
@@ -233,7 +258,11 @@ impl<S: SlcanStream> SlcanTransport<S> {
 
 async fn read_some<S: SlcanStream>(rx: &mut RxState<S>, name: &str) -> Result<usize, CanError> {
     let st = &mut *rx;
-    let n = st.reader.read(&mut st.buf[..]).await.map_err(|e| CanError::io(format!("{name}: reading"), e))?;
+    let n = st
+        .reader
+        .read(&mut st.buf[..])
+        .await
+        .map_err(|e| CanError::io(format!("{name}: reading"), e))?;
     if n == 0 {
         return Err(CanError::Closed(name.to_string()));
     }
@@ -278,7 +307,9 @@ mod tests {
             b.write_all(b"z\rt1232BEEF\r").await.unwrap();
             (seen, b)
         });
-        let t = SlcanTransport::open_stream(a, "test".into(), 500_000).await.unwrap();
+        let t = SlcanTransport::open_stream(a, "test".into(), 500_000)
+            .await
+            .unwrap();
         assert_eq!(t.peer(), PeerKind::Acknowledging);
         let (seen, _b) = adapter.await.unwrap();
         assert_eq!(seen, b"C\rS6\rO\r");
@@ -290,7 +321,9 @@ mod tests {
     #[tokio::test]
     async fn handshake_with_a_silent_peer_and_frames_both_ways() {
         let (a, mut b) = duplex(1024);
-        let t = SlcanTransport::open_stream(a, "test".into(), 1_000_000).await.unwrap();
+        let t = SlcanTransport::open_stream(a, "test".into(), 1_000_000)
+            .await
+            .unwrap();
         assert_eq!(t.peer(), PeerKind::Silent);
         t.send(CanFrame::new(0x80, &[]).unwrap()).await.unwrap();
         let mut buf = vec![0u8; 64];
@@ -323,7 +356,10 @@ mod tests {
                 }
             }
         });
-        let e = SlcanTransport::open_stream(a, "test".into(), 1_000_000).await.err().unwrap();
+        let e = SlcanTransport::open_stream(a, "test".into(), 1_000_000)
+            .await
+            .err()
+            .unwrap();
         assert!(e.to_string().contains("\"S8\""), "{e}");
     }
 

@@ -55,7 +55,10 @@ pub struct SlcanDecoder {
 impl SlcanDecoder {
     /// A decoder with an empty line buffer.
     pub fn new() -> Self {
-        Self { line: Vec::with_capacity(MAX_LINE), overflow: false }
+        Self {
+            line: Vec::with_capacity(MAX_LINE),
+            overflow: false,
+        }
     }
 
     /// Feed one byte; returns the event it completes, if any.
@@ -99,7 +102,8 @@ fn hex_val(b: u8) -> Option<u32> {
 }
 
 fn hex(s: &[u8]) -> Option<u32> {
-    s.iter().try_fold(0u32, |acc, &b| Some((acc << 4) | hex_val(b)?))
+    s.iter()
+        .try_fold(0u32, |acc, &b| Some((acc << 4) | hex_val(b)?))
 }
 
 fn decode_line(line: &[u8]) -> SlcanEvent {
@@ -115,12 +119,22 @@ fn decode_line(line: &[u8]) -> SlcanEvent {
         _ => return SlcanEvent::Other(String::from_utf8_lossy(line).into_owned()),
     };
     match decode_frame(&line[1..], id_len, extended, remote) {
-        Some((frame, timestamp_ms)) => SlcanEvent::Frame { frame, timestamp_ms },
-        None => SlcanEvent::Invalid(InvalidLine::BadFrame(String::from_utf8_lossy(line).into_owned())),
+        Some((frame, timestamp_ms)) => SlcanEvent::Frame {
+            frame,
+            timestamp_ms,
+        },
+        None => SlcanEvent::Invalid(InvalidLine::BadFrame(
+            String::from_utf8_lossy(line).into_owned(),
+        )),
     }
 }
 
-fn decode_frame(body: &[u8], id_len: usize, extended: bool, remote: bool) -> Option<(CanFrame, Option<u16>)> {
+fn decode_frame(
+    body: &[u8],
+    id_len: usize,
+    extended: bool,
+    remote: bool,
+) -> Option<(CanFrame, Option<u16>)> {
     let id = hex(body.get(..id_len)?)?;
     let dlc = hex_val(*body.get(id_len)?)?;
     if dlc > 8 {
@@ -173,7 +187,9 @@ pub fn encode_frame(frame: &CanFrame, out: &mut Vec<u8>) {
 
 /// SLCAN bit-rate command code (`S0`…`S8`) for a CAN bit rate in bit/s, if it is a standard one.
 pub fn bitrate_code(bitrate: u32) -> Option<u8> {
-    const RATES: [u32; 9] = [10_000, 20_000, 50_000, 100_000, 125_000, 250_000, 500_000, 800_000, 1_000_000];
+    const RATES: [u32; 9] = [
+        10_000, 20_000, 50_000, 100_000, 125_000, 250_000, 500_000, 800_000, 1_000_000,
+    ];
     RATES.iter().position(|&r| r == bitrate).map(|i| i as u8)
 }
 
@@ -191,12 +207,21 @@ mod tests {
     #[test]
     fn encodes_the_lawicel_forms() {
         let mut out = Vec::new();
-        encode_frame(&CanFrame::new(0x60A, &[0x40, 0x18, 0x10, 0x01]).unwrap(), &mut out);
-        encode_frame(&CanFrame::with_id(0x1ABCDEF0, true, &[0xFF]).unwrap(), &mut out);
+        encode_frame(
+            &CanFrame::new(0x60A, &[0x40, 0x18, 0x10, 0x01]).unwrap(),
+            &mut out,
+        );
+        encode_frame(
+            &CanFrame::with_id(0x1ABCDEF0, true, &[0xFF]).unwrap(),
+            &mut out,
+        );
         encode_frame(&CanFrame::remote(0x70A, false, 1).unwrap(), &mut out);
         encode_frame(&CanFrame::remote(0x1F, true, 0).unwrap(), &mut out);
         encode_frame(&CanFrame::new(0x080, &[]).unwrap(), &mut out);
-        assert_eq!(out, b"t60A440181001\rT1ABCDEF01FF\rr70A1\rR0000001F0\rt0800\r");
+        assert_eq!(
+            out,
+            b"t60A440181001\rT1ABCDEF01FF\rr70A1\rR0000001F0\rt0800\r"
+        );
     }
 
     #[test]
@@ -213,7 +238,10 @@ mod tests {
         let got: Vec<_> = decode_all(&bytes)
             .into_iter()
             .map(|e| match e {
-                SlcanEvent::Frame { frame, timestamp_ms: None } => frame,
+                SlcanEvent::Frame {
+                    frame,
+                    timestamp_ms: None,
+                } => frame,
                 other => panic!("unexpected {other:?}"),
             })
             .collect();
@@ -229,7 +257,10 @@ mod tests {
         assert_eq!(ev[3], SlcanEvent::Error);
         assert_eq!(
             ev[4],
-            SlcanEvent::Frame { frame: CanFrame::new(0x123, &[0xAB]).unwrap(), timestamp_ms: Some(0x1234) }
+            SlcanEvent::Frame {
+                frame: CanFrame::new(0x123, &[0xAB]).unwrap(),
+                timestamp_ms: Some(0x1234)
+            }
         );
         assert_eq!(ev[5], SlcanEvent::Other("S8".into()));
         assert_eq!(ev[6], SlcanEvent::Other("V1013".into()));
@@ -240,7 +271,11 @@ mod tests {
     fn rejects_malformed_frames_and_resynchronises() {
         let ev = decode_all(b"t12\rt1239\rt123201\rt12G0\rtxyz\r");
         assert_eq!(ev.len(), 5);
-        assert!(ev.iter().all(|e| matches!(e, SlcanEvent::Invalid(InvalidLine::BadFrame(_)))), "{ev:?}");
+        assert!(
+            ev.iter()
+                .all(|e| matches!(e, SlcanEvent::Invalid(InvalidLine::BadFrame(_)))),
+            "{ev:?}"
+        );
         let mut long = vec![b't'; 100];
         long.extend_from_slice(b"\rt0010\r");
         let ev = decode_all(&long);

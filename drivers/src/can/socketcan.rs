@@ -32,15 +32,23 @@ pub fn to_socketcan(frame: &CanFrame) -> Result<socketcan::CanFrame, CanError> {
     let id: Id = if frame.is_extended() {
         ExtendedId::new(frame.id()).map(Id::Extended)
     } else {
-        u16::try_from(frame.id()).ok().and_then(StandardId::new).map(Id::Standard)
+        u16::try_from(frame.id())
+            .ok()
+            .and_then(StandardId::new)
+            .map(Id::Standard)
     }
-    .ok_or(CanError::Frame(super::FrameError::IdOutOfRange { id: frame.id(), extended: frame.is_extended() }))?;
+    .ok_or(CanError::Frame(super::FrameError::IdOutOfRange {
+        id: frame.id(),
+        extended: frame.is_extended(),
+    }))?;
     let out = if frame.is_remote() {
         socketcan::CanFrame::new_remote(id, usize::from(frame.dlc()))
     } else {
         socketcan::CanFrame::new(id, frame.data())
     };
-    out.ok_or(CanError::Frame(super::FrameError::TooLong(usize::from(frame.dlc()))))
+    out.ok_or(CanError::Frame(super::FrameError::TooLong(usize::from(
+        frame.dlc(),
+    ))))
 }
 
 /// Convert a received `socketcan` frame; error frames (bus errors reported by the controller) give
@@ -51,7 +59,9 @@ pub fn from_socketcan(frame: &socketcan::CanFrame) -> Option<CanFrame> {
         socketcan::CanFrame::Remote(_) => {
             CanFrame::remote(frame.raw_id(), frame.is_extended(), frame.dlc() as u8).ok()
         }
-        socketcan::CanFrame::Data(_) => CanFrame::with_id(frame.raw_id(), frame.is_extended(), frame.data()).ok(),
+        socketcan::CanFrame::Data(_) => {
+            CanFrame::with_id(frame.raw_id(), frame.is_extended(), frame.data()).ok()
+        }
     }
 }
 
@@ -66,7 +76,10 @@ impl SocketCanTransport {
     pub fn open(iface: &str) -> Result<Self, CanError> {
         let sock = socketcan::tokio::CanSocket::open(iface)
             .map_err(|e| CanError::io(format!("opening SocketCAN interface {iface}"), e))?;
-        Ok(Self { name: format!("socketcan:{iface}"), sock })
+        Ok(Self {
+            name: format!("socketcan:{iface}"),
+            sock,
+        })
     }
 }
 
@@ -78,9 +91,19 @@ impl<S: RawCanSocket> SocketCanTransport<S> {
 
     async fn recv_frame(&self) -> Result<ReceivedFrame, CanError> {
         loop {
-            let raw = self.sock.read().await.map_err(|e| CanError::io(format!("{}: reading", self.name), e))?;
+            let raw = self
+                .sock
+                .read()
+                .await
+                .map_err(|e| CanError::io(format!("{}: reading", self.name), e))?;
             match from_socketcan(&raw) {
-                Some(frame) => return Ok(ReceivedFrame { frame, host_time: Instant::now(), device_time_ms: None }),
+                Some(frame) => {
+                    return Ok(ReceivedFrame {
+                        frame,
+                        host_time: Instant::now(),
+                        device_time_ms: None,
+                    });
+                }
                 None => tracing::warn!(link = %self.name, "CAN error frame received"),
             }
         }
@@ -91,7 +114,10 @@ impl<S: RawCanSocket> CanTransport for SocketCanTransport<S> {
     fn send(&self, frame: CanFrame) -> BoxFuture<'_, Result<(), CanError>> {
         Box::pin(async move {
             let f = to_socketcan(&frame)?;
-            self.sock.write(f).await.map_err(|e| CanError::io(format!("{}: sending", self.name), e))
+            self.sock
+                .write(f)
+                .await
+                .map_err(|e| CanError::io(format!("{}: sending", self.name), e))
         })
     }
 
@@ -124,7 +150,9 @@ mod tests {
         }
         fn read(&self) -> BoxFuture<'_, io::Result<socketcan::CanFrame>> {
             let next = self.to_read.lock().unwrap().pop();
-            Box::pin(async move { next.ok_or_else(|| io::Error::new(io::ErrorKind::UnexpectedEof, "script done")) })
+            Box::pin(async move {
+                next.ok_or_else(|| io::Error::new(io::ErrorKind::UnexpectedEof, "script done"))
+            })
         }
     }
 
@@ -143,16 +171,29 @@ mod tests {
 
     #[tokio::test]
     async fn transport_sends_and_skips_error_frames() {
-        let err = socketcan::CanFrame::Error(socketcan::CanErrorFrame::new_error(0x004, &[0; 8]).unwrap());
+        let err = socketcan::CanFrame::Error(
+            socketcan::CanErrorFrame::new_error(0x004, &[0; 8]).unwrap(),
+        );
         let data = to_socketcan(&CanFrame::new(0x181, &[7]).unwrap()).unwrap();
-        let fake = Fake { to_read: Mutex::new(vec![data, err]), ..Default::default() };
+        let fake = Fake {
+            to_read: Mutex::new(vec![data, err]),
+            ..Default::default()
+        };
         let t = SocketCanTransport::with_socket("fake".into(), fake);
-        t.send(CanFrame::new(0x201, &[1, 2]).unwrap()).await.unwrap();
+        t.send(CanFrame::new(0x201, &[1, 2]).unwrap())
+            .await
+            .unwrap();
         let got = t.recv().await.unwrap();
         assert_eq!(got.frame, CanFrame::new(0x181, &[7]).unwrap());
-        assert!(t.recv().await.is_err(), "end of script surfaces as an I/O error");
+        assert!(
+            t.recv().await.is_err(),
+            "end of script surfaces as an I/O error"
+        );
         let w = t.sock.written.lock().unwrap();
         assert_eq!(w.len(), 1);
-        assert_eq!(from_socketcan(&w[0]), Some(CanFrame::new(0x201, &[1, 2]).unwrap()));
+        assert_eq!(
+            from_socketcan(&w[0]),
+            Some(CanFrame::new(0x201, &[1, 2]).unwrap())
+        );
     }
 }

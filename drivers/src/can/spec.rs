@@ -34,20 +34,30 @@ impl FromStr for CanSpec {
     type Err = CanError;
 
     fn from_str(s: &str) -> Result<Self, Self::Err> {
-        let bad = |reason: &str| CanError::Spec { spec: s.to_string(), reason: reason.to_string() };
-        let (kind, rest) =
-            s.split_once(':').ok_or_else(|| bad("expected socketcan:IFACE, slcan:PORT[@BAUD] or virtual:NAME"))?;
+        let bad = |reason: &str| CanError::Spec {
+            spec: s.to_string(),
+            reason: reason.to_string(),
+        };
+        let (kind, rest) = s
+            .split_once(':')
+            .ok_or_else(|| bad("expected socketcan:IFACE, slcan:PORT[@BAUD] or virtual:NAME"))?;
         if rest.is_empty() {
             return Err(bad("nothing after the colon"));
         }
         match kind {
-            "socketcan" => Ok(Self::SocketCan { interface: rest.to_string() }),
-            "virtual" => Ok(Self::Virtual { name: rest.to_string() }),
+            "socketcan" => Ok(Self::SocketCan {
+                interface: rest.to_string(),
+            }),
+            "virtual" => Ok(Self::Virtual {
+                name: rest.to_string(),
+            }),
             "slcan" => {
                 let (port, baud) = match rest.rsplit_once('@') {
                     Some((p, b)) => {
                         let baud = b.parse::<u32>().ok().filter(|&b| b > 0).ok_or_else(|| {
-                            bad(&format!("baud rate {b:?} after '@' is not a positive integer"))
+                            bad(&format!(
+                                "baud rate {b:?} after '@' is not a positive integer"
+                            ))
                         })?;
                         (p, baud)
                     }
@@ -56,9 +66,14 @@ impl FromStr for CanSpec {
                 if port.is_empty() {
                     return Err(bad("empty serial port path"));
                 }
-                Ok(Self::Slcan { port: port.to_string(), baud })
+                Ok(Self::Slcan {
+                    port: port.to_string(),
+                    baud,
+                })
             }
-            other => Err(bad(&format!("unknown transport {other:?} (socketcan, slcan or virtual)"))),
+            other => Err(bad(&format!(
+                "unknown transport {other:?} (socketcan, slcan or virtual)"
+            ))),
         }
     }
 }
@@ -79,16 +94,32 @@ mod tests {
 
     #[test]
     fn parses_every_form() {
-        assert_eq!("socketcan:can0".parse::<CanSpec>().unwrap(), CanSpec::SocketCan { interface: "can0".into() });
+        assert_eq!(
+            "socketcan:can0".parse::<CanSpec>().unwrap(),
+            CanSpec::SocketCan {
+                interface: "can0".into()
+            }
+        );
         assert_eq!(
             "slcan:/dev/ttyACM0".parse::<CanSpec>().unwrap(),
-            CanSpec::Slcan { port: "/dev/ttyACM0".into(), baud: DEFAULT_SLCAN_BAUD }
+            CanSpec::Slcan {
+                port: "/dev/ttyACM0".into(),
+                baud: DEFAULT_SLCAN_BAUD
+            }
         );
         assert_eq!(
             "slcan:/dev/ttyACM0@921600".parse::<CanSpec>().unwrap(),
-            CanSpec::Slcan { port: "/dev/ttyACM0".into(), baud: 921_600 }
+            CanSpec::Slcan {
+                port: "/dev/ttyACM0".into(),
+                baud: 921_600
+            }
         );
-        assert_eq!("virtual:bench".parse::<CanSpec>().unwrap(), CanSpec::Virtual { name: "bench".into() });
+        assert_eq!(
+            "virtual:bench".parse::<CanSpec>().unwrap(),
+            CanSpec::Virtual {
+                name: "bench".into()
+            }
+        );
     }
 
     #[test]

@@ -36,7 +36,10 @@ impl VirtualBus {
     /// Join (creating if needed) the bus called `name`.
     pub fn join(name: &str) -> Self {
         let mut reg = registry().lock().unwrap_or_else(|p| p.into_inner());
-        let tx = reg.entry(name.to_string()).or_insert_with(|| broadcast::channel(BUS_CAPACITY).0).clone();
+        let tx = reg
+            .entry(name.to_string())
+            .or_insert_with(|| broadcast::channel(BUS_CAPACITY).0)
+            .clone();
         let rx = tx.subscribe();
         Self {
             name: name.to_string(),
@@ -58,13 +61,19 @@ impl VirtualBus {
             match rx.recv().await {
                 Ok((from, _, _)) if from == self.port => continue,
                 Ok((_, frame, sent)) => {
-                    return Ok(ReceivedFrame { frame, host_time: sent.max(Instant::now()), device_time_ms: None });
+                    return Ok(ReceivedFrame {
+                        frame,
+                        host_time: sent.max(Instant::now()),
+                        device_time_ms: None,
+                    });
                 }
                 Err(broadcast::error::RecvError::Lagged(n)) => {
                     self.lost.fetch_add(n, Ordering::Relaxed);
                     tracing::warn!(bus = %self.name, lost = n, "virtual CAN port fell behind");
                 }
-                Err(broadcast::error::RecvError::Closed) => return Err(CanError::Closed(self.describe())),
+                Err(broadcast::error::RecvError::Closed) => {
+                    return Err(CanError::Closed(self.describe()));
+                }
             }
         }
     }

@@ -99,7 +99,9 @@ impl AbortCode {
             0x0601_0002 => "attempt to write a read-only object",
             0x0602_0000 => "object does not exist in the object dictionary",
             0x0604_0041 => "object cannot be mapped to the PDO",
-            0x0604_0042 => "the number and length of the objects to be mapped would exceed the PDO length",
+            0x0604_0042 => {
+                "the number and length of the objects to be mapped would exceed the PDO length"
+            }
             0x0604_0043 => "general parameter incompatibility",
             0x0604_0047 => "general internal incompatibility in the device",
             0x0606_0000 => "access failed due to a hardware error",
@@ -114,9 +116,15 @@ impl AbortCode {
             0x060A_0023 => "resource not available: SDO connection",
             0x0800_0000 => "general error",
             0x0800_0020 => "data cannot be transferred or stored to the application",
-            0x0800_0021 => "data cannot be transferred or stored to the application because of local control",
-            0x0800_0022 => "data cannot be transferred or stored to the application because of the present device state",
-            0x0800_0023 => "object dictionary dynamic generation failed or no object dictionary is present",
+            0x0800_0021 => {
+                "data cannot be transferred or stored to the application because of local control"
+            }
+            0x0800_0022 => {
+                "data cannot be transferred or stored to the application because of the present device state"
+            }
+            0x0800_0023 => {
+                "object dictionary dynamic generation failed or no object dictionary is present"
+            }
             0x0800_0024 => "no data available",
             _ => return None,
         })
@@ -127,7 +135,11 @@ impl fmt::Display for AbortCode {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self.description() {
             Some(d) => write!(f, "{:#010x} ({d})", self.0),
-            None => write!(f, "{:#010x} (manufacturer-specific or unknown abort code)", self.0),
+            None => write!(
+                f,
+                "{:#010x} (manufacturer-specific or unknown abort code)",
+                self.0
+            ),
         }
     }
 }
@@ -140,7 +152,9 @@ mod tests {
     fn every_known_code_has_a_distinct_message() {
         let mut seen = std::collections::HashSet::new();
         for c in AbortCode::KNOWN {
-            let d = c.description().unwrap_or_else(|| panic!("{:#x} undescribed", c.0));
+            let d = c
+                .description()
+                .unwrap_or_else(|| panic!("{:#x} undescribed", c.0));
             assert!(seen.insert(d), "duplicate message {d}");
             assert!(c.to_string().contains(d));
         }

@@ -14,7 +14,11 @@ pub struct BadNodeId(pub u32);
 impl NodeId {
     /// A node id, if it is in 1…127.
     pub fn new(id: u8) -> Result<Self, BadNodeId> {
-        if (1..=127).contains(&id) { Ok(Self(id)) } else { Err(BadNodeId(u32::from(id))) }
+        if (1..=127).contains(&id) {
+            Ok(Self(id))
+        } else {
+            Err(BadNodeId(u32::from(id)))
+        }
     }
     /// The raw id.
     pub fn get(self) -> u8 {
@@ -100,7 +104,9 @@ pub enum CobKind {
 
 /// Classify an 11-bit COB-ID.
 pub fn classify(cob: u32) -> CobKind {
-    let Ok(cob) = u16::try_from(cob) else { return CobKind::Other };
+    let Ok(cob) = u16::try_from(cob) else {
+        return CobKind::Other;
+    };
     if cob == NMT {
         return CobKind::Nmt;
     }
@@ -108,7 +114,9 @@ pub fn classify(cob: u32) -> CobKind {
         return CobKind::Sync;
     }
     let func = cob & 0x780;
-    let Ok(node) = NodeId::new((cob & 0x7F) as u8) else { return CobKind::Other };
+    let Ok(node) = NodeId::new((cob & 0x7F) as u8) else {
+        return CobKind::Other;
+    };
     match func {
         0x080 => CobKind::Emcy(node),
         0x180 => CobKind::Tpdo(1, node),

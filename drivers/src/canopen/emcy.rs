@@ -27,7 +27,11 @@ impl Emergency {
         for (i, b) in d.iter().skip(3).take(5).enumerate() {
             vendor[i] = *b;
         }
-        Some(Self { code: u16::from_le_bytes([d[0], d[1]]), register: d[2], vendor })
+        Some(Self {
+            code: u16::from_le_bytes([d[0], d[1]]),
+            register: d[2],
+            vendor,
+        })
     }
 
     /// Encode to the 8 data bytes of an EMCY frame.
@@ -49,15 +53,32 @@ impl Emergency {
 
     /// Names of the error-register bits that are set.
     pub fn register_bits(&self) -> Vec<&'static str> {
-        const NAMES: [&str; 8] =
-            ["generic", "current", "voltage", "temperature", "communication", "device profile", "reserved", "manufacturer"];
-        (0..8).filter(|i| self.register & (1 << i) != 0).map(|i| NAMES[i]).collect()
+        const NAMES: [&str; 8] = [
+            "generic",
+            "current",
+            "voltage",
+            "temperature",
+            "communication",
+            "device profile",
+            "reserved",
+            "manufacturer",
+        ];
+        (0..8)
+            .filter(|i| self.register & (1 << i) != 0)
+            .map(|i| NAMES[i])
+            .collect()
     }
 }
 
 impl fmt::Display for Emergency {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        write!(f, "EMCY {:#06x} ({}), error register {:#04x}", self.code, self.description(), self.register)?;
+        write!(
+            f,
+            "EMCY {:#06x} ({}), error register {:#04x}",
+            self.code,
+            self.description(),
+            self.register
+        )?;
         let bits = self.register_bits();
         if !bits.is_empty() {
             write!(f, " [{}]", bits.join(", "))?;
@@ -119,8 +140,19 @@ mod tests {
         let s = e.to_string();
         assert!(s.contains("over-current") && s.contains("0x2310"), "{s}");
         assert!(Emergency::decode(&CanFrame::new(0x85, &[1, 2]).unwrap()).is_none());
-        assert_eq!(describe_error_code(0x2399), "current error", "class fallback");
+        assert_eq!(
+            describe_error_code(0x2399),
+            "current error",
+            "class fallback"
+        );
         assert_eq!(describe_error_code(0xFF12), "device-specific error");
-        assert!(Emergency { code: 0, register: 0, vendor: [0; 5] }.is_reset());
+        assert!(
+            Emergency {
+                code: 0,
+                register: 0,
+                vendor: [0; 5]
+            }
+            .is_reset()
+        );
     }
 }

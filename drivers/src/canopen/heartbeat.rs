@@ -42,7 +42,14 @@ pub struct HeartbeatConsumer {
 impl HeartbeatConsumer {
     /// Start monitoring `node` at `now` with `timeout` (the node must beat within it).
     pub fn new(node: NodeId, timeout: Duration, now: Instant) -> Self {
-        Self { node, timeout, reference: now, ever_seen: false, state: None, lost: false }
+        Self {
+            node,
+            timeout,
+            reference: now,
+            ever_seen: false,
+            state: None,
+            lost: false,
+        }
     }
 
     /// The last reported NMT state.
@@ -98,7 +105,11 @@ impl HeartbeatConsumer {
             return None;
         }
         self.lost = true;
-        Some(HeartbeatLost { node: self.node, silent_for: now.duration_since(self.reference), ever_seen: self.ever_seen })
+        Some(HeartbeatLost {
+            node: self.node,
+            silent_for: now.duration_since(self.reference),
+            ever_seen: self.ever_seen,
+        })
     }
 }
 
@@ -117,14 +128,20 @@ mod tests {
         let ms = Duration::from_millis;
         let mut c = HeartbeatConsumer::new(n, ms(100), t0);
         assert_eq!(c.on_frame(&hb(0x00), t0), Some(HeartbeatEvent::BootUp));
-        assert_eq!(c.on_frame(&hb(0x7F), t0 + ms(50)), Some(HeartbeatEvent::StateChanged(NmtState::PreOperational)));
+        assert_eq!(
+            c.on_frame(&hb(0x7F), t0 + ms(50)),
+            Some(HeartbeatEvent::StateChanged(NmtState::PreOperational))
+        );
         assert_eq!(c.on_frame(&hb(0x7F), t0 + ms(100)), None);
         assert_eq!(c.check(t0 + ms(199)), None, "not before the timeout");
         let lost = c.check(t0 + ms(200)).unwrap();
         assert_eq!(lost.silent_for, ms(100));
         assert!(lost.ever_seen);
         assert_eq!(c.check(t0 + ms(300)), None, "reported once");
-        assert_eq!(c.on_frame(&hb(0x05), t0 + ms(310)), Some(HeartbeatEvent::Recovered(NmtState::Operational)));
+        assert_eq!(
+            c.on_frame(&hb(0x05), t0 + ms(310)),
+            Some(HeartbeatEvent::Recovered(NmtState::Operational))
+        );
         assert!(!c.is_lost());
     }
 
@@ -133,7 +150,11 @@ mod tests {
         let n = NodeId::new(5).unwrap();
         let t0 = Instant::now();
         let mut c = HeartbeatConsumer::new(n, Duration::from_millis(50), t0);
-        assert!(c.on_frame(&CanFrame::new(0x706, &[5]).unwrap(), t0).is_none(), "other node ignored");
+        assert!(
+            c.on_frame(&CanFrame::new(0x706, &[5]).unwrap(), t0)
+                .is_none(),
+            "other node ignored"
+        );
         let lost = c.check(t0 + Duration::from_millis(60)).unwrap();
         assert!(!lost.ever_seen);
     }

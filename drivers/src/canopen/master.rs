@@ -43,7 +43,9 @@ pub enum MasterError {
     #[error("CANopen master stopped: {0}")]
     Stopped(String),
     /// An SDO read returned the wrong number of bytes for the expected type.
-    #[error("reading {index:#06x}:{subindex:02x} on node {node}: expected {expected} bytes, got {got}")]
+    #[error(
+        "reading {index:#06x}:{subindex:02x} on node {node}: expected {expected} bytes, got {got}"
+    )]
     UnexpectedLength {
         /// Node.
         node: u8,
@@ -155,7 +157,13 @@ impl Master {
             tokio::spawn(tx_task(inner.clone(), rx)),
             tokio::spawn(watchdog_task(inner.clone())),
         ];
-        Self { inner, tx, sdo: Arc::default(), sdo_timeout, _tasks: Arc::new(Tasks(tasks)) }
+        Self {
+            inner,
+            tx,
+            sdo: Arc::default(),
+            sdo_timeout,
+            _tasks: Arc::new(Tasks(tasks)),
+        }
     }
 
     /// Description of the link.
@@ -188,7 +196,10 @@ impl Master {
     /// Queue a frame, waiting for queue space.
     pub async fn send(&self, frame: CanFrame) -> Result<(), MasterError> {
         self.check_up()?;
-        self.tx.send(frame).await.map_err(|_| MasterError::Stopped("send task ended".into()))
+        self.tx
+            .send(frame)
+            .await
+            .map_err(|_| MasterError::Stopped("send task ended".into()))
     }
 
     /// Send an NMT command to `node` (`None`: all nodes).
@@ -198,7 +209,10 @@ impl Master {
 
     /// Start monitoring `node`'s heartbeat with `timeout` from now (replaces earlier monitoring).
     pub fn monitor_heartbeat(&self, node: NodeId, timeout: Duration) {
-        lock(&self.inner.heartbeats).insert(node.get(), HeartbeatConsumer::new(node, timeout, Instant::now()));
+        lock(&self.inner.heartbeats).insert(
+            node.get(),
+            HeartbeatConsumer::new(node, timeout, Instant::now()),
+        );
     }
 
     /// Stop monitoring `node`'s heartbeat.
@@ -208,12 +222,16 @@ impl Master {
 
     /// The last NMT state `node`'s heartbeat reported, if monitored and seen.
     pub fn heartbeat_state(&self, node: NodeId) -> Option<NmtState> {
-        lock(&self.inner.heartbeats).get(&node.get()).and_then(HeartbeatConsumer::state)
+        lock(&self.inner.heartbeats)
+            .get(&node.get())
+            .and_then(HeartbeatConsumer::state)
     }
 
     /// Time of `node`'s last heartbeat, if monitored.
     pub fn last_heartbeat(&self, node: NodeId) -> Option<Instant> {
-        lock(&self.inner.heartbeats).get(&node.get()).map(HeartbeatConsumer::last_seen)
+        lock(&self.inner.heartbeats)
+            .get(&node.get())
+            .map(HeartbeatConsumer::last_seen)
     }
 
     /// The newest frame received on PDO COB-ID `cob_id` (non-blocking).
@@ -222,7 +240,12 @@ impl Master {
     }
 
     /// Wait until a PDO on `cob_id` received after `after` is available, up to `timeout`.
-    pub async fn wait_pdo(&self, cob_id: u16, after: Instant, timeout: Duration) -> Option<ReceivedFrame> {
+    pub async fn wait_pdo(
+        &self,
+        cob_id: u16,
+        after: Instant,
+        timeout: Duration,
+    ) -> Option<ReceivedFrame> {
         let deadline = tokio::time::Instant::now() + timeout;
         loop {
             let notified = self.inner.pdo_notify.notified();
@@ -243,12 +266,22 @@ impl Master {
             .or_insert_with(|| {
                 let (tx, rx) = mpsc::unbounded_channel();
                 lock(&self.inner.sdo_routes).insert(node.get(), tx);
-                Arc::new(tokio::sync::Mutex::new(SdoChannel { client: SdoClient::new(node, self.sdo_timeout), rx }))
+                Arc::new(tokio::sync::Mutex::new(SdoChannel {
+                    client: SdoClient::new(node, self.sdo_timeout),
+                    rx,
+                }))
             })
             .clone()
     }
 
-    async fn sdo_transfer(&self, node: NodeId, upload: bool, index: u16, sub: u8, data: &[u8]) -> Result<Vec<u8>, MasterError> {
+    async fn sdo_transfer(
+        &self,
+        node: NodeId,
+        upload: bool,
+        index: u16,
+        sub: u8,
+        data: &[u8],
+    ) -> Result<Vec<u8>, MasterError> {
         self.check_up()?;
         let ch = self.sdo_channel(node).await;
         let mut ch = ch.lock().await;
@@ -261,7 +294,11 @@ impl Master {
         }
         while ch.rx.try_recv().is_ok() {}
         let now = Instant::now();
-        let first = if upload { ch.client.upload(index, sub, now)? } else { ch.client.download(index, sub, data, now)? };
+        let first = if upload {
+            ch.client.upload(index, sub, now)?
+        } else {
+            ch.client.download(index, sub, data, now)?
+        };
         self.send(first).await?;
         loop {
             let deadline = ch.client.deadline().unwrap_or_else(Instant::now);
@@ -280,16 +317,34 @@ impl Master {
     }
 
     /// SDO upload (read) of `index:sub`.
-    pub async fn sdo_upload(&self, node: NodeId, index: u16, sub: u8) -> Result<Vec<u8>, MasterError> {
+    pub async fn sdo_upload(
+        &self,
+        node: NodeId,
+        index: u16,
+        sub: u8,
+    ) -> Result<Vec<u8>, MasterError> {
         self.sdo_transfer(node, true, index, sub, &[]).await
     }
 
     /// SDO download (write) of `data` to `index:sub`.
-    pub async fn sdo_download(&self, node: NodeId, index: u16, sub: u8, data: &[u8]) -> Result<(), MasterError> {
-        self.sdo_transfer(node, false, index, sub, data).await.map(|_| ())
+    pub async fn sdo_download(
+        &self,
+        node: NodeId,
+        index: u16,
+        sub: u8,
+        data: &[u8],
+    ) -> Result<(), MasterError> {
+        self.sdo_transfer(node, false, index, sub, data)
+            .await
+            .map(|_| ())
     }
 
-    async fn read_n<const N: usize>(&self, node: NodeId, index: u16, sub: u8) -> Result<[u8; N], MasterError> {
+    async fn read_n<const N: usize>(
+        &self,
+        node: NodeId,
+        index: u16,
+        sub: u8,
+    ) -> Result<[u8; N], MasterError> {
         let v = self.sdo_upload(node, index, sub).await?;
         <[u8; N]>::try_from(v.as_slice()).map_err(|_| MasterError::UnexpectedLength {
             node: node.get(),
@@ -320,12 +375,14 @@ impl Master {
     /// Configure a PDO by SDO the CiA 301 way (see [`PdoMapping::configuration_writes`]).
     pub async fn configure_pdo(&self, node: NodeId, pdo: &PdoMapping) -> Result<(), MasterError> {
         for w in pdo.configuration_writes() {
-            self.sdo_download(node, w.index, w.subindex, &w.data).await.map_err(|e| MasterError::PdoConfig {
-                node: node.get(),
-                cob_id: pdo.cob_id,
-                purpose: w.purpose,
-                source: Box::new(e),
-            })?;
+            self.sdo_download(node, w.index, w.subindex, &w.data)
+                .await
+                .map_err(|e| MasterError::PdoConfig {
+                    node: node.get(),
+                    cob_id: pdo.cob_id,
+                    purpose: w.purpose,
+                    source: Box::new(e),
+                })?;
         }
         Ok(())
     }
@@ -357,11 +414,17 @@ async fn rx_task(inner: Arc<Inner>) {
             }
             CobKind::Emcy(node) => {
                 if let Some(emcy) = Emergency::decode(&f.frame) {
-                    let _ = inner.events.send(MasterEvent::Emergency { node, emcy, at: f.host_time });
+                    let _ = inner.events.send(MasterEvent::Emergency {
+                        node,
+                        emcy,
+                        at: f.host_time,
+                    });
                 }
             }
             CobKind::Heartbeat(node) => {
-                let ev = lock(&inner.heartbeats).get_mut(&node.get()).and_then(|c| c.on_frame(&f.frame, f.host_time));
+                let ev = lock(&inner.heartbeats)
+                    .get_mut(&node.get())
+                    .and_then(|c| c.on_frame(&f.frame, f.host_time));
                 if let Some(event) = ev {
                     let _ = inner.events.send(MasterEvent::Heartbeat { node, event });
                 }
@@ -388,7 +451,10 @@ async fn watchdog_task(inner: Arc<Inner>) {
     loop {
         tick.tick().await;
         let now = Instant::now();
-        let lost: Vec<HeartbeatLost> = lock(&inner.heartbeats).values_mut().filter_map(|c| c.check(now)).collect();
+        let lost: Vec<HeartbeatLost> = lock(&inner.heartbeats)
+            .values_mut()
+            .filter_map(|c| c.check(now))
+            .collect();
         for l in lost {
             let _ = inner.events.send(MasterEvent::HeartbeatLost(l));
         }

@@ -125,9 +125,18 @@ mod tests {
 
     #[test]
     fn heartbeat_states_decode() {
-        for s in [NmtState::BootUp, NmtState::Stopped, NmtState::Operational, NmtState::PreOperational] {
+        for s in [
+            NmtState::BootUp,
+            NmtState::Stopped,
+            NmtState::Operational,
+            NmtState::PreOperational,
+        ] {
             assert_eq!(NmtState::from_byte(s.to_byte()), s);
-            assert_eq!(NmtState::from_byte(s.to_byte() | 0x80), s, "toggle bit ignored");
+            assert_eq!(
+                NmtState::from_byte(s.to_byte() | 0x80),
+                s,
+                "toggle bit ignored"
+            );
         }
         assert_eq!(NmtState::from_byte(0x33), NmtState::Unknown(0x33));
     }

@@ -31,7 +31,11 @@ pub struct MappedObject {
 impl MappedObject {
     /// A mapping entry.
     pub const fn new(index: u16, subindex: u8, bits: u8) -> Self {
-        Self { index, subindex, bits }
+        Self {
+            index,
+            subindex,
+            bits,
+        }
     }
     /// The 32-bit mapping entry value `index << 16 | subindex << 8 | bits`.
     pub fn entry(self) -> u32 {
@@ -39,7 +43,11 @@ impl MappedObject {
     }
     /// Decode a mapping entry value.
     pub fn from_entry(v: u32) -> Self {
-        Self { index: (v >> 16) as u16, subindex: (v >> 8) as u8, bits: v as u8 }
+        Self {
+            index: (v >> 16) as u16,
+            subindex: (v >> 8) as u8,
+            bits: v as u8,
+        }
     }
 }
 
@@ -102,25 +110,44 @@ pub struct PdoMapping {
 
 impl PdoMapping {
     /// A synchronous PDO with the default COB-ID of `node`.
-    pub fn synchronous(kind: PdoKind, number: u8, node: NodeId, objects: Vec<MappedObject>) -> Result<Self, PdoError> {
+    pub fn synchronous(
+        kind: PdoKind,
+        number: u8,
+        node: NodeId,
+        objects: Vec<MappedObject>,
+    ) -> Result<Self, PdoError> {
         let cob_id = match kind {
             PdoKind::Receive => node.rpdo(number),
             PdoKind::Transmit => node.tpdo(number),
         };
-        let m = Self { kind, number: number.clamp(1, 4), cob_id, transmission_type: TRANSMISSION_EVERY_SYNC, objects };
+        let m = Self {
+            kind,
+            number: number.clamp(1, 4),
+            cob_id,
+            transmission_type: TRANSMISSION_EVERY_SYNC,
+            objects,
+        };
         m.payload_len()?;
         Ok(m)
     }
 
     /// Communication parameter object (0x1400 / 0x1800 + number − 1).
     pub fn comm_index(&self) -> u16 {
-        let base = if self.kind == PdoKind::Receive { 0x1400 } else { 0x1800 };
+        let base = if self.kind == PdoKind::Receive {
+            0x1400
+        } else {
+            0x1800
+        };
         base + u16::from(self.number.clamp(1, 4) - 1)
     }
 
     /// Mapping parameter object (0x1600 / 0x1A00 + number − 1).
     pub fn map_index(&self) -> u16 {
-        let base = if self.kind == PdoKind::Receive { 0x1600 } else { 0x1A00 };
+        let base = if self.kind == PdoKind::Receive {
+            0x1600
+        } else {
+            0x1A00
+        };
         base + u16::from(self.number.clamp(1, 4) - 1)
     }
 
@@ -143,11 +170,23 @@ impl PdoMapping {
             SdoWrite {
                 index: comm,
                 subindex: 1,
-                data: (u32::from(self.cob_id) | COB_INVALID).to_le_bytes().to_vec(),
+                data: (u32::from(self.cob_id) | COB_INVALID)
+                    .to_le_bytes()
+                    .to_vec(),
                 purpose: "invalidate the PDO COB-ID",
             },
-            SdoWrite { index: comm, subindex: 2, data: vec![self.transmission_type], purpose: "set the transmission type" },
-            SdoWrite { index: map, subindex: 0, data: vec![0], purpose: "zero the mapping count" },
+            SdoWrite {
+                index: comm,
+                subindex: 2,
+                data: vec![self.transmission_type],
+                purpose: "set the transmission type",
+            },
+            SdoWrite {
+                index: map,
+                subindex: 0,
+                data: vec![0],
+                purpose: "zero the mapping count",
+            },
         ];
         for (i, o) in self.objects.iter().enumerate() {
             w.push(SdoWrite {
@@ -157,7 +196,12 @@ impl PdoMapping {
                 purpose: "write a mapping entry",
             });
         }
-        w.push(SdoWrite { index: map, subindex: 0, data: vec![self.objects.len() as u8], purpose: "set the mapping count" });
+        w.push(SdoWrite {
+            index: map,
+            subindex: 0,
+            data: vec![self.objects.len() as u8],
+            purpose: "set the mapping count",
+        });
         w.push(SdoWrite {
             index: comm,
             subindex: 1,
@@ -170,7 +214,10 @@ impl PdoMapping {
     /// Pack raw values (one per mapped object, little-endian, truncated to each object's width).
     pub fn pack(&self, values: &[u64]) -> Result<CanFrame, PdoError> {
         if values.len() != self.objects.len() {
-            return Err(PdoError::ValueCount { got: values.len(), expected: self.objects.len() });
+            return Err(PdoError::ValueCount {
+                got: values.len(),
+                expected: self.objects.len(),
+            });
         }
         let len = self.payload_len()?;
         let mut data = [0u8; 8];
@@ -187,7 +234,11 @@ impl PdoMapping {
     pub fn unpack(&self, data: &[u8]) -> Result<Vec<u64>, PdoError> {
         let len = self.payload_len()?;
         if data.len() != len {
-            return Err(PdoError::PayloadLength { cob_id: self.cob_id, got: data.len(), expected: len });
+            return Err(PdoError::PayloadLength {
+                cob_id: self.cob_id,
+                got: data.len(),
+                expected: len,
+            });
         }
         let mut at = 0;
         Ok(self
@@ -220,7 +271,10 @@ mod tests {
             PdoKind::Transmit,
             1,
             n,
-            vec![MappedObject::new(0x6041, 0, 16), MappedObject::new(0x6064, 0, 32)],
+            vec![
+                MappedObject::new(0x6041, 0, 16),
+                MappedObject::new(0x6064, 0, 32),
+            ],
         )
         .unwrap()
     }
@@ -228,7 +282,10 @@ mod tests {
     #[test]
     fn configuration_follows_cia_301_order() {
         let w = tpdo1().configuration_writes();
-        let seq: Vec<(u16, u8, Vec<u8>)> = w.iter().map(|x| (x.index, x.subindex, x.data.clone())).collect();
+        let seq: Vec<(u16, u8, Vec<u8>)> = w
+            .iter()
+            .map(|x| (x.index, x.subindex, x.data.clone()))
+            .collect();
         assert_eq!(
             seq,
             vec![
@@ -252,7 +309,10 @@ mod tests {
         let v = m.unpack(f.data()).unwrap();
         assert_eq!(v[0], 0x0637);
         assert_eq!(sign_extend(v[1], 32), -123_456);
-        assert!(matches!(m.unpack(&[0; 5]), Err(PdoError::PayloadLength { .. })));
+        assert!(matches!(
+            m.unpack(&[0; 5]),
+            Err(PdoError::PayloadLength { .. })
+        ));
         assert!(matches!(m.pack(&[1]), Err(PdoError::ValueCount { .. })));
     }
 
@@ -261,6 +321,9 @@ mod tests {
         let n = NodeId::new(2).unwrap();
         let objs = vec![MappedObject::new(0x6064, 0, 32); 3];
         assert!(PdoMapping::synchronous(PdoKind::Receive, 1, n, objs).is_err());
-        assert_eq!(MappedObject::from_entry(0x6071_0010), MappedObject::new(0x6071, 0, 16));
+        assert_eq!(
+            MappedObject::from_entry(0x6071_0010),
+            MappedObject::new(0x6071, 0, 16)
+        );
     }
 }

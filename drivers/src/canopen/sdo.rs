@@ -101,9 +101,21 @@ pub struct SdoStep {
 #[derive(Debug, Clone)]
 enum Phase {
     UploadInit,
-    UploadSegments { toggle: bool, data: Vec<u8>, size: Option<usize> },
-    DownloadInit { data: Vec<u8>, expedited: bool },
-    DownloadSegments { data: Vec<u8>, offset: usize, toggle: bool, last_sent: bool },
+    UploadSegments {
+        toggle: bool,
+        data: Vec<u8>,
+        size: Option<usize>,
+    },
+    DownloadInit {
+        data: Vec<u8>,
+        expedited: bool,
+    },
+    DownloadSegments {
+        data: Vec<u8>,
+        offset: usize,
+        toggle: bool,
+        last_sent: bool,
+    },
 }
 
 #[derive(Debug, Clone)]
@@ -142,7 +154,11 @@ pub fn abort_bytes(index: u16, subindex: u8, code: AbortCode) -> [u8; 8] {
 impl SdoClient {
     /// A client for `node` with response timeout `timeout`.
     pub fn new(node: NodeId, timeout: Duration) -> Self {
-        Self { node, timeout, transfer: None }
+        Self {
+            node,
+            timeout,
+            transfer: None,
+        }
     }
 
     /// The node this client talks to.
@@ -167,17 +183,31 @@ impl SdoClient {
         }
         let mut b = [0x40, 0, 0, 0, 0, 0, 0, 0];
         mux(&mut b, index, subindex);
-        self.transfer = Some(Transfer { index, subindex, deadline: now + self.timeout, phase: Phase::UploadInit });
+        self.transfer = Some(Transfer {
+            index,
+            subindex,
+            deadline: now + self.timeout,
+            phase: Phase::UploadInit,
+        });
         Ok(frame(self.node, b))
     }
 
     /// Start writing `data` to `index:subindex` (expedited up to 4 bytes, segmented above).
-    pub fn download(&mut self, index: u16, subindex: u8, data: &[u8], now: Instant) -> Result<CanFrame, SdoError> {
+    pub fn download(
+        &mut self,
+        index: u16,
+        subindex: u8,
+        data: &[u8],
+        now: Instant,
+    ) -> Result<CanFrame, SdoError> {
         if self.is_busy() {
             return Err(SdoError::Busy(self.node.get()));
         }
         if data.is_empty() || data.len() > MAX_UPLOAD {
-            return Err(SdoError::BadLength { len: data.len(), max: MAX_UPLOAD });
+            return Err(SdoError::BadLength {
+                len: data.len(),
+                max: MAX_UPLOAD,
+            });
         }
         let mut b = [0u8; 8];
         mux(&mut b, index, subindex);
@@ -193,7 +223,10 @@ impl SdoClient {
             index,
             subindex,
             deadline: now + self.timeout,
-            phase: Phase::DownloadInit { data: data.to_vec(), expedited },
+            phase: Phase::DownloadInit {
+                data: data.to_vec(),
+                expedited,
+            },
         });
         Ok(frame(self.node, b))
     }
@@ -201,7 +234,9 @@ impl SdoClient {
     /// Check the timeout; after the deadline the client aborts with code 0x05040000.
     pub fn poll(&mut self, now: Instant) -> SdoStep {
         match &self.transfer {
-            Some(t) if now >= t.deadline => self.client_abort(AbortCode::TIMEOUT, "no response from the drive"),
+            Some(t) if now >= t.deadline => {
+                self.client_abort(AbortCode::TIMEOUT, "no response from the drive")
+            }
             _ => SdoStep::default(),
         }
     }
@@ -222,7 +257,9 @@ impl SdoClient {
     }
 
     fn client_abort(&mut self, code: AbortCode, detail: &str) -> SdoStep {
-        let Some(t) = self.transfer.take() else { return SdoStep::default() };
+        let Some(t) = self.transfer.take() else {
+            return SdoStep::default();
+        };
         SdoStep {
             send: Some(frame(self.node, abort_bytes(t.index, t.subindex, code))),
             done: Some(Err(SdoError::Aborted {
@@ -239,7 +276,10 @@ impl SdoClient {
 
     fn finish(&mut self, result: Vec<u8>) -> SdoStep {
         self.transfer = None;
-        SdoStep { send: None, done: Some(Ok(result)) }
+        SdoStep {
+            send: None,
+            done: Some(Ok(result)),
+        }
     }
 
     /// Handle a frame from the server (COB-ID 0x580 + node; other frames are ignored).
@@ -247,7 +287,9 @@ impl SdoClient {
         if f.id() != u32::from(self.node.sdo_tx()) || f.is_remote() {
             return SdoStep::default();
         }
-        let Some(mut t) = self.transfer.take() else { return SdoStep::default() };
+        let Some(mut t) = self.transfer.take() else {
+            return SdoStep::default();
+        };
         let d = f.data();
         if d.len() < 8 {
             self.transfer = Some(t);
@@ -280,7 +322,10 @@ impl SdoClient {
             Phase::UploadInit => {
                 if scs != 2 {
                     self.transfer = Some(t);
-                    return self.client_abort(AbortCode::BAD_COMMAND, &format!("expected an upload response, got command byte {cmd:#04x}"));
+                    return self.client_abort(
+                        AbortCode::BAD_COMMAND,
+                        &format!("expected an upload response, got command byte {cmd:#04x}"),
+                    );
                 }
                 if !same_object {
                     self.transfer = Some(t);
@@ -292,55 +337,98 @@ impl SdoClient {
                 let expedited = cmd & 0x02 != 0;
                 let size_given = cmd & 0x01 != 0;
                 if expedited {
-                    let n = if size_given { 4 - usize::from((cmd >> 2) & 0x03) } else { 4 };
+                    let n = if size_given {
+                        4 - usize::from((cmd >> 2) & 0x03)
+                    } else {
+                        4
+                    };
                     return self.finish(d[4..4 + n].to_vec());
                 }
                 let size = if size_given {
                     let s = u32::from_le_bytes([d[4], d[5], d[6], d[7]]) as usize;
                     if s > MAX_UPLOAD {
                         self.transfer = Some(t);
-                        return self.client_abort(AbortCode::OUT_OF_MEMORY, &format!("object of {s} bytes too large"));
+                        return self.client_abort(
+                            AbortCode::OUT_OF_MEMORY,
+                            &format!("object of {s} bytes too large"),
+                        );
                     }
                     Some(s)
                 } else {
                     None
                 };
-                t.phase = Phase::UploadSegments { toggle: false, data: Vec::new(), size };
+                t.phase = Phase::UploadSegments {
+                    toggle: false,
+                    data: Vec::new(),
+                    size,
+                };
                 self.transfer = Some(t);
-                SdoStep { send: Some(frame(self.node, [0x60, 0, 0, 0, 0, 0, 0, 0])), done: None }
+                SdoStep {
+                    send: Some(frame(self.node, [0x60, 0, 0, 0, 0, 0, 0, 0])),
+                    done: None,
+                }
             }
-            Phase::UploadSegments { toggle, mut data, size } => {
+            Phase::UploadSegments {
+                toggle,
+                mut data,
+                size,
+            } => {
                 if scs != 0 {
                     self.transfer = Some(t);
-                    return self.client_abort(AbortCode::BAD_COMMAND, &format!("expected an upload segment, got command byte {cmd:#04x}"));
+                    return self.client_abort(
+                        AbortCode::BAD_COMMAND,
+                        &format!("expected an upload segment, got command byte {cmd:#04x}"),
+                    );
                 }
                 if (cmd & 0x10 != 0) != toggle {
                     self.transfer = Some(t);
-                    return self.client_abort(AbortCode::TOGGLE_BIT, "upload segment toggle bit not alternated");
+                    return self.client_abort(
+                        AbortCode::TOGGLE_BIT,
+                        "upload segment toggle bit not alternated",
+                    );
                 }
                 let n = 7 - usize::from((cmd >> 1) & 0x07);
                 data.extend_from_slice(&d[1..1 + n]);
                 let last = cmd & 0x01 != 0;
                 if size.is_some_and(|s| data.len() > s) || data.len() > MAX_UPLOAD {
                     self.transfer = Some(t);
-                    return self.client_abort(AbortCode::LENGTH_TOO_HIGH, "more data than the announced size");
+                    return self.client_abort(
+                        AbortCode::LENGTH_TOO_HIGH,
+                        "more data than the announced size",
+                    );
                 }
                 if last {
                     if size.is_some_and(|s| data.len() < s) {
                         self.transfer = Some(t);
-                        return self.client_abort(AbortCode::LENGTH_TOO_LOW, "less data than the announced size");
+                        return self.client_abort(
+                            AbortCode::LENGTH_TOO_LOW,
+                            "less data than the announced size",
+                        );
                     }
                     return self.finish(data);
                 }
                 let next = !toggle;
-                t.phase = Phase::UploadSegments { toggle: next, data, size };
+                t.phase = Phase::UploadSegments {
+                    toggle: next,
+                    data,
+                    size,
+                };
                 self.transfer = Some(t);
-                SdoStep { send: Some(frame(self.node, [0x60 | (u8::from(next) << 4), 0, 0, 0, 0, 0, 0, 0])), done: None }
+                SdoStep {
+                    send: Some(frame(
+                        self.node,
+                        [0x60 | (u8::from(next) << 4), 0, 0, 0, 0, 0, 0, 0],
+                    )),
+                    done: None,
+                }
             }
             Phase::DownloadInit { data, expedited } => {
                 if scs != 3 {
                     self.transfer = Some(t);
-                    return self.client_abort(AbortCode::BAD_COMMAND, &format!("expected a download response, got command byte {cmd:#04x}"));
+                    return self.client_abort(
+                        AbortCode::BAD_COMMAND,
+                        &format!("expected a download response, got command byte {cmd:#04x}"),
+                    );
                 }
                 if !same_object {
                     self.transfer = Some(t);
@@ -351,14 +439,27 @@ impl SdoClient {
                 }
                 self.send_segment(t, data, 0, false)
             }
-            Phase::DownloadSegments { data, offset, toggle, last_sent } => {
+            Phase::DownloadSegments {
+                data,
+                offset,
+                toggle,
+                last_sent,
+            } => {
                 if scs != 1 {
                     self.transfer = Some(t);
-                    return self.client_abort(AbortCode::BAD_COMMAND, &format!("expected a download segment response, got command byte {cmd:#04x}"));
+                    return self.client_abort(
+                        AbortCode::BAD_COMMAND,
+                        &format!(
+                            "expected a download segment response, got command byte {cmd:#04x}"
+                        ),
+                    );
                 }
                 if (cmd & 0x10 != 0) != toggle {
                     self.transfer = Some(t);
-                    return self.client_abort(AbortCode::TOGGLE_BIT, "download segment response toggle bit not alternated");
+                    return self.client_abort(
+                        AbortCode::TOGGLE_BIT,
+                        "download segment response toggle bit not alternated",
+                    );
                 }
                 if last_sent {
                     return self.finish(Vec::new());
@@ -368,16 +469,30 @@ impl SdoClient {
         }
     }
 
-    fn send_segment(&mut self, mut t: Transfer, data: Vec<u8>, offset: usize, toggle: bool) -> SdoStep {
+    fn send_segment(
+        &mut self,
+        mut t: Transfer,
+        data: Vec<u8>,
+        offset: usize,
+        toggle: bool,
+    ) -> SdoStep {
         let chunk = &data[offset..(offset + 7).min(data.len())];
         let last = offset + chunk.len() >= data.len();
         let mut b = [0u8; 8];
         b[0] = (u8::from(toggle) << 4) | (((7 - chunk.len()) as u8) << 1) | u8::from(last);
         b[1..1 + chunk.len()].copy_from_slice(chunk);
         let offset = offset + chunk.len();
-        t.phase = Phase::DownloadSegments { data, offset, toggle, last_sent: last };
+        t.phase = Phase::DownloadSegments {
+            data,
+            offset,
+            toggle,
+            last_sent: last,
+        };
         self.transfer = Some(t);
-        SdoStep { send: Some(frame(self.node, b)), done: None }
+        SdoStep {
+            send: Some(frame(self.node, b)),
+            done: None,
+        }
     }
 }
 
@@ -398,7 +513,10 @@ mod tests {
         let t0 = Instant::now();
         let mut c = SdoClient::new(node(), DEFAULT_TIMEOUT);
         let req = c.upload(0x6041, 0, t0).unwrap();
-        assert_eq!((req.id(), req.data()), (0x603, &[0x40, 0x41, 0x60, 0, 0, 0, 0, 0][..]));
+        assert_eq!(
+            (req.id(), req.data()),
+            (0x603, &[0x40, 0x41, 0x60, 0, 0, 0, 0, 0][..])
+        );
         let s = c.on_frame(&resp([0x4B, 0x41, 0x60, 0, 0x37, 0x02, 0, 0]), t0);
         assert_eq!(s.done, Some(Ok(vec![0x37, 0x02])));
         let req = c.download(0x6040, 0, &[0x0F, 0x00], t0).unwrap();
@@ -417,7 +535,10 @@ mod tests {
         assert_eq!(s.send.unwrap().data()[0], 0x60);
         let s = c.on_frame(&resp([0x00, b'a', b'b', b'c', b'd', b'e', b'f', b'g']), t0);
         assert_eq!(s.send.unwrap().data()[0], 0x70);
-        let s = c.on_frame(&resp([0x10 | (4 << 1) | 1, b'h', b'i', b'j', 0, 0, 0, 0]), t0);
+        let s = c.on_frame(
+            &resp([0x10 | (4 << 1) | 1, b'h', b'i', b'j', 0, 0, 0, 0]),
+            t0,
+        );
         assert_eq!(s.done, Some(Ok(b"abcdefghij".to_vec())));
     }
 
@@ -431,7 +552,10 @@ mod tests {
         let s = c.on_frame(&resp([0x60, 0x01, 0x20, 1, 0, 0, 0, 0]), t0);
         assert_eq!(s.send.unwrap().data(), &[0x00, 1, 2, 3, 4, 5, 6, 7]);
         let s = c.on_frame(&resp([0x20, 0, 0, 0, 0, 0, 0, 0]), t0);
-        assert_eq!(s.send.unwrap().data(), &[0x10 | (4 << 1) | 1, 8, 9, 10, 0, 0, 0, 0]);
+        assert_eq!(
+            s.send.unwrap().data(),
+            &[0x10 | (4 << 1) | 1, 8, 9, 10, 0, 0, 0, 0]
+        );
         let s = c.on_frame(&resp([0x30, 0, 0, 0, 0, 0, 0, 0]), t0);
         assert_eq!(s.done, Some(Ok(vec![])));
     }
@@ -446,7 +570,10 @@ mod tests {
         assert_eq!(e.abort_code(), Some(AbortCode::NO_OBJECT));
         assert!(s.send.is_none(), "no reply to an abort");
         let msg = e.to_string();
-        assert!(msg.contains("0x1234:05") && msg.contains("does not exist") && msg.contains("drive"), "{msg}");
+        assert!(
+            msg.contains("0x1234:05") && msg.contains("does not exist") && msg.contains("drive"),
+            "{msg}"
+        );
     }
 
     #[test]
@@ -456,8 +583,14 @@ mod tests {
         c.upload(0x6041, 0, t0).unwrap();
         assert_eq!(c.poll(t0 + Duration::from_millis(5)), SdoStep::default());
         let s = c.poll(t0 + Duration::from_millis(10));
-        assert_eq!(s.send.unwrap().data(), &abort_bytes(0x6041, 0, AbortCode::TIMEOUT));
-        assert_eq!(s.done.unwrap().unwrap_err().abort_code(), Some(AbortCode::TIMEOUT));
+        assert_eq!(
+            s.send.unwrap().data(),
+            &abort_bytes(0x6041, 0, AbortCode::TIMEOUT)
+        );
+        assert_eq!(
+            s.done.unwrap().unwrap_err().abort_code(),
+            Some(AbortCode::TIMEOUT)
+        );
         assert!(!c.is_busy());
     }
 
@@ -467,9 +600,27 @@ mod tests {
         let cases: [(&[[u8; 8]], AbortCode); 5] = [
             (&[[0xE0, 0x08, 0x10, 0, 0, 0, 0, 0]], AbortCode::BAD_COMMAND),
             (&[[0x4B, 0x09, 0x10, 0, 0, 0, 0, 0]], AbortCode::GENERAL),
-            (&[[0x41, 0x08, 0x10, 0, 9, 0, 0, 0], [0x10, 0, 0, 0, 0, 0, 0, 0]], AbortCode::TOGGLE_BIT),
-            (&[[0x41, 0x08, 0x10, 0, 3, 0, 0, 0], [0x00, 1, 2, 3, 4, 5, 6, 7]], AbortCode::LENGTH_TOO_HIGH),
-            (&[[0x41, 0x08, 0x10, 0, 9, 0, 0, 0], [0x01 | (4 << 1), 1, 2, 3, 0, 0, 0, 0]], AbortCode::LENGTH_TOO_LOW),
+            (
+                &[
+                    [0x41, 0x08, 0x10, 0, 9, 0, 0, 0],
+                    [0x10, 0, 0, 0, 0, 0, 0, 0],
+                ],
+                AbortCode::TOGGLE_BIT,
+            ),
+            (
+                &[
+                    [0x41, 0x08, 0x10, 0, 3, 0, 0, 0],
+                    [0x00, 1, 2, 3, 4, 5, 6, 7],
+                ],
+                AbortCode::LENGTH_TOO_HIGH,
+            ),
+            (
+                &[
+                    [0x41, 0x08, 0x10, 0, 9, 0, 0, 0],
+                    [0x01 | (4 << 1), 1, 2, 3, 0, 0, 0, 0],
+                ],
+                AbortCode::LENGTH_TOO_LOW,
+            ),
         ];
         for (frames, code) in cases {
             let mut c = SdoClient::new(node(), DEFAULT_TIMEOUT);
@@ -478,8 +629,16 @@ mod tests {
             for f in frames {
                 last = c.on_frame(&resp(*f), t0);
             }
-            assert_eq!(last.done.clone().unwrap().unwrap_err().abort_code(), Some(code), "{frames:?}");
-            assert_eq!(last.send.unwrap().data()[0], 0x80, "client sends an abort frame");
+            assert_eq!(
+                last.done.clone().unwrap().unwrap_err().abort_code(),
+                Some(code),
+                "{frames:?}"
+            );
+            assert_eq!(
+                last.send.unwrap().data()[0],
+                0x80,
+                "client sends an abort frame"
+            );
         }
     }
 
@@ -487,10 +646,16 @@ mod tests {
     fn busy_and_bad_lengths_are_refused() {
         let t0 = Instant::now();
         let mut c = SdoClient::new(node(), DEFAULT_TIMEOUT);
-        assert!(matches!(c.download(1, 0, &[], t0), Err(SdoError::BadLength { .. })));
+        assert!(matches!(
+            c.download(1, 0, &[], t0),
+            Err(SdoError::BadLength { .. })
+        ));
         c.upload(1, 0, t0).unwrap();
         assert_eq!(c.upload(1, 0, t0), Err(SdoError::Busy(3)));
-        let s = c.on_frame(&CanFrame::new(0x584, &[0x4B, 1, 0, 0, 0, 0, 0, 0]).unwrap(), t0);
+        let s = c.on_frame(
+            &CanFrame::new(0x584, &[0x4B, 1, 0, 0, 0, 0, 0, 0]).unwrap(),
+            t0,
+        );
         assert_eq!(s, SdoStep::default(), "frames of other nodes are ignored");
     }
 }

@@ -18,7 +18,12 @@ pub struct SyncProducer {
 impl SyncProducer {
     /// A producer whose first SYNC is due at `start`.
     pub fn new(period: Duration, start: Instant) -> Self {
-        Self { period: period.max(Duration::from_micros(100)), next: start, sent: 0, skipped: 0 }
+        Self {
+            period: period.max(Duration::from_micros(100)),
+            next: start,
+            sent: 0,
+            skipped: 0,
+        }
     }
 
     /// The SYNC frame (COB-ID 0x080, no counter).

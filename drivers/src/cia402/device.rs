@@ -87,7 +87,10 @@ impl DeviceStateMachine {
         let from = self.state;
         let to = match from {
             State::Fault if reset_edge => State::SwitchOnDisabled, // 15
-            State::Fault | State::FaultReactionActive | State::NotReadyToSwitchOn | State::Unknown => from,
+            State::Fault
+            | State::FaultReactionActive
+            | State::NotReadyToSwitchOn
+            | State::Unknown => from,
             _ if cw & 0x80 != 0 => from, // fault reset bit outside Fault: no transition
             _ => {
                 let disable_voltage = cw & 0x02 == 0;
@@ -96,12 +99,14 @@ impl DeviceStateMachine {
                 let enable = cw & 0x0F == 0x0F;
                 match from {
                     State::SwitchOnDisabled if shutdown => State::ReadyToSwitchOn, // 2
-                    State::ReadyToSwitchOn if disable_voltage || quick_stop => State::SwitchOnDisabled, // 7
-                    State::ReadyToSwitchOn if enable => State::OperationEnabled, // 3 + 4
+                    State::ReadyToSwitchOn if disable_voltage || quick_stop => {
+                        State::SwitchOnDisabled
+                    } // 7
+                    State::ReadyToSwitchOn if enable => State::OperationEnabled,   // 3 + 4
                     State::ReadyToSwitchOn if cw & 0x0F == 0x07 => State::SwitchedOn, // 3
                     State::SwitchedOn if disable_voltage || quick_stop => State::SwitchOnDisabled, // 10
                     State::SwitchedOn if shutdown => State::ReadyToSwitchOn, // 6
-                    State::SwitchedOn if enable => State::OperationEnabled, // 4
+                    State::SwitchedOn if enable => State::OperationEnabled,  // 4
                     State::OperationEnabled if disable_voltage => State::SwitchOnDisabled, // 9
                     State::OperationEnabled if quick_stop => State::QuickStopActive, // 11
                     State::OperationEnabled if shutdown => State::ReadyToSwitchOn, // 8
@@ -165,7 +170,9 @@ mod tests {
         ];
         for from in all {
             for c in cmds {
-                let Some(expected) = c.target(from) else { continue };
+                let Some(expected) = c.target(from) else {
+                    continue;
+                };
                 let mut d = DeviceStateMachine::new();
                 d.state = from;
                 assert_eq!(d.apply(c.controlword()), expected, "{c} from {from}");

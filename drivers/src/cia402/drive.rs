@@ -7,11 +7,11 @@ use std::time::{Duration, Instant};
 use super::objects as od;
 use super::scaling::TorqueScale;
 use super::state::{Command, State, next_towards_enabled};
+use crate::canopen::NodeId;
 use crate::canopen::master::{Master, MasterError};
 use crate::canopen::nmt::NmtCommand;
 use crate::canopen::pdo::{MappedObject, PdoKind, PdoMapping, sign_extend};
 use crate::canopen::sync::SyncProducer;
-use crate::canopen::NodeId;
 
 /// Settings of a drive.
 #[derive(Debug, Clone)]
@@ -78,7 +78,9 @@ pub enum DriveError {
         waited: Duration,
     },
     /// The drive went to Fault during a step.
-    #[error("drive {node} faulted during {command} (statusword {statusword:#06x}, error code 0x603F = {error_code})")]
+    #[error(
+        "drive {node} faulted during {command} (statusword {statusword:#06x}, error code 0x603F = {error_code})"
+    )]
     Faulted {
         /// Node.
         node: u8,
@@ -90,7 +92,9 @@ pub enum DriveError {
         error_code: String,
     },
     /// The drive never reached Operation enabled.
-    #[error("drive {node} did not reach \"Operation enabled\" after {steps} steps; last statusword state \"{reached}\" ({statusword:#06x})")]
+    #[error(
+        "drive {node} did not reach \"Operation enabled\" after {steps} steps; last statusword state \"{reached}\" ({statusword:#06x})"
+    )]
     NotEnabled {
         /// Node.
         node: u8,
@@ -102,7 +106,9 @@ pub enum DriveError {
         statusword: u16,
     },
     /// The command does not apply in the drive's present state.
-    #[error("drive {node}: {command} does not apply in state \"{state}\" (statusword {statusword:#06x})")]
+    #[error(
+        "drive {node}: {command} does not apply in state \"{state}\" (statusword {statusword:#06x})"
+    )]
     NotApplicable {
         /// Node.
         node: u8,
@@ -162,12 +168,24 @@ impl PdoSet {
             })
         };
         Self {
-            rpdo1: mk(PdoKind::Receive, 1, vec![m(od::CONTROLWORD, 0, 16), m(od::TARGET_TORQUE, 0, 16)]),
-            tpdo1: mk(PdoKind::Transmit, 1, vec![m(od::STATUSWORD, 0, 16), m(od::POSITION_ACTUAL, 0, 32)]),
+            rpdo1: mk(
+                PdoKind::Receive,
+                1,
+                vec![m(od::CONTROLWORD, 0, 16), m(od::TARGET_TORQUE, 0, 16)],
+            ),
+            tpdo1: mk(
+                PdoKind::Transmit,
+                1,
+                vec![m(od::STATUSWORD, 0, 16), m(od::POSITION_ACTUAL, 0, 32)],
+            ),
             tpdo2: mk(
                 PdoKind::Transmit,
                 2,
-                vec![m(od::VELOCITY_ACTUAL, 0, 32), m(od::TORQUE_ACTUAL, 0, 16), m(od::CURRENT_ACTUAL, 0, 16)],
+                vec![
+                    m(od::VELOCITY_ACTUAL, 0, 32),
+                    m(od::TORQUE_ACTUAL, 0, 16),
+                    m(od::CURRENT_ACTUAL, 0, 16),
+                ],
             ),
         }
     }
@@ -219,8 +237,17 @@ impl Drive {
     /// A drive on `master`. Torque scaling is set by [`Drive::start_up`].
     pub fn new(master: Master, cfg: DriveConfig) -> Self {
         let pdos = PdoSet::standard(cfg.node);
-        let scale = TorqueScale { rated_motor_mnm: 0.0, gear_ratio: cfg.gear_ratio };
-        Self { master, cfg, pdos, scale, max_permille: 0 }
+        let scale = TorqueScale {
+            rated_motor_mnm: 0.0,
+            gear_ratio: cfg.gear_ratio,
+        };
+        Self {
+            master,
+            cfg,
+            pdos,
+            scale,
+            max_permille: 0,
+        }
     }
 
     /// The master.
@@ -251,13 +278,25 @@ impl Drive {
     pub async fn identity(&self) -> Result<Identity, DriveError> {
         let n = self.node();
         let m = &self.master;
-        let r = |sub| async move { m.read_u32(n, od::IDENTITY, sub).await.map_err(ctx(format!("reading identity 0x1018:{sub:02x}"))) };
-        Ok(Identity { vendor_id: r(1).await?, product_code: r(2).await?, revision: r(3).await?, serial: r(4).await? })
+        let r = |sub| async move {
+            m.read_u32(n, od::IDENTITY, sub)
+                .await
+                .map_err(ctx(format!("reading identity 0x1018:{sub:02x}")))
+        };
+        Ok(Identity {
+            vendor_id: r(1).await?,
+            product_code: r(2).await?,
+            revision: r(3).await?,
+            serial: r(4).await?,
+        })
     }
 
     /// Read the statusword by SDO.
     pub async fn statusword(&self) -> Result<u16, DriveError> {
-        self.master.read_u16(self.node(), od::STATUSWORD, 0).await.map_err(ctx("reading the statusword 0x6041"))
+        self.master
+            .read_u16(self.node(), od::STATUSWORD, 0)
+            .await
+            .map_err(ctx("reading the statusword 0x6041"))
     }
 
     /// Write the controlword by SDO.
@@ -270,7 +309,10 @@ impl Drive {
 
     async fn last_error_code(&self) -> String {
         match self.master.read_u16(self.node(), od::ERROR_CODE, 0).await {
-            Ok(c) => format!("{c:#06x} ({})", crate::canopen::emcy::describe_error_code(c)),
+            Ok(c) => format!(
+                "{c:#06x} ({})",
+                crate::canopen::emcy::describe_error_code(c)
+            ),
             Err(_) => "unavailable".into(),
         }
     }
@@ -289,7 +331,12 @@ impl Drive {
                     error_code: self.last_error_code().await,
                 });
             }
-            return Err(DriveError::NotApplicable { node: self.node().get(), command: cmd, state: from, statusword: sw });
+            return Err(DriveError::NotApplicable {
+                node: self.node().get(),
+                command: cmd,
+                state: from,
+                statusword: sw,
+            });
         };
         if cmd == Command::FaultReset {
             // A rising edge of bit 7 is needed: clear it first.
@@ -352,7 +399,12 @@ impl Drive {
                             break;
                         }
                         if start.elapsed() >= self.cfg.step_timeout {
-                            return Err(DriveError::NotEnabled { node: self.node().get(), steps: step + 1, reached: now, statusword: sw });
+                            return Err(DriveError::NotEnabled {
+                                node: self.node().get(),
+                                steps: step + 1,
+                                reached: now,
+                                statusword: sw,
+                            });
                         }
                     }
                     continue;
@@ -374,28 +426,48 @@ impl Drive {
     pub async fn start_up(&mut self) -> Result<StartupReport, DriveError> {
         let n = self.node();
         let m = self.master.clone();
-        m.nmt(NmtCommand::EnterPreOperational, Some(n)).await.map_err(ctx("sending NMT pre-operational"))?;
-        let rated = m.read_u32(n, od::RATED_TORQUE, 0).await.map_err(ctx("reading rated torque 0x6076"))?;
+        m.nmt(NmtCommand::EnterPreOperational, Some(n))
+            .await
+            .map_err(ctx("sending NMT pre-operational"))?;
+        let rated = m
+            .read_u32(n, od::RATED_TORQUE, 0)
+            .await
+            .map_err(ctx("reading rated torque 0x6076"))?;
         if rated == 0 {
             return Err(DriveError::NoRatedTorque(n.get()));
         }
-        self.scale = TorqueScale { rated_motor_mnm: f64::from(rated), gear_ratio: self.cfg.gear_ratio };
+        self.scale = TorqueScale {
+            rated_motor_mnm: f64::from(rated),
+            gear_ratio: self.cfg.gear_ratio,
+        };
         self.max_permille = self.scale.limit_permille(self.cfg.max_knee_torque_nm);
         m.sdo_download(n, od::MAX_TORQUE, 0, &self.max_permille.to_le_bytes())
             .await
             .map_err(ctx("writing max torque 0x6072"))?;
         m.sdo_download(n, od::MODES_OF_OPERATION, 0, &[od::MODE_CST as u8])
             .await
-            .map_err(ctx("writing modes of operation 0x6060 = 10 (cyclic synchronous torque)"))?;
+            .map_err(ctx(
+                "writing modes of operation 0x6060 = 10 (cyclic synchronous torque)",
+            ))?;
         for pdo in [&self.pdos.rpdo1, &self.pdos.tpdo1, &self.pdos.tpdo2] {
             m.configure_pdo(n, pdo).await.map_err(ctx("mapping PDOs"))?;
         }
-        m.sdo_download(n, od::PRODUCER_HEARTBEAT, 0, &self.cfg.heartbeat_period_ms.to_le_bytes())
-            .await
-            .map_err(ctx("writing producer heartbeat time 0x1017"))?;
+        m.sdo_download(
+            n,
+            od::PRODUCER_HEARTBEAT,
+            0,
+            &self.cfg.heartbeat_period_ms.to_le_bytes(),
+        )
+        .await
+        .map_err(ctx("writing producer heartbeat time 0x1017"))?;
         m.monitor_heartbeat(n, self.cfg.heartbeat_timeout);
-        m.nmt(NmtCommand::Start, Some(n)).await.map_err(ctx("sending NMT start"))?;
-        Ok(StartupReport { rated_torque_mnm: rated, max_torque_permille: self.max_permille })
+        m.nmt(NmtCommand::Start, Some(n))
+            .await
+            .map_err(ctx("sending NMT start"))?;
+        Ok(StartupReport {
+            rated_torque_mnm: rated,
+            max_torque_permille: self.max_permille,
+        })
     }
 
     /// The non-blocking cyclic interface (valid after [`Drive::start_up`]).
@@ -416,11 +488,17 @@ impl Drive {
         let c = self.cyclic();
         let _ = c.send_rpdo(Command::QuickStop.controlword(), 0);
         let _ = self.master.try_send(SyncProducer::frame());
-        if let Err(e) = self.write_controlword(Command::QuickStop.controlword()).await {
+        if let Err(e) = self
+            .write_controlword(Command::QuickStop.controlword())
+            .await
+        {
             tracing::warn!("quick stop by SDO failed: {e}");
         }
         let _ = c.send_rpdo(Command::DisableVoltage.controlword(), 0);
-        if let Err(e) = self.write_controlword(Command::DisableVoltage.controlword()).await {
+        if let Err(e) = self
+            .write_controlword(Command::DisableVoltage.controlword())
+            .await
+        {
             tracing::warn!("disable voltage by SDO failed: {e}");
         }
         self.statusword().await.ok().map(State::from_statusword)
@@ -499,7 +577,9 @@ impl CyclicHandle {
 
     /// Wait (async) for a TPDO1 received after `after`; returns its feedback.
     pub async fn wait_feedback(&mut self, after: Instant, timeout: Duration) -> Option<Feedback> {
-        self.master.wait_pdo(self.pdos.tpdo1.cob_id, after, timeout).await?;
+        self.master
+            .wait_pdo(self.pdos.tpdo1.cob_id, after, timeout)
+            .await?;
         let fb = self.feedback();
         self.last_position = fb.map(|f| f.position_counts);
         fb

@@ -36,7 +36,9 @@ impl TorqueScale {
         if !(rated > 0.0) || !(tau_max_nm >= 0.0) {
             return 0;
         }
-        (tau_max_nm / rated * 1000.0).floor().clamp(0.0, f64::from(u16::MAX)) as u16
+        (tau_max_nm / rated * 1000.0)
+            .floor()
+            .clamp(0.0, f64::from(u16::MAX)) as u16
     }
 }
 
@@ -46,7 +48,10 @@ mod tests {
 
     #[test]
     fn scales_and_clamps() {
-        let s = TorqueScale { rated_motor_mnm: 60.0, gear_ratio: 51.0 };
+        let s = TorqueScale {
+            rated_motor_mnm: 60.0,
+            gear_ratio: 51.0,
+        };
         assert!((s.rated_knee_nm() - 3.06).abs() < 1e-12);
         assert_eq!(s.knee_nm_to_permille(1.53, 1000), 500);
         assert_eq!(s.knee_nm_to_permille(-1.53, 1000), -500);
@@ -54,7 +59,10 @@ mod tests {
         assert_eq!(s.knee_nm_to_permille(f64::NAN, 800), 0);
         assert!((s.permille_to_knee_nm(500) - 1.53).abs() < 1e-12);
         assert_eq!(s.limit_permille(3.0), 980);
-        let zero = TorqueScale { rated_motor_mnm: 0.0, gear_ratio: 51.0 };
+        let zero = TorqueScale {
+            rated_motor_mnm: 0.0,
+            gear_ratio: 51.0,
+        };
         assert_eq!(zero.knee_nm_to_permille(1.0, 1000), 0);
     }
 }

@@ -59,7 +59,10 @@ impl State {
 
     /// Whether the power stage may produce torque in this state.
     pub fn torque_possible(self) -> bool {
-        matches!(self, Self::OperationEnabled | Self::QuickStopActive | Self::FaultReactionActive)
+        matches!(
+            self,
+            Self::OperationEnabled | Self::QuickStopActive | Self::FaultReactionActive
+        )
     }
 
     /// Human-readable name as in CiA 402.
@@ -131,16 +134,19 @@ impl Command {
         use State::*;
         Some(match (self, from) {
             (Self::Shutdown, SwitchOnDisabled | SwitchedOn | OperationEnabled) => ReadyToSwitchOn, // 2, 6, 8
-            (Self::SwitchOn, ReadyToSwitchOn) => SwitchedOn,                                       // 3
-            (Self::EnableOperation, SwitchedOn) => OperationEnabled,                               // 4
-            (Self::EnableOperation, QuickStopActive) => OperationEnabled,                          // 16
-            (Self::DisableOperation, OperationEnabled) => SwitchedOn,                              // 5
-            (Self::DisableVoltage, ReadyToSwitchOn | SwitchedOn | OperationEnabled | QuickStopActive) => {
+            (Self::SwitchOn, ReadyToSwitchOn) => SwitchedOn, // 3
+            (Self::EnableOperation, SwitchedOn) => OperationEnabled, // 4
+            (Self::EnableOperation, QuickStopActive) => OperationEnabled, // 16
+            (Self::DisableOperation, OperationEnabled) => SwitchedOn, // 5
+            (
+                Self::DisableVoltage,
+                ReadyToSwitchOn | SwitchedOn | OperationEnabled | QuickStopActive,
+            ) => {
                 SwitchOnDisabled // 7, 10, 9, 12
             }
             (Self::QuickStop, ReadyToSwitchOn | SwitchedOn) => SwitchOnDisabled, // 7, 10
             (Self::QuickStop, OperationEnabled) => QuickStopActive,              // 11
-            (Self::FaultReset, Fault) => SwitchOnDisabled,                      // 15
+            (Self::FaultReset, Fault) => SwitchOnDisabled,                       // 15
             _ => return None,
         })
     }
@@ -170,7 +176,10 @@ pub fn next_towards_enabled(from: State) -> Option<Command> {
         State::ReadyToSwitchOn => Some(Command::SwitchOn),
         State::SwitchedOn => Some(Command::EnableOperation),
         State::QuickStopActive => Some(Command::DisableVoltage),
-        State::OperationEnabled | State::NotReadyToSwitchOn | State::FaultReactionActive | State::Unknown => None,
+        State::OperationEnabled
+        | State::NotReadyToSwitchOn
+        | State::FaultReactionActive
+        | State::Unknown => None,
     }
 }
 
@@ -193,17 +202,29 @@ mod tests {
     fn statusword_bits_decode_back_with_other_bits_set() {
         for s in ALL {
             let sw = s.statusword_bits() | SW_REMOTE | SW_TARGET_REACHED | SW_WARNING;
-            let sw = if s.statusword_bits() & 0x0F == 0x00 { sw } else { sw | SW_VOLTAGE_ENABLED };
+            let sw = if s.statusword_bits() & 0x0F == 0x00 {
+                sw
+            } else {
+                sw | SW_VOLTAGE_ENABLED
+            };
             assert_eq!(State::from_statusword(sw), s, "{sw:#06x}");
         }
-        assert_eq!(State::from_statusword(0x0637), State::OperationEnabled, "typical EPOS word");
+        assert_eq!(
+            State::from_statusword(0x0637),
+            State::OperationEnabled,
+            "typical EPOS word"
+        );
         assert_eq!(State::from_statusword(0x0001), State::Unknown);
     }
 
     #[test]
     fn path_to_enabled_reaches_it_from_every_state() {
         for start in ALL {
-            let mut s = if start == State::FaultReactionActive { State::Fault } else { start };
+            let mut s = if start == State::FaultReactionActive {
+                State::Fault
+            } else {
+                start
+            };
             if s == State::NotReadyToSwitchOn {
                 s = State::SwitchOnDisabled; // the drive moves on by itself (transition 1)
             }
@@ -220,8 +241,14 @@ mod tests {
     #[test]
     fn commands_that_do_not_apply_have_no_target() {
         assert_eq!(Command::SwitchOn.target(State::SwitchOnDisabled), None);
-        assert_eq!(Command::EnableOperation.target(State::ReadyToSwitchOn), None);
+        assert_eq!(
+            Command::EnableOperation.target(State::ReadyToSwitchOn),
+            None
+        );
         assert_eq!(Command::FaultReset.target(State::OperationEnabled), None);
-        assert_eq!(Command::QuickStop.target(State::OperationEnabled), Some(State::QuickStopActive));
+        assert_eq!(
+            Command::QuickStop.target(State::OperationEnabled),
+            Some(State::QuickStopActive)
+        );
     }
 }

@@ -97,8 +97,18 @@ impl MockDriveConfig {
 #[derive(Debug, Clone)]
 enum SdoSession {
     Idle,
-    Upload { data: Vec<u8>, offset: usize, toggle: bool },
-    Download { index: u16, sub: u8, size: usize, data: Vec<u8>, toggle: bool },
+    Upload {
+        data: Vec<u8>,
+        offset: usize,
+        toggle: bool,
+    },
+    Download {
+        index: u16,
+        sub: u8,
+        size: usize,
+        data: Vec<u8>,
+        toggle: bool,
+    },
 }
 
 /// The simulated drive node.
@@ -121,7 +131,12 @@ pub struct MockDrive {
 
 fn entry(data: Vec<u8>, access: Access, mappable: bool) -> Entry {
     let size = Some(data.len());
-    Entry { data, access, size, mappable }
+    Entry {
+        data,
+        access,
+        size,
+        mappable,
+    }
 }
 
 impl MockDrive {
@@ -132,17 +147,41 @@ impl MockDrive {
         let mut put = |i: u16, s: u8, e: Entry| {
             od.insert((i, s), e);
         };
-        put(0x1000, 0, entry(0x0002_0192u32.to_le_bytes().to_vec(), Ro, false));
+        put(
+            0x1000,
+            0,
+            entry(0x0002_0192u32.to_le_bytes().to_vec(), Ro, false),
+        );
         put(od::ERROR_REGISTER, 0, entry(vec![0], Ro, false));
-        put(od::DEVICE_NAME, 0, Entry { data: cfg.device_name.as_bytes().to_vec(), access: Ro, size: None, mappable: false });
-        put(od::PRODUCER_HEARTBEAT, 0, entry(cfg.initial_heartbeat_ms.to_le_bytes().to_vec(), Rw, false));
+        put(
+            od::DEVICE_NAME,
+            0,
+            Entry {
+                data: cfg.device_name.as_bytes().to_vec(),
+                access: Ro,
+                size: None,
+                mappable: false,
+            },
+        );
+        put(
+            od::PRODUCER_HEARTBEAT,
+            0,
+            entry(cfg.initial_heartbeat_ms.to_le_bytes().to_vec(), Rw, false),
+        );
         put(od::IDENTITY, 0, entry(vec![4], Ro, false));
         for (k, v) in cfg.identity.iter().enumerate() {
-            put(od::IDENTITY, (k + 1) as u8, entry(v.to_le_bytes().to_vec(), Ro, false));
+            put(
+                od::IDENTITY,
+                (k + 1) as u8,
+                entry(v.to_le_bytes().to_vec(), Ro, false),
+            );
         }
         // PDO communication and mapping parameters: RPDO1..4, TPDO1..4, all invalid at boot.
         for n in 0..4u16 {
-            for (comm, map, base) in [(0x1400 + n, 0x1600 + n, 0x200 + 0x100 * n), (0x1800 + n, 0x1A00 + n, 0x180 + 0x100 * n)] {
+            for (comm, map, base) in [
+                (0x1400 + n, 0x1600 + n, 0x200 + 0x100 * n),
+                (0x1800 + n, 0x1A00 + n, 0x180 + 0x100 * n),
+            ] {
                 let cob = (u32::from(base) + u32::from(cfg.node.get())) | COB_INVALID;
                 put(comm, 0, entry(vec![2], Ro, false));
                 put(comm, 1, entry(cob.to_le_bytes().to_vec(), Rw, false));
@@ -161,13 +200,30 @@ impl MockDrive {
         put(od::POSITION_ACTUAL, 0, entry(vec![0; 4], Ro, true));
         put(od::VELOCITY_ACTUAL, 0, entry(vec![0; 4], Ro, true));
         put(od::TARGET_TORQUE, 0, entry(vec![0; 2], Rw, true));
-        put(od::MAX_TORQUE, 0, entry(1000u16.to_le_bytes().to_vec(), Rw, true));
-        put(od::RATED_TORQUE, 0, entry(cfg.rated_torque_mnm.to_le_bytes().to_vec(), Ro, false));
+        put(
+            od::MAX_TORQUE,
+            0,
+            entry(1000u16.to_le_bytes().to_vec(), Rw, true),
+        );
+        put(
+            od::RATED_TORQUE,
+            0,
+            entry(cfg.rated_torque_mnm.to_le_bytes().to_vec(), Ro, false),
+        );
         put(od::TORQUE_ACTUAL, 0, entry(vec![0; 2], Ro, true));
         put(od::CURRENT_ACTUAL, 0, entry(vec![0; 2], Ro, true));
         // A write-only command object and a writable domain (segmented downloads).
         put(0x2000, 0, entry(vec![0; 4], Wo, false));
-        put(0x2001, 0, Entry { data: Vec::new(), access: Rw, size: None, mappable: false });
+        put(
+            0x2001,
+            0,
+            Entry {
+                data: Vec::new(),
+                access: Rw,
+                size: None,
+                mappable: false,
+            },
+        );
         Self {
             cfg,
             bench,
@@ -197,7 +253,10 @@ impl MockDrive {
         self.sm.initialised();
         self.nmt = NmtState::PreOperational;
         self.schedule_heartbeat(now);
-        vec![CanFrame::fixed(self.cfg.node.heartbeat(), &[NmtState::BootUp.to_byte()])]
+        vec![CanFrame::fixed(
+            self.cfg.node.heartbeat(),
+            &[NmtState::BootUp.to_byte()],
+        )]
     }
 
     fn heartbeat_period(&self) -> Option<Duration> {
@@ -250,11 +309,15 @@ impl MockDrive {
     }
 
     fn u16_at(&self, index: u16, sub: u8) -> u16 {
-        self.object(index, sub).and_then(|d| d.get(..2)).map_or(0, |b| u16::from_le_bytes([b[0], b[1]]))
+        self.object(index, sub)
+            .and_then(|d| d.get(..2))
+            .map_or(0, |b| u16::from_le_bytes([b[0], b[1]]))
     }
 
     fn u32_at(&self, index: u16, sub: u8) -> u32 {
-        self.object(index, sub).and_then(|d| d.get(..4)).map_or(0, |b| u32::from_le_bytes([b[0], b[1], b[2], b[3]]))
+        self.object(index, sub)
+            .and_then(|d| d.get(..4))
+            .map_or(0, |b| u32::from_le_bytes([b[0], b[1], b[2], b[3]]))
     }
 
     fn set(&mut self, index: u16, sub: u8, data: &[u8]) {
@@ -297,13 +360,21 @@ impl MockDrive {
         self.set(od::ERROR_REGISTER, 0, &[register]);
         self.set(od::ERROR_CODE, 0, &code.to_le_bytes());
         self.sm.fault();
-        let e = Emergency { code, register, vendor: [0; 5] };
+        let e = Emergency {
+            code,
+            register,
+            vendor: [0; 5],
+        };
         vec![CanFrame::fixed(self.cfg.node.emcy(), &e.encode())]
     }
 
     /// When [`MockDrive::poll`] should next be called.
     pub fn next_deadline(&self) -> Option<Instant> {
-        if self.heartbeat_stopped { None } else { self.next_heartbeat }
+        if self.heartbeat_stopped {
+            None
+        } else {
+            self.next_heartbeat
+        }
     }
 
     /// Timers: heartbeat production.
@@ -315,7 +386,10 @@ impl MockDrive {
         if let (Some(due), Some(p)) = (self.next_heartbeat, self.heartbeat_period())
             && now >= due
         {
-            out.push(CanFrame::fixed(self.cfg.node.heartbeat(), &[self.nmt.to_byte()]));
+            out.push(CanFrame::fixed(
+                self.cfg.node.heartbeat(),
+                &[self.nmt.to_byte()],
+            ));
             let mut next = due + p;
             if next <= now {
                 next = now + p;
@@ -358,8 +432,13 @@ impl MockDrive {
     }
 
     fn pdo_mapping(&self, map_index: u16) -> Vec<MappedObject> {
-        let n = self.object(map_index, 0).and_then(|d| d.first().copied()).unwrap_or(0);
-        (1..=n).map(|s| MappedObject::from_entry(self.u32_at(map_index, s))).collect()
+        let n = self
+            .object(map_index, 0)
+            .and_then(|d| d.first().copied())
+            .unwrap_or(0);
+        (1..=n)
+            .map(|s| MappedObject::from_entry(self.u32_at(map_index, s)))
+            .collect()
     }
 
     fn on_rpdo(&mut self, f: &CanFrame) {
@@ -404,14 +483,22 @@ impl MockDrive {
     }
 
     fn applied_torque_nm(&self) -> f64 {
-        let mode_cst = self.object(od::MODES_DISPLAY, 0).and_then(|d| d.first()).map(|&b| b as i8) == Some(od::MODE_CST);
+        let mode_cst = self
+            .object(od::MODES_DISPLAY, 0)
+            .and_then(|d| d.first())
+            .map(|&b| b as i8)
+            == Some(od::MODE_CST);
         if self.sm.state() != State::OperationEnabled || !mode_cst {
             return 0.0;
         }
         let target = self.u16_at(od::TARGET_TORQUE, 0) as i16;
         let max = i32::from(self.u16_at(od::MAX_TORQUE, 0).min(i16::MAX as u16));
         let permille = i32::from(target).clamp(-max, max);
-        f64::from(permille) * 1e-3 * f64::from(self.cfg.rated_torque_mnm) * 1e-3 * self.cfg.gear_ratio
+        f64::from(permille)
+            * 1e-3
+            * f64::from(self.cfg.rated_torque_mnm)
+            * 1e-3
+            * self.cfg.gear_ratio
     }
 
     fn on_sync(&mut self) -> Vec<CanFrame> {
@@ -425,10 +512,18 @@ impl MockDrive {
         self.syncs += 1;
         self.torque_log.push(tau);
         let rated_knee = f64::from(self.cfg.rated_torque_mnm) * 1e-3 * self.cfg.gear_ratio;
-        let pos = sample.raw.optical_counts.clamp(i64::from(i32::MIN), i64::from(i32::MAX)) as i32;
-        let rpm = (sample.truth.qd[1] * self.cfg.gear_ratio * 60.0 / std::f64::consts::TAU).round() as i32;
-        let torque = (sample.si.tau2_meas_nm / rated_knee * 1000.0).round().clamp(-32767.0, 32767.0) as i16;
-        let ma = (sample.si.current_a * 1000.0).round().clamp(-32767.0, 32767.0) as i16;
+        let pos = sample
+            .raw
+            .optical_counts
+            .clamp(i64::from(i32::MIN), i64::from(i32::MAX)) as i32;
+        let rpm = (sample.truth.qd[1] * self.cfg.gear_ratio * 60.0 / std::f64::consts::TAU).round()
+            as i32;
+        let torque = (sample.si.tau2_meas_nm / rated_knee * 1000.0)
+            .round()
+            .clamp(-32767.0, 32767.0) as i16;
+        let ma = (sample.si.current_a * 1000.0)
+            .round()
+            .clamp(-32767.0, 32767.0) as i16;
         self.set(od::POSITION_ACTUAL, 0, &pos.to_le_bytes());
         self.set(od::VELOCITY_ACTUAL, 0, &rpm.to_le_bytes());
         self.set(od::TORQUE_ACTUAL, 0, &torque.to_le_bytes());
@@ -437,8 +532,12 @@ impl MockDrive {
         let mut out = Vec::new();
         for k in 0..4u16 {
             let cob = self.u32_at(0x1800 + k, 1);
-            let tt = self.object(0x1800 + k, 2).and_then(|d| d.first().copied()).unwrap_or(0xFF);
-            if cob & COB_INVALID != 0 || !(1..=240).contains(&tt) || self.syncs % u64::from(tt) != 0 {
+            let tt = self
+                .object(0x1800 + k, 2)
+                .and_then(|d| d.first().copied())
+                .unwrap_or(0xFF);
+            if cob & COB_INVALID != 0 || !(1..=240).contains(&tt) || self.syncs % u64::from(tt) != 0
+            {
                 continue;
             }
             let mut data = Vec::with_capacity(8);
@@ -473,7 +572,11 @@ impl MockDrive {
     fn check_access(&self, index: u16, sub: u8, write: bool) -> Result<&Entry, AbortCode> {
         let Some(e) = self.od.get(&(index, sub)) else {
             let index_exists = self.od.range((index, 0)..=(index, 255)).next().is_some();
-            return Err(if index_exists { AbortCode::NO_SUBINDEX } else { AbortCode::NO_OBJECT });
+            return Err(if index_exists {
+                AbortCode::NO_SUBINDEX
+            } else {
+                AbortCode::NO_OBJECT
+            });
         };
         match (write, e.access) {
             (true, Access::Ro) => Err(AbortCode::READ_ONLY),
@@ -508,19 +611,27 @@ impl MockDrive {
                 if n > 8 {
                     return Err(AbortCode::PDO_TOO_LONG);
                 }
-                let bits: u32 = (1..=n).map(|s| u32::from(MappedObject::from_entry(self.u32_at(index, s)).bits)).sum();
+                let bits: u32 = (1..=n)
+                    .map(|s| u32::from(MappedObject::from_entry(self.u32_at(index, s)).bits))
+                    .sum();
                 if bits > 64 {
                     return Err(AbortCode::PDO_TOO_LONG);
                 }
             } else {
-                let current = self.object(index, 0).and_then(|d| d.first().copied()).unwrap_or(0);
+                let current = self
+                    .object(index, 0)
+                    .and_then(|d| d.first().copied())
+                    .unwrap_or(0);
                 if current != 0 {
                     // Entries may only be written while the count is zero.
                     return Err(AbortCode::DEVICE_STATE);
                 }
                 let v = u32::from_le_bytes([data[0], data[1], data[2], data[3]]);
                 let m = MappedObject::from_entry(v);
-                let ok = self.od.get(&(m.index, m.subindex)).is_some_and(|e| e.mappable && e.size == Some(usize::from(m.bits / 8)));
+                let ok = self
+                    .od
+                    .get(&(m.index, m.subindex))
+                    .is_some_and(|e| e.mappable && e.size == Some(usize::from(m.bits / 8)));
                 if !ok {
                     return Err(AbortCode::NOT_MAPPABLE);
                 }
@@ -577,11 +688,22 @@ impl MockDrive {
         }
     }
 
-    fn sdo_initiate_download(&mut self, cmd: u8, index: u16, sub: u8, d: &[u8], now: Instant) -> Vec<CanFrame> {
+    fn sdo_initiate_download(
+        &mut self,
+        cmd: u8,
+        index: u16,
+        sub: u8,
+        d: &[u8],
+        now: Instant,
+    ) -> Vec<CanFrame> {
         let expedited = cmd & 0x02 != 0;
         let size_given = cmd & 0x01 != 0;
         if expedited {
-            let n = if size_given { 4 - usize::from((cmd >> 2) & 3) } else { 4 };
+            let n = if size_given {
+                4 - usize::from((cmd >> 2) & 3)
+            } else {
+                4
+            };
             let mut data = d[4..4 + n].to_vec();
             // Without a size indication, take the object's own size.
             if !size_given && let Some(Some(sz)) = self.od.get(&(index, sub)).map(|e| e.size) {
@@ -601,12 +723,25 @@ impl MockDrive {
         if size > 64 {
             return self.sdo_abort(index, sub, AbortCode::LENGTH_TOO_HIGH);
         }
-        self.session = SdoSession::Download { index, sub, size, data: Vec::new(), toggle: false };
+        self.session = SdoSession::Download {
+            index,
+            sub,
+            size,
+            data: Vec::new(),
+            toggle: false,
+        };
         self.sdo_reply([0x60, d[1], d[2], d[3], 0, 0, 0, 0])
     }
 
     fn sdo_download_segment(&mut self, cmd: u8, d: &[u8], now: Instant) -> Vec<CanFrame> {
-        let SdoSession::Download { index, sub, size, mut data, toggle } = std::mem::replace(&mut self.session, SdoSession::Idle) else {
+        let SdoSession::Download {
+            index,
+            sub,
+            size,
+            mut data,
+            toggle,
+        } = std::mem::replace(&mut self.session, SdoSession::Idle)
+        else {
             return self.sdo_abort(0, 0, AbortCode::BAD_COMMAND);
         };
         if (cmd & 0x10 != 0) != toggle {
@@ -627,7 +762,13 @@ impl MockDrive {
             }
             self.commit_write(index, sub, &data, now);
         } else {
-            self.session = SdoSession::Download { index, sub, size, data, toggle: !toggle };
+            self.session = SdoSession::Download {
+                index,
+                sub,
+                size,
+                data,
+                toggle: !toggle,
+            };
         }
         self.sdo_reply(reply)
     }
@@ -639,19 +780,41 @@ impl MockDrive {
         let data = self.read_object(index, sub).unwrap_or_default();
         let [i0, i1] = index.to_le_bytes();
         if !data.is_empty() && data.len() <= 4 {
-            let mut b = [0x43 | (((4 - data.len()) as u8) << 2), i0, i1, sub, 0, 0, 0, 0];
+            let mut b = [
+                0x43 | (((4 - data.len()) as u8) << 2),
+                i0,
+                i1,
+                sub,
+                0,
+                0,
+                0,
+                0,
+            ];
             b[4..4 + data.len()].copy_from_slice(&data);
             self.session = SdoSession::Idle;
             return self.sdo_reply(b);
         }
-        let announced = if self.sdo_fault == SdoFault::ShortSize { data.len().saturating_sub(2) } else { data.len() };
+        let announced = if self.sdo_fault == SdoFault::ShortSize {
+            data.len().saturating_sub(2)
+        } else {
+            data.len()
+        };
         let s = (announced as u32).to_le_bytes();
-        self.session = SdoSession::Upload { data, offset: 0, toggle: false };
+        self.session = SdoSession::Upload {
+            data,
+            offset: 0,
+            toggle: false,
+        };
         self.sdo_reply([0x41, i0, i1, sub, s[0], s[1], s[2], s[3]])
     }
 
     fn sdo_upload_segment(&mut self, cmd: u8) -> Vec<CanFrame> {
-        let SdoSession::Upload { data, offset, toggle } = std::mem::replace(&mut self.session, SdoSession::Idle) else {
+        let SdoSession::Upload {
+            data,
+            offset,
+            toggle,
+        } = std::mem::replace(&mut self.session, SdoSession::Idle)
+        else {
             return self.sdo_abort(0, 0, AbortCode::BAD_COMMAND);
         };
         if (cmd & 0x10 != 0) != toggle {
@@ -659,12 +822,29 @@ impl MockDrive {
         }
         let chunk = &data[offset..(offset + 7).min(data.len())];
         let last = offset + chunk.len() >= data.len();
-        let sent_toggle = if self.sdo_fault == SdoFault::WrongToggle { !toggle } else { toggle };
-        let mut b = [(u8::from(sent_toggle) << 4) | (((7 - chunk.len()) as u8) << 1) | u8::from(last), 0, 0, 0, 0, 0, 0, 0];
+        let sent_toggle = if self.sdo_fault == SdoFault::WrongToggle {
+            !toggle
+        } else {
+            toggle
+        };
+        let mut b = [
+            (u8::from(sent_toggle) << 4) | (((7 - chunk.len()) as u8) << 1) | u8::from(last),
+            0,
+            0,
+            0,
+            0,
+            0,
+            0,
+            0,
+        ];
         b[1..1 + chunk.len()].copy_from_slice(chunk);
         let next = offset + chunk.len();
         if !last {
-            self.session = SdoSession::Upload { data, offset: next, toggle: !toggle };
+            self.session = SdoSession::Upload {
+                data,
+                offset: next,
+                toggle: !toggle,
+            };
         }
         self.sdo_reply(b)
     }
@@ -745,5 +925,9 @@ pub fn spawn_mock_drive(transport: Arc<dyn CanTransport>, drive: MockDrive) -> M
             }
         }
     });
-    MockDriveHandle { drive, transport, task }
+    MockDriveHandle {
+        drive,
+        transport,
+        task,
+    }
 }

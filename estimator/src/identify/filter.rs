@@ -23,9 +23,11 @@ impl TransferFunction {
     /// Frequency response H(e^{jω}) at the normalized angular frequency ω [rad/sample].
     pub fn response(&self, omega: f64) -> Complex<f64> {
         let eval = |c: &[f64]| {
-            c.iter().enumerate().fold(Complex::new(0.0, 0.0), |acc, (k, &ck)| {
-                acc + Complex::from_polar(ck, -omega * k as f64)
-            })
+            c.iter()
+                .enumerate()
+                .fold(Complex::new(0.0, 0.0), |acc, (k, &ck)| {
+                    acc + Complex::from_polar(ck, -omega * k as f64)
+                })
         };
         eval(&self.b) / eval(&self.a)
     }
@@ -148,6 +150,11 @@ pub fn filtfilt(tf: &TransferFunction, x: &[f64]) -> Result<Vec<f64>, IdentifyEr
 }
 
 /// Zero-phase low-pass of `x` (Butterworth of `order`, cut-off `cutoff_hz`, sampled at `fs_hz`).
-pub fn lowpass(x: &[f64], order: usize, cutoff_hz: f64, fs_hz: f64) -> Result<Vec<f64>, IdentifyError> {
+pub fn lowpass(
+    x: &[f64],
+    order: usize,
+    cutoff_hz: f64,
+    fs_hz: f64,
+) -> Result<Vec<f64>, IdentifyError> {
     filtfilt(&butter_lowpass(order, cutoff_hz, fs_hz)?, x)
 }

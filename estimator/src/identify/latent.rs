@@ -18,6 +18,10 @@
 //! β from WLS-IMU). σ(β̂) is the square root of the diagonal of the inverse Schur complement at the
 //! solution — the Cramér–Rao bound with q1 and b marginalized.
 
+// The band/Schur kernels index several arrays with the same loop variables; iterator chains would
+// obscure the linear algebra.
+#![allow(clippy::needless_range_loop)]
+
 use super::regressor::{Sample, d_torque_d_pivot, dot, rows_vs};
 use super::{Consistency, Estimate, IdentifyError, Method, Prepared, wls};
 use crate::model::leg::{Beta, N_BETA};
@@ -281,12 +285,11 @@ fn dense_spd_solve(a: &[[f64; NG]; NG], b: &[f64; NG]) -> Option<[f64; NG]> {
     Some(std::array::from_fn(|i| x[i]))
 }
 
+/// A step: (δq1 per sample, δ globals, the damped Schur complement it was solved with).
+type Step = (Vec<f64>, [f64; NG], [[f64; NG]; NG]);
+
 /// Result of the Schur elimination: the step and the (damped) Schur complement.
-fn solve_step(
-    ne: &Normal,
-    lambda: f64,
-    bias: bool,
-) -> Result<(Vec<f64>, [f64; NG], [[f64; NG]; NG]), IdentifyError> {
+fn solve_step(ne: &Normal, lambda: f64, bias: bool) -> Result<Step, IdentifyError> {
     let n = ne.hqq.len();
     let mut band = ne.hqq.clone();
     for row in band.iter_mut() {
@@ -337,7 +340,9 @@ fn solve_step(
 /// Run the latent-q1 ML estimator.
 pub fn ml_latent(p: &Prepared, s: &LatentSettings) -> Result<Estimate, IdentifyError> {
     if p.len() < 20 {
-        return Err(IdentifyError::Settings("ml_latent: session too short".into()));
+        return Err(IdentifyError::Settings(
+            "ml_latent: session too short".into(),
+        ));
     }
     let init = wls::wls_imu(p)?;
     let mut st = State {

@@ -85,11 +85,7 @@ pub fn d_torque_d_pivot(x: &Sample, beta: &[f64; 9], g: f64, vs: f64) -> ([f64; 
         -2.0 * b[2] * s2 * x.qd2 + b[5] + b[7] * coulomb_slope(x.qd1, vs),
         b[0] + b[1] + 2.0 * b[2] * c2,
     ];
-    let knee = [
-        b[4] * g * c12,
-        2.0 * b[2] * s2 * x.qd1,
-        b[1] + b[2] * c2,
-    ];
+    let knee = [b[4] * g * c12, 2.0 * b[2] * s2 * x.qd1, b[1] + b[2] * c2];
     (pivot, knee)
 }
 

@@ -53,7 +53,11 @@ impl ChannelScore {
     fn new(sim: &[f64], reference: &[f64]) -> Self {
         let n = reference.len().max(1) as f64;
         let mean = reference.iter().sum::<f64>() / n;
-        let sse: f64 = sim.iter().zip(reference).map(|(s, r)| (s - r).powi(2)).sum();
+        let sse: f64 = sim
+            .iter()
+            .zip(reference)
+            .map(|(s, r)| (s - r).powi(2))
+            .sum();
         let var: f64 = reference.iter().map(|r| (r - mean).powi(2)).sum();
         let nrmse = (sse / var.max(f64::MIN_POSITIVE)).sqrt();
         Self {
@@ -141,9 +145,7 @@ pub fn validate(beta: &Beta, p: &Prepared, s: &ValidateSettings) -> Validation {
     }
     let idx: Vec<usize> = (0..n).filter(|&k| sim[k][0].is_finite()).collect();
     let pick = |f: &dyn Fn(usize) -> f64| idx.iter().map(|&k| f(k)).collect::<Vec<_>>();
-    let score = |c: usize, r: &[f64]| {
-        ChannelScore::new(&pick(&|k| sim[k][c]), &pick(&|k| r[k]))
-    };
+    let score = |c: usize, r: &[f64]| ChannelScore::new(&pick(&|k| sim[k][c]), &pick(&|k| r[k]));
     let bt: [f64; 9] = std::array::from_fn(|i| beta[i]);
     let (mut t1, mut t2e) = (0.0, 0.0);
     let mut t2_pred = Vec::with_capacity(n);

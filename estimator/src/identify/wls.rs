@@ -24,7 +24,13 @@ pub fn wls_hall(p: &Prepared) -> Result<Estimate, IdentifyError> {
             qdd2: p.qdd2[k],
         }
     });
-    wls(Method::WlsHall, samples.collect(), &p.tau2_f, p.g, p.coulomb_vs)
+    wls(
+        Method::WlsHall,
+        samples.collect(),
+        &p.tau2_f,
+        p.g,
+        p.coulomb_vs,
+    )
 }
 
 /// WLS-IMU (WLS-FCD): sin q1 and cos q1 from the accelerometer through the measurement model, q̇1 from
@@ -39,7 +45,13 @@ pub fn wls_imu(p: &Prepared) -> Result<Estimate, IdentifyError> {
         qd2: p.qd2[k],
         qdd2: p.qdd2[k],
     });
-    wls(Method::WlsImu, samples.collect(), &p.tau2_f, p.g, p.coulomb_vs)
+    wls(
+        Method::WlsImu,
+        samples.collect(),
+        &p.tau2_f,
+        p.g,
+        p.coulomb_vs,
+    )
 }
 
 /// Two-step WLS on precomputed samples; `tau2` is the knee-row target, `vs` the Coulomb shape
@@ -92,7 +104,10 @@ pub fn wls(
     let scale = chi2 / (m - N_BETA as f64).max(1.0);
     let sigma = Beta::from_fn(|i, _| (inv[(i, i)] * scale).max(0.0).sqrt());
     if !beta.iter().all(|v| v.is_finite()) {
-        return Err(IdentifyError::Numerical(format!("{}: non-finite β", method.id())));
+        return Err(IdentifyError::Numerical(format!(
+            "{}: non-finite β",
+            method.id()
+        )));
     }
     Ok(Estimate {
         method,

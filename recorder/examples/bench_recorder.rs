@@ -1,0 +1,29 @@
+//! The recorder benchmark without the rest of the `leg` binary (same code as `leg bench-recorder`):
+//! `cargo run --release -p leg-recorder --example bench_recorder -- [MESSAGES]`.
+
+use leg_recorder::WriterOptions;
+use leg_recorder::bench::{BenchOptions, throughput};
+
+fn main() -> Result<(), Box<dyn std::error::Error>> {
+    let messages: u64 = match std::env::args().nth(1) {
+        Some(n) => n.parse()?,
+        None => 10_000_000,
+    };
+    let path = std::env::temp_dir().join(format!("leg-bench-recorder-{}.mcap", std::process::id()));
+    let r = throughput(&BenchOptions {
+        messages,
+        path: path.clone(),
+        queue: leg_recorder::recorder::DEFAULT_QUEUE_CAPACITY,
+        writer: WriterOptions::default(),
+    })?;
+    let _ = std::fs::remove_file(&path);
+    println!("{r:#?}");
+    println!(
+        "{:.0} msg/s, {:.0} ns CPU/msg, RSS growth {} KiB from start, {} KiB after warm-up",
+        r.messages_per_s,
+        r.cpu_ns_per_message,
+        r.rss_end_kib.saturating_sub(r.rss_start_kib),
+        r.rss_end_kib.saturating_sub(r.rss_warm_kib)
+    );
+    Ok(())
+}
