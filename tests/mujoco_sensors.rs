@@ -58,15 +58,25 @@ fn ideal_imu_and_accelerations_match_mujoco() {
             "l_s": cfg.sensors.imu.distance_m, "g": l.gravity_m_s2,
         });
         let input = dir.path().join(format!("mj{n}.json"));
-        std::fs::write(&input, serde_json::json!({"params": params, "states": states}).to_string()).expect("write");
-        let out = leg_tests::run_python("mujoco_leg_sensors.py", &[input.to_str().expect("utf-8 path")]);
+        std::fs::write(
+            &input,
+            serde_json::json!({"params": params, "states": states}).to_string(),
+        )
+        .expect("write");
+        let out = leg_tests::run_python(
+            "mujoco_leg_sensors.py",
+            &[input.to_str().expect("utf-8 path")],
+        );
         let v: serde_json::Value = serde_json::from_str(&out).expect("mujoco output is JSON");
         let get = |key: &str, k: usize, i: usize| v[key][k][i].as_f64().expect("number");
 
         let mut bench = Bench::with_noise(cfg, 0, false);
         let (mut worst_acc, mut worst_gyro, mut worst_qacc) = (0.0f64, 0.0f64, 0.0f64);
         for (k, s) in states.iter().enumerate() {
-            bench.set_state(ChainState { q: Vector2::new(s[0], s[1]), qd: Vector2::new(s[2], s[3]) });
+            bench.set_state(ChainState {
+                q: Vector2::new(s[0], s[1]),
+                qd: Vector2::new(s[2], s[3]),
+            });
             let sample = bench.step(s[4]).expect("bench step");
             for i in 0..3 {
                 worst_acc = worst_acc.max((sample.si.accel_m_s2[i] - get("accel", k, i)).abs());
@@ -76,9 +86,20 @@ fn ideal_imu_and_accelerations_match_mujoco() {
                 worst_qacc = worst_qacc.max((sample.truth.qdd[i] - get("qacc", k, i)).abs());
             }
         }
-        eprintln!("rig {n}: max |Δaccel| = {worst_acc:e}, |Δgyro| = {worst_gyro:e}, |Δq̈| = {worst_qacc:e}");
-        assert!(worst_acc < 1e-9, "rig {n}: accelerometer differs from MuJoCo by {worst_acc:e} m/s²");
-        assert!(worst_gyro < 1e-9, "rig {n}: gyro differs from MuJoCo by {worst_gyro:e} rad/s");
-        assert!(worst_qacc < 1e-9, "rig {n}: q̈ differs from MuJoCo by {worst_qacc:e} rad/s²");
+        eprintln!(
+            "rig {n}: max |Δaccel| = {worst_acc:e}, |Δgyro| = {worst_gyro:e}, |Δq̈| = {worst_qacc:e}"
+        );
+        assert!(
+            worst_acc < 1e-9,
+            "rig {n}: accelerometer differs from MuJoCo by {worst_acc:e} m/s²"
+        );
+        assert!(
+            worst_gyro < 1e-9,
+            "rig {n}: gyro differs from MuJoCo by {worst_gyro:e} rad/s"
+        );
+        assert!(
+            worst_qacc < 1e-9,
+            "rig {n}: q̈ differs from MuJoCo by {worst_qacc:e} rad/s²"
+        );
     }
 }

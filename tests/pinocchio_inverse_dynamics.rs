@@ -34,7 +34,12 @@ fn inverse_dynamics_matches_pinocchio_rnea() {
     let leg = Leg::new(g);
     let mut rng = ChaCha8Rng::seed_from_u64(12);
     for (n, mut p) in param_sets().into_iter().enumerate() {
-        (p.viscous_pivot, p.viscous_knee, p.coulomb_pivot, p.coulomb_knee) = (0.0, 0.0, 0.0, 0.0);
+        (
+            p.viscous_pivot,
+            p.viscous_knee,
+            p.coulomb_pivot,
+            p.coulomb_knee,
+        ) = (0.0, 0.0, 0.0, 0.0);
         let beta = p.beta();
         let urdf = dir.path().join(format!("leg{n}.urdf"));
         std::fs::write(&urdf, leg_urdf(&p, "leg")).expect("write urdf");
@@ -53,7 +58,8 @@ fn inverse_dynamics_matches_pinocchio_rnea() {
         let input = dir.path().join(format!("rnea{n}.json"));
         let doc = serde_json::json!({"urdf": urdf, "g": g, "states": states});
         std::fs::write(&input, doc.to_string()).expect("write input");
-        let out = leg_tests::run_python("pinocchio_rnea.py", &[input.to_str().expect("utf-8 path")]);
+        let out =
+            leg_tests::run_python("pinocchio_rnea.py", &[input.to_str().expect("utf-8 path")]);
         let v: serde_json::Value = serde_json::from_str(&out).expect("pinocchio output is JSON");
         assert_eq!(v["joints"], serde_json::json!(["pivot", "knee"]));
         let taus = v["tau"].as_array().expect("tau array");
@@ -72,6 +78,9 @@ fn inverse_dynamics_matches_pinocchio_rnea() {
             }
         }
         eprintln!("parameter set {n}: max |Δτ| = {worst:e}");
-        assert!(worst < 1e-9, "parameter set {n}: max |τ − τ_pinocchio| = {worst:e}");
+        assert!(
+            worst < 1e-9,
+            "parameter set {n}: max |τ − τ_pinocchio| = {worst:e}"
+        );
     }
 }

@@ -6,7 +6,9 @@ use std::cell::RefCell;
 use std::rc::Rc;
 use std::sync::Arc;
 
-use leg_daemon::control::cycle::{CycleHook, CycleRecord, CycleSink, LoopConfig, NoHook, Phase, StopFlag, run_experiment};
+use leg_daemon::control::cycle::{
+    CycleHook, CycleRecord, CycleSink, LoopConfig, NoHook, Phase, StopFlag, run_experiment,
+};
 use leg_daemon::control::links::{DriveFeedback, DriveLink, LinkError, SensorLink, SensorReading};
 use leg_daemon::experiment::ExperimentSpec;
 use leg_daemon::experiment::control::KneeController;
@@ -50,7 +52,9 @@ impl DriveLink for FakeDrive {
     fn send_torque(&mut self, nm: f64) -> Result<(), LinkError> {
         let mut p = self.0.borrow_mut();
         p.torques.push(nm);
-        p.bench.step(nm).map_err(|_| LinkError::Unavailable("bench"))?;
+        p.bench
+            .step(nm)
+            .map_err(|_| LinkError::Unavailable("bench"))?;
         Ok(())
     }
     fn quick_stop(&mut self) -> Result<(), LinkError> {
@@ -62,7 +66,13 @@ impl DriveLink for FakeDrive {
 impl SensorLink for FakeSensor {
     fn latest(&mut self) -> Option<SensorReading> {
         let s = self.0.borrow().bench.state();
-        Some(SensorReading { q1_hall_rad: s.q[0], q2_hall_rad: s.q[1], gyro_rad_s: [0.0, 0.0, s.qd[0]], rx_ns: now_ns(), ..Default::default() })
+        Some(SensorReading {
+            q1_hall_rad: s.q[0],
+            q2_hall_rad: s.q[1],
+            gyro_rad_s: [0.0, 0.0, s.qd[0]],
+            rx_ns: now_ns(),
+            ..Default::default()
+        })
     }
 }
 
@@ -104,9 +114,24 @@ struct Run {
     outcome: leg_daemon::control::cycle::Outcome,
 }
 
-fn run(amplitude: f64, seconds: f64, stall_limit_ns: u64, torque_limit_nm: f64, setup: impl FnOnce(&mut Plant), hook: &mut impl CycleHook, stop: &StopFlag) -> Run {
+fn run(
+    amplitude: f64,
+    seconds: f64,
+    stall_limit_ns: u64,
+    torque_limit_nm: f64,
+    setup: impl FnOnce(&mut Plant),
+    hook: &mut impl CycleHook,
+    stop: &StopFlag,
+) -> Run {
     let rig = RigConfig::default();
-    let mut plant = Plant { bench: Bench::with_noise(&rig, 1, false), torques: vec![], quick_stops: 0, heartbeat_dies_at: None, emcy_at: None, syncs: 0 };
+    let mut plant = Plant {
+        bench: Bench::with_noise(&rig, 1, false),
+        torques: vec![],
+        quick_stops: 0,
+        heartbeat_dies_at: None,
+        emcy_at: None,
+        syncs: 0,
+    };
     setup(&mut plant);
     let plant = Rc::new(RefCell::new(plant));
     let s = spec(amplitude, seconds);
@@ -126,34 +151,60 @@ fn run(amplitude: f64, seconds: f64, stall_limit_ns: u64, torque_limit_nm: f64, 
         stop,
         hook,
     );
-    Run { plant, sink, outcome }
+    Run {
+        plant,
+        sink,
+        outcome,
+    }
 }
 
 fn assert_fault_path(r: &Run, code: &str) {
-    let cause = r.outcome.fault.unwrap_or_else(|| panic!("expected a {code} fault"));
+    let cause = r
+        .outcome
+        .fault
+        .unwrap_or_else(|| panic!("expected a {code} fault"));
     assert_eq!(cause.code(), code, "{cause}");
     assert_eq!(r.sink.faults.len(), 1, "the fault is recorded exactly once");
     let last = r.sink.records.last().expect("records");
     assert_eq!(last.phase, Phase::Faulted);
     assert_eq!(last.commanded_nm, 0.0, "torque zero in the faulting cycle");
     let p = r.plant.borrow();
-    assert_eq!(p.torques.last().copied(), Some(0.0), "the last command sent was zero");
+    assert_eq!(
+        p.torques.last().copied(),
+        Some(0.0),
+        "the last command sent was zero"
+    );
     assert_eq!(p.quick_stops, 1, "exactly one quick stop");
 }
 
 #[test]
 fn experiment_runs_to_completion_and_follows_the_grid() {
-    let r = run(0.3, 0.5, 1000 * MS, 3.0, |_| {}, &mut NoHook, &StopFlag::default());
+    let r = run(
+        0.3,
+        0.5,
+        1000 * MS,
+        3.0,
+        |_| {},
+        &mut NoHook,
+        &StopFlag::default(),
+    );
     assert!(r.outcome.fault.is_none(), "{:?}", r.outcome.fault);
     let recs = &r.sink.records;
     assert_eq!(recs.last().map(|x| x.phase), Some(Phase::Finished));
-    assert_eq!(recs.last().map(|x| x.commanded_nm), Some(0.0), "ends with zero torque");
+    assert_eq!(
+        recs.last().map(|x| x.commanded_nm),
+        Some(0.0),
+        "ends with zero torque"
+    );
     // Every grid point is either served or counted as skipped: no drift, no duplicates.
     let final_rec = recs.last().expect("records");
     let last = final_rec.cycle;
     // The experiment ends at grid point 500 (0.5 s), or at the first point served after it when the VM
     // stalled across it.
-    assert!(last >= 500 && last - final_rec.skipped <= 500, "last cycle {last}");
+    assert!(
+        last >= 500 && last - final_rec.skipped <= 500,
+        "last cycle {last}"
+    );
     assert_eq!(r.outcome.cycles + r.outcome.stats.skipped_cycles, last + 1);
     for w in recs.windows(2) {
         assert_eq!(w[1].cycle, w[0].cycle + 1 + w[1].skipped);
@@ -167,7 +218,15 @@ fn experiment_runs_to_completion_and_follows_the_grid() {
 #[test]
 fn torque_beyond_the_limit_is_clamped_not_faulted() {
     // 0.3 N·m requested at the peak, against a 0.2 N·m limit.
-    let r = run(0.3, 0.5, 1000 * MS, 0.2, |_| {}, &mut NoHook, &StopFlag::default());
+    let r = run(
+        0.3,
+        0.5,
+        1000 * MS,
+        0.2,
+        |_| {},
+        &mut NoHook,
+        &StopFlag::default(),
+    );
     assert!(r.outcome.fault.is_none(), "{:?}", r.outcome.fault);
     assert!(r.outcome.clamped_cycles > 0);
     assert!(r.plant.borrow().torques.iter().all(|t| t.abs() <= 0.2));
@@ -176,7 +235,15 @@ fn torque_beyond_the_limit_is_clamped_not_faulted() {
 
 #[test]
 fn injected_stall_ends_the_experiment_through_the_fault_path() {
-    let r = run(0.3, 2.0, 30 * MS, 3.0, |_| {}, &mut StallAt(100, 60 * MS), &StopFlag::default());
+    let r = run(
+        0.3,
+        2.0,
+        30 * MS,
+        3.0,
+        |_| {},
+        &mut StallAt(100, 60 * MS),
+        &StopFlag::default(),
+    );
     assert_fault_path(&r, "stall");
     let last = r.sink.records.last().expect("records");
     assert!(last.lateness_ns >= 30 * MS);
@@ -186,13 +253,29 @@ fn injected_stall_ends_the_experiment_through_the_fault_path() {
 
 #[test]
 fn heartbeat_loss_faults() {
-    let r = run(0.3, 2.0, 1000 * MS, 3.0, |p| p.heartbeat_dies_at = Some(200), &mut NoHook, &StopFlag::default());
+    let r = run(
+        0.3,
+        2.0,
+        1000 * MS,
+        3.0,
+        |p| p.heartbeat_dies_at = Some(200),
+        &mut NoHook,
+        &StopFlag::default(),
+    );
     assert_fault_path(&r, "heartbeat_lost");
 }
 
 #[test]
 fn emcy_faults() {
-    let r = run(0.3, 2.0, 1000 * MS, 3.0, |p| p.emcy_at = Some(150), &mut NoHook, &StopFlag::default());
+    let r = run(
+        0.3,
+        2.0,
+        1000 * MS,
+        3.0,
+        |p| p.emcy_at = Some(150),
+        &mut NoHook,
+        &StopFlag::default(),
+    );
     assert_fault_path(&r, "emcy");
 }
 
@@ -207,5 +290,8 @@ fn stop_request_from_another_thread_ends_the_same_way() {
     let r = run(0.3, 3.0, 1000 * MS, 3.0, |_| {}, &mut NoHook, &stop);
     t.join().expect("thread");
     assert_fault_path(&r, "stop");
-    assert!(matches!(r.outcome.fault, Some(FaultCause::Stop(StopReason::Terminate))));
+    assert!(matches!(
+        r.outcome.fault,
+        Some(FaultCause::Stop(StopReason::Terminate))
+    ));
 }

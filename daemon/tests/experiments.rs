@@ -119,6 +119,19 @@ fn designed_excitation_is_feasible_and_better_conditioned_than_a_single_harmonic
     assert!(d.condition.is_finite() && d.condition >= 1.0);
     assert!(d.evaluations <= 40);
     // A single-harmonic reference excites the friction and gravity columns poorly.
-    let single = design(&DesignOptions { harmonics: 1, evaluations: 10, ..o }, &rig).expect("design");
-    assert!(d.condition < single.condition, "3 harmonics {} vs 1 harmonic {}", d.condition, single.condition);
+    let single = design(
+        &DesignOptions {
+            harmonics: 1,
+            evaluations: 10,
+            ..o
+        },
+        &rig,
+    )
+    .expect("design");
+    assert!(
+        d.condition < single.condition,
+        "3 harmonics {} vs 1 harmonic {}",
+        d.condition,
+        single.condition
+    );
 }

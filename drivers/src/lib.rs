@@ -4,9 +4,9 @@
 //! Protocols are sans-IO state machines (pure functions of bytes/frames and time); the async drivers
 //! around them are thin.
 
-pub mod mock;
-pub mod pty;
-pub mod sensor_board;
 pub mod can;
 pub mod canopen;
 pub mod cia402;
+pub mod mock;
+pub mod pty;
+pub mod sensor_board;

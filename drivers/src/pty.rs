@@ -34,7 +34,11 @@ pub fn open_raw_pty() -> Result<PtyPair, PtyError> {
         tcsetattr(fd, SetArg::TCSANOW, &t)?;
     }
     let path = nix::unistd::ttyname(&r.slave)?;
-    Ok(PtyPair { controller: r.master, device: r.slave, path })
+    Ok(PtyPair {
+        controller: r.master,
+        device: r.slave,
+        path,
+    })
 }
 
 #[cfg(test)]
@@ -46,7 +50,11 @@ mod tests {
     #[test]
     fn bytes_pass_both_ways_unchanged() {
         let p = open_raw_pty().expect("pty");
-        let mut dev = std::fs::OpenOptions::new().read(true).write(true).open(&p.path).expect("open device side");
+        let mut dev = std::fs::OpenOptions::new()
+            .read(true)
+            .write(true)
+            .open(&p.path)
+            .expect("open device side");
         let mut ctl = std::fs::File::from(p.controller);
         let data: Vec<u8> = (0..=255u8).collect();
         ctl.write_all(&data).expect("write");

@@ -16,6 +16,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     for _ in 0..(secs * rig.simulation.rate_hz) as usize {
         rows.push(InterchangeRow::from(&b.step(ex.value(b.time_s(), secs))?));
     }
-    write_csv(std::io::BufWriter::new(std::fs::File::create(out)?), rows.iter())?;
+    write_csv(
+        std::io::BufWriter::new(std::fs::File::create(out)?),
+        rows.iter(),
+    )?;
     Ok(())
 }

@@ -10,7 +10,9 @@ fn run(cfg: &RigConfig, seed: u64, noise: bool, seconds: f64) -> Vec<BenchSample
     let mut b = Bench::with_noise(cfg, seed, noise);
     let ex = Multisine::default_knee_torque();
     let n = (seconds * cfg.simulation.rate_hz) as usize;
-    (0..n).map(|_| b.step(ex.value(b.time_s(), seconds)).expect("bench step")).collect()
+    (0..n)
+        .map(|_| b.step(ex.value(b.time_s(), seconds)).expect("bench step"))
+        .collect()
 }
 
 #[test]
@@ -20,9 +22,15 @@ fn same_seed_same_output_other_seed_other_noise() {
     let b = run(&cfg, 42, true, 2.0);
     let c = run(&cfg, 43, true, 2.0);
     assert_eq!(a, b);
-    assert_ne!(a.iter().map(|s| s.si).collect::<Vec<_>>(), c.iter().map(|s| s.si).collect::<Vec<_>>());
+    assert_ne!(
+        a.iter().map(|s| s.si).collect::<Vec<_>>(),
+        c.iter().map(|s| s.si).collect::<Vec<_>>()
+    );
     // The plant does not depend on the sensor seed.
-    assert_eq!(a.iter().map(|s| s.truth).collect::<Vec<_>>(), c.iter().map(|s| s.truth).collect::<Vec<_>>());
+    assert_eq!(
+        a.iter().map(|s| s.truth).collect::<Vec<_>>(),
+        c.iter().map(|s| s.truth).collect::<Vec<_>>()
+    );
 }
 
 #[test]
@@ -47,7 +55,9 @@ fn noisy_sensors_stay_near_the_truth() {
     let cfg = RigConfig::default();
     let samples = run(&cfg, 5, true, 3.0);
     let n = samples.len() as f64;
-    let rms = |f: &dyn Fn(&BenchSample) -> f64| (samples.iter().map(|s| f(s).powi(2)).sum::<f64>() / n).sqrt();
+    let rms = |f: &dyn Fn(&BenchSample) -> f64| {
+        (samples.iter().map(|s| f(s).powi(2)).sum::<f64>() / n).sqrt()
+    };
     let hall = rms(&|s| s.si.q1_hall_rad - s.truth.q[0]);
     let opt = rms(&|s| s.si.q2_opt_rad - s.truth.q[1]);
     let gz = rms(&|s| s.si.gyro_rad_s[2] - s.truth.qd[0]);
@@ -68,17 +78,27 @@ fn every_effect_is_off_by_default_and_changes_the_output_when_on() {
         variants.push((name, c));
     };
     add("stribeck", &|c| c.effects.stribeck.enabled = true);
-    add("asymmetric_coulomb", &|c| c.effects.asymmetric_coulomb.enabled = true);
+    add("asymmetric_coulomb", &|c| {
+        c.effects.asymmetric_coulomb.enabled = true
+    });
     add("cogging", &|c| c.effects.cogging.enabled = true);
     add("knee_spring", &|c| c.effects.knee_spring.enabled = true);
     add("rotor_inertia", &|c| c.effects.rotor_inertia.enabled = true);
     add("backlash", &|c| c.effects.backlash.enabled = true);
     add("imu_delay", &|c| c.effects.imu_delay.enabled = true);
     add("gyro_bias", &|c| c.effects.gyro_bias.enabled = true);
-    add("accel_misalignment", &|c| c.effects.accel_misalignment.enabled = true);
-    add("current_offset", &|c| c.effects.current_offset.enabled = true);
-    add("torque_constant_error", &|c| c.effects.torque_constant_error.enabled = true);
-    add("quadratic_drag", &|c| c.effects.quadratic_drag.enabled = true);
+    add("accel_misalignment", &|c| {
+        c.effects.accel_misalignment.enabled = true
+    });
+    add("current_offset", &|c| {
+        c.effects.current_offset.enabled = true
+    });
+    add("torque_constant_error", &|c| {
+        c.effects.torque_constant_error.enabled = true
+    });
+    add("quadratic_drag", &|c| {
+        c.effects.quadratic_drag.enabled = true
+    });
     for (name, cfg) in &variants {
         let out = run(cfg, 3, false, 4.0);
         let max_diff = out
@@ -98,7 +118,10 @@ fn every_effect_is_off_by_default_and_changes_the_output_when_on() {
                 .fold(0.0f64, |m, d| m.max(d.abs()))
             })
             .fold(0.0, f64::max);
-        assert!(max_diff > 1e-4, "effect {name} left the output unchanged (max diff {max_diff:e})");
+        assert!(
+            max_diff > 1e-4,
+            "effect {name} left the output unchanged (max diff {max_diff:e})"
+        );
     }
 }
 

@@ -15,15 +15,21 @@ fn err(text: &str) -> String {
 fn shipped_default_rig_equals_builtin_defaults() {
     let shipped = RigConfig::load_or_default(None).expect("embedded default parses");
     assert_eq!(shipped, RigConfig::default());
-    let from_file = RigConfig::load(std::path::Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../configs/rig.toml")))
-        .expect("configs/rig.toml parses");
+    let from_file = RigConfig::load(std::path::Path::new(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../configs/rig.toml"
+    )))
+    .expect("configs/rig.toml parses");
     assert_eq!(from_file, RigConfig::default());
 }
 
 #[test]
 fn a_file_with_only_imu_distance_and_gravity_is_accepted() {
-    let cfg = RigConfig::from_toml_str("[leg]\ngravity_m_s2 = 9.80665\n[sensors.imu]\ndistance_m = 0.17\n", "min.toml")
-        .expect("partial rig accepted");
+    let cfg = RigConfig::from_toml_str(
+        "[leg]\ngravity_m_s2 = 9.80665\n[sensors.imu]\ndistance_m = 0.17\n",
+        "min.toml",
+    )
+    .expect("partial rig accepted");
     assert_eq!(cfg.leg.gravity_m_s2, 9.80665);
     assert_eq!(cfg.sensors.imu.distance_m, 0.17);
     assert_eq!(cfg.leg.m1_kg, RigConfig::default().leg.m1_kg);
@@ -39,19 +45,28 @@ fn unknown_key_is_named() {
 #[test]
 fn wrong_type_is_named_with_its_key() {
     let e = err("[sensors.imu]\ndistance_m = \"twenty\"\n");
-    assert!(e.contains("bad.toml") && e.contains("sensors.imu.distance_m"), "{e}");
+    assert!(
+        e.contains("bad.toml") && e.contains("sensors.imu.distance_m"),
+        "{e}"
+    );
 }
 
 #[test]
 fn out_of_range_values_are_named() {
     let e = err("[leg]\nm1_kg = -1.0\n");
-    assert!(e.contains("bad.toml: key `leg.m1_kg`") && e.contains("> 0"), "{e}");
+    assert!(
+        e.contains("bad.toml: key `leg.m1_kg`") && e.contains("> 0"),
+        "{e}"
+    );
     let e = err("[sensors.imu]\naccel_range_g = 3\n");
     assert!(e.contains("sensors.imu.accel_range_g"), "{e}");
     let e = err("[limits]\nknee_angle_min_rad = 1.0\nknee_angle_max_rad = 0.5\n");
     assert!(e.contains("limits.knee_angle_min_rad"), "{e}");
     let e = err("[sensors.imu]\nrate_hz = 300.0\n");
-    assert!(e.contains("sensors.imu.rate_hz") && e.contains("divide"), "{e}");
+    assert!(
+        e.contains("sensors.imu.rate_hz") && e.contains("divide"),
+        "{e}"
+    );
 }
 
 #[test]

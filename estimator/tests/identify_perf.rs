@@ -34,8 +34,8 @@ fn ml_latent_on_a_minute_at_1khz() {
                 .collect::<Vec<_>>()
         );
         if m == Method::MlLatent {
-            for i in 0..5 {
-                assert!(rel[i].abs() < 0.01, "β{}: {:+.3} %", i + 1, 100.0 * rel[i]);
+            for (i, r) in rel.iter().take(5).enumerate() {
+                assert!(r.abs() < 0.01, "β{}: {:+.3} %", i + 1, 100.0 * r);
             }
             assert!(rel[6].abs() < 0.10, "β7: {:+.2} %", 100.0 * rel[6]);
         }

@@ -45,7 +45,11 @@ fn columns_in_any_order_with_extras() {
 fn missing_column_is_named() {
     let e = read_csv("t,tau2\n0,1\n".as_bytes(), "s.csv").unwrap_err();
     assert!(matches!(e, InterchangeError::MissingColumn { .. }));
-    assert!(e.to_string().contains("s.csv: line 1: missing column `q2_opt`"), "{e}");
+    assert!(
+        e.to_string()
+            .contains("s.csv: line 1: missing column `q2_opt`"),
+        "{e}"
+    );
 }
 
 #[test]
@@ -54,7 +58,10 @@ fn non_number_names_line_and_column() {
     text.push_str("0,0,0,0,0,0,9.81,0,0,0,0\n");
     text.push_str("0.001,0,0,zero,0,0,9.81,0,0,0,0\n");
     let e = read_csv(text.as_bytes(), "s.csv").unwrap_err().to_string();
-    assert!(e.contains("s.csv: line 3, column 4 (`q1_hall`)") && e.contains("`zero` is not a number"), "{e}");
+    assert!(
+        e.contains("s.csv: line 3, column 4 (`q1_hall`)") && e.contains("`zero` is not a number"),
+        "{e}"
+    );
 }
 
 #[test]
@@ -63,13 +70,24 @@ fn non_increasing_time_names_the_line() {
     text.push_str("0.001,0,0,0,0,0,9.81,0,0,0,0\n");
     text.push_str("0.001,0,0,0,0,0,9.81,0,0,0,0\n");
     let e = read_csv(text.as_bytes(), "s.csv").unwrap_err().to_string();
-    assert!(e.contains("line 3, column 1 (`t`)") && e.contains("does not increase"), "{e}");
+    assert!(
+        e.contains("line 3, column 1 (`t`)") && e.contains("does not increase"),
+        "{e}"
+    );
 }
 
 #[test]
 fn short_row_and_empty_file_are_errors() {
-    let e = read_csv("t,tau2,q2_opt,q1_hall,q2_hall,ax,ay,az,gx,gy,gz\n0,1,2\n".as_bytes(), "s.csv").unwrap_err();
+    let e = read_csv(
+        "t,tau2,q2_opt,q1_hall,q2_hall,ax,ay,az,gx,gy,gz\n0,1,2\n".as_bytes(),
+        "s.csv",
+    )
+    .unwrap_err();
     assert!(e.to_string().contains("line 2, column 4"), "{e}");
-    let e = read_csv("t,tau2,q2_opt,q1_hall,q2_hall,ax,ay,az,gx,gy,gz\n".as_bytes(), "s.csv").unwrap_err();
+    let e = read_csv(
+        "t,tau2,q2_opt,q1_hall,q2_hall,ax,ay,az,gx,gy,gz\n".as_bytes(),
+        "s.csv",
+    )
+    .unwrap_err();
     assert!(matches!(e, InterchangeError::Empty { .. }));
 }

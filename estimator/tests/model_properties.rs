@@ -30,7 +30,10 @@ fn leg_regressor_times_beta_equals_inverse_dynamics() {
         let id = leg.inverse_dynamics(&beta, &q, &qd, &qdd);
         let zb = leg.regressor(&q, &qd, &qdd) * beta;
         let err = (id - zb).abs().max();
-        assert!(err < 1e-12, "Zβ − ID = {err:e} at q={q:?} qd={qd:?} qdd={qdd:?}");
+        assert!(
+            err < 1e-12,
+            "Zβ − ID = {err:e} at q={q:?} qd={qd:?} qdd={qdd:?}"
+        );
     }
 }
 
@@ -59,9 +62,15 @@ fn forward_then_inverse_dynamics_returns_the_input() {
         let q: Vector2<f64> = random_vec(&mut rng, 3.0);
         let qd: Vector2<f64> = random_vec(&mut rng, 8.0);
         let u = Vector1::new(rng.random_range(-3.0..3.0));
-        let qdd = leg.forward_dynamics(&beta, &q, &qd, &u).expect("D is positive definite");
+        let qdd = leg
+            .forward_dynamics(&beta, &q, &qd, &u)
+            .expect("D is positive definite");
         let tau = leg.inverse_dynamics(&beta, &q, &qd, &qdd);
-        assert!(tau[0].abs() < 1e-12, "pivot torque must vanish, got {}", tau[0]);
+        assert!(
+            tau[0].abs() < 1e-12,
+            "pivot torque must vanish, got {}",
+            tau[0]
+        );
         assert!((tau[1] - u[0]).abs() < 1e-12);
     }
 }
@@ -80,16 +89,26 @@ fn gravity_is_the_gradient_of_the_potential() {
         for i in 0..2 {
             let mut e = Vector2::zeros();
             e[i] = h;
-            let num = (leg.potential_energy(&beta, &(q + e)) - leg.potential_energy(&beta, &(q - e))) / (2.0 * h);
-            assert!((num - g[i]).abs() < 1e-7, "leg ∂V/∂q{i} = {num} vs G = {}", g[i]);
+            let num = (leg.potential_energy(&beta, &(q + e))
+                - leg.potential_energy(&beta, &(q - e)))
+                / (2.0 * h);
+            assert!(
+                (num - g[i]).abs() < 1e-7,
+                "leg ∂V/∂q{i} = {num} vs G = {}",
+                g[i]
+            );
         }
         let q3: Vector3<f64> = random_vec(&mut rng, 3.0);
         let g3 = w.gravity(&wb, &q3);
         for i in 0..3 {
             let mut e = Vector3::zeros();
             e[i] = h;
-            let num = (w.potential_energy(&wb, &(q3 + e)) - w.potential_energy(&wb, &(q3 - e))) / (2.0 * h);
-            assert!((num - g3[i]).abs() < 1e-6 * g3[i].abs().max(1.0), "walker ∂V/∂q{i}");
+            let num = (w.potential_energy(&wb, &(q3 + e)) - w.potential_energy(&wb, &(q3 - e)))
+                / (2.0 * h);
+            assert!(
+                (num - g3[i]).abs() < 1e-6 * g3[i].abs().max(1.0),
+                "walker ∂V/∂q{i}"
+            );
         }
     }
 }
@@ -101,7 +120,9 @@ fn energy_drift<const N: usize, const P: usize, const U: usize>(
     seconds: f64,
     substeps: u32,
 ) -> f64 {
-    let energy = |x: &ChainState<N>| chain.kinetic_energy(beta, &x.q, &x.qd) + chain.potential_energy(beta, &x.q);
+    let energy = |x: &ChainState<N>| {
+        chain.kinetic_energy(beta, &x.q, &x.qd) + chain.potential_energy(beta, &x.q)
+    };
     let e0 = energy(&x0);
     let dt = 1e-3;
     let mut x = x0;
@@ -109,7 +130,11 @@ fn energy_drift<const N: usize, const P: usize, const U: usize>(
     let mut worst: f64 = 0.0;
     let u = SVector::<f64, U>::zeros();
     for _ in 0..(seconds / dt).round() as usize {
-        x = rk4_zoh(&x, dt, substeps, |q, qd| chain.forward_dynamics(beta, q, qd, &u).expect("positive definite D"));
+        x = rk4_zoh(&x, dt, substeps, |q, qd| {
+            chain
+                .forward_dynamics(beta, q, qd, &u)
+                .expect("positive definite D")
+        });
         let e = energy(&x);
         scale = scale.max(chain.kinetic_energy(beta, &x.q, &x.qd));
         worst = worst.max((e - e0).abs());
@@ -121,17 +146,34 @@ fn energy_drift<const N: usize, const P: usize, const U: usize>(
 fn rk4_conserves_energy_without_friction() {
     let leg = Leg::new(9.81);
     let mut p = default_params();
-    (p.viscous_pivot, p.viscous_knee, p.coulomb_pivot, p.coulomb_knee) = (0.0, 0.0, 0.0, 0.0);
+    (
+        p.viscous_pivot,
+        p.viscous_knee,
+        p.coulomb_pivot,
+        p.coulomb_knee,
+    ) = (0.0, 0.0, 0.0, 0.0);
     let beta = p.beta();
     // A large, chaotic swing with the bench's integrator settings (1 kHz, 10 RK4 sub-steps).
-    let x0 = ChainState { q: Vector2::new(1.2, -0.9), qd: Vector2::new(0.5, 2.0) };
+    let x0 = ChainState {
+        q: Vector2::new(1.2, -0.9),
+        qd: Vector2::new(0.5, 2.0),
+    };
     let substeps = RigConfig::default().simulation.substeps;
     let drift = energy_drift(&leg, &beta, x0, 10.0, substeps);
-    assert!(drift < 1e-8, "relative energy drift {drift:e} over 10 s at 1 kHz, {substeps} sub-steps");
+    assert!(
+        drift < 1e-8,
+        "relative energy drift {drift:e} over 10 s at 1 kHz, {substeps} sub-steps"
+    );
     // A bench-sized swing with plain 1 kHz RK4 steps (no sub-steps).
-    let x0 = ChainState { q: Vector2::new(0.3, 1.0), qd: Vector2::new(0.0, 0.0) };
+    let x0 = ChainState {
+        q: Vector2::new(0.3, 1.0),
+        qd: Vector2::new(0.0, 0.0),
+    };
     let drift = energy_drift(&leg, &beta, x0, 10.0, 1);
-    assert!(drift < 1e-8, "relative energy drift {drift:e} over 10 s at 1 kHz, no sub-steps");
+    assert!(
+        drift < 1e-8,
+        "relative energy drift {drift:e} over 10 s at 1 kHz, no sub-steps"
+    );
 }
 
 #[test]
@@ -139,7 +181,10 @@ fn rk4_conserves_walker_energy() {
     let w = Walker;
     let beta = WalkerParams::thesis().beta();
     // Torso-up configuration close to upright, released from rest, over the thesis's 0.68 s experiment.
-    let x0 = ChainState { q: Vector3::new(0.15, 2.8, 0.3), qd: Vector3::new(-0.4, 0.5, 0.2) };
+    let x0 = ChainState {
+        q: Vector3::new(0.15, 2.8, 0.3),
+        qd: Vector3::new(-0.4, 0.5, 0.2),
+    };
     let drift = energy_drift(&w, &beta, x0, 0.68, 1);
     assert!(drift < 1e-8, "relative energy drift {drift:e}");
 }

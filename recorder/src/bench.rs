@@ -115,6 +115,7 @@ pub fn synthetic_sample(i: u64, t0_ns: u64) -> pb::SensorSample {
         gyro_x_rad_s: 0.0,
         gyro_y_rad_s: 0.0,
         gyro_z_rad_s: 1.2 * c,
+        negative_zero_mask: 0,
     }
 }
 

@@ -61,6 +61,7 @@ pub fn bench_step_records(
         q2_opt_rad: s.si.q2_opt_rad,
         qd2_opt_rad_s: f64::from(velocity_counts_s) / cal.optical_counts_per_rad,
         torque_actual_nm: f64::from(torque_actual_permille) * rated / 1000.0,
+        negative_zero_mask: 0,
     };
     let r = &s.raw;
     let si = &s.si;
@@ -89,6 +90,7 @@ pub fn bench_step_records(
         gyro_x_rad_s: si.gyro_rad_s[0],
         gyro_y_rad_s: si.gyro_rad_s[1],
         gyro_z_rad_s: si.gyro_rad_s[2],
+        negative_zero_mask: 0,
     };
     let torque = pb::TorqueCommand {
         seq: s.step,
@@ -276,7 +278,7 @@ mod tests {
                     ax: 0.1,
                     ay: 9.81 - t,
                     az: 0.0,
-                    gx: 0.0,
+                    gx: -0.0,
                     gy: 1e-300,
                     gz: -t / 3.0,
                 }
@@ -301,10 +303,7 @@ mod tests {
         let out = session_rows(&s).unwrap();
         assert_eq!(out.len(), input.len());
         for (a, b) in input.iter().zip(&out) {
-            // Bit-exact, except that proto3 does not encode a zero, so −0.0 comes back as +0.0.
-            let norm = |r: &InterchangeRow| r.values().map(|v| (v + 0.0).to_bits());
-            assert_eq!(norm(a), norm(b));
-            assert_eq!(a.values(), b.values());
+            assert_eq!(a.values().map(f64::to_bits), b.values().map(f64::to_bits));
         }
         assert_eq!(s.rig().unwrap(), rig);
         assert!(

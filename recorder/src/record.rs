@@ -70,12 +70,30 @@ impl Record {
         }
     }
 
-    /// Append the protobuf encoding to `buf`.
+    /// Append the protobuf encoding to `buf`, with `negative_zero_mask` set from the values.
     pub fn encode_into(&self, buf: &mut Vec<u8>) {
         // Encoding into a Vec cannot run out of capacity, so the Result is always Ok.
         let _ = match self {
-            Record::Drive(m) => m.encode(buf),
-            Record::Sensor(m) => m.encode(buf),
+            Record::Drive(m) => {
+                let mask = neg_zero_mask(&[m.q2_opt_rad]);
+                if mask != m.negative_zero_mask {
+                    let mut c = m.clone();
+                    c.negative_zero_mask = mask;
+                    c.encode(buf)
+                } else {
+                    m.encode(buf)
+                }
+            }
+            Record::Sensor(m) => {
+                let mask = neg_zero_mask(&sensor_si(m));
+                if mask != m.negative_zero_mask {
+                    let mut c = m.clone();
+                    c.negative_zero_mask = mask;
+                    c.encode(buf)
+                } else {
+                    m.encode(buf)
+                }
+            }
             Record::Torque(m) => m.encode(buf),
             Record::Timing(m) => m.encode(buf),
             Record::Event(m) => m.encode(buf),
@@ -85,11 +103,28 @@ impl Record {
         };
     }
 
-    /// Decode a message of channel `topic`.
+    /// Decode a message of channel `topic`, restoring the sign of zeros from `negative_zero_mask`.
     pub fn decode(topic: Topic, data: &[u8]) -> Result<Record, prost::DecodeError> {
         Ok(match topic {
-            Topic::DriveFeedback => Record::Drive(pb::DriveFeedback::decode(data)?),
-            Topic::SensorBoard => Record::Sensor(pb::SensorSample::decode(data)?),
+            Topic::DriveFeedback => {
+                let mut m = pb::DriveFeedback::decode(data)?;
+                if m.negative_zero_mask & 1 != 0 && m.q2_opt_rad == 0.0 {
+                    m.q2_opt_rad = -0.0;
+                }
+                Record::Drive(m)
+            }
+            Topic::SensorBoard => {
+                let mut m = pb::SensorSample::decode(data)?;
+                if m.negative_zero_mask != 0 {
+                    let mask = m.negative_zero_mask;
+                    for (k, v) in sensor_si_mut(&mut m).into_iter().enumerate() {
+                        if mask & (1 << k) != 0 && *v == 0.0 {
+                            *v = -0.0;
+                        }
+                    }
+                }
+                Record::Sensor(m)
+            }
             Topic::TorqueCommand => Record::Torque(pb::TorqueCommand::decode(data)?),
             Topic::LoopTiming => Record::Timing(pb::LoopTiming::decode(data)?),
             Topic::ExperimentEvents => Record::Event(pb::ExperimentEvent::decode(data)?),
@@ -98,6 +133,46 @@ impl Record {
             Topic::RecorderStats => Record::Stats(pb::RecorderStats::decode(data)?),
         })
     }
+}
+
+/// Bit k set when `values[k]` is −0.0.
+fn neg_zero_mask(values: &[f64]) -> u32 {
+    values
+        .iter()
+        .enumerate()
+        .filter(|(_, v)| **v == 0.0 && v.is_sign_negative())
+        .fold(0, |m, (k, _)| m | (1 << k))
+}
+
+/// The sensor sample's SI values in `negative_zero_mask` bit order.
+fn sensor_si(m: &pb::SensorSample) -> [f64; 10] {
+    [
+        m.board_time_s,
+        m.tau2_meas_nm,
+        m.q1_hall_rad,
+        m.q2_hall_rad,
+        m.accel_x_m_s2,
+        m.accel_y_m_s2,
+        m.accel_z_m_s2,
+        m.gyro_x_rad_s,
+        m.gyro_y_rad_s,
+        m.gyro_z_rad_s,
+    ]
+}
+
+fn sensor_si_mut(m: &mut pb::SensorSample) -> [&mut f64; 10] {
+    [
+        &mut m.board_time_s,
+        &mut m.tau2_meas_nm,
+        &mut m.q1_hall_rad,
+        &mut m.q2_hall_rad,
+        &mut m.accel_x_m_s2,
+        &mut m.accel_y_m_s2,
+        &mut m.accel_z_m_s2,
+        &mut m.gyro_x_rad_s,
+        &mut m.gyro_y_rad_s,
+        &mut m.gyro_z_rad_s,
+    ]
 }
 
 macro_rules! from_message {
@@ -131,6 +206,7 @@ mod tests {
                 seq: 7,
                 host_time_ns: 123,
                 board_time_s: 0.1 + 0.2,
+                tau2_meas_nm: -0.0,
                 accel_y_m_s2: -9.81,
                 hall_pivot_counts: 16383,
                 gyro_z_counts: -42,
@@ -156,6 +232,10 @@ mod tests {
             back.encode_into(&mut again);
             assert_eq!(buf, again);
             assert_eq!(back.topic(), r.topic());
+            if let Record::Sensor(m) = &back {
+                assert!(m.tau2_meas_nm == 0.0 && m.tau2_meas_nm.is_sign_negative());
+                assert_eq!(m.negative_zero_mask, 0b10);
+            }
         }
     }
 }

@@ -90,7 +90,17 @@ pub fn run(args: &ExciteArgs) -> Result<()> {
             );
             Ok(())
         }
-        ExciteCommand::Design { output, rig, harmonics, base_freq_hz, seconds, margin, criterion, evaluations, seed } => {
+        ExciteCommand::Design {
+            output,
+            rig,
+            harmonics,
+            base_freq_hz,
+            seconds,
+            margin,
+            criterion,
+            evaluations,
+            seed,
+        } => {
             let rig = RigConfig::load_or_default(rig.as_deref())?;
             if *evaluations < 10 {
                 bail!("--evaluations must be at least 10");
@@ -119,8 +129,14 @@ pub fn run(args: &ExciteArgs) -> Result<()> {
                 d.condition,
                 d.spec.to_toml_string()
             );
-            std::fs::write(output, text).with_context(|| format!("writing {}", output.display()))?;
-            println!("wrote {} (condition number {:.2} after {} evaluations)", output.display(), d.condition, d.evaluations);
+            std::fs::write(output, text)
+                .with_context(|| format!("writing {}", output.display()))?;
+            println!(
+                "wrote {} (condition number {:.2} after {} evaluations)",
+                output.display(),
+                d.condition,
+                d.evaluations
+            );
             Ok(())
         }
     }

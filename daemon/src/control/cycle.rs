@@ -169,7 +169,11 @@ pub fn run_experiment(
             qd1_gyro_rad_s: sample.map(|s| s.gyro_rad_s[2]),
             heartbeat_age_ns: fb.heartbeat_age_ns,
             // Before the first sample arrives the watchdog counts from the start of the experiment.
-            sensor_age_ns: if sample.is_some() { sensor_age_ns } else { wake_ns.saturating_sub(start) },
+            sensor_age_ns: if sample.is_some() {
+                sensor_age_ns
+            } else {
+                wake_ns.saturating_sub(start)
+            },
             emcy_code: fb.emcy_code,
             drive_fault_statusword: fb.fault.then_some(fb.statusword),
             cycle_lateness_ns: wake.lateness_ns,
@@ -179,12 +183,18 @@ pub fn run_experiment(
             q: [sample.map_or(0.0, |s| s.q1_hall_rad), fb.q2_rad],
             qd: [sample.map_or(0.0, |s| s.gyro_rad_s[2]), fb.qd2_rad_s],
         };
-        let requested = if done { 0.0 } else { controller.torque(t_s, &state) };
+        let requested = if done {
+            0.0
+        } else {
+            controller.torque(t_s, &state)
+        };
         let verdict = safety.evaluate(requested, &obs);
         let commanded = verdict.torque_nm();
         let send = drive.send_torque(commanded);
         let verdict = match (verdict, send) {
-            (Verdict::Torque { .. }, Err(_)) => safety.trip(FaultCause::NonFinite { what: "drive link (command not sent)" }),
+            (Verdict::Torque { .. }, Err(_)) => safety.trip(FaultCause::NonFinite {
+                what: "drive link (command not sent)",
+            }),
             (v, _) => v,
         };
         let newly_faulted = matches!(verdict, Verdict::Fault { new: true, .. });
@@ -227,5 +237,10 @@ pub fn run_experiment(
         }
         hook.after_cycle(wake.cycle);
     }
-    Outcome { cycles: served, fault, stats, clamped_cycles: safety.clamped_cycles() }
+    Outcome {
+        cycles: served,
+        fault,
+        stats,
+        clamped_cycles: safety.clamped_cycles(),
+    }
 }

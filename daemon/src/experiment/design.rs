@@ -65,7 +65,9 @@ pub struct Design {
 #[derive(Debug, thiserror::Error)]
 pub enum DesignError {
     /// No candidate stayed inside the limits.
-    #[error("no excitation within {margin:.0} % of the rig's limits was found in {evaluations} evaluations")]
+    #[error(
+        "no excitation within {margin:.0} % of the rig's limits was found in {evaluations} evaluations"
+    )]
     Infeasible {
         /// The margin in percent.
         margin: f64,
@@ -84,7 +86,12 @@ fn make_spec(o: &DesignOptions, x: &[f64]) -> ExperimentSpec {
         duration_s: o.duration_s,
         ramp_s: o.ramp_s,
         mode: Mode::Position,
-        excitation: Excitation::Fourier { base_freq_hz: o.base_freq_hz, a: x[..l].to_vec(), b: x[l..].to_vec(), offset: 0.0 },
+        excitation: Excitation::Fourier {
+            base_freq_hz: o.base_freq_hz,
+            a: x[..l].to_vec(),
+            b: x[l..].to_vec(),
+            offset: 0.0,
+        },
         position: PositionControl::default(),
         segments: Segments::default(),
     }
@@ -109,7 +116,10 @@ fn evaluate(o: &DesignOptions, rig: &RigConfig, x: &[f64]) -> Option<(f64, f64)>
     for k in 0..n {
         let t = bench.time_s();
         let s = bench.state();
-        let x = ControlState { q: [s.q[0], s.q[1]], qd: [s.qd[0], s.qd[1]] };
+        let x = ControlState {
+            q: [s.q[0], s.q[1]],
+            qd: [s.qd[0], s.qd[1]],
+        };
         let tau = ctl.torque(t, &x);
         if tau.abs() > m * lim.knee_torque_nm
             || s.q[1] > m * lim.knee_angle_max_rad
@@ -122,7 +132,11 @@ fn evaluate(o: &DesignOptions, rig: &RigConfig, x: &[f64]) -> Option<(f64, f64)>
         }
         let sample = bench.step(tau).ok()?;
         if k % every == 0 {
-            let z = leg.regressor(&s.q, &s.qd, &Vector2::new(sample.truth.qdd[0], sample.truth.qdd[1]));
+            let z = leg.regressor(
+                &s.q,
+                &s.qd,
+                &Vector2::new(sample.truth.qdd[0], sample.truth.qdd[1]),
+            );
             for r in 0..2 {
                 let mut row = [0.0; N_BETA];
                 for (c, v) in row.iter_mut().enumerate() {
@@ -141,7 +155,11 @@ fn evaluate(o: &DesignOptions, rig: &RigConfig, x: &[f64]) -> Option<(f64, f64)>
     }
     let sv = z.clone().svd(false, false).singular_values;
     let (smax, smin) = (sv.max(), sv.min());
-    let cond = if smin > 0.0 { smax / smin } else { f64::INFINITY };
+    let cond = if smin > 0.0 {
+        smax / smin
+    } else {
+        f64::INFINITY
+    };
     let cost = match o.criterion {
         Criterion::Condition => cond,
         Criterion::DOptimal => -sv.iter().map(|s| (s * s).max(1e-300).ln()).sum::<f64>(),
@@ -152,10 +170,19 @@ fn evaluate(o: &DesignOptions, rig: &RigConfig, x: &[f64]) -> Option<(f64, f64)>
 /// Design a Fourier knee-angle excitation for `rig`.
 pub fn design(o: &DesignOptions, rig: &RigConfig) -> Result<Design, DesignError> {
     if o.harmonics == 0 || o.harmonics > 20 {
-        return Err(DesignError::Options(format!("harmonics must be 1..=20, got {}", o.harmonics)));
+        return Err(DesignError::Options(format!(
+            "harmonics must be 1..=20, got {}",
+            o.harmonics
+        )));
     }
-    if !(o.base_freq_hz > 0.0 && o.duration_s > 2.0 * o.ramp_s && o.limit_margin > 0.0 && o.limit_margin <= 1.0) {
-        return Err(DesignError::Options("need base_freq_hz > 0, duration_s > 2·ramp_s and 0 < margin ≤ 1".into()));
+    if !(o.base_freq_hz > 0.0
+        && o.duration_s > 2.0 * o.ramp_s
+        && o.limit_margin > 0.0
+        && o.limit_margin <= 1.0)
+    {
+        return Err(DesignError::Options(
+            "need base_freq_hz > 0, duration_s > 2·ramp_s and 0 < margin ≤ 1".into(),
+        ));
     }
     let dim = 2 * o.harmonics;
     let mut rng = ChaCha8Rng::seed_from_u64(o.seed);
@@ -186,12 +213,23 @@ pub fn design(o: &DesignOptions, rig: &RigConfig) -> Result<Design, DesignError>
         }
     }
     let Some((x0, _)) = best else {
-        return Err(DesignError::Infeasible { margin: o.limit_margin * 100.0, evaluations: evals });
+        return Err(DesignError::Infeasible {
+            margin: o.limit_margin * 100.0,
+            evaluations: evals,
+        });
     };
     let budget = o.evaluations.saturating_sub(evals);
     let x = nelder_mead(&x0, budget, &mut |x| f(x, &mut evals));
-    let (cost, condition) = evaluate(o, rig, &x).ok_or(DesignError::Infeasible { margin: o.limit_margin * 100.0, evaluations: evals })?;
-    Ok(Design { spec: make_spec(o, &x), condition, cost, evaluations: evals })
+    let (cost, condition) = evaluate(o, rig, &x).ok_or(DesignError::Infeasible {
+        margin: o.limit_margin * 100.0,
+        evaluations: evals,
+    })?;
+    Ok(Design {
+        spec: make_spec(o, &x),
+        condition,
+        cost,
+        evaluations: evals,
+    })
 }
 
 /// A plain Nelder–Mead simplex minimizer (standard coefficients), infeasible points cost +∞.
@@ -208,9 +246,15 @@ fn nelder_mead(x0: &[f64], budget: usize, f: &mut impl FnMut(&[f64]) -> f64) -> 
     let mut used = n + 1;
     while used + 2 <= budget {
         simplex.sort_by(|a, b| a.1.total_cmp(&b.1));
-        let centroid: Vec<f64> = (0..n).map(|j| simplex[..n].iter().map(|p| p.0[j]).sum::<f64>() / n as f64).collect();
+        let centroid: Vec<f64> = (0..n)
+            .map(|j| simplex[..n].iter().map(|p| p.0[j]).sum::<f64>() / n as f64)
+            .collect();
         let worst = simplex[n].clone();
-        let along = |t: f64| -> Vec<f64> { (0..n).map(|j| centroid[j] + t * (worst.0[j] - centroid[j])).collect() };
+        let along = |t: f64| -> Vec<f64> {
+            (0..n)
+                .map(|j| centroid[j] + t * (worst.0[j] - centroid[j]))
+                .collect()
+        };
         let xr = along(-1.0);
         let fr = f(&xr);
         used += 1;
@@ -247,7 +291,12 @@ mod tests {
 
     #[test]
     fn nelder_mead_minimizes_a_quadratic() {
-        let x = nelder_mead(&[1.0, -2.0, 0.5], 600, &mut |x| (x[0] - 0.3).powi(2) + 2.0 * (x[1] + 0.1).powi(2) + (x[2] - 1.0).powi(2));
-        assert!((x[0] - 0.3).abs() < 1e-3 && (x[1] + 0.1).abs() < 1e-3 && (x[2] - 1.0).abs() < 1e-3, "{x:?}");
+        let x = nelder_mead(&[1.0, -2.0, 0.5], 600, &mut |x| {
+            (x[0] - 0.3).powi(2) + 2.0 * (x[1] + 0.1).powi(2) + (x[2] - 1.0).powi(2)
+        });
+        assert!(
+            (x[0] - 0.3).abs() < 1e-3 && (x[1] + 0.1).abs() < 1e-3 && (x[2] - 1.0).abs() < 1e-3,
+            "{x:?}"
+        );
     }
 }

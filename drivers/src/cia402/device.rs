@@ -32,6 +32,12 @@ impl DeviceStateMachine {
         }
     }
 
+    /// Back to Not ready to switch on (a reset), keeping injected behaviour (refusal, warning).
+    pub fn reset(&mut self) {
+        self.state = State::NotReadyToSwitchOn;
+        self.last_controlword = 0;
+    }
+
     /// Current state.
     pub fn state(&self) -> State {
         self.state

@@ -249,7 +249,7 @@ impl MockDrive {
 
     /// Boot: send the boot-up message, enter pre-operational and Switch on disabled.
     pub fn boot(&mut self, now: Instant) -> Vec<CanFrame> {
-        self.sm = DeviceStateMachine::new();
+        self.sm.reset();
         self.sm.initialised();
         self.nmt = NmtState::PreOperational;
         self.schedule_heartbeat(now);

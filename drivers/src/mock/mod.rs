@@ -1,5 +1,5 @@
 //! Mocked devices driven by the simulated bench ([`leg_estimator::bench::Bench`]), reached through the
 //! same transports and driver code as the real devices.
 
-pub mod sensor_board;
 pub mod drive;
+pub mod sensor_board;

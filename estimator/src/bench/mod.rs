@@ -242,7 +242,14 @@ impl Bench {
         Ok(sample)
     }
 
-    fn sample(&mut self, t_s: f64, tau: f64, x: &ChainState<2>, qdd: &Vector2<f64>, qdd1_imu: f64) -> BenchSample {
+    fn sample(
+        &mut self,
+        t_s: f64,
+        tau: f64,
+        x: &ChainState<2>,
+        qdd: &Vector2<f64>,
+        qdd1_imu: f64,
+    ) -> BenchSample {
         let cfg = &self.cfg;
         let e = &cfg.effects;
         let cal = self.cal;

@@ -18,7 +18,9 @@ pub fn leg_urdf(p: &LegParams, robot_name: &str) -> String {
         )
     };
     let mut s = String::new();
-    s.push_str(&format!("<?xml version=\"1.0\"?>\n<robot name=\"{robot_name}\">\n"));
+    s.push_str(&format!(
+        "<?xml version=\"1.0\"?>\n<robot name=\"{robot_name}\">\n"
+    ));
     s.push_str("  <link name=\"base\"/>\n");
     s.push_str(&link("link1", p.m1, p.lc1, p.i1));
     s.push_str(&link("link2", p.m2, p.lc2, p.i2));
