@@ -47,11 +47,11 @@ async fn acknowledging_adapter_on_a_tty() {
                 adapter.write_all(reply).await.unwrap();
                 lines.push(l);
                 if lines.len() == 4 {
-                    return lines;
+                    return (lines, adapter);
                 }
             }
         }
-        lines
+        (lines, adapter)
     });
     let spec: CanSpec = format!("slcan:{}@115200", pty.path.display())
         .parse()
@@ -72,7 +72,7 @@ async fn acknowledging_adapter_on_a_tty() {
         .unwrap();
     assert_eq!(got.frame, CanFrame::new(0x581, &[0xAA]).unwrap());
     assert_eq!(got.device_time_ms, Some(1), "adapter timestamp kept");
-    let lines = emu.await.unwrap();
+    let (lines, _adapter) = emu.await.unwrap();
     assert_eq!(
         lines,
         vec![

@@ -77,7 +77,7 @@ impl Record {
             Record::Drive(m) => {
                 let mask = neg_zero_mask(&[m.q2_opt_rad]);
                 if mask != m.negative_zero_mask {
-                    let mut c = m.clone();
+                    let mut c = *m;
                     c.negative_zero_mask = mask;
                     c.encode(buf)
                 } else {
@@ -87,7 +87,7 @@ impl Record {
             Record::Sensor(m) => {
                 let mask = neg_zero_mask(&sensor_si(m));
                 if mask != m.negative_zero_mask {
-                    let mut c = m.clone();
+                    let mut c = *m;
                     c.negative_zero_mask = mask;
                     c.encode(buf)
                 } else {

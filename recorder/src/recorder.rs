@@ -155,7 +155,7 @@ fn writer_loop(
                 while let Ok(r) = rx.try_recv() {
                     w.write(&r)?;
                     n += 1;
-                    if n % 1024 == 0 && Instant::now() >= next_flush {
+                    if n.is_multiple_of(1024) && Instant::now() >= next_flush {
                         break;
                     }
                 }

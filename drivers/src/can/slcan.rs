@@ -344,8 +344,7 @@ mod tests {
         let (a, mut b) = duplex(1024);
         tokio::spawn(async move {
             let mut buf = [0u8; 64];
-            loop {
-                let Ok(n) = b.read(&mut buf).await else { break };
+            while let Ok(n) = b.read(&mut buf).await {
                 if n == 0 {
                     break;
                 }

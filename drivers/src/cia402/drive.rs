@@ -384,9 +384,7 @@ impl Drive {
             }
             match next_towards_enabled(st) {
                 Some(cmd) => {
-                    if let Err(e) = self.command(cmd).await {
-                        return Err(e);
-                    }
+                    self.command(cmd).await?;
                 }
                 None => {
                     // Not ready / fault reaction: the drive moves on by itself; wait a step.

@@ -536,7 +536,9 @@ impl MockDrive {
                 .object(0x1800 + k, 2)
                 .and_then(|d| d.first().copied())
                 .unwrap_or(0xFF);
-            if cob & COB_INVALID != 0 || !(1..=240).contains(&tt) || self.syncs % u64::from(tt) != 0
+            if cob & COB_INVALID != 0
+                || !(1..=240).contains(&tt)
+                || !self.syncs.is_multiple_of(u64::from(tt))
             {
                 continue;
             }
