@@ -64,10 +64,10 @@ fn wait_sample_after(
 ) -> Option<leg_daemon::live::LiveState> {
     let deadline = Instant::now() + timeout;
     while Instant::now() < deadline {
-        if let Some(s) = sub.latest().expect("receive") {
-            if s.publish_time_ns > t_ns {
-                return Some(s);
-            }
+        if let Some(s) = sub.latest().expect("receive")
+            && s.publish_time_ns > t_ns
+        {
+            return Some(s);
         }
         std::thread::sleep(Duration::from_millis(5));
     }

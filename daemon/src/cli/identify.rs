@@ -60,12 +60,13 @@ pub struct IdentifyArgs {
     pub no_gyro_bias: bool,
 }
 
-/// Load a session as interchange rows.
-///
-/// **MCAP plug-in point**: this is the single place where session files are read. When the recorder's
-/// MCAP reader (returning the same `Vec<InterchangeRow>` and the session's `RigConfig`) is available,
-/// dispatch `.mcap` to it here and return its rig as `Some(..)`; the rest of `leg identify` is
-/// format-agnostic.
+/// One method's outcome: its estimate and validation, or why it failed.
+type MethodResult = (Method, Result<(Estimate, Validation), String>);
+
+/// Grid rate for MCAP sessions [Hz].
+pub const MCAP_GRID_HZ: f64 = 1000.0;
+
+/// Load a session (MCAP or interchange CSV) as rows on a uniform grid, with the rig from its metadata.
 pub fn load_session(path: &Path) -> Result<(Vec<InterchangeRow>, Option<RigConfig>)> {
     let ext = path
         .extension()
@@ -76,12 +77,24 @@ pub fn load_session(path: &Path) -> Result<(Vec<InterchangeRow>, Option<RigConfi
             read_csv_file(path).with_context(|| format!("reading {}", path.display()))?,
             None,
         )),
-        "mcap" => bail!(
-            "{}: MCAP sessions are not supported by `leg identify` yet; convert with `leg export` to .csv",
-            path.display()
-        ),
+        "mcap" => {
+            // MCAP sessions are aligned onto a uniform grid at the bench rate (1 kHz); gaps are reported.
+            let session = leg_recorder::Session::load(path)
+                .with_context(|| format!("reading {}", path.display()))?;
+            let aligned = leg_recorder::align::align(&session, MCAP_GRID_HZ)
+                .with_context(|| format!("aligning {}", path.display()))?;
+            if !aligned.gaps.is_clean() {
+                eprintln!(
+                    "warning: {}: {} of {} grid points fall in stream gaps (see `leg inspect`)",
+                    path.display(),
+                    aligned.gaps.grid_points_in_gaps,
+                    aligned.gaps.grid_points
+                );
+            }
+            Ok((aligned.rows, Some(aligned.rig)))
+        }
         _ => bail!(
-            "{}: unsupported session format (expected .csv)",
+            "{}: unsupported session format (expected .mcap or .csv)",
             path.display()
         ),
     }
@@ -145,7 +158,7 @@ pub fn run(args: &IdentifyArgs) -> Result<()> {
     let p_val =
         Prepared::new(&valid, &settings.prep).context("preprocessing the validation data")?;
 
-    let mut results: Vec<(Method, Result<(Estimate, Validation), String>)> = Vec::new();
+    let mut results: Vec<MethodResult> = Vec::new();
     let bar = indicatif::ProgressBar::new(methods.len() as u64);
     for &m in &methods {
         bar.set_message(m.label());
@@ -250,12 +263,7 @@ fn method_json(m: Method, r: &Result<(Estimate, Validation), String>) -> Value {
     }
 }
 
-fn print_table(
-    results: &[(Method, Result<(Estimate, Validation), String>)],
-    vset: &ValidateSettings,
-    n_val: usize,
-    ts: f64,
-) {
+fn print_table(results: &[MethodResult], vset: &ValidateSettings, n_val: usize, ts: f64) {
     let w = if vset.window_s.is_finite() {
         format!("windowed, W = {} s", vset.window_s)
     } else {

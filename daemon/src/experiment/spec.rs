@@ -277,13 +277,13 @@ impl ExperimentSpec {
             ("segments.identification_s", self.segments.identification_s),
             ("segments.validation_s", self.segments.validation_s),
         ] {
-            if let Some([a, b]) = seg {
-                if !(0.0 <= a && a < b && b <= self.duration_s) {
-                    return Err((
-                        key,
-                        format!("[{a}, {b}] must satisfy 0 ≤ start < end ≤ duration_s"),
-                    ));
-                }
+            if let Some([a, b]) = seg
+                && !(0.0 <= a && a < b && b <= self.duration_s)
+            {
+                return Err((
+                    key,
+                    format!("[{a}, {b}] must satisfy 0 ≤ start < end ≤ duration_s"),
+                ));
             }
         }
         Ok(())

@@ -16,7 +16,7 @@ pub fn demo_phase(cycle: u64) -> ExperimentPhase {
 pub fn demo_state(cycle: u64, time_ns: u64) -> LiveState {
     let c = cycle as f64;
     let phase = demo_phase(cycle);
-    let estimate_valid = cycle % 2 == 0;
+    let estimate_valid = cycle.is_multiple_of(2);
     let nan_unless_valid = |v: f64| if estimate_valid { v } else { f64::NAN };
     LiveState {
         time_ns,

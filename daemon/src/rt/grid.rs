@@ -117,7 +117,7 @@ mod tests {
             x ^= x << 13;
             x ^= x >> 7;
             x ^= x << 17;
-            let jitter = if x % 50 == 0 {
+            let jitter = if x.is_multiple_of(50) {
                 (x >> 8) % (80 * P)
             } else {
                 (x >> 8) % (P / 5)
