@@ -56,11 +56,12 @@ async fn python_canopen_drive_over_slcan_on_a_pty() {
     let link = SlcanTransport::open_stream(stream, "slcan:pty-controller".into(), 1_000_000)
         .await
         .unwrap();
-    assert_eq!(
-        link.peer(),
-        leg_drivers::can::slcan::PeerKind::Silent,
-        "python-can sends no acknowledgements"
-    );
+    // python-can never acknowledges commands, but it writes its own set-up lines when it opens the port
+    // (among them a bare CR, for its empty data-bitrate command). Depending on which side opens first,
+    // that CR can land in our probe window and classify the peer as acknowledging. Either way the
+    // transport does not wait for acknowledgements after set-up, so the rest of this test holds for both;
+    // the classification itself is unit-tested against deterministic peers in `can::slcan`.
+    eprintln!("peer classified as {:?}", link.peer());
     let stats = link.stats();
     let master = Master::new(Arc::new(link), Duration::from_millis(1000));
     let mut events = master.subscribe();
