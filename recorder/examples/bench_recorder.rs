@@ -1,20 +1,32 @@
 //! The recorder benchmark without the rest of the `leg` binary (same code as `leg bench-recorder`):
-//! `cargo run --release -p leg-recorder --example bench_recorder -- [MESSAGES]`.
+//! `cargo run --release -p leg-recorder --example bench_recorder -- [MESSAGES] [zstd|lz4|none]`.
 
 use leg_recorder::WriterOptions;
 use leg_recorder::bench::{BenchOptions, throughput};
+use leg_recorder::writer::ChunkCompression;
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let messages: u64 = match std::env::args().nth(1) {
         Some(n) => n.parse()?,
         None => 10_000_000,
     };
+    let compression = match std::env::args().nth(2).as_deref() {
+        None | Some("zstd") => ChunkCompression::Zstd,
+        Some("lz4") => ChunkCompression::Lz4,
+        Some("none") => ChunkCompression::None,
+        Some(other) => {
+            return Err(format!("unknown compression {other:?} (zstd, lz4 or none)").into());
+        }
+    };
     let path = std::env::temp_dir().join(format!("leg-bench-recorder-{}.mcap", std::process::id()));
     let r = throughput(&BenchOptions {
         messages,
         path: path.clone(),
         queue: leg_recorder::recorder::DEFAULT_QUEUE_CAPACITY,
-        writer: WriterOptions::default(),
+        writer: WriterOptions {
+            compression,
+            ..WriterOptions::default()
+        },
     })?;
     let _ = std::fs::remove_file(&path);
     println!("{r:#?}");

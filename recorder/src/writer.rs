@@ -21,9 +21,9 @@ use crate::schema::{FILE_DESCRIPTOR_SET, MESSAGE_ENCODING, SCHEMA_ENCODING, Topi
 /// Chunk compression.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum ChunkCompression {
-    /// Zstandard (the default: best ratio at the rates the bench produces).
+    /// Zstandard (best ratio, about 2.3× the CPU of LZ4 per message).
     Zstd,
-    /// LZ4 (cheaper CPU, larger files).
+    /// LZ4 (the default: cheapest CPU, larger files).
     Lz4,
     /// No compression.
     None,
@@ -43,7 +43,9 @@ pub struct WriterOptions {
 impl Default for WriterOptions {
     fn default() -> Self {
         Self {
-            compression: ChunkCompression::Zstd,
+            // LZ4 by default: 2.3× the sustained rate of zstd on this machine (643k vs 278k msg/s of
+            // 126 B, docs/performance.md) at larger files; zstd remains available.
+            compression: ChunkCompression::Lz4,
             chunk_size: 1 << 20,
             flush_interval: Duration::from_millis(500),
         }
