@@ -9,6 +9,8 @@
 //! * [`excitation`] — knee excitation signals (multisine).
 //! * [`identify`] — identification of β from sessions: preprocessing, WLS, latent-q1 ML, validation.
 //! * [`interchange`] — the interchange CSV format shared by `leg sim`, `leg import` and `leg export`.
+//! * [`walker_study`] — the thesis's Table 3.3 Monte Carlo study on the 3-link walker.
+//! * [`online`] — online estimation of q1, q̇1 (UKF, EKF) from the encoder, IMU and knee torque.
 //!
 //! Sign conventions are those of `docs/conventions.md`.
 
@@ -19,6 +21,8 @@ pub mod identify;
 pub mod integrate;
 pub mod interchange;
 pub mod model;
+pub mod online;
 pub mod sensors;
+pub mod walker_study;
 
 pub use config::RigConfig;

@@ -60,9 +60,8 @@ fn ml_latent_recovers_beta_from_noisy_sensors() {
     let rig = rig();
     let (e, truth) = identify(&rig, 15.0, 3, true, Method::MlLatent);
     assert_within(&e, &truth, 0..5, 0.01);
-    assert_within(&e, &truth, 6..7, 0.10);
-    // The pivot friction (β6, β8) is weakly identifiable and may come out slightly negative; the
-    // inertial part must be physical.
+    assert_within(&e, &truth, 5..7, 0.10);
+    // The inertial part must be physical.
     let c = &e.consistency;
     assert!(
         c.d_positive_definite && c.inertias_positive && c.mass_moments_nonnegative,
@@ -157,4 +156,140 @@ fn dataset_rejects_non_uniform_sampling() {
     let mut rows = simulate_session(&rig, 0.1, 1, false).unwrap();
     rows[50].t += 0.0004;
     assert!(Dataset::from_rows(&rows, &rig).is_err());
+}
+
+/// The acceptance point of issue 6: on a simulated session MLE-IMU and the latent-q1 ML beat WLS-IMU
+/// on validation Σe²(q1) and Σe²(q2), and come within 20 % of WLS-Hall (or beat it).
+#[test]
+fn mle_imu_and_ml_latent_beat_wls_imu_in_validation() {
+    let rig = rig();
+    let rows = simulate_session(&rig, 20.0, 11, true).unwrap();
+    let ds = Dataset::from_rows(&rows, &rig).unwrap();
+    let (id, val) = ds.split(0.7);
+    let st = matched(&rig);
+    let p = Prepared::new(&id, &st.prep).unwrap();
+    let pv = Prepared::new(&val, &st.prep).unwrap();
+    let vs = ValidateSettings::default();
+    let score = |m| {
+        let e = run_method(m, &p, &st).unwrap();
+        let v = validate(&e.beta, &pv, &vs);
+        println!(
+            "{:10} Σe² q1 {:.5} q2 {:.5} qd1 {:.4} qd2 {:.4}  it {} cost {:.4e}  failed windows {}",
+            m.id(),
+            v.q1.sse,
+            v.q2.sse,
+            v.qd1.sse,
+            v.qd2.sse,
+            e.iterations,
+            e.cost,
+            v.failed_windows
+        );
+        (e, v)
+    };
+    let (_, hall) = score(Method::WlsHall);
+    let (_, imu) = score(Method::WlsImu);
+    for m in [Method::MleImu, Method::MlLatent] {
+        let (e, v) = score(m);
+        assert_eq!(v.failed_windows, 0, "{}", m.id());
+        assert!(
+            e.sigma.iter().all(|s| s.is_finite() && *s > 0.0),
+            "{:?}",
+            e.sigma
+        );
+        for (ch, ml, wi, wh) in [
+            ("q1", v.q1.sse, imu.q1.sse, hall.q1.sse),
+            ("q2", v.q2.sse, imu.q2.sse, hall.q2.sse),
+        ] {
+            assert!(ml < wi, "{} {ch}: {ml} does not beat WLS-IMU {wi}", m.id());
+            assert!(
+                ml <= 1.2 * wh,
+                "{} {ch}: {ml} not within 20 % of WLS-Hall {wh}",
+                m.id()
+            );
+        }
+    }
+}
+
+/// The dense baseline (numerical gradient and Hessian over all unknowns, thesis 3.3.1) and the banded
+/// MLE-IMU minimize the same criterion: on a short window they reach the same optimum.
+#[test]
+fn dense_baseline_reaches_the_banded_mle_optimum() {
+    use leg_estimator::identify::dense::{DenseSettings, dense_mle_imu};
+    use leg_estimator::identify::mle_imu::MleImuSettings;
+    let rig = rig();
+    let rows = simulate_session(&rig, 6.0, 4, true).unwrap();
+    let ds = Dataset::from_rows(&rows, &rig).unwrap();
+    let mut st = matched(&rig);
+    // Converge both tightly: the criterion is flat in β on so short a window.
+    st.mle_imu.tolerance = 1e-9;
+    st.mle_imu.max_iterations = 200;
+    // 300 samples after the 310-sample trims at each end.
+    let p = Prepared::new(&ds.slice(3000, 3000 + 300 + 620), &st.prep).unwrap();
+    assert!(p.len() >= 290 && p.len() <= 310, "{}", p.len());
+    let banded = run_method(Method::MleImu, &p, &st).unwrap();
+    let dense = dense_mle_imu(
+        &p,
+        &DenseSettings {
+            mle: MleImuSettings {
+                tolerance: 1e-6,
+                max_iterations: 60,
+                ..st.mle_imu.clone()
+            },
+            ..DenseSettings::default()
+        },
+    )
+    .unwrap();
+    println!(
+        "banded: {} it, cost {}; dense: {} it, cost {}",
+        banded.iterations, banded.cost, dense.iterations, dense.cost
+    );
+    let rel_cost = (dense.cost - banded.cost).abs() / banded.cost;
+    assert!(
+        rel_cost < 1e-6,
+        "cost dense {} vs banded {}",
+        dense.cost,
+        banded.cost
+    );
+    for i in 0..9 {
+        let d = (dense.beta[i] - banded.beta[i]).abs();
+        assert!(
+            // The friction parameters lie along flat directions of S on a short window.
+            d <= if i < 5 { 1e-3 } else { 2e-2 } * banded.beta[i].abs() + 1e-7,
+            "β{}: dense {} vs banded {}",
+            i + 1,
+            dense.beta[i],
+            banded.beta[i]
+        );
+    }
+    // Both improved on the initial WLS fit of the criterion.
+    assert!(banded.iterations >= 1 && dense.iterations >= 1);
+}
+
+/// Full Newton steps (second-order term included) and Gauss–Newton steps reach the same optimum.
+#[test]
+fn ml_latent_newton_and_gauss_newton_agree() {
+    let rig = rig();
+    let rows = simulate_session(&rig, 8.0, 9, true).unwrap();
+    let ds = Dataset::from_rows(&rows, &rig).unwrap();
+    let mut st = matched(&rig);
+    st.latent.tolerance = 1e-6;
+    let p = Prepared::new(&ds, &st.prep).unwrap();
+    let gn = run_method(Method::MlLatent, &p, &st).unwrap();
+    st.latent.full_newton = true;
+    let newton = run_method(Method::MlLatent, &p, &st).unwrap();
+    assert!(
+        (gn.cost - newton.cost).abs() < 1e-6 * gn.cost,
+        "{} vs {}",
+        gn.cost,
+        newton.cost
+    );
+    for i in 0..9 {
+        assert!(
+            (gn.beta[i] - newton.beta[i]).abs() < 1e-4 * gn.beta[i].abs(),
+            "β{}: GN {} vs Newton {}",
+            i + 1,
+            gn.beta[i],
+            newton.beta[i]
+        );
+    }
 }

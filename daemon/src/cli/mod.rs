@@ -3,6 +3,7 @@
 pub mod bench_live;
 pub mod bench_recorder;
 pub mod drive;
+pub mod estimate;
 pub mod excite;
 pub mod export;
 pub mod identify;

@@ -7,22 +7,36 @@
 //!
 //! * gyroscope: g_z − b − q̇1,
 //! * accelerometer: a_x − l_s q̈1 − g sin q1 and a_y − l_s q̇1² − g cos q1,
-//! * torque, pivot row: 0 − Z_pivot β, knee row: τ2 − Z_knee β (q2 and its derivatives from the
-//!   optical encoder by filtered central differences, as in WLS-FCD).
+//! * torque, pivot row: 0 − Z_pivot β, knee row: τ̄2 − Z_knee β, where τ̄2(t_k) is the mean of the
+//!   held torques before and after t_k — the torque a central difference around t_k sees — and q2
+//!   and its derivatives are the *wide-band* optical knee signals (`Prepared::q2_w` etc., 80 Hz,
+//!   n_cd = 1 by default): the IMU and torque residuals are unfiltered, and a narrow knee filter
+//!   smooths away the q̈2 kinks of the friction torque at knee reversals, which biases the friction
+//!   parameters (see docs/identification.md).
 //!
-//! Every residual at k touches q1 at k−1, k, k+1 only, so JᵀJ is a pentadiagonal band in q1 bordered
-//! by the 10 global columns (β, b). Each Levenberg–Marquardt step factors the band by banded Cholesky
-//! and eliminates q1 with a Schur complement onto the 10 globals: O(N) per iteration. The noise
-//! variances are unknown too; they are re-estimated from the residuals between passes (concentrated
-//! likelihood), starting from the residuals of the initial guess (q1 from the IMU measurement model,
-//! β from WLS-IMU). σ(β̂) is the square root of the diagonal of the inverse Schur complement at the
-//! solution — the Cramér–Rao bound with q1 and b marginalized.
+//! Every residual at k touches q1 at k−1, k, k+1 only, so the Hessian is a pentadiagonal band in q1
+//! bordered by the 10 global columns (β, b). Each damped Newton step factors the band by a banded
+//! Cholesky and eliminates q1 with a Schur complement onto the 10 globals: O(N) per iteration, one
+//! fused pass for residuals, Jacobian and Hessian, no allocation inside the loop.
+//!
+//! Steps are Levenberg–Marquardt on the Gauss–Newton matrix JᵀWJ (Marquardt scaling). Optionally
+//! (`full_newton`) the second-order term Σ r W ∇²r, local to each stencil too, is added; with the
+//! fixed noise levels below it does not reduce the iteration count (6 on the 60 s benchmark either
+//! way), so it is off by default. Where the full Hessian is not positive definite the step falls
+//! back to Gauss–Newton.
+//!
+//! Noise levels are fixed before the optimization ([`noise_levels`]): each sensor group's white-noise
+//! level from the raw-minus-low-passed signal, the pivot row weighted like the knee torque. (Joint
+//! ML estimation of the variances is degenerate here, see [`noise_levels`].) Initial guess: q1 from
+//! the IMU measurement model, β from WLS-IMU. σ(β̂) is the square root of the diagonal of the inverse
+//! Schur complement of the Gauss–Newton (Fisher) matrix at the solution — the Cramér–Rao bound with q1
+//! and b marginalized.
 
 // The band/Schur kernels index several arrays with the same loop variables; iterator chains would
 // obscure the linear algebra.
 #![allow(clippy::needless_range_loop)]
 
-use super::regressor::{Sample, d_torque_d_pivot, dot, rows_vs};
+use super::regressor::coulomb;
 use super::{Consistency, Estimate, IdentifyError, Method, Prepared, wls};
 use crate::model::leg::{Beta, N_BETA};
 
@@ -36,203 +50,352 @@ const NR: usize = 5;
 pub struct LatentSettings {
     /// Estimate a constant gyroscope bias.
     pub gyro_bias: bool,
-    /// Variance re-estimation passes (≥ 1).
-    pub passes: usize,
-    /// Iteration limit per pass.
+    /// Iteration limit (damped Newton steps).
     pub max_iterations: usize,
-    /// Decrease of the cost ½χ² below which the last pass has converged (absolute; a decrease of
-    /// 0.5 is one standard deviation of the likelihood-ratio statistic, so 1e-3 is converged far
-    /// beyond statistical relevance). Earlier passes stop at a decrease of 1.
+    /// Convergence: stop when an accepted step lowers ½χ² by less than this (absolute; a decrease
+    /// of 0.5 is one standard deviation of the likelihood-ratio statistic, so 1e-2 is converged far
+    /// beyond statistical relevance).
     pub tolerance: f64,
+    /// Add the second-order term Σ r W ∇²r to the Gauss–Newton matrix (full Newton steps).
+    pub full_newton: bool,
+    /// Noise standard deviation of the pivot torque row [N·m]; `None` = that of the knee torque.
+    pub pivot_sigma_nm: Option<f64>,
 }
 
 impl Default for LatentSettings {
     fn default() -> Self {
         Self {
             gyro_bias: true,
-            passes: 3,
-            max_iterations: 30,
-            tolerance: 1e-3,
+            max_iterations: 40,
+            tolerance: 1e-2,
+            full_newton: false,
+            pivot_sigma_nm: None,
         }
     }
 }
 
-/// The measured signals the latent ML uses, on the prepared grid.
+/// The measured signals the latent ML uses, on the prepared grid, with per-sample constants.
 struct Problem<'a> {
     p: &'a Prepared,
-    sigma: [f64; NR],
+    /// sin q2, cos q2 per sample.
+    sc2: Vec<(f64, f64)>,
+    /// Knee Coulomb shape coulomb(q̇2) per sample.
+    ck2: Vec<f64>,
+    /// Knee torque at t_k as the central differences see it: the mean of the torques held before
+    /// and after t_k.
+    tau2: Vec<f64>,
+    /// Inverse variances of the groups.
+    w: [f64; NR],
     bias: bool,
 }
 
-/// State of the optimization: q1 trajectory and the globals (β, b).
-#[derive(Clone)]
-struct State {
-    q1: Vec<f64>,
-    glob: [f64; NG],
-}
-
 /// Normal equations in bordered-band form.
-struct Normal {
+pub(crate) struct Normal {
     /// H(i, i−d) for d = 0, 1, 2.
-    hqq: Vec<[f64; 3]>,
+    pub hqq: Vec<[f64; 3]>,
     /// H(q_i, globals).
-    hqg: Vec<[f64; NG]>,
+    pub hqg: Vec<[f64; NG]>,
     /// H(globals, globals).
-    hgg: [[f64; NG]; NG],
-    /// Jᵀr, q part.
-    gq: Vec<f64>,
-    /// Jᵀr, globals.
-    gg: [f64; NG],
+    pub hgg: [[f64; NG]; NG],
+    /// Gradient, q part.
+    pub gq: Vec<f64>,
+    /// Gradient, globals.
+    pub gg: [f64; NG],
 }
 
-impl Problem<'_> {
-    fn sample(&self, st: &State, k: usize) -> (Sample, f64, f64) {
-        let p = self.p;
-        let h = p.ts;
-        let v = (st.q1[k + 1] - st.q1[k - 1]) / (2.0 * h);
-        let a = (st.q1[k + 1] - 2.0 * st.q1[k] + st.q1[k - 1]) / (h * h);
-        let (s1, c1) = st.q1[k].sin_cos();
-        (
-            Sample {
-                s1,
-                c1,
-                qd1: v,
-                qdd1: a,
-                q2: p.q2[k],
-                qd2: p.qd2[k],
-                qdd2: p.qdd2[k],
-            },
-            v,
-            a,
-        )
-    }
-
-    /// Unscaled residuals of the five groups at interior sample k.
-    fn raw_residuals(&self, st: &State, k: usize) -> [f64; NR] {
-        let p = self.p;
-        let (x, v, a) = self.sample(st, k);
-        let beta: [f64; 9] = std::array::from_fn(|i| st.glob[i]);
-        let (z1, z2) = rows_vs(&x, p.g, p.coulomb_vs);
-        [
-            p.gz[k] - st.glob[N_BETA] - v,
-            p.ax[k] - p.l_s * a - p.g * x.s1,
-            p.ay[k] - p.l_s * v * v - p.g * x.c1,
-            -dot(&z1, &beta),
-            p.tau2[k] - dot(&z2, &beta),
-        ]
-    }
-
-    fn cost(&self, st: &State) -> f64 {
-        let mut c = 0.0;
-        for k in 1..self.p.len() - 1 {
-            let r = self.raw_residuals(st, k);
-            for (ri, si) in r.iter().zip(&self.sigma) {
-                c += (ri / si).powi(2);
-            }
-        }
-        0.5 * c
-    }
-
-    fn group_rms(&self, st: &State) -> [f64; NR] {
-        let mut s = [0.0; NR];
-        let n = (self.p.len() - 2).max(1) as f64;
-        for k in 1..self.p.len() - 1 {
-            let r = self.raw_residuals(st, k);
-            for (acc, ri) in s.iter_mut().zip(&r) {
-                *acc += ri * ri;
-            }
-        }
-        s.map(|v| (v / n).sqrt())
-    }
-
-    fn normal(&self, st: &State) -> (Normal, f64) {
-        let p = self.p;
-        let n = p.len();
-        let h = p.ts;
-        let mut ne = Normal {
+impl Normal {
+    fn new(n: usize) -> Self {
+        Self {
             hqq: vec![[0.0; 3]; n],
             hqg: vec![[0.0; NG]; n],
             hgg: [[0.0; NG]; NG],
             gq: vec![0.0; n],
             gg: [0.0; NG],
-        };
+        }
+    }
+
+    fn clear(&mut self) {
+        self.hqq.fill([0.0; 3]);
+        self.hqg.fill([0.0; NG]);
+        self.hgg = [[0.0; NG]; NG];
+        self.gq.fill(0.0);
+        self.gg = [0.0; NG];
+    }
+}
+
+/// Residuals of one interior sample and the pivot-variable derivatives of the torque rows.
+struct Local {
+    r: [f64; NR],
+    /// Regressor rows (pivot, knee).
+    z: [[f64; N_BETA]; 2],
+    /// Velocity of the latent q1.
+    v: f64,
+    /// Pivot Coulomb shape and its first two derivatives at v.
+    cf: [f64; 3],
+    s1: f64,
+    c1: f64,
+    s2: f64,
+    c2: f64,
+    s12: f64,
+    c12: f64,
+}
+
+impl Problem<'_> {
+    fn new<'a>(p: &'a Prepared, bias: bool) -> Problem<'a> {
+        Problem {
+            p,
+            sc2: p.q2_w.iter().map(|q| q.sin_cos()).collect(),
+            ck2: p.qd2_w.iter().map(|v| coulomb(*v, p.coulomb_vs)).collect(),
+            tau2: (0..p.len())
+                .map(|k| 0.5 * (p.tau2[k.saturating_sub(1)] + p.tau2[k]))
+                .collect(),
+            w: [1.0; NR],
+            bias,
+        }
+    }
+
+    /// Residuals and regressor rows at interior sample k for trajectory `q` and globals `g`.
+    #[inline(always)]
+    fn local(&self, q: &[f64], glob: &[f64; NG], k: usize) -> Local {
+        let p = self.p;
+        let h = p.ts;
+        let v = (q[k + 1] - q[k - 1]) / (2.0 * h);
+        let a = (q[k + 1] - 2.0 * q[k] + q[k - 1]) / (h * h);
+        let (s1, c1) = q[k].sin_cos();
+        let (s2, c2) = self.sc2[k];
+        let (qd2, qdd2) = (p.qd2_w[k], p.qdd2_w[k]);
+        let s12 = s1 * c2 + c1 * s2;
+        let c12 = c1 * c2 - s1 * s2;
+        let g = p.g;
+        let cf = coulomb_all(v, p.coulomb_vs);
+        let z1 = [
+            a,
+            a + qdd2,
+            c2 * (2.0 * a + qdd2) - s2 * (2.0 * v * qd2 + qd2 * qd2),
+            g * s1,
+            g * s12,
+            v,
+            0.0,
+            cf[0],
+            0.0,
+        ];
+        let z2 = [
+            0.0,
+            a + qdd2,
+            c2 * a + s2 * v * v,
+            0.0,
+            g * s12,
+            0.0,
+            qd2,
+            0.0,
+            self.ck2[k],
+        ];
+        let mut t1 = 0.0;
+        let mut t2 = 0.0;
+        for i in 0..N_BETA {
+            t1 += z1[i] * glob[i];
+            t2 += z2[i] * glob[i];
+        }
+        Local {
+            r: [
+                p.gz[k] - glob[N_BETA] - v,
+                p.ax[k] - p.l_s * a - g * s1,
+                p.ay[k] - p.l_s * v * v - g * c1,
+                -t1,
+                self.tau2[k] - t2,
+            ],
+            z: [z1, z2],
+            v,
+            cf,
+            s1,
+            c1,
+            s2,
+            c2,
+            s12,
+            c12,
+        }
+    }
+
+    /// Sums of squared raw residuals per group and the weighted cost ½ Σ w r².
+    fn sums(&self, q: &[f64], glob: &[f64; NG]) -> ([f64; NR], f64) {
+        let mut s = [0.0; NR];
+        for k in 1..self.p.len() - 1 {
+            let r = self.local(q, glob, k).r;
+            for g in 0..NR {
+                s[g] += r[g] * r[g];
+            }
+        }
+        let c = (0..NR).map(|g| self.w[g] * s[g]).sum::<f64>();
+        (s, 0.5 * c)
+    }
+
+    fn cost(&self, q: &[f64], glob: &[f64; NG]) -> f64 {
+        self.sums(q, glob).1
+    }
+
+    /// Assemble gradient and Hessian (Gauss–Newton part, plus the second-order part when `full`)
+    /// in one pass over the samples. Returns the cost.
+    fn normal(&self, q: &[f64], glob: &[f64; NG], full: bool, ne: &mut Normal) -> f64 {
+        let p = self.p;
+        let n = p.len();
+        let h = p.ts;
+        let (g, ls) = (p.g, p.l_s);
+        ne.clear();
         let dv = [-1.0 / (2.0 * h), 0.0, 1.0 / (2.0 * h)];
         let da = [1.0 / (h * h), -2.0 / (h * h), 1.0 / (h * h)];
-        let beta: [f64; 9] = std::array::from_fn(|i| st.glob[i]);
+        let b = glob;
+        let w = self.w;
         let mut cost = 0.0;
         for k in 1..n - 1 {
-            let (x, v, _) = self.sample(st, k);
-            let r = self.raw_residuals(st, k);
-            let (z1, z2) = rows_vs(&x, p.g, p.coulomb_vs);
-            let (d1, d2) = d_torque_d_pivot(&x, &beta, p.g, p.coulomb_vs);
+            let l = self.local(q, glob, k);
+            let r = l.r;
+            for gi in 0..NR {
+                cost += w[gi] * r[gi] * r[gi];
+            }
+            // Derivatives of the torque rows Zβ with respect to (q1, q̇1, q̈1).
+            let cs1 = l.cf[1];
+            let qd2 = p.qd2_w[k];
+            let d1 = [
+                b[3] * g * l.c1 + b[4] * g * l.c12,
+                -2.0 * b[2] * l.s2 * qd2 + b[5] + b[7] * cs1,
+                b[0] + b[1] + 2.0 * b[2] * l.c2,
+            ];
+            let d2 = [
+                b[4] * g * l.c12,
+                2.0 * b[2] * l.s2 * l.v,
+                b[1] + b[2] * l.c2,
+            ];
+            // Residual Jacobians with respect to the stencil q_{k-1}, q_k, q_{k+1}.
             let mut jq = [[0.0; 3]; NR];
-            let mut jg = [[0.0; NG]; NR];
             for u in 0..3 {
                 let e = if u == 1 { 1.0 } else { 0.0 };
                 jq[0][u] = -dv[u];
-                jq[1][u] = -p.l_s * da[u] - p.g * x.c1 * e;
-                jq[2][u] = -2.0 * p.l_s * v * dv[u] + p.g * x.s1 * e;
+                jq[1][u] = -ls * da[u] - g * l.c1 * e;
+                jq[2][u] = -2.0 * ls * l.v * dv[u] + g * l.s1 * e;
                 jq[3][u] = -(d1[0] * e + d1[1] * dv[u] + d1[2] * da[u]);
                 jq[4][u] = -(d2[0] * e + d2[1] * dv[u] + d2[2] * da[u]);
             }
-            if self.bias {
-                jg[0][N_BETA] = -1.0;
-            }
-            for i in 0..N_BETA {
-                jg[3][i] = -z1[i];
-                jg[4][i] = -z2[i];
-            }
-            for g in 0..NR {
-                let w = 1.0 / self.sigma[g];
-                let rg = r[g] * w;
-                cost += rg * rg;
-                let jqg = jq[g].map(|j| j * w);
-                let jgg = jg[g].map(|j| j * w);
+            // Local 3×3 q-block, gradient.
+            let mut hl = [[0.0; 3]; 3];
+            let mut gl = [0.0; 3];
+            for gi in 0..NR {
+                let wg = w[gi];
                 for u in 0..3 {
-                    let i = k - 1 + u;
-                    for wv in 0..=u {
-                        ne.hqq[i][u - wv] += jqg[u] * jqg[wv];
-                    }
-                    ne.gq[i] += jqg[u] * rg;
-                    if g >= 3 || (g == 0 && self.bias) {
-                        for c in 0..NG {
-                            ne.hqg[i][c] += jqg[u] * jgg[c];
-                        }
+                    let wj = wg * jq[gi][u];
+                    gl[u] += wj * r[gi];
+                    for v in 0..=u {
+                        hl[u][v] += wj * jq[gi][v];
                     }
                 }
-                if g >= 3 || (g == 0 && self.bias) {
-                    for a in 0..NG {
-                        ne.gg[a] += jgg[a] * rg;
-                        for b in 0..=a {
-                            ne.hgg[a][b] += jgg[a] * jgg[b];
-                        }
+            }
+            // q–β block and β–β block from the torque rows (residual = −Zβ (+τ2)).
+            let mut hqb = [[0.0; NG]; 3];
+            let (w3, w4) = (w[3], w[4]);
+            for u in 0..3 {
+                let (a3, a4) = (w3 * jq[3][u], w4 * jq[4][u]);
+                for i in 0..N_BETA {
+                    hqb[u][i] = -(a3 * l.z[0][i] + a4 * l.z[1][i]);
+                }
+            }
+            if self.bias {
+                for u in 0..3 {
+                    hqb[u][N_BETA] = -w[0] * jq[0][u];
+                }
+                ne.gg[N_BETA] -= w[0] * r[0];
+                ne.hgg[N_BETA][N_BETA] += w[0];
+            }
+            let (wr3, wr4) = (w3 * r[3], w4 * r[4]);
+            for i in 0..N_BETA {
+                let (z1i, z2i) = (l.z[0][i], l.z[1][i]);
+                ne.gg[i] -= wr3 * z1i + wr4 * z2i;
+                let (a1, a2) = (w3 * z1i, w4 * z2i);
+                for j in 0..=i {
+                    ne.hgg[i][j] += a1 * l.z[0][j] + a2 * l.z[1][j];
+                }
+            }
+            if full {
+                // Σ w r ∇²r over the stencil: second derivatives in (q1, q̇1, q̈1) mapped by
+                // m = (e, dv, da); q̈1 enters every residual linearly.
+                let c2v = l.cf[2];
+                // Coefficients of e eᵀ and dv dvᵀ.
+                let cee = w[1] * r[1] * (g * l.s1)
+                    + w[2] * r[2] * (g * l.c1)
+                    + wr3 * (b[3] * g * l.s1 + b[4] * g * l.s12)
+                    + wr4 * (b[4] * g * l.s12);
+                let cvv =
+                    w[2] * r[2] * (-2.0 * ls) - wr3 * (b[7] * c2v) - wr4 * (2.0 * b[2] * l.s2);
+                for u in 0..3 {
+                    let eu = if u == 1 { 1.0 } else { 0.0 };
+                    for v in 0..=u {
+                        let ev = if v == 1 { 1.0 } else { 0.0 };
+                        hl[u][v] += cee * eu * ev + cvv * dv[u] * dv[v];
                     }
+                }
+                // ∂²r/∂β∂q = −∂Z/∂q for the torque rows.
+                // Pivot row: ∂Z1/∂q1 = (.., g c1 [3], g c12 [4]); ∂/∂q̇1 = (−2 s2 q̇2 [2], 1 [5],
+                // C' [7]); ∂/∂q̈1 = (1 [0], 1 [1], 2 c2 [2]).
+                // Knee row: ∂Z2/∂q1 = g c12 [4]; ∂/∂q̇1 = 2 s2 q̇1 [2]; ∂/∂q̈1 = 1 [1], c2 [2].
+                for u in 0..3 {
+                    let eu = if u == 1 { 1.0 } else { 0.0 };
+                    let (dvu, dau) = (dv[u], da[u]);
+                    let hb = &mut hqb[u];
+                    hb[0] -= wr3 * dau;
+                    hb[1] -= (wr3 + wr4) * dau;
+                    hb[2] -= wr3 * (-2.0 * l.s2 * qd2 * dvu + 2.0 * l.c2 * dau)
+                        + wr4 * (2.0 * l.s2 * l.v * dvu + l.c2 * dau);
+                    hb[3] -= wr3 * g * l.c1 * eu;
+                    hb[4] -= (wr3 + wr4) * g * l.c12 * eu;
+                    hb[5] -= wr3 * dvu;
+                    hb[7] -= wr3 * cs1 * dvu;
+                }
+            }
+            for u in 0..3 {
+                let i = k - 1 + u;
+                ne.gq[i] += gl[u];
+                for v in 0..=u {
+                    ne.hqq[i][u - v] += hl[u][v];
+                }
+                for c in 0..NG {
+                    ne.hqg[i][c] += hqb[u][c];
                 }
             }
         }
         for a in 0..NG {
-            for b in 0..a {
-                ne.hgg[b][a] = ne.hgg[a][b];
+            for c in 0..a {
+                ne.hgg[c][a] = ne.hgg[a][c];
             }
         }
-        (ne, 0.5 * cost)
+        0.5 * cost
     }
 }
 
-/// In-place banded Cholesky (bandwidth 2) of `band` (band[i][d] = A(i, i−d)).
-fn band_cholesky(band: &mut [[f64; 3]]) -> Result<(), IdentifyError> {
+/// coulomb(v, vs) and its first and second derivatives in v (one tanh; sign() has zero slope).
+#[inline(always)]
+fn coulomb_all(v: f64, vs: f64) -> [f64; 3] {
+    if vs > 0.0 {
+        let t = (v / vs).tanh();
+        let d = (1.0 - t * t) / vs;
+        [t, d, -2.0 * t * d / vs]
+    } else {
+        [coulomb(v, vs), 0.0, 0.0]
+    }
+}
+
+/// In-place banded Cholesky of a symmetric band matrix with `W − 1` sub-diagonals
+/// (`band[i][d]` = A(i, i−d)); on success `band` holds L with the same layout.
+pub(crate) fn band_cholesky<const W: usize>(band: &mut [[f64; W]]) -> Result<(), IdentifyError> {
     for i in 0..band.len() {
-        for d in (0..=2usize.min(i)).rev() {
+        for d in (0..W.min(i + 1)).rev() {
             let j = i - d;
             let mut s = band[i][d];
-            // Σ_{m} L(i, m) L(j, m) for m in [i−2, j).
-            for m in i.saturating_sub(2)..j {
+            // Σ_m L(i, m) L(j, m) for m in [i−W+1, j).
+            for m in (i + 1).saturating_sub(W)..j {
                 s -= band[i][i - m] * band[j][j - m];
             }
             if d == 0 {
                 if !(s > 0.0) || !s.is_finite() {
                     return Err(IdentifyError::Numerical(format!(
-                        "ml_latent: band not positive definite at sample {i}"
+                        "band not positive definite at row {i}"
                     )));
                 }
                 band[i][0] = s.sqrt();
@@ -244,81 +407,98 @@ fn band_cholesky(band: &mut [[f64; 3]]) -> Result<(), IdentifyError> {
     Ok(())
 }
 
-/// Solve L Lᵀ X = R in place for every column of the rows `r`.
-fn band_solve<const M: usize>(l: &[[f64; 3]], r: &mut [[f64; M]]) {
+/// Solve L Lᵀ X = R in place for every column of the rows `r` (L from [`band_cholesky`]).
+pub(crate) fn band_solve<const W: usize, const M: usize>(l: &[[f64; W]], r: &mut [[f64; M]]) {
     let n = l.len();
     for i in 0..n {
-        for d in 1..=2usize.min(i) {
+        let mut acc = r[i];
+        for d in 1..W.min(i + 1) {
             let lij = l[i][d];
-            let (head, tail) = r.split_at_mut(i);
-            let src = &head[i - d];
+            let src = &r[i - d];
             for c in 0..M {
-                tail[0][c] -= lij * src[c];
+                acc[c] -= lij * src[c];
             }
         }
+        let inv = 1.0 / l[i][0];
         for c in 0..M {
-            r[i][c] /= l[i][0];
+            acc[c] *= inv;
         }
+        r[i] = acc;
     }
     for i in (0..n).rev() {
-        for d in 1..=2usize {
+        let mut acc = r[i];
+        for d in 1..W {
             if i + d < n {
                 let lji = l[i + d][d];
-                let (head, tail) = r.split_at_mut(i + 1);
-                let src = &tail[d - 1];
+                let src = &r[i + d];
                 for c in 0..M {
-                    head[i][c] -= lji * src[c];
+                    acc[c] -= lji * src[c];
                 }
             }
         }
+        let inv = 1.0 / l[i][0];
         for c in 0..M {
-            r[i][c] /= l[i][0];
+            acc[c] *= inv;
         }
+        r[i] = acc;
     }
 }
 
 /// Solve a small dense SPD system by Cholesky; returns None if not positive definite.
-fn dense_spd_solve(a: &[[f64; NG]; NG], b: &[f64; NG]) -> Option<[f64; NG]> {
-    let m = nalgebra::SMatrix::<f64, NG, NG>::from_fn(|i, j| a[i][j]);
-    let v = nalgebra::SVector::<f64, NG>::from_column_slice(b);
+pub(crate) fn dense_spd_solve<const K: usize>(a: &[[f64; K]; K], b: &[f64; K]) -> Option<[f64; K]> {
+    let m = nalgebra::SMatrix::<f64, K, K>::from_fn(|i, j| a[i][j]);
+    let v = nalgebra::SVector::<f64, K>::from_column_slice(b);
     let x = m.cholesky()?.solve(&v);
     Some(std::array::from_fn(|i| x[i]))
 }
 
-/// A step: (δq1 per sample, δ globals, the damped Schur complement it was solved with).
-type Step = (Vec<f64>, [f64; NG], [[f64; NG]; NG]);
+/// Work buffers of the step computation (allocated once per run).
+struct Work {
+    band: Vec<[f64; 3]>,
+    x: Vec<[f64; NG + 1]>,
+    dq: Vec<f64>,
+    trial: Vec<f64>,
+}
 
-/// Result of the Schur elimination: the step and the (damped) Schur complement.
-fn solve_step(ne: &Normal, lambda: f64, bias: bool) -> Result<Step, IdentifyError> {
+/// Solve the damped bordered-band system for the step; returns the global step and the damped
+/// Schur complement, the q step in `wk.dq`.
+fn solve_step(
+    ne: &Normal,
+    lambda: f64,
+    bias: bool,
+    wk: &mut Work,
+) -> Result<([f64; NG], [[f64; NG]; NG]), IdentifyError> {
     let n = ne.hqq.len();
-    let mut band = ne.hqq.clone();
-    for row in band.iter_mut() {
-        row[0] += lambda * row[0].max(1e-12);
+    wk.band.copy_from_slice(&ne.hqq);
+    for row in wk.band.iter_mut() {
+        row[0] += lambda * row[0].abs().max(1e-12);
     }
-    band_cholesky(&mut band)?;
+    band_cholesky(&mut wk.band)?;
     // Columns 0..NG: A⁻¹ Hqg; column NG: A⁻¹(−gq).
-    let mut x: Vec<[f64; NG + 1]> = (0..n)
-        .map(|i| {
-            let mut r = [0.0; NG + 1];
-            r[..NG].copy_from_slice(&ne.hqg[i]);
-            r[NG] = -ne.gq[i];
-            r
-        })
-        .collect();
-    band_solve(&band, &mut x);
+    for i in 0..n {
+        wk.x[i][..NG].copy_from_slice(&ne.hqg[i]);
+        wk.x[i][NG] = -ne.gq[i];
+    }
+    band_solve(&wk.band, &mut wk.x);
     let mut s = ne.hgg;
     let mut rhs = ne.gg.map(|g| -g);
     for i in 0..n {
         let hg = &ne.hqg[i];
+        let xi = &wk.x[i];
         for a in 0..NG {
-            rhs[a] -= hg[a] * x[i][NG];
-            for b in 0..NG {
-                s[a][b] -= hg[a] * x[i][b];
+            rhs[a] -= hg[a] * xi[NG];
+            for b in 0..=a {
+                s[a][b] -= hg[a] * xi[b];
             }
         }
     }
     for a in 0..NG {
-        s[a][a] += lambda * ne.hgg[a][a].max(1e-12);
+        for b in 0..a {
+            s[b][a] = s[a][b];
+        }
+    }
+    for a in 0..NG {
+        s[a][a] += lambda * ne.hgg[a][a].abs().max(1e-12);
     }
     if !bias {
         for a in 0..NG {
@@ -330,88 +510,124 @@ fn solve_step(ne: &Normal, lambda: f64, bias: bool) -> Result<Step, IdentifyErro
     }
     let dg = dense_spd_solve(&s, &rhs)
         .ok_or_else(|| IdentifyError::Numerical("ml_latent: Schur complement not SPD".into()))?;
-    let dq = x
-        .iter()
-        .map(|row| row[NG] - (0..NG).map(|b| row[b] * dg[b]).sum::<f64>())
-        .collect();
-    Ok((dq, dg, s))
+    for (d, row) in wk.dq.iter_mut().zip(&wk.x) {
+        *d = row[NG] - (0..NG).map(|b| row[b] * dg[b]).sum::<f64>();
+    }
+    Ok((dg, s))
+}
+
+/// Noise standard deviations of the five residual groups (gyro, a_x, a_y, pivot, knee).
+///
+/// The sensor groups take the RMS of the raw signal minus its zero-phase low-passed version: above
+/// the cut-off (10 Hz of 500 Hz by default) the measured signals are practically pure sensor noise,
+/// so this estimates the white-noise level independently of the model. The pivot row has no sensor;
+/// its residual is model and preprocessing error in torque units, weighted like the knee row unless
+/// `pivot_sigma_nm` fixes it. (Estimating the variances jointly by maximizing the concentrated
+/// likelihood is degenerate in this errors-in-variables problem: the latent q1 can absorb the
+/// pivot row exactly, and its variance estimate collapses to zero.)
+pub fn noise_levels(p: &Prepared, s: &LatentSettings) -> [f64; NR] {
+    let rms = |raw: &[f64], f: &dyn Fn(usize) -> f64| {
+        let n = raw.len().max(1) as f64;
+        (raw.iter()
+            .enumerate()
+            .map(|(k, x)| (x - f(k)).powi(2))
+            .sum::<f64>()
+            / n)
+            .sqrt()
+    };
+    let gz = rms(&p.gz, &|k| p.qd1_imu[k]);
+    let ax = rms(&p.ax, &|k| p.g * p.s1_imu[k] + p.l_s * p.qdd1_imu[k]);
+    let ay = rms(&p.ay, &|k| p.g * p.c1_imu[k] + p.l_s * p.qd1_imu[k].powi(2));
+    let knee = rms(&p.tau2, &|k| p.tau2_f[k]);
+    let floor = |v: f64, min: f64| if v.is_finite() { v.max(min) } else { min };
+    let knee = floor(knee, 1e-4);
+    let pivot = s.pivot_sigma_nm.filter(|v| *v > 0.0).unwrap_or(knee);
+    [
+        floor(gz, 1e-5),
+        floor(ax, 1e-4),
+        floor(ay, 1e-4),
+        pivot,
+        knee,
+    ]
 }
 
 /// Run the latent-q1 ML estimator.
 pub fn ml_latent(p: &Prepared, s: &LatentSettings) -> Result<Estimate, IdentifyError> {
-    if p.len() < 20 {
+    let n = p.len();
+    if n < 20 {
         return Err(IdentifyError::Settings(
             "ml_latent: session too short".into(),
         ));
     }
     let init = wls::wls_imu(p)?;
-    let mut st = State {
-        q1: p
-            .s1_imu
-            .iter()
-            .zip(&p.c1_imu)
-            .map(|(s, c)| s.atan2(*c))
-            .collect(),
-        glob: std::array::from_fn(|i| if i < N_BETA { init.beta[i] } else { 0.0 }),
+    let mut q: Vec<f64> = p
+        .s1_imu
+        .iter()
+        .zip(&p.c1_imu)
+        .map(|(s, c)| s.atan2(*c))
+        .collect();
+    let mut glob: [f64; NG] = std::array::from_fn(|i| if i < N_BETA { init.beta[i] } else { 0.0 });
+    let mut prob = Problem::new(p, s.gyro_bias);
+    let sd = noise_levels(p, s);
+    prob.w = sd.map(|v| 1.0 / (v * v).max(1e-18));
+    let mut ne = Normal::new(n);
+    let mut wk = Work {
+        band: vec![[0.0; 3]; n],
+        x: vec![[0.0; NG + 1]; n],
+        dq: vec![0.0; n],
+        trial: vec![0.0; n],
     };
-    let mut prob = Problem {
-        p,
-        sigma: [1.0; NR],
-        bias: s.gyro_bias,
-    };
-    let floor = |v: f64| v.max(1e-9);
-    prob.sigma = prob.group_rms(&st).map(floor);
     let mut iterations = 0;
-    let mut schur = [[0.0; NG]; NG];
-    let passes = s.passes.max(1);
-    for pass in 0..passes {
-        if pass > 0 {
-            prob.sigma = prob.group_rms(&st).map(floor);
-        }
-        // Early passes only need to get the variances right; the last one converges tightly.
-        let tol = if pass + 1 < passes {
-            s.tolerance.max(1.0)
-        } else {
-            s.tolerance
-        };
-        let mut lambda = 1e-6;
-        for _ in 0..s.max_iterations {
-            iterations += 1;
-            let (ne, c0) = prob.normal(&st);
-            let mut cost = c0;
-            let mut accepted = false;
-            for _ in 0..12 {
-                let (dq, dg, _) = solve_step(&ne, lambda, s.gyro_bias)?;
-                let mut trial = st.clone();
-                for (q, d) in trial.q1.iter_mut().zip(&dq) {
-                    *q += d;
+    let mut lambda = 1e-8;
+    while iterations < s.max_iterations {
+        iterations += 1;
+        let mut full = s.full_newton;
+        let c0 = prob.normal(&q, &glob, full, &mut ne);
+        let mut accepted = None;
+        for _ in 0..12 {
+            let step = solve_step(&ne, lambda, s.gyro_bias, &mut wk);
+            let Ok((dg, _)) = step else {
+                // The full Hessian is not positive definite here: fall back to Gauss–Newton for
+                // this iteration, then to damping.
+                if full {
+                    full = false;
+                    prob.normal(&q, &glob, false, &mut ne);
+                } else {
+                    lambda = (lambda * 10.0).max(1e-6);
                 }
-                for (g, d) in trial.glob.iter_mut().zip(&dg) {
-                    *g += d;
-                }
-                let c1 = prob.cost(&trial);
-                if c1.is_finite() && c1 <= c0 {
-                    st = trial;
-                    lambda = (lambda / 3.0).max(1e-12);
-                    accepted = true;
-                    cost = c1;
-                    break;
-                }
-                lambda *= 8.0;
+                continue;
+            };
+            for i in 0..n {
+                wk.trial[i] = q[i] + wk.dq[i];
             }
-            if !accepted || (c0 - cost) <= tol {
+            let mut tg = glob;
+            for (g, d) in tg.iter_mut().zip(&dg) {
+                *g += d;
+            }
+            let c1 = prob.cost(&wk.trial, &tg);
+            if c1.is_finite() && c1 <= c0 {
+                std::mem::swap(&mut q, &mut wk.trial);
+                glob = tg;
+                lambda = (lambda / 10.0).max(1e-12);
+                accepted = Some(c1);
                 break;
             }
+            lambda = (lambda * 10.0).max(1e-6);
+        }
+        let Some(c1) = accepted else { break };
+        if c0 - c1 <= s.tolerance {
+            break;
         }
     }
-    let (ne, final_cost) = prob.normal(&st);
-    if let Ok((_, _, sc)) = solve_step(&ne, 0.0, s.gyro_bias) {
-        schur = sc;
-    }
+    // Fisher information (Gauss–Newton matrix) at the solution for σ(β̂).
+    let final_cost = prob.normal(&q, &glob, false, &mut ne);
+    let schur = solve_step(&ne, 0.0, s.gyro_bias, &mut wk)
+        .map(|(_, sc)| sc)
+        .unwrap_or([[f64::NAN; NG]; NG]);
     let cov = nalgebra::SMatrix::<f64, NG, NG>::from_fn(|i, j| schur[i][j])
         .try_inverse()
         .unwrap_or_else(|| nalgebra::SMatrix::<f64, NG, NG>::from_element(f64::NAN));
-    let beta = Beta::from_fn(|i, _| st.glob[i]);
+    let beta = Beta::from_fn(|i, _| glob[i]);
     if !beta.iter().all(|v| v.is_finite()) {
         return Err(IdentifyError::Numerical("ml_latent: non-finite β".into()));
     }
@@ -422,7 +638,7 @@ pub fn ml_latent(p: &Prepared, s: &LatentSettings) -> Result<Estimate, IdentifyE
         runtime_s: 0.0,
         iterations,
         cost: final_cost,
-        gyro_bias_rad_s: s.gyro_bias.then_some(st.glob[N_BETA]),
+        gyro_bias_rad_s: s.gyro_bias.then_some(glob[N_BETA]),
         consistency: Consistency::default(),
     })
 }

@@ -10,15 +10,23 @@
 //! Methods (stable ids, used by the CLI and the JSON report):
 //! * `wls_hall` — weighted least squares with q1 from the Hall encoder (the benchmark of Table 3.5);
 //! * `wls_imu` — WLS-FCD with the q1 terms from the IMU measurement model;
-//! * `ml_latent` — maximum likelihood over β and the latent pivot trajectory q1(t) (beyond the thesis).
+//! * `mle_imu` — the MLE of thesis 3.3 over the IMU signals η and β, solved with its band structure;
+//! * `ml_latent` — maximum likelihood over β and the latent pivot trajectory q1(t) (beyond the thesis);
+//! * `rls` — recursive least squares (thesis 2.5.4), a comparison method;
+//! * `hekf` — hybrid EKF on the state augmented with β (thesis 2.5.3), a comparison method.
 
 pub mod consistency;
 pub mod dataset;
+pub mod dense;
 pub mod diff;
 pub mod filter;
+pub mod hekf;
 pub mod latent;
+pub mod mle_imu;
 pub mod prepare;
 pub mod regressor;
+pub mod rls;
+pub mod study;
 pub mod validate;
 pub mod wls;
 
@@ -53,11 +61,24 @@ pub enum Method {
     WlsImu,
     /// ML over β and the latent q1 trajectory.
     MlLatent,
+    /// MLE over the IMU signals η and β (thesis 3.3), banded.
+    MleImu,
+    /// Recursive least squares (thesis 2.5.4) on the WLS-IMU regressor.
+    Rls,
+    /// Hybrid EKF over the state augmented with β (thesis 2.5.3).
+    Hekf,
 }
 
 impl Method {
     /// All methods, in report order.
-    pub const ALL: [Method; 3] = [Method::WlsHall, Method::WlsImu, Method::MlLatent];
+    pub const ALL: [Method; 6] = [
+        Method::WlsHall,
+        Method::WlsImu,
+        Method::MleImu,
+        Method::MlLatent,
+        Method::Rls,
+        Method::Hekf,
+    ];
 
     /// Stable id (`wls_hall`, `wls_imu`, `ml_latent`).
     pub fn id(self) -> &'static str {
@@ -65,6 +86,9 @@ impl Method {
             Method::WlsHall => "wls_hall",
             Method::WlsImu => "wls_imu",
             Method::MlLatent => "ml_latent",
+            Method::MleImu => "mle_imu",
+            Method::Rls => "rls",
+            Method::Hekf => "hekf",
         }
     }
 
@@ -74,6 +98,9 @@ impl Method {
             Method::WlsHall => "WLS-Hall",
             Method::WlsImu => "WLS-IMU",
             Method::MlLatent => "ML-latent-q1",
+            Method::MleImu => "MLE-IMU",
+            Method::Rls => "RLS",
+            Method::Hekf => "HEKF",
         }
     }
 
@@ -111,6 +138,12 @@ pub struct IdentifySettings {
     pub prep: PrepSettings,
     /// Latent-q1 ML settings.
     pub latent: latent::LatentSettings,
+    /// MLE-IMU settings.
+    pub mle_imu: mle_imu::MleImuSettings,
+    /// RLS settings.
+    pub rls: rls::RlsSettings,
+    /// HEKF settings.
+    pub hekf: hekf::HekfSettings,
 }
 
 /// Run `method` on prepared data.
@@ -124,6 +157,9 @@ pub fn run_method(
         Method::WlsHall => wls::wls_hall(data)?,
         Method::WlsImu => wls::wls_imu(data)?,
         Method::MlLatent => latent::ml_latent(data, &settings.latent)?,
+        Method::MleImu => mle_imu::mle_imu(data, &settings.mle_imu)?,
+        Method::Rls => rls::rls(data, &settings.rls)?,
+        Method::Hekf => hekf::hekf(data, &settings.hekf)?,
     };
     est.runtime_s = start.elapsed().as_secs_f64();
     est.consistency = Consistency::check(&est.beta, data);

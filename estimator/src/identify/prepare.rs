@@ -23,6 +23,13 @@ pub struct PrepSettings {
     /// Coulomb shape of the model: 0 = sign() as in (3.89); v_s > 0 = tanh(q̇/v_s) (the simulated
     /// bench's regularization, `simulation.coulomb_smoothing_rad_s`) [rad/s].
     pub coulomb_smoothing_rad_s: f64,
+    /// Cut-off of the second, wide-band version of the optical knee angle and its derivatives
+    /// (`q2_w`, `qd2_w`, `qdd2_w`) used by `ml_latent`, whose IMU and torque residuals are
+    /// unfiltered: the precise optical encoder needs little filtering, and the narrow default
+    /// cut-off smooths away the q̈2 kinks of the friction torque at knee reversals [Hz].
+    pub knee_wide_cutoff_hz: f64,
+    /// Central-difference half-width of the wide-band knee signals [samples].
+    pub knee_wide_n_cd: usize,
 }
 
 impl Default for PrepSettings {
@@ -34,6 +41,8 @@ impl Default for PrepSettings {
             decimate: 1,
             edge_periods: 3.0,
             coulomb_smoothing_rad_s: 0.0,
+            knee_wide_cutoff_hz: 80.0,
+            knee_wide_n_cd: 1,
         }
     }
 }
@@ -61,6 +70,12 @@ pub struct Prepared {
     pub qd2: Vec<f64>,
     /// q̈2 by filtered central differences [rad/s²].
     pub qdd2: Vec<f64>,
+    /// Knee angle (optical) low-passed at the wide-band cut-off `knee_wide_cutoff_hz` [rad].
+    pub q2_w: Vec<f64>,
+    /// q̇2 from `q2_w` by central differences (half-width `knee_wide_n_cd`) [rad/s].
+    pub qd2_w: Vec<f64>,
+    /// q̈2 from `q2_w` by filtered central differences [rad/s²].
+    pub qdd2_w: Vec<f64>,
     /// Pivot angle (Hall, filtered) [rad] — benchmark only.
     pub q1_hall: Vec<f64>,
     /// q̇1 from the Hall encoder [rad/s] — benchmark only.
@@ -99,6 +114,11 @@ impl Prepared {
         let ts = data.ts * s.decimate.max(1) as f64;
         let q2 = f(&data.q2_opt)?;
         let (qd2, qdd2) = fcd(&q2, s.n_cd, ts);
+        let fs_dec = 1.0 / ts;
+        let wide_cut = s.knee_wide_cutoff_hz.min(0.45 * fs_dec).max(s.cutoff_hz);
+        let tf_w = butter_lowpass(s.order, wide_cut, fs)?;
+        let q2_w = decimate(&filtfilt(&tf_w, &data.q2_opt)?, s.decimate);
+        let (qd2_w, qdd2_w) = fcd(&q2_w, s.knee_wide_n_cd, ts);
         let q1_hall = f(&data.q1_hall)?;
         let (qd1_hall, qdd1_hall) = fcd(&q1_hall, s.n_cd, ts);
         let q2_hall = f(&data.q2_hall)?;
@@ -119,7 +139,7 @@ impl Prepared {
             .map(|(a, qd)| (a - l_s * qd * qd) / g)
             .collect();
         let tau2_f = f(&data.tau2)?;
-        let r0 = valid_range(q2.len(), s.n_cd);
+        let r0 = valid_range(q2.len(), s.n_cd.max(s.knee_wide_n_cd));
         let extra = (s.edge_periods.max(0.0) / (s.cutoff_hz * ts)).ceil() as usize;
         let r = (r0.start + extra)..r0.end.saturating_sub(extra);
         if r.end < r.start + 10 {
@@ -142,6 +162,9 @@ impl Prepared {
             q2: cut(q2),
             qd2: cut(qd2),
             qdd2: cut(qdd2),
+            q2_w: cut(q2_w),
+            qd2_w: cut(qd2_w),
+            qdd2_w: cut(qdd2_w),
             q1_hall: cut(q1_hall),
             qd1_hall: cut(qd1_hall),
             qdd1_hall: cut(qdd1_hall),
