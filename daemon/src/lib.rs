@@ -3,7 +3,10 @@
 
 pub mod cli;
 pub mod control;
+pub mod devices;
 pub mod experiment;
 pub mod live;
 pub mod rt;
 pub mod safety;
+pub mod server;
+pub mod session;

@@ -161,15 +161,17 @@ impl FaultCause {
 
     /// Bit of this cause in the live-state fault flags.
     pub fn flag(&self) -> u32 {
+        use crate::live::fault;
         match self {
-            Self::Stop(_) => 1 << 0,
-            Self::Emcy { .. } => 1 << 1,
-            Self::DriveFault { .. } => 1 << 2,
-            Self::HeartbeatLost { .. } => 1 << 3,
-            Self::SensorStale { .. } => 1 << 4,
-            Self::Stall { .. } => 1 << 5,
-            Self::NonFinite { .. } => 1 << 6,
-            Self::Limit { .. } => 1 << 7,
+            Self::Stop(_) => fault::STOP_REQUEST,
+            Self::Emcy { .. } => fault::DRIVE_EMCY,
+            Self::DriveFault { .. } => fault::DRIVE_FAULT,
+            Self::HeartbeatLost { .. } => fault::DRIVE_HEARTBEAT,
+            Self::SensorStale { .. } => fault::SENSOR_TIMEOUT,
+            Self::Stall { .. } => fault::CYCLE_STALL,
+            Self::Limit { what, .. } if what.starts_with("knee angle") => fault::KNEE_ANGLE_LIMIT,
+            Self::Limit { what, .. } if what.starts_with("knee speed") => fault::KNEE_SPEED_LIMIT,
+            Self::NonFinite { .. } | Self::Limit { .. } => fault::OTHER,
         }
     }
 }
@@ -611,26 +613,26 @@ mod tests {
                 .to_string()
                 .contains("0x2310")
         );
-        let flags: u32 = [
-            FaultCause::Stop(StopReason::Client),
-            FaultCause::Emcy { code: 0 },
-            FaultCause::DriveFault { statusword: 0 },
-            FaultCause::HeartbeatLost { age_ns: 0 },
-            FaultCause::SensorStale { age_ns: 0 },
-            FaultCause::Stall { lateness_ns: 0 },
-            FaultCause::NonFinite { what: "" },
-            FaultCause::Limit {
-                what: "",
-                value: 0.0,
-                limit: 0.0,
-            },
-        ]
-        .iter()
-        .map(|c| c.flag())
-        .fold(0, |a, f| {
-            assert_eq!(a & f, 0, "flags are distinct bits");
-            a | f
-        });
-        assert_eq!(flags, 0xFF);
+        use crate::live::fault;
+        let lim = |what| FaultCause::Limit {
+            what,
+            value: 0.0,
+            limit: 0.0,
+        };
+        let cases = [
+            (FaultCause::Stop(StopReason::Client), fault::STOP_REQUEST),
+            (FaultCause::Emcy { code: 0 }, fault::DRIVE_EMCY),
+            (FaultCause::DriveFault { statusword: 0 }, fault::DRIVE_FAULT),
+            (FaultCause::HeartbeatLost { age_ns: 0 }, fault::DRIVE_HEARTBEAT),
+            (FaultCause::SensorStale { age_ns: 0 }, fault::SENSOR_TIMEOUT),
+            (FaultCause::Stall { lateness_ns: 0 }, fault::CYCLE_STALL),
+            (FaultCause::NonFinite { what: "" }, fault::OTHER),
+            (lim("knee angle (Hall)"), fault::KNEE_ANGLE_LIMIT),
+            (lim("knee speed"), fault::KNEE_SPEED_LIMIT),
+            (lim("pivot angle (Hall)"), fault::OTHER),
+        ];
+        for (cause, bit) in cases {
+            assert_eq!(cause.flag(), bit, "{cause}");
+        }
     }
 }

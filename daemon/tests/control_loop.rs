@@ -166,7 +166,7 @@ fn assert_fault_path(r: &Run, code: &str) {
     assert_eq!(cause.code(), code, "{cause}");
     assert_eq!(r.sink.faults.len(), 1, "the fault is recorded exactly once");
     let last = r.sink.records.last().expect("records");
-    assert_eq!(last.phase, Phase::Faulted);
+    assert_eq!(last.phase, Phase::Aborted);
     assert_eq!(last.commanded_nm, 0.0, "torque zero in the faulting cycle");
     let p = r.plant.borrow();
     assert_eq!(

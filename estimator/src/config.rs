@@ -55,6 +55,78 @@ pub struct RigConfig {
     pub simulation: SimulationConfig,
     /// Optional effects the baseline model lacks (simulated bench only), all off by default.
     pub effects: EffectsConfig,
+    /// Where the daemon finds each device: the real one or the simulated bench.
+    pub devices: DevicesConfig,
+    /// The daemon's cycle and watchdog timing.
+    pub watchdogs: WatchdogConfig,
+}
+
+/// Which device is real and which is simulated, chosen one at a time so a lab can commission the
+/// drive and the sensor board separately.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct DevicesConfig {
+    /// The knee drive: `"sim"` (the simulated drive behind SLCAN on a pseudo-terminal), `"sim-virtual"`
+    /// (the simulated drive on the in-process virtual bus), or a CAN spec (`slcan:/dev/ttyACM0@115200`,
+    /// `socketcan:can0`, `virtual:NAME`).
+    pub drive: String,
+    /// CANopen node id of the drive.
+    pub drive_node: u8,
+    /// The sensor board: `"sim"` (the simulated board on a pseudo-terminal) or a serial port path.
+    pub board: String,
+    /// Baud rate of the sensor board's serial port.
+    pub board_baud: u32,
+    /// How the simulated bench follows time: `"lockstep"` (one plant step per SYNC, deterministic) or
+    /// `"realtime"` (the plant follows the wall clock, stalls included).
+    pub sim_mode: String,
+}
+
+impl Default for DevicesConfig {
+    fn default() -> Self {
+        Self {
+            drive: "sim".into(),
+            drive_node: 1,
+            board: "sim".into(),
+            board_baud: 921_600,
+            sim_mode: "lockstep".into(),
+        }
+    }
+}
+
+/// The daemon's cycle period and watchdogs.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct WatchdogConfig {
+    /// Control period [µs] (1000 = 1 kHz).
+    pub period_us: u32,
+    /// Heartbeat period the drive is told to produce (0x1017) [ms].
+    pub heartbeat_period_ms: u16,
+    /// No drive heartbeat for this long is a fault [ms].
+    pub heartbeat_timeout_ms: u32,
+    /// No sensor-board sample for this long is a fault [ms].
+    pub sensor_timeout_ms: u32,
+    /// A control-thread wake-up later than this is a stall, which ends the experiment [ms].
+    pub stall_limit_ms: u32,
+    /// Stall limit with the simulated bench in lock-step mode, whose plant waits for the SYNC and so
+    /// cannot move during a stall [ms].
+    pub lockstep_stall_limit_ms: u32,
+    /// The drive's own deadline on set-points (RPDO1 event timer 0x1400:05) [ms]: with no command for
+    /// this long the drive faults and removes torque by itself. 0 disables it.
+    pub drive_rpdo_timeout_ms: u16,
+}
+
+impl Default for WatchdogConfig {
+    fn default() -> Self {
+        Self {
+            period_us: 1000,
+            heartbeat_period_ms: 20,
+            heartbeat_timeout_ms: 150,
+            sensor_timeout_ms: 100,
+            stall_limit_ms: 40,
+            lockstep_stall_limit_ms: 1000,
+            drive_rpdo_timeout_ms: 100,
+        }
+    }
 }
 
 /// Physical parameters of the leg (thesis table 3.4). Inertias are about each link's centre of mass.
@@ -411,6 +483,8 @@ impl Default for RigConfig {
             sensors: SensorsConfig::default(),
             simulation: SimulationConfig::default(),
             effects: EffectsConfig::default(),
+            devices: DevicesConfig::default(),
+            watchdogs: WatchdogConfig::default(),
         }
     }
 }
@@ -743,6 +817,52 @@ impl RigConfig {
             if !(v.is_finite() && v >= 0.0) {
                 return bad(key, format!("must be a finite number ≥ 0, got {v}"));
             }
+        }
+        if !matches!(self.devices.sim_mode.as_str(), "lockstep" | "realtime") {
+            return bad(
+                "devices.sim_mode",
+                format!(
+                    "must be \"lockstep\" or \"realtime\", got {:?}",
+                    self.devices.sim_mode
+                ),
+            );
+        }
+        if !(1..=127).contains(&self.devices.drive_node) {
+            return bad(
+                "devices.drive_node",
+                format!("must be a CANopen node id 1…127, got {}", self.devices.drive_node),
+            );
+        }
+        let w = &self.watchdogs;
+        if !(100..=100_000).contains(&w.period_us) {
+            return bad(
+                "watchdogs.period_us",
+                format!("must be 100…100000 µs, got {}", w.period_us),
+            );
+        }
+        for (key, v) in [
+            ("watchdogs.heartbeat_timeout_ms", w.heartbeat_timeout_ms),
+            ("watchdogs.sensor_timeout_ms", w.sensor_timeout_ms),
+            ("watchdogs.stall_limit_ms", w.stall_limit_ms),
+            ("watchdogs.lockstep_stall_limit_ms", w.lockstep_stall_limit_ms),
+        ] {
+            if u64::from(v) * 1000 <= u64::from(w.period_us) {
+                return bad(
+                    key,
+                    format!("must exceed one control period ({} µs), got {v} ms", w.period_us),
+                );
+            }
+        }
+        if w.heartbeat_period_ms == 0
+            || u32::from(w.heartbeat_period_ms) * 2 > w.heartbeat_timeout_ms
+        {
+            return bad(
+                "watchdogs.heartbeat_period_ms",
+                format!(
+                    "must be ≥ 1 and at most half of heartbeat_timeout_ms ({}), got {}",
+                    w.heartbeat_timeout_ms, w.heartbeat_period_ms
+                ),
+            );
         }
         if self.leg.lc1_m > self.leg.l1_m * 1.5 {
             return bad(

@@ -1,10 +1,14 @@
-//! The aligned dataset for identification: the sensor-board and drive streams of a session, aligned on
-//! host time onto a uniform grid, with a report of gaps and drops.
+//! The aligned dataset for identification: the sensor-board and drive streams of a session, aligned
+//! onto a uniform grid on the sensor board's clock, with a report of gaps and drops.
 //!
-//! Each grid instant takes, for each stream, the latest sample received at or before it (sample and
-//! hold, consistent with the zero-order hold of the torque), with a tolerance of a quarter of the
-//! stream's nominal period for receive jitter. A grid instant whose held sample is older than 1.5
-//! nominal periods lies in a gap and is counted in [`GapReport::grid_points_in_gaps`].
+//! The grid runs on the board's timestamps, the steady time base of the samples (host receive times
+//! jitter, and on the lock-step simulated bench they even stop while the host stalls). Each grid
+//! instant takes the latest board sample at or before it (sample and hold, consistent with the
+//! zero-order hold of the torque; a quarter-period tolerance absorbs timestamp rounding) and the drive
+//! feedback received nearest in host time to that sample (on a synchronous bench both answer the same
+//! SYNC). A grid instant whose sample is older than 1.5 nominal periods, or whose drive feedback is
+//! further than that from the sample, lies in a gap and is counted in
+//! [`GapReport::grid_points_in_gaps`].
 
 use leg_estimator::RigConfig;
 use leg_estimator::interchange::InterchangeRow;
@@ -127,9 +131,18 @@ pub struct AlignedDataset {
     pub gaps: GapReport,
 }
 
-/// Latest index `i` (in host-time order) with `times[i] <= t`, or None.
+/// Latest index `i` (in time order) with `times[i] <= t`, or None.
 fn latest_at_or_before(times: &[u64], t: u64) -> Option<usize> {
     times.partition_point(|&x| x <= t).checked_sub(1)
+}
+
+/// Index of the time in `times` (sorted) nearest to `t`, or None when empty.
+fn nearest(times: &[u64], t: u64) -> Option<usize> {
+    let k = times.partition_point(|&x| x < t);
+    match (k.checked_sub(1), (k < times.len()).then_some(k)) {
+        (Some(a), Some(b)) => Some(if t - times[a] <= times[b] - t { a } else { b }),
+        (a, b) => a.or(b),
+    }
 }
 
 /// Align a session onto a grid at `rate_hz` (see the module docs).
@@ -142,51 +155,69 @@ pub fn align(session: &Session, rate_hz: f64) -> Result<AlignedDataset, Recorder
         return Err(invalid(format!("grid rate must be > 0 Hz, got {rate_hz}")));
     }
     let rig = session.rig()?;
+    // Sensor samples in board-clock order (their own, steady time base); drive feedback in
+    // host-time order.
     let mut sensors: Vec<_> = session.sensors.iter().collect();
-    sensors.sort_by_key(|s| s.host_time_ns);
+    sensors.sort_by(|a, b| a.board_time_s.total_cmp(&b.board_time_s));
     let mut drive: Vec<_> = session.drive.iter().collect();
     drive.sort_by_key(|d| d.host_time_ns);
-    let (Some(s0), Some(d0)) = (sensors.first(), drive.first()) else {
+    let (Some(s0), Some(_)) = (sensors.first(), drive.first()) else {
         return Err(invalid(
             "aligning needs both /sensors/board and /drive/feedback messages".into(),
         ));
     };
-    let st: Vec<u64> = sensors.iter().map(|s| s.host_time_ns).collect();
+    let board_ns = |t: f64| ((t - s0.board_time_s) * 1e9).round().max(0.0) as u64;
+    let sb: Vec<u64> = sensors.iter().map(|s| board_ns(s.board_time_s)).collect();
+    let mut st: Vec<u64> = session.sensors.iter().map(|s| s.host_time_ns).collect();
+    st.sort_unstable();
     let dt: Vec<u64> = drive.iter().map(|d| d.host_time_ns).collect();
     let sseq: Vec<u64> = session.sensors.iter().map(|s| s.seq).collect();
     let dseq: Vec<u64> = session.drive.iter().map(|d| d.seq).collect();
-    let sg = stream_gaps(Topic::SensorBoard.name(), &st, Some(&sseq));
+    let sg = stream_gaps(Topic::SensorBoard.name(), &sb, Some(&sseq));
     let dg = stream_gaps(Topic::DriveFeedback.name(), &dt, Some(&dseq));
 
-    let start = s0.host_time_ns.max(d0.host_time_ns);
-    let end = st[st.len() - 1].min(dt[dt.len() - 1]);
     let s_tol = (sg.nominal_period_s * 0.25e9) as u64;
-    let d_tol = (dg.nominal_period_s * 0.25e9) as u64;
     let s_stale = (sg.nominal_period_s * 1.5e9) as u64;
-    let d_stale = (dg.nominal_period_s * 1.5e9) as u64;
+    let d_stale = (dg.nominal_period_s * 0.75e9) as u64;
+    // The span where both streams exist, on the board clock.
+    let first_with_drive = sensors
+        .iter()
+        .position(|s| s.host_time_ns + d_stale >= dt[0])
+        .unwrap_or(sensors.len());
+    let last_with_drive = sensors
+        .iter()
+        .rposition(|s| s.host_time_ns <= dt[dt.len() - 1] + d_stale)
+        .unwrap_or(0);
+    if first_with_drive >= sensors.len() || last_with_drive < first_with_drive {
+        return Err(invalid(
+            "the sensor and drive streams do not overlap in time".into(),
+        ));
+    }
+    let start = sb[first_with_drive];
+    let end = sb[last_with_drive];
     let span_s = end.saturating_sub(start) as f64 * 1e-9;
     let n = (span_s * rate_hz + 1e-6).floor() as usize + 1;
     let mut rows = Vec::with_capacity(n);
     let mut in_gaps = 0usize;
-    let mut t_board0 = None;
     for k in 0..n {
         let g = start + (k as f64 * 1e9 / rate_hz).round() as u64;
-        let (Some(i), Some(j)) = (
-            latest_at_or_before(&st, g + s_tol),
-            latest_at_or_before(&dt, g + d_tol),
-        ) else {
+        let Some(i) = latest_at_or_before(&sb, g + s_tol) else {
             continue;
         };
         let s = sensors[i];
+        // The drive feedback received nearest in host time to this sample (both answer the same
+        // SYNC on a synchronous bench).
+        let Some(j) = nearest(&dt, s.host_time_ns) else {
+            continue;
+        };
         let d = drive[j];
-        let stale = (s_stale > 0 && g.saturating_sub(s.host_time_ns) > s_stale)
-            || (d_stale > 0 && g.saturating_sub(d.host_time_ns) > d_stale);
+        let stale = (s_stale > 0 && g.saturating_sub(sb[i]) > s_stale)
+            || (d_stale > 0 && d.host_time_ns.abs_diff(s.host_time_ns) > d_stale.max(s_stale));
         if stale {
             in_gaps += 1;
         }
-        let t0 = *t_board0.get_or_insert(s.board_time_s);
         let mut row = crate::convert::sensor_row(s, d.q2_opt_rad);
-        row.t = t0 + k as f64 / rate_hz;
+        row.t = s0.board_time_s + g as f64 * 1e-9;
         rows.push(row);
     }
     Ok(AlignedDataset {

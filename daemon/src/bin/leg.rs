@@ -36,6 +36,12 @@ enum Command {
     Watch(cli::watch::WatchArgs),
     /// Benchmark live state: publish cost and publish→subscriber latency.
     BenchLive(cli::bench_live::BenchLiveArgs),
+    /// Run an experiment: through the daemon, or with `--sim` on the simulated bench in this process.
+    Run(cli::run::RunArgs),
+    /// Stop the experiment the daemon is running (torque zero, quick stop, recording finalized).
+    Stop(cli::run::ClientArgs),
+    /// Show what the daemon is doing.
+    Status(cli::run::ClientArgs),
     /// Commission and check a CiA 402 drive over CAN (`leg drive check`).
     Drive(cli::drive::DriveArgs),
     /// Publish deterministic demo live state and events (for tests and client development).
@@ -73,5 +79,8 @@ fn dispatch(cli: &Cli) -> Result<()> {
         Command::BenchLive(a) => cli::bench_live::run(a),
         Command::LiveDemo(a) => cli::live_demo::run(a),
         Command::Drive(a) => cli::drive::run(a),
+        Command::Run(a) => cli::run::run(a),
+        Command::Stop(a) => cli::run::stop(a),
+        Command::Status(a) => cli::run::status(a),
     }
 }

@@ -10,5 +10,6 @@ pub mod import;
 pub mod inspect;
 pub mod live_demo;
 pub mod recover;
+pub mod run;
 pub mod sim;
 pub mod watch;

@@ -15,19 +15,7 @@ use crate::safety::{FaultCause, Observation, SafetyLayer, StopReason, Verdict};
 
 use super::links::{DriveFeedback, DriveLink, SensorLink, SensorReading};
 
-/// Experiment phase, as published and recorded.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-#[repr(u32)]
-pub enum Phase {
-    /// Not started.
-    Idle = 0,
-    /// Exciting.
-    Running = 1,
-    /// Finished normally (ramped out).
-    Finished = 2,
-    /// Ended by a fault (or stop request).
-    Faulted = 3,
-}
+pub use crate::live::ExperimentPhase as Phase;
 
 /// Everything one cycle produced, handed to the recorder and the live-state publisher.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -205,9 +193,9 @@ pub fn run_experiment(
         let work_ns = now_ns().saturating_sub(wake_ns);
         stats.work.record(work_ns);
         let phase = match verdict {
-            Verdict::Fault { .. } => Phase::Faulted,
+            Verdict::Fault { .. } => Phase::Aborted,
             _ if done => Phase::Finished,
-            _ => Phase::Running,
+            _ => controller.phase(t_s),
         };
         let rec = CycleRecord {
             cycle: wake.cycle,

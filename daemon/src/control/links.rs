@@ -21,6 +21,12 @@ pub struct DriveFeedback {
     pub emcy_code: Option<u16>,
     /// Host time the feedback was received [ns, CLOCK_MONOTONIC].
     pub rx_ns: u64,
+    /// Position actual 0x6064 as received [counts].
+    pub position_counts: i32,
+    /// Velocity actual 0x606C as received [drive units].
+    pub velocity_raw: i32,
+    /// Torque actual 0x6077 as received [‰ of rated torque].
+    pub torque_permille: i16,
 }
 
 /// Latest sensor-board sample in SI units (project conventions).

@@ -11,6 +11,7 @@ use leg_estimator::model::leg::{Beta, Leg};
 use nalgebra::Vector2;
 
 use super::signal::{Ref, Reference};
+use crate::live::ExperimentPhase;
 use super::spec::{ExperimentSpec, Mode, PositionControl};
 
 /// The state the controller sees: measured joint angles and speeds.
@@ -30,6 +31,9 @@ pub struct KneeController {
     gains: PositionControl,
     leg: Leg,
     beta: Beta,
+    duration_s: f64,
+    ramp_s: f64,
+    validation_start_s: Option<f64>,
 }
 
 impl KneeController {
@@ -41,6 +45,23 @@ impl KneeController {
             gains: spec.position,
             leg: Leg::new(g),
             beta,
+            duration_s: spec.duration_s,
+            ramp_s: spec.ramp_s,
+            validation_start_s: spec.segments.validation_s.map(|v| v[0]),
+        }
+    }
+
+    /// The experiment phase at time `t` while the excitation runs: ramp-in, identification,
+    /// validation (from the start of the validation segment) or ramp-out.
+    pub fn phase(&self, t: f64) -> ExperimentPhase {
+        if t < self.ramp_s {
+            ExperimentPhase::RampIn
+        } else if t >= self.duration_s - self.ramp_s {
+            ExperimentPhase::RampOut
+        } else if self.validation_start_s.is_some_and(|v| t >= v) {
+            ExperimentPhase::Validation
+        } else {
+            ExperimentPhase::Identification
         }
     }
 

@@ -12,6 +12,17 @@ pub struct RtSetup {
     pub warnings: Vec<String>,
 }
 
+/// Make the calling thread SCHED_FIFO at `priority` if permitted (no memory locking); returns whether
+/// it worked. Used for the I/O runtime's worker threads, which deliver the control cycle's data and
+/// must not wait behind ordinary processes.
+pub fn try_fifo(priority: i32) -> bool {
+    let param = libc::sched_param {
+        sched_priority: priority,
+    };
+    // SAFETY: `param` is a valid sched_param; pthread_self() is the calling thread.
+    unsafe { libc::pthread_setschedparam(libc::pthread_self(), libc::SCHED_FIFO, &param) == 0 }
+}
+
 /// Try to make the *calling thread* SCHED_FIFO at `priority` and lock all memory. Failures are returned as
 /// warnings (to be logged), never as errors.
 pub fn try_realtime(priority: i32) -> RtSetup {

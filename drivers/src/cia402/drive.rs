@@ -30,6 +30,10 @@ pub struct DriveConfig {
     pub step_timeout: Duration,
     /// Statusword polling interval while waiting for a step.
     pub poll_interval: Duration,
+    /// Deadline monitoring of RPDO1 by the drive itself (event timer 0x1400:05) [ms]; 0 = off. With
+    /// it set, a drive that gets no set-point for this long faults and removes torque on its own,
+    /// whatever happened to the host.
+    pub rpdo_timeout_ms: u16,
 }
 
 impl DriveConfig {
@@ -43,6 +47,7 @@ impl DriveConfig {
             heartbeat_timeout: Duration::from_millis(200),
             step_timeout: Duration::from_secs(1),
             poll_interval: Duration::from_millis(5),
+            rpdo_timeout_ms: 0,
         }
     }
 }
@@ -449,6 +454,11 @@ impl Drive {
             ))?;
         for pdo in [&self.pdos.rpdo1, &self.pdos.tpdo1, &self.pdos.tpdo2] {
             m.configure_pdo(n, pdo).await.map_err(ctx("mapping PDOs"))?;
+        }
+        if self.cfg.rpdo_timeout_ms > 0 {
+            m.sdo_download(n, 0x1400, 5, &self.cfg.rpdo_timeout_ms.to_le_bytes())
+                .await
+                .map_err(ctx("writing the RPDO1 deadline (event timer 0x1400:05)"))?;
         }
         m.sdo_download(
             n,

@@ -127,7 +127,18 @@ pub struct MockDrive {
     last_sample: Option<BenchSample>,
     torque_log: Vec<f64>,
     rpdo_count: u64,
+    /// Every plant sample is also sent here (the simulated sensor board reads the same plant).
+    sample_tap: Option<tokio::sync::mpsc::UnboundedSender<BenchSample>>,
+    /// The plant is stepped by [`MockDrive::step_plant`] from outside (real-time mode), not on SYNC.
+    external_plant: bool,
+    /// Reception time of the last RPDO (deadline monitoring, 0x1400:05).
+    last_rpdo_at: Option<Instant>,
+    /// The RPDO deadline expired (EMCY 0x8250 sent); cleared by a new RPDO after a fault reset.
+    rpdo_timed_out: bool,
 }
+
+/// EMCY code of an RPDO deadline (event timer 0x1400:05) expiry: "RPDO timeout" (CiA 301).
+pub const EMCY_RPDO_TIMEOUT: u16 = 0x8250;
 
 fn entry(data: Vec<u8>, access: Access, mappable: bool) -> Entry {
     let size = Some(data.len());
@@ -183,9 +194,11 @@ impl MockDrive {
                 (0x1800 + n, 0x1A00 + n, 0x180 + 0x100 * n),
             ] {
                 let cob = (u32::from(base) + u32::from(cfg.node.get())) | COB_INVALID;
-                put(comm, 0, entry(vec![2], Ro, false));
+                put(comm, 0, entry(vec![5], Ro, false));
                 put(comm, 1, entry(cob.to_le_bytes().to_vec(), Rw, false));
                 put(comm, 2, entry(vec![0xFF], Rw, false));
+                // Event timer: for an RPDO the deadline of its monitoring [ms] (0 = off).
+                put(comm, 5, entry(vec![0; 2], Rw, false));
                 put(map, 0, entry(vec![0], Rw, false));
                 for s in 1..=8u8 {
                     put(map, s, entry(vec![0; 4], Rw, false));
@@ -239,6 +252,10 @@ impl MockDrive {
             last_sample: None,
             torque_log: Vec::new(),
             rpdo_count: 0,
+            sample_tap: None,
+            external_plant: false,
+            last_rpdo_at: None,
+            rpdo_timed_out: false,
         }
     }
 
@@ -368,18 +385,87 @@ impl MockDrive {
         vec![CanFrame::fixed(self.cfg.node.emcy(), &e.encode())]
     }
 
+    /// Send every plant sample to `tap` as well (the simulated sensor board of the same bench).
+    pub fn set_sample_tap(&mut self, tap: tokio::sync::mpsc::UnboundedSender<BenchSample>) {
+        self.sample_tap = Some(tap);
+    }
+
+    /// Step the plant from outside with [`MockDrive::step_plant`] (real-time mode) instead of once per
+    /// SYNC (lock-step mode, the default).
+    pub fn set_external_plant(&mut self, external: bool) {
+        self.external_plant = external;
+    }
+
+    /// Step the bench one period with the torque the drive currently applies, update the actual
+    /// values (0x6064, 0x606C, 0x6077, 0x6078) and hand the sample to the tap. A failed bench step
+    /// puts the drive in Fault; the EMCY to send is returned as the error.
+    pub fn step_plant(&mut self) -> Result<BenchSample, Vec<CanFrame>> {
+        let tau = self.applied_torque_nm();
+        let Ok(sample) = self.bench.step(tau) else {
+            return Err(self.inject_fault(0x6100));
+        };
+        self.torque_log.push(tau);
+        let rated_knee = f64::from(self.cfg.rated_torque_mnm) * 1e-3 * self.cfg.gear_ratio;
+        let pos = sample
+            .raw
+            .optical_counts
+            .clamp(i64::from(i32::MIN), i64::from(i32::MAX)) as i32;
+        let rpm = (sample.truth.qd[1] * self.cfg.gear_ratio * 60.0 / std::f64::consts::TAU).round()
+            as i32;
+        let torque = (sample.si.tau2_meas_nm / rated_knee * 1000.0)
+            .round()
+            .clamp(-32767.0, 32767.0) as i16;
+        let ma = (sample.si.current_a * 1000.0)
+            .round()
+            .clamp(-32767.0, 32767.0) as i16;
+        self.set(od::POSITION_ACTUAL, 0, &pos.to_le_bytes());
+        self.set(od::VELOCITY_ACTUAL, 0, &rpm.to_le_bytes());
+        self.set(od::TORQUE_ACTUAL, 0, &torque.to_le_bytes());
+        self.set(od::CURRENT_ACTUAL, 0, &ma.to_le_bytes());
+        self.last_sample = Some(sample);
+        if let Some(tap) = &self.sample_tap {
+            let _ = tap.send(sample);
+        }
+        Ok(sample)
+    }
+
+    /// The time of the simulated bench [s].
+    pub fn plant_time_s(&self) -> f64 {
+        self.bench.time_s()
+    }
+
+    fn rpdo_deadline(&self) -> Option<Instant> {
+        let ms = self.u16_at(0x1400, 5);
+        if ms == 0 || self.rpdo_timed_out || self.sm.state() != State::OperationEnabled {
+            return None;
+        }
+        self.last_rpdo_at
+            .map(|t| t + Duration::from_millis(u64::from(ms)))
+    }
+
     /// When [`MockDrive::poll`] should next be called.
     pub fn next_deadline(&self) -> Option<Instant> {
-        if self.heartbeat_stopped {
+        let hb = if self.heartbeat_stopped {
             None
         } else {
             self.next_heartbeat
+        };
+        match (hb, self.rpdo_deadline()) {
+            (Some(a), Some(b)) => Some(a.min(b)),
+            (a, b) => a.or(b),
         }
     }
 
-    /// Timers: heartbeat production.
+    /// Timers: heartbeat production and RPDO deadline monitoring (an expired deadline sends EMCY
+    /// 0x8250 and puts the drive in Fault, which removes the torque).
     pub fn poll(&mut self, now: Instant) -> Vec<CanFrame> {
         let mut out = Vec::new();
+        if let Some(due) = self.rpdo_deadline()
+            && now >= due
+        {
+            self.rpdo_timed_out = true;
+            out.extend(self.inject_fault(EMCY_RPDO_TIMEOUT));
+        }
         if self.heartbeat_stopped {
             return out;
         }
@@ -411,6 +497,12 @@ impl MockDrive {
             CobKind::SdoRx(n) if n == node => self.on_sdo(f.data(), now),
             CobKind::Rpdo(_, n) if n == node => {
                 self.on_rpdo(f);
+                if self.nmt == NmtState::Operational {
+                    self.last_rpdo_at = Some(now);
+                    if self.sm.state() == State::OperationEnabled {
+                        self.rpdo_timed_out = false;
+                    }
+                }
                 Vec::new()
             }
             _ => Vec::new(),
@@ -505,30 +597,12 @@ impl MockDrive {
         if self.nmt != NmtState::Operational {
             return Vec::new();
         }
-        let tau = self.applied_torque_nm();
-        let Ok(sample) = self.bench.step(tau) else {
-            return self.inject_fault(0x6100);
-        };
+        if !self.external_plant
+            && let Err(emcy) = self.step_plant()
+        {
+            return emcy;
+        }
         self.syncs += 1;
-        self.torque_log.push(tau);
-        let rated_knee = f64::from(self.cfg.rated_torque_mnm) * 1e-3 * self.cfg.gear_ratio;
-        let pos = sample
-            .raw
-            .optical_counts
-            .clamp(i64::from(i32::MIN), i64::from(i32::MAX)) as i32;
-        let rpm = (sample.truth.qd[1] * self.cfg.gear_ratio * 60.0 / std::f64::consts::TAU).round()
-            as i32;
-        let torque = (sample.si.tau2_meas_nm / rated_knee * 1000.0)
-            .round()
-            .clamp(-32767.0, 32767.0) as i16;
-        let ma = (sample.si.current_a * 1000.0)
-            .round()
-            .clamp(-32767.0, 32767.0) as i16;
-        self.set(od::POSITION_ACTUAL, 0, &pos.to_le_bytes());
-        self.set(od::VELOCITY_ACTUAL, 0, &rpm.to_le_bytes());
-        self.set(od::TORQUE_ACTUAL, 0, &torque.to_le_bytes());
-        self.set(od::CURRENT_ACTUAL, 0, &ma.to_le_bytes());
-        self.last_sample = Some(sample);
         let mut out = Vec::new();
         for k in 0..4u16 {
             let cob = self.u32_at(0x1800 + k, 1);
@@ -882,6 +956,14 @@ impl MockDriveHandle {
         Ok(())
     }
 
+    /// A handle for stepping the plant from another task (real-time mode).
+    pub fn plant(&self) -> MockPlant {
+        MockPlant {
+            drive: Arc::clone(&self.drive),
+            transport: Arc::clone(&self.transport),
+        }
+    }
+
     /// Whether the background task has ended (link closed or failed).
     pub fn is_finished(&self) -> bool {
         self.task.is_finished()
@@ -890,6 +972,44 @@ impl MockDriveHandle {
     /// Stop the background task.
     pub fn stop(self) {
         self.task.abort();
+    }
+}
+
+/// A cloneable handle on a running mock drive for other tasks: steps its plant from outside (see
+/// [`MockDrive::set_external_plant`]) and injects faults.
+#[derive(Clone)]
+pub struct MockPlant {
+    drive: Arc<Mutex<MockDrive>>,
+    transport: Arc<dyn CanTransport>,
+}
+
+impl MockPlant {
+    /// Stop the drive's heartbeat.
+    pub fn stop_heartbeat(&self) {
+        lock(&self.drive).stop_heartbeat();
+    }
+
+    /// Inject a fault (EMCY + Fault state) and send the EMCY.
+    pub async fn inject_fault(&self, code: u16) -> Result<(), CanError> {
+        let frames = lock(&self.drive).inject_fault(code);
+        for f in frames {
+            self.transport.send(f).await?;
+        }
+        Ok(())
+    }
+
+    /// Step the plant once; a failed step's EMCY is sent on the bus and `Ok(None)` returned.
+    pub async fn step(&self) -> Result<Option<BenchSample>, CanError> {
+        let r = lock(&self.drive).step_plant();
+        match r {
+            Ok(s) => Ok(Some(s)),
+            Err(frames) => {
+                for f in frames {
+                    self.transport.send(f).await?;
+                }
+                Ok(None)
+            }
+        }
     }
 }
 

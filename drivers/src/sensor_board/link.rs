@@ -194,11 +194,15 @@ fn lock(m: &Mutex<Shared>) -> MutexGuard<'_, Shared> {
     m.lock().unwrap_or_else(|e| e.into_inner())
 }
 
+/// The consumer side of the link's latest sample for a real-time thread; `read()` returns the newest.
+pub type RtLatest = triple_buffer::Output<Option<ReceivedSample>>;
+
 /// A running sensor-board link: a background task reads and decodes; this handle gives the
 /// latest sample, the stream of all samples and the statistics. Dropping it stops the task.
 #[derive(Debug)]
 pub struct SensorBoardLink {
     shared: Arc<Mutex<Shared>>,
+    rt_latest: Option<RtLatest>,
     rx: mpsc::Receiver<ReceivedSample>,
     task: JoinHandle<()>,
 }
@@ -227,9 +231,27 @@ impl SensorBoardLink {
     /// tokio runtime.
     pub fn from_reader<R: AsyncRead + Unpin + Send + 'static>(io: R) -> Self {
         let shared = Arc::new(Mutex::new(Shared::default()));
+        let (rt_in, rt_out) = triple_buffer::triple_buffer(&None);
         let (tx, rx) = mpsc::channel(STREAM_CAPACITY);
-        let task = tokio::spawn(run(SensorBoardReader::new(io), Arc::clone(&shared), tx));
-        Self { shared, rx, task }
+        let task = tokio::spawn(run(
+            SensorBoardReader::new(io),
+            Arc::clone(&shared),
+            rt_in,
+            tx,
+        ));
+        Self {
+            shared,
+            rt_latest: Some(rt_out),
+            rx,
+            task,
+        }
+    }
+
+    /// The wait-free reader of the latest sample for a real-time thread (a triple buffer: neither
+    /// side ever waits for the other, so a preempted reader task cannot hold up the control cycle).
+    /// Available once.
+    pub fn take_rt_latest(&mut self) -> Option<RtLatest> {
+        self.rt_latest.take()
     }
 
     /// The most recent sample, without blocking.
@@ -263,6 +285,7 @@ impl Drop for SensorBoardLink {
 async fn run<R: AsyncRead + Unpin>(
     mut reader: SensorBoardReader<R>,
     shared: Arc<Mutex<Shared>>,
+    mut rt_latest: triple_buffer::Input<Option<ReceivedSample>>,
     tx: mpsc::Sender<ReceivedSample>,
 ) {
     loop {
@@ -273,6 +296,7 @@ async fn run<R: AsyncRead + Unpin>(
         sh.stats.board_drift_ppm = reader.mapper().board_drift_ppm();
         while let Some(s) = reader.pop() {
             sh.latest = Some(s);
+            rt_latest.write(Some(s));
             sh.stats.last_frame_rx = Some(s.rx_time);
             if tx.try_send(s).is_err() {
                 sh.stats.stream_overflows += 1;

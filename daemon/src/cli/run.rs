@@ -1,0 +1,459 @@
+//! `leg run`, `leg stop`, `leg status`: run an experiment on the bench, through the daemon or (with
+//! `--sim` or a device option) in this process on the simulated bench, through the same session code.
+
+use std::io::{BufRead, BufReader, Write};
+use std::os::unix::net::UnixStream;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::time::Duration;
+
+use anyhow::{Context, Result, anyhow, bail};
+use clap::{Args, Parser};
+use leg_estimator::RigConfig;
+use serde_json::{Value, json};
+
+use crate::devices::{DeviceOptions, SimMode};
+use crate::experiment::ExperimentSpec;
+use crate::live::LiveConfig;
+use crate::safety::StopReason;
+use crate::server::{default_socket_path, report_json, timestamp};
+use crate::session::inject::Injection;
+use crate::session::{SessionControl, SessionOptions, run_session};
+
+/// Device and session options shared by `leg run` (in-process) and `legd`.
+#[derive(Debug, Clone, Args)]
+pub struct BenchArgs {
+    /// Rig configuration; defaults to the embedded `configs/rig.toml`.
+    #[arg(long)]
+    pub rig: Option<PathBuf>,
+    /// Simulate both devices (the embedded default bench).
+    #[arg(long)]
+    pub sim: bool,
+    /// The drive: `sim`, `sim-virtual` or a CAN spec (`slcan:/dev/ttyACM0@115200`, `socketcan:can0`);
+    /// overrides `devices.drive` of the rig.
+    #[arg(long)]
+    pub drive: Option<String>,
+    /// The sensor board: `sim` or a serial port; overrides `devices.board`.
+    #[arg(long)]
+    pub board: Option<String>,
+    /// Simulated plant timing: `lockstep` (one step per SYNC, reproducible) or `realtime`.
+    #[arg(long)]
+    pub sim_mode: Option<String>,
+    /// Seed of the simulated bench's noise.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Simulated sensors without noise.
+    #[arg(long)]
+    pub no_noise: bool,
+    /// Stall limit [ms] (default: `watchdogs.stall_limit_ms`, or `lockstep_stall_limit_ms` in
+    /// lock-step simulation).
+    #[arg(long)]
+    pub stall_limit_ms: Option<u32>,
+    /// Do not publish live state over iceoryx2.
+    #[arg(long)]
+    pub no_live: bool,
+    /// iceoryx2 service prefix of the live state.
+    #[arg(long)]
+    pub live_prefix: Option<String>,
+    /// SCHED_FIFO priority of the control thread (used when permitted).
+    #[arg(long, default_value_t = 80)]
+    pub rt_priority: i32,
+}
+
+impl BenchArgs {
+    /// Whether any device option asks for an in-process session.
+    pub fn in_process(&self) -> bool {
+        self.sim || self.drive.is_some() || self.board.is_some()
+    }
+
+    /// The rig (with device overrides applied) and its text.
+    pub fn rig(&self) -> Result<(RigConfig, Option<String>)> {
+        let mut rig = RigConfig::load_or_default(self.rig.as_deref())?;
+        let text = match &self.rig {
+            Some(p) => Some(
+                std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?,
+            ),
+            None => None,
+        };
+        if self.sim {
+            rig.devices.drive = "sim".into();
+            rig.devices.board = "sim".into();
+        }
+        if let Some(d) = &self.drive {
+            rig.devices.drive = d.clone();
+        }
+        if let Some(b) = &self.board {
+            rig.devices.board = b.clone();
+        }
+        if let Some(m) = &self.sim_mode {
+            if SimMode::parse(m).is_none() {
+                bail!("--sim-mode must be lockstep or realtime, got {m:?}");
+            }
+            rig.devices.sim_mode = m.clone();
+        }
+        Ok((rig, text))
+    }
+
+    /// A session template (spec and output are filled in per run).
+    pub fn template(&self, spec: ExperimentSpec, spec_text: String) -> Result<SessionOptions> {
+        let (rig, rig_text) = self.rig()?;
+        let mut devices = DeviceOptions::from_rig(&rig)?;
+        devices.seed = self.seed;
+        devices.noise = !self.no_noise;
+        let live = (!self.no_live).then(|| match &self.live_prefix {
+            Some(p) => LiveConfig::with_prefix(p.clone()),
+            None => LiveConfig::default(),
+        });
+        Ok(SessionOptions {
+            rig,
+            rig_text,
+            spec,
+            spec_text,
+            devices,
+            output: PathBuf::new(),
+            live,
+            injections: Vec::new(),
+            stall_limit_ms: self.stall_limit_ms,
+            rt_priority: self.rt_priority,
+        })
+    }
+}
+
+/// Arguments of `leg run`.
+#[derive(Debug, Args)]
+pub struct RunArgs {
+    /// Experiment file (TOML, see `configs/experiments/`).
+    pub experiment: PathBuf,
+    /// Output recording (default: `sessions/NAME-TIMESTAMP.mcap`).
+    #[arg(short, long)]
+    pub output: Option<PathBuf>,
+    /// Identify the leg from the recording afterwards (using the experiment's segments).
+    #[arg(long)]
+    pub identify: bool,
+    /// Print the final report as JSON instead of the summary.
+    #[arg(long)]
+    pub json: bool,
+    /// No progress bar.
+    #[arg(long)]
+    pub quiet: bool,
+    /// Inject a fault on the simulated bench: `KIND@SECONDS[:ARG]` with KIND board-close,
+    /// board-garbage, heartbeat-stop, emcy (ARG: hex code), stall (ARG: ms). Repeatable.
+    #[arg(long = "inject", hide = true)]
+    pub inject: Vec<String>,
+    /// Command socket of the daemon (without `--sim`).
+    #[arg(long)]
+    pub socket: Option<PathBuf>,
+    /// Devices and session options (any of them runs the session in this process).
+    #[command(flatten)]
+    pub bench: BenchArgs,
+}
+
+/// Arguments of `leg stop` and `leg status`.
+#[derive(Debug, Args)]
+pub struct ClientArgs {
+    /// Command socket of the daemon.
+    #[arg(long)]
+    pub socket: Option<PathBuf>,
+}
+
+fn progress_bar(quiet: bool, duration_s: f64) -> indicatif::ProgressBar {
+    if quiet {
+        return indicatif::ProgressBar::hidden();
+    }
+    let pb = indicatif::ProgressBar::new((duration_s * 10.0).round() as u64);
+    pb.set_style(
+        indicatif::ProgressStyle::with_template(
+            "{spinner} [{bar:40}] {msg} ({elapsed} elapsed, {eta} left)",
+        )
+        .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar())
+        .progress_chars("=> "),
+    );
+    pb
+}
+
+/// Run `leg run`.
+pub fn run(a: &RunArgs) -> Result<()> {
+    let text = std::fs::read_to_string(&a.experiment)
+        .with_context(|| format!("reading experiment {}", a.experiment.display()))?;
+    let spec = ExperimentSpec::from_toml_str(&text, &a.experiment.display().to_string())?;
+    let report = if a.bench.in_process() {
+        run_in_process(a, spec, text)?
+    } else {
+        if !a.inject.is_empty() {
+            bail!("--inject needs the in-process simulated bench (--sim)");
+        }
+        run_via_daemon(a, &text)?
+    };
+    if a.json {
+        println!("{report}");
+    } else if let Some(s) = report.get("summary").and_then(Value::as_str) {
+        println!("{s}");
+    }
+    let output = report
+        .get("output")
+        .and_then(Value::as_str)
+        .map(PathBuf::from);
+    if let Some(f) = report.get("fault").and_then(Value::as_str) {
+        bail!("experiment ended by a fault: {f} (recording finalized)");
+    }
+    if a.identify
+        && let Some(out) = output
+    {
+        identify(&out, &a.experiment)?;
+    }
+    Ok(())
+}
+
+fn identify(recording: &Path, experiment: &Path) -> Result<()> {
+    #[derive(Parser)]
+    struct W {
+        #[command(flatten)]
+        a: super::identify::IdentifyArgs,
+    }
+    let spec = ExperimentSpec::load(experiment)?;
+    let mut argv = vec!["identify".to_string(), recording.display().to_string()];
+    if let Some([a, _]) = spec.segments.validation_s {
+        argv.push("--split".into());
+        argv.push(format!("{:.6}", (a / spec.duration_s).clamp(0.1, 0.9)));
+    }
+    let w = W::try_parse_from(argv).map_err(|e| anyhow!("identification arguments: {e}"))?;
+    println!();
+    println!("identification of {}:", recording.display());
+    super::identify::run(&w.a)
+}
+
+/// The I/O runtime: two workers, at SCHED_FIFO 20 below the control thread when permitted (they
+/// deliver the cycle's data; behind ordinary processes they would starve it on a loaded machine).
+pub fn io_runtime(control_priority: i32) -> Result<tokio::runtime::Runtime> {
+    let prio = (control_priority - 20).max(1);
+    tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .thread_name("leg-io")
+        .on_thread_start(move || {
+            let _ = crate::rt::sched::try_fifo(prio);
+        })
+        .enable_all()
+        .build()
+        .context("starting the async runtime")
+}
+
+/// iceoryx2 logs to stdout; keep it to errors unless `IOX2_LOG_LEVEL` says otherwise.
+fn quiet_iceoryx2() {
+    iceoryx2::prelude::set_log_level_from_env_or(iceoryx2::prelude::LogLevel::Error);
+}
+
+fn run_in_process(a: &RunArgs, spec: ExperimentSpec, text: String) -> Result<Value> {
+    quiet_iceoryx2();
+    let mut opts = a.bench.template(spec, text)?;
+    opts.injections = a
+        .inject
+        .iter()
+        .map(|s| s.parse::<Injection>().map_err(|e| anyhow!(e)))
+        .collect::<Result<_>>()?;
+    opts.output = a.output.clone().unwrap_or_else(|| {
+        PathBuf::from("sessions").join(format!("{}-{}.mcap", opts.spec.name, timestamp()))
+    });
+    if let Some(dir) = opts.output.parent()
+        && !dir.as_os_str().is_empty()
+    {
+        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    }
+    let rt = io_runtime(a.bench.rt_priority)?;
+    let ctl = SessionControl::default();
+    {
+        let stop = ctl.stop.clone();
+        rt.spawn(async move {
+            use tokio::signal::unix::{SignalKind, signal};
+            let (Ok(mut term), Ok(mut int)) = (
+                signal(SignalKind::terminate()),
+                signal(SignalKind::interrupt()),
+            ) else {
+                return;
+            };
+            tokio::select! {
+                _ = term.recv() => stop.request(StopReason::Terminate),
+                _ = int.recv() => stop.request(StopReason::Interrupt),
+            }
+        });
+    }
+    eprintln!(
+        "{}: {} s on {}; recording to {}",
+        opts.spec.name,
+        opts.spec.duration_s,
+        opts.devices.describe(),
+        opts.output.display()
+    );
+    let pb = progress_bar(a.quiet, opts.spec.duration_s);
+    let handle = rt.handle().clone();
+    let thread_ctl = ctl.clone();
+    let session = std::thread::Builder::new()
+        .name("leg-session".into())
+        .spawn(move || run_session(&opts, &handle, &thread_ctl))
+        .context("starting the session thread")?;
+    while !session.is_finished() {
+        let t = ctl
+            .counters
+            .t_us
+            .load(std::sync::atomic::Ordering::Relaxed) as f64
+            * 1e-6;
+        pb.set_position((t * 10.0) as u64);
+        pb.set_message(format!("t = {t:.1} s"));
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    pb.finish_and_clear();
+    let report = session
+        .join()
+        .map_err(|_| anyhow!("the session thread panicked"))??;
+    Ok(report_json(&report))
+}
+
+fn connect(socket: &Option<PathBuf>) -> Result<(UnixStream, PathBuf)> {
+    let path = socket.clone().unwrap_or_else(default_socket_path);
+    let s = UnixStream::connect(&path).with_context(|| {
+        format!(
+            "connecting to legd at {} (is it running? start it with `legd`, or use `leg run --sim` for the simulated bench in this process)",
+            path.display()
+        )
+    })?;
+    Ok((s, path))
+}
+
+fn request(s: &mut UnixStream, v: &Value) -> Result<()> {
+    let mut line = v.to_string();
+    line.push('\n');
+    s.write_all(line.as_bytes())
+        .context("sending the command to legd")
+}
+
+fn run_via_daemon(a: &RunArgs, text: &str) -> Result<Value> {
+    let (mut s, path) = connect(&a.socket)?;
+    let mut req = json!({"cmd":"run","experiment":text,"file":a.experiment.display().to_string()});
+    if let Some(o) = &a.output {
+        let abs = std::path::absolute(o).unwrap_or_else(|_| o.clone());
+        req["output"] = json!(abs);
+    }
+    request(&mut s, &req)?;
+    let reader = BufReader::new(s.try_clone().context("socket")?);
+    let mut pb = None;
+    for line in reader.lines() {
+        let line = line.with_context(|| format!("reading from legd at {}", path.display()))?;
+        let v: Value = serde_json::from_str(&line).context("legd sent invalid JSON")?;
+        match v.get("type").and_then(Value::as_str) {
+            Some("accepted") => {
+                let d = v.get("duration_s").and_then(Value::as_f64).unwrap_or(0.0);
+                if let Some(o) = v.get("output").and_then(Value::as_str) {
+                    eprintln!("legd accepted the experiment; recording to {o}");
+                }
+                pb = Some(progress_bar(a.quiet, d));
+            }
+            Some("progress") => {
+                if let (Some(pb), Some(t)) = (&pb, v.get("t_s").and_then(Value::as_f64)) {
+                    pb.set_position((t * 10.0) as u64);
+                    pb.set_message(format!("t = {t:.1} s"));
+                }
+            }
+            Some("done") => {
+                if let Some(pb) = &pb {
+                    pb.finish_and_clear();
+                }
+                return Ok(v);
+            }
+            Some("error") => {
+                let m = v.get("message").and_then(Value::as_str).unwrap_or("?");
+                bail!("legd: {m}");
+            }
+            _ => {}
+        }
+    }
+    bail!("legd closed the connection before the experiment ended")
+}
+
+/// Run `leg stop`.
+pub fn stop(a: &ClientArgs) -> Result<()> {
+    let v = one_shot(a, &json!({"cmd":"stop"}))?;
+    match v.get("type").and_then(Value::as_str) {
+        Some("stopping") => {
+            println!("stopping the running experiment (torque zero, quick stop, recording finalized)");
+            Ok(())
+        }
+        _ => bail!(
+            "legd: {}",
+            v.get("message").and_then(Value::as_str).unwrap_or("?")
+        ),
+    }
+}
+
+/// Run `leg status`.
+pub fn status(a: &ClientArgs) -> Result<()> {
+    let v = one_shot(a, &json!({"cmd":"status"}))?;
+    match v.get("state").and_then(Value::as_str) {
+        Some("idle") => println!("legd: idle"),
+        Some("running") => println!(
+            "legd: running {} (t = {:.1} of {:.1} s), recording to {}",
+            v["experiment"],
+            v["t_s"].as_f64().unwrap_or(0.0),
+            v["duration_s"].as_f64().unwrap_or(0.0),
+            v["output"].as_str().unwrap_or("?")
+        ),
+        _ => bail!(
+            "legd: {}",
+            v.get("message").and_then(Value::as_str).unwrap_or("?")
+        ),
+    }
+    Ok(())
+}
+
+fn one_shot(a: &ClientArgs, req: &Value) -> Result<Value> {
+    let (mut s, _) = connect(&a.socket)?;
+    request(&mut s, req)?;
+    let mut line = String::new();
+    BufReader::new(s)
+        .read_line(&mut line)
+        .context("reading legd's answer")?;
+    serde_json::from_str(&line).context("legd sent invalid JSON")
+}
+
+/// Run `legd` with these arguments (blocks until SIGINT/SIGTERM).
+pub fn daemon(bench: &BenchArgs, socket: Option<PathBuf>, output_dir: PathBuf) -> Result<()> {
+    quiet_iceoryx2();
+    let placeholder = ExperimentSpec::from_toml_str(
+        include_str!("../../../configs/experiments/multisine-torque.toml"),
+        "<embedded experiment>",
+    )?;
+    let template = bench.template(placeholder, String::new())?;
+    let rt = io_runtime(bench.rt_priority)?;
+    let path = socket.unwrap_or_else(default_socket_path);
+    std::fs::create_dir_all(&output_dir)
+        .with_context(|| format!("creating {}", output_dir.display()))?;
+    rt.block_on(async move {
+        let listener = crate::server::bind(&path).await?;
+        let daemon = Arc::new(crate::server::Daemon::new(template.clone(), output_dir));
+        eprintln!(
+            "legd: listening on {} ({}); live state {}",
+            path.display(),
+            template.devices.describe(),
+            template
+                .live
+                .as_ref()
+                .map_or("off".to_string(), |l| format!("on iceoryx2 prefix {:?}", l.prefix))
+        );
+        let server = tokio::spawn(crate::server::serve(listener, daemon.clone()));
+        use tokio::signal::unix::{SignalKind, signal};
+        let mut term = signal(SignalKind::terminate()).context("SIGTERM handler")?;
+        let mut int = signal(SignalKind::interrupt()).context("SIGINT handler")?;
+        let reason = tokio::select! {
+            _ = term.recv() => StopReason::Terminate,
+            _ = int.recv() => StopReason::Interrupt,
+        };
+        eprintln!("legd: {reason:?}: stopping");
+        if daemon.stop(reason) {
+            // The session ends through the fault path and finalizes its recording.
+            while daemon.busy() {
+                tokio::time::sleep(Duration::from_millis(20)).await;
+            }
+        }
+        server.abort();
+        let _ = std::fs::remove_file(&path);
+        Ok::<(), anyhow::Error>(())
+    })
+}

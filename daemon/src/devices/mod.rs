@@ -1,0 +1,253 @@
+//! The bench's devices as the daemon uses them: which is real and which simulated, opening them
+//! through the real driver stack, and the control thread's lock-free view of them.
+//!
+//! Every device is chosen on its own (`[devices]` in the rig config, or the command line): the drive
+//! is `sim` (simulated, SLCAN on a pseudo-terminal), `sim-virtual` (simulated, in-process virtual CAN
+//! bus) or a CAN spec; the board is `sim` or a serial port. Simulated devices are reached through the
+//! same code as real ones: the daemon opens `slcan:/dev/pts/N` and `/dev/pts/M` like any adapter.
+
+pub mod rt_links;
+pub mod sim;
+
+use std::path::PathBuf;
+use std::sync::Arc;
+use std::time::Duration;
+
+use leg_drivers::can::{self, CanSpec};
+use leg_drivers::canopen::NodeId;
+use leg_drivers::canopen::master::Master;
+use leg_drivers::cia402::drive::{Drive, DriveConfig};
+use leg_drivers::sensor_board::link::SensorBoardLink;
+use leg_estimator::RigConfig;
+
+use rt_links::DriveCells;
+pub use sim::{BoardLine, SimBench, SimMode, SimOptions};
+
+/// Errors bringing the devices up.
+#[derive(Debug, thiserror::Error)]
+pub enum DeviceError {
+    /// A device choice is invalid.
+    #[error("device configuration: {0}")]
+    Config(String),
+    /// The simulated bench could not start.
+    #[error("simulated bench: {0}")]
+    Sim(String),
+    /// The CAN link could not be opened.
+    #[error("opening the drive's CAN link {spec}: {source}")]
+    Can {
+        /// The spec.
+        spec: String,
+        /// Cause.
+        #[source]
+        source: leg_drivers::can::CanError,
+    },
+    /// The sensor board could not be opened.
+    #[error(transparent)]
+    Board(#[from] leg_drivers::sensor_board::link::LinkError),
+    /// The drive did not come up.
+    #[error("drive start-up: {0}")]
+    Drive(#[from] leg_drivers::cia402::drive::DriveError),
+}
+
+/// The drive: simulated or real.
+#[derive(Debug, Clone, PartialEq)]
+pub enum DriveChoice {
+    /// The simulated drive behind SLCAN on a pseudo-terminal.
+    Sim,
+    /// The simulated drive on the in-process virtual bus.
+    SimVirtual,
+    /// A real drive on this CAN link.
+    Real(CanSpec),
+}
+
+/// The sensor board: simulated or real.
+#[derive(Debug, Clone, PartialEq)]
+pub enum BoardChoice {
+    /// The simulated board on a pseudo-terminal.
+    Sim,
+    /// A real board on this serial port.
+    Real(PathBuf),
+}
+
+/// Which devices to use and how.
+#[derive(Debug, Clone, PartialEq)]
+pub struct DeviceOptions {
+    /// The drive.
+    pub drive: DriveChoice,
+    /// Node id of the drive.
+    pub node: NodeId,
+    /// The board.
+    pub board: BoardChoice,
+    /// Baud rate of a real board.
+    pub board_baud: u32,
+    /// Timing of the simulated plant.
+    pub sim_mode: SimMode,
+    /// Seed of the simulated bench's noise.
+    pub seed: u64,
+    /// Simulated sensor noise on.
+    pub noise: bool,
+}
+
+impl DeviceOptions {
+    /// The choices of the rig config's `[devices]` section.
+    pub fn from_rig(rig: &RigConfig) -> Result<Self, DeviceError> {
+        let d = &rig.devices;
+        let drive = match d.drive.as_str() {
+            "sim" => DriveChoice::Sim,
+            "sim-virtual" => DriveChoice::SimVirtual,
+            spec => DriveChoice::Real(spec.parse().map_err(|e| {
+                DeviceError::Config(format!("devices.drive = {spec:?}: {e}"))
+            })?),
+        };
+        let board = match d.board.as_str() {
+            "sim" => BoardChoice::Sim,
+            "" => return Err(DeviceError::Config("devices.board is empty".into())),
+            path => BoardChoice::Real(PathBuf::from(path)),
+        };
+        Ok(Self {
+            drive,
+            node: NodeId::new(d.drive_node)
+                .map_err(|e| DeviceError::Config(format!("devices.drive_node: {e}")))?,
+            board,
+            board_baud: d.board_baud,
+            sim_mode: SimMode::parse(&d.sim_mode).ok_or_else(|| {
+                DeviceError::Config(format!("devices.sim_mode = {:?}", d.sim_mode))
+            })?,
+            seed: 1,
+            noise: true,
+        })
+    }
+
+    /// Everything simulated (the embedded default).
+    pub fn all_sim(mode: SimMode) -> Self {
+        Self {
+            drive: DriveChoice::Sim,
+            node: NodeId::new(1).unwrap_or_else(|_| unreachable!("1 is a valid node id")),
+            board: BoardChoice::Sim,
+            board_baud: leg_drivers::sensor_board::link::DEFAULT_BAUD,
+            sim_mode: mode,
+            seed: 1,
+            noise: true,
+        }
+    }
+
+    /// Whether any device is simulated.
+    pub fn any_sim(&self) -> bool {
+        !matches!(self.drive, DriveChoice::Real(_)) || self.board == BoardChoice::Sim
+    }
+
+    /// Whether both devices are simulated (the cross-device encoder check compares like with like).
+    pub fn all_simulated(&self) -> bool {
+        !matches!(self.drive, DriveChoice::Real(_)) && self.board == BoardChoice::Sim
+    }
+
+    /// Whether the cycle runs in lock-step with a simulated plant.
+    pub fn lockstep(&self) -> bool {
+        !matches!(self.drive, DriveChoice::Real(_)) && self.sim_mode == SimMode::LockStep
+    }
+
+    /// One line describing the choices.
+    pub fn describe(&self) -> String {
+        let drive = match &self.drive {
+            DriveChoice::Sim => "simulated (SLCAN on a pty)".to_string(),
+            DriveChoice::SimVirtual => "simulated (virtual CAN bus)".to_string(),
+            DriveChoice::Real(s) => format!("real on {s}"),
+        };
+        let board = match &self.board {
+            BoardChoice::Sim => "simulated (pty)".to_string(),
+            BoardChoice::Real(p) => format!("real on {}", p.display()),
+        };
+        let mode = if self.any_sim() {
+            format!(", plant {}", self.sim_mode.name())
+        } else {
+            String::new()
+        };
+        format!("drive {drive}, sensor board {board}{mode}")
+    }
+}
+
+/// The opened devices.
+pub struct Devices {
+    /// The CiA 402 drive (started up, not yet enabled).
+    pub drive: Drive,
+    /// The CANopen master of the drive's link.
+    pub master: Master,
+    /// The sensor-board link.
+    pub board: SensorBoardLink,
+    /// The simulated parts, if any.
+    pub sim: Option<SimBench>,
+    /// Where each device was found.
+    pub drive_link: String,
+    /// Where the board was found.
+    pub board_link: String,
+}
+
+/// Start simulated devices, open the links and bring the drive up (start-up only; enabling
+/// operation is the caller's, after the last checks). Must run within a tokio runtime.
+pub async fn open(
+    rig: &RigConfig,
+    opts: &DeviceOptions,
+    cells: Arc<DriveCells>,
+) -> Result<Devices, DeviceError> {
+    let sim = if opts.any_sim() {
+        Some(SimBench::start(
+            rig,
+            &SimOptions {
+                drive: match opts.drive {
+                    DriveChoice::Sim => Some(false),
+                    DriveChoice::SimVirtual => Some(true),
+                    DriveChoice::Real(_) => None,
+                },
+                board: opts.board == BoardChoice::Sim,
+                node: opts.node,
+                mode: opts.sim_mode,
+                seed: opts.seed,
+                noise: opts.noise,
+            },
+            cells,
+        )?)
+    } else {
+        None
+    };
+    let spec: CanSpec = match (&opts.drive, sim.as_ref().and_then(|s| s.drive.as_ref())) {
+        (DriveChoice::Real(s), _) => s.clone(),
+        (_, Some(d)) => d
+            .spec
+            .parse()
+            .map_err(|e| DeviceError::Sim(format!("simulated drive spec: {e}")))?,
+        _ => return Err(DeviceError::Sim("simulated drive missing".into())),
+    };
+    let transport = can::open(&spec).await.map_err(|source| DeviceError::Can {
+        spec: spec.to_string(),
+        source,
+    })?;
+    let master = Master::new(transport, Duration::from_millis(500));
+    let w = &rig.watchdogs;
+    let mut cfg = DriveConfig::new(opts.node);
+    cfg.gear_ratio = rig.motor.gear_ratio;
+    cfg.max_knee_torque_nm = rig.limits.knee_torque_nm;
+    cfg.heartbeat_period_ms = w.heartbeat_period_ms;
+    cfg.heartbeat_timeout = Duration::from_millis(u64::from(w.heartbeat_timeout_ms));
+    cfg.rpdo_timeout_ms = w.drive_rpdo_timeout_ms;
+    let mut drive = Drive::new(master.clone(), cfg);
+    drive.start_up().await?;
+    let (board, board_link) = match (&opts.board, sim.as_ref().and_then(|s| s.board.as_ref())) {
+        (BoardChoice::Real(p), _) => (
+            SensorBoardLink::open(p, opts.board_baud)?,
+            format!("{} @ {} baud", p.display(), opts.board_baud),
+        ),
+        (_, Some(b)) => (
+            SensorBoardLink::open(&b.path, opts.board_baud)?,
+            format!("{} (simulated)", b.path.display()),
+        ),
+        _ => return Err(DeviceError::Sim("simulated board missing".into())),
+    };
+    Ok(Devices {
+        drive,
+        master,
+        board,
+        sim,
+        drive_link: spec.to_string(),
+        board_link,
+    })
+}

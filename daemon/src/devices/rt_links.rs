@@ -1,0 +1,369 @@
+//! The control cycle's view of the real driver stack: [`RtDrive`] (a [`DriveLink`] over the CiA 402
+//! [`CyclicHandle`]) and [`RtSensor`] (a [`SensorLink`] over the sensor-board link's lock-free latest
+//! sample).
+//!
+//! Nothing here blocks or allocates per cycle. The I/O side ([`spawn_drive_bridge`], a tokio task)
+//! decodes TPDOs, polls the heartbeat consumer and listens for EMCY, and publishes the results into
+//! [`AtomicCell`]s and atomics that the control thread only reads. Frames go out through the master's
+//! bounded queue with `try_send` (a full queue is an error, never a wait).
+
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, AtomicU32, AtomicU64, Ordering};
+use std::time::{Duration, Instant};
+
+use leg_drivers::canopen::NodeId;
+use leg_drivers::canopen::master::{Master, MasterEvent};
+use leg_drivers::canopen::sync::SyncProducer;
+use leg_drivers::cia402::drive::CyclicHandle;
+use leg_drivers::cia402::{Command, State};
+use leg_drivers::sensor_board::link::RtLatest;
+use leg_estimator::sensors::calibration::Calibration;
+use tokio::task::JoinHandle;
+
+use crate::control::links::{DriveFeedback, DriveLink, LinkError, SensorLink, SensorReading};
+use crate::rt::clock::now_ns;
+
+/// Converts `Instant`s (what the drivers stamp) to CLOCK_MONOTONIC nanoseconds (what the cycle uses).
+/// On Linux both are CLOCK_MONOTONIC, so one reference pair makes the mapping exact arithmetic.
+#[derive(Debug, Clone, Copy)]
+pub struct MonoClock {
+    instant: Instant,
+    ns: u64,
+}
+
+impl MonoClock {
+    /// Take the reference pair now.
+    pub fn new() -> Self {
+        Self {
+            instant: Instant::now(),
+            ns: now_ns(),
+        }
+    }
+
+    /// `t` in CLOCK_MONOTONIC nanoseconds.
+    pub fn ns(&self, t: Instant) -> u64 {
+        match t.checked_duration_since(self.instant) {
+            Some(d) => self.ns + d.as_nanos() as u64,
+            None => self
+                .ns
+                .saturating_sub(self.instant.duration_since(t).as_nanos() as u64),
+        }
+    }
+}
+
+impl Default for MonoClock {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+/// Wait-free hand-over of the latest drive feedback from the bridge task to the control thread.
+pub type FeedbackInput = triple_buffer::Input<Option<DriveFeedback>>;
+/// The control thread's side of [`FeedbackInput`].
+pub type FeedbackOutput = triple_buffer::Output<Option<DriveFeedback>>;
+
+/// A feedback hand-over pair.
+pub fn feedback_channel() -> (FeedbackInput, FeedbackOutput) {
+    triple_buffer::triple_buffer(&None)
+}
+
+/// What the drive bridge publishes for the control thread besides the feedback itself.
+#[derive(Debug, Default)]
+pub struct DriveCells {
+    /// Feedback messages decoded so far.
+    pub feedback_count: AtomicU64,
+    /// Host time of the drive's last heartbeat [ns]; 0 before the first.
+    pub last_heartbeat_ns: AtomicU64,
+    /// Pending EMCY: `0x1_0000 | code`, or 0. Taken (swapped to 0) by the cycle.
+    pub emcy: AtomicU32,
+    /// Number of EMCY messages received (error resets excluded).
+    pub emcy_count: AtomicU64,
+    /// The CAN link failed.
+    pub link_down: AtomicBool,
+    /// The last commanded knee torque, as f64 bits (read by a simulated plant that has no drive).
+    pub commanded_bits: AtomicU64,
+}
+
+impl DriveCells {
+    /// The last commanded torque [N·m].
+    pub fn commanded_nm(&self) -> f64 {
+        f64::from_bits(self.commanded_bits.load(Ordering::Relaxed))
+    }
+}
+
+/// Start the I/O task that keeps `cells` up to date from the master: TPDO feedback (decoded when the
+/// last TPDO of a SYNC arrives), the heartbeat age (polled every 5 ms) and EMCY / link events.
+pub fn spawn_drive_bridge(
+    master: Master,
+    cyclic: CyclicHandle,
+    node: NodeId,
+    tpdo_last_cob: u16,
+    optical_counts_per_rad: f64,
+    gear_ratio: f64,
+    cells: Arc<DriveCells>,
+    mut feedback: FeedbackInput,
+    record: Option<crossbeam_channel::Sender<DriveFeedback>>,
+    clock: MonoClock,
+) -> JoinHandle<()> {
+    tokio::spawn(async move {
+        let mut events = master.subscribe();
+        let mut hb_tick = tokio::time::interval(Duration::from_millis(5));
+        hb_tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
+        let mut after = Instant::now();
+        loop {
+            tokio::select! {
+                f = master.wait_pdo(tpdo_last_cob, after, Duration::from_millis(50)) => {
+                    let Some(f) = f else { continue };
+                    after = f.host_time;
+                    if let Some(fb) = cyclic.feedback() {
+                        let fault = matches!(fb.state, State::Fault | State::FaultReactionActive);
+                        let d = DriveFeedback {
+                            q2_rad: f64::from(fb.position_counts) / optical_counts_per_rad,
+                            qd2_rad_s: f64::from(fb.velocity) * std::f64::consts::TAU / 60.0 / gear_ratio,
+                            torque_actual_nm: fb.torque_nm,
+                            statusword: fb.statusword,
+                            fault,
+                            heartbeat_age_ns: 0,
+                            emcy_code: None,
+                            rx_ns: clock.ns(fb.tpdo1_at.max(fb.tpdo2_at)),
+                            position_counts: fb.position_counts,
+                            velocity_raw: fb.velocity,
+                            torque_permille: fb.torque_permille,
+                        };
+                        feedback.write(Some(d));
+                        cells.feedback_count.fetch_add(1, Ordering::Release);
+                        if let Some(r) = &record {
+                            let _ = r.try_send(d);
+                        }
+                    }
+                }
+                _ = hb_tick.tick() => {
+                    if let Some(t) = master.last_heartbeat(node)
+                        && master.heartbeat_state(node).is_some()
+                    {
+                        cells.last_heartbeat_ns.store(clock.ns(t), Ordering::Release);
+                    }
+                }
+                ev = events.recv() => match ev {
+                    Ok(MasterEvent::Emergency { node: n, emcy, .. }) if n == node && !emcy.is_reset() => {
+                        cells.emcy.store(0x1_0000 | u32::from(emcy.code), Ordering::Release);
+                        cells.emcy_count.fetch_add(1, Ordering::Relaxed);
+                    }
+                    Ok(MasterEvent::LinkDown(why)) => {
+                        tracing::error!("CAN link down: {why}");
+                        cells.link_down.store(true, Ordering::Release);
+                    }
+                    Ok(_) => {}
+                    Err(tokio::sync::broadcast::error::RecvError::Lagged(n)) => {
+                        tracing::warn!("drive bridge lagged {n} bus events");
+                    }
+                    Err(tokio::sync::broadcast::error::RecvError::Closed) => return,
+                },
+            }
+        }
+    })
+}
+
+/// A 20 µs sleep while waiting for lock-step data: it leaves the core to the I/O threads that
+/// deliver the data (spinning at SCHED_FIFO priority would starve them on a 2-core machine).
+fn nap() {
+    crate::rt::clock::sleep_until_ns(now_ns() + 20_000);
+}
+
+/// The knee drive for the control cycle.
+pub struct RtDrive {
+    master: Master,
+    cyclic: CyclicHandle,
+    cells: Arc<DriveCells>,
+    feedback: FeedbackOutput,
+    last_sync_ns: Arc<AtomicU64>,
+    lockstep_wait_ns: u64,
+    frames_sent: u64,
+    expect_count: Option<u64>,
+    lockstep_misses: u64,
+}
+
+impl RtDrive {
+    /// A drive link on `cyclic`. With `lockstep_wait_ns > 0` (the lock-step simulated bench), each
+    /// SYNC waits up to that long for the feedback it triggers, so every cycle sees the plant state
+    /// of its own SYNC. `last_sync_ns` is shared with [`RtSensor`] for the same purpose.
+    pub fn new(
+        master: Master,
+        cyclic: CyclicHandle,
+        cells: Arc<DriveCells>,
+        feedback: FeedbackOutput,
+        last_sync_ns: Arc<AtomicU64>,
+        lockstep_wait_ns: u64,
+    ) -> Self {
+        Self {
+            master,
+            cyclic,
+            cells,
+            feedback,
+            last_sync_ns,
+            lockstep_wait_ns,
+            frames_sent: 0,
+            expect_count: None,
+            lockstep_misses: 0,
+        }
+    }
+
+    /// CAN frames this link queued (SYNC, RPDO).
+    pub fn frames_sent(&self) -> u64 {
+        self.frames_sent
+    }
+
+    /// Lock-step cycles whose feedback did not arrive within the wait.
+    pub fn lockstep_misses(&self) -> u64 {
+        self.lockstep_misses
+    }
+}
+
+impl DriveLink for RtDrive {
+    fn sync(&mut self, now_ns_: u64) -> DriveFeedback {
+        let before = self.cells.feedback_count.load(Ordering::Acquire);
+        if self.master.try_send(SyncProducer::frame()).is_ok() {
+            self.frames_sent += 1;
+        }
+        let sent = now_ns();
+        self.last_sync_ns.store(sent, Ordering::Release);
+        if self.lockstep_wait_ns > 0 {
+            // Exactly one TPDO set answers each SYNC: wait for the one of this SYNC.
+            let want = self.expect_count.unwrap_or(before) + 1;
+            let until = sent + self.lockstep_wait_ns;
+            let mut have = self.cells.feedback_count.load(Ordering::Acquire);
+            while have < want && now_ns() < until {
+                nap();
+                have = self.cells.feedback_count.load(Ordering::Acquire);
+            }
+            if have < want {
+                self.lockstep_misses += 1;
+            }
+            self.expect_count = Some(have.max(want - 1));
+        }
+        let fb = *self.feedback.read();
+        let mut fb = fb.unwrap_or(DriveFeedback {
+            q2_rad: f64::NAN,
+            qd2_rad_s: f64::NAN,
+            ..DriveFeedback::default()
+        });
+        let hb = self.cells.last_heartbeat_ns.load(Ordering::Acquire);
+        fb.heartbeat_age_ns = if hb == 0 {
+            u64::MAX
+        } else {
+            now_ns_.saturating_sub(hb)
+        };
+        let e = self.cells.emcy.swap(0, Ordering::AcqRel);
+        fb.emcy_code = (e != 0).then_some((e & 0xFFFF) as u16);
+        fb
+    }
+
+    fn send_torque(&mut self, nm: f64) -> Result<(), LinkError> {
+        if self.cells.link_down.load(Ordering::Acquire) {
+            return Err(LinkError::Unavailable("CAN link"));
+        }
+        self.cells
+            .commanded_bits
+            .store(nm.to_bits(), Ordering::Relaxed);
+        let p = self.cyclic.scale().knee_nm_to_permille(nm, self.cyclic.max_permille());
+        self.cyclic
+            .send_rpdo(Command::EnableOperation.controlword(), p)
+            .map_err(|_| LinkError::Unavailable("CAN transmit queue"))?;
+        self.frames_sent += 1;
+        Ok(())
+    }
+
+    fn quick_stop(&mut self) -> Result<(), LinkError> {
+        self.cells.commanded_bits.store(0f64.to_bits(), Ordering::Relaxed);
+        self.cyclic
+            .send_rpdo(Command::QuickStop.controlword(), 0)
+            .map_err(|_| LinkError::Unavailable("CAN transmit queue"))?;
+        self.frames_sent += 1;
+        Ok(())
+    }
+}
+
+/// The sensor board for the control cycle: the link's latest sample in SI units.
+pub struct RtSensor {
+    latest: RtLatest,
+    cal: Calibration,
+    clock: MonoClock,
+    last_sync_ns: Arc<AtomicU64>,
+    lockstep_wait_ns: u64,
+    expect_seq: Option<u32>,
+}
+
+impl RtSensor {
+    /// A sensor link on the board link's latest-sample cell, calibrated with `cal`. See
+    /// [`RtDrive::new`] for `lockstep_wait_ns` and `last_sync_ns`.
+    pub fn new(
+        latest: RtLatest,
+        cal: Calibration,
+        clock: MonoClock,
+        last_sync_ns: Arc<AtomicU64>,
+        lockstep_wait_ns: u64,
+    ) -> Self {
+        Self {
+            latest,
+            cal,
+            clock,
+            last_sync_ns,
+            lockstep_wait_ns,
+            expect_seq: None,
+        }
+    }
+}
+
+/// SI values of a received board frame (Hall faults and out-of-range codes become NaN).
+pub fn reading(
+    s: &leg_drivers::sensor_board::link::ReceivedSample,
+    cal: &Calibration,
+    clock: &MonoClock,
+) -> SensorReading {
+    let p = &s.frame.payload;
+    let hall = |c: u16, f: fn(&Calibration, u32) -> f64| {
+        if c == u16::MAX {
+            f64::NAN
+        } else {
+            f(cal, u32::from(c))
+        }
+    };
+    SensorReading {
+        q1_hall_rad: hall(p.hall_counts[0], Calibration::hall_pivot_rad),
+        q2_hall_rad: hall(p.hall_counts[1], Calibration::hall_knee_rad),
+        accel_m_s2: p.accel_m_s2(),
+        gyro_rad_s: p.gyro_rad_s(),
+        current_a: cal.current_a(p.shunt_code),
+        tau2_nm: cal.knee_torque_nm(p.shunt_code),
+        seq: s.frame.seq,
+        rx_ns: clock.ns(s.rx_time),
+    }
+}
+
+impl SensorLink for RtSensor {
+    fn latest(&mut self) -> Option<SensorReading> {
+        let mut s = *self.latest.read();
+        if self.lockstep_wait_ns > 0 {
+            // One board sample per plant step, one plant step per SYNC: wait for the next sequence
+            // number (wrapping comparison).
+            let want = match self.expect_seq {
+                Some(w) => w,
+                None => s.map_or(0, |x| x.frame.seq.wrapping_add(1)),
+            };
+            let fresh = |x: &Option<leg_drivers::sensor_board::link::ReceivedSample>| {
+                x.is_some_and(|x| (x.frame.seq.wrapping_sub(want) as i32) >= 0)
+            };
+            let sync = self.last_sync_ns.load(Ordering::Acquire);
+            let until = sync + self.lockstep_wait_ns;
+            while !fresh(&s) && now_ns() < until {
+                nap();
+                s = *self.latest.read();
+            }
+            self.expect_seq = Some(match s {
+                Some(x) if fresh(&s) => x.frame.seq.wrapping_add(1),
+                _ => want,
+            });
+        }
+        s.map(|s| reading(&s, &self.cal, &self.clock))
+    }
+}

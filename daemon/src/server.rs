@@ -1,0 +1,360 @@
+//! The daemon's command interface: a Unix-domain socket in a directory only the daemon's user can
+//! enter (mode 0700, socket 0600), and a check of every client's credentials (`SO_PEERCRED`): only
+//! local processes of the same user can command the daemon. Live state is separate and read-only
+//! (iceoryx2).
+//!
+//! Protocol: one JSON object per line each way.
+//! * `{"cmd":"run","experiment":"<TOML text>","file":"name.toml","output":"/path.mcap"?}` →
+//!   `{"type":"accepted","output":…,"duration_s":…}`, then `{"type":"progress","t_s":…}` about five
+//!   times a second, then `{"type":"done",…report…}` or `{"type":"error","message":…}`.
+//! * `{"cmd":"stop"}` → `{"type":"stopping"}` (or an error when idle): the running experiment ends
+//!   through the fault path (torque zero, quick stop, recorded, finalized).
+//! * `{"cmd":"status"}` → `{"type":"status","state":"idle"|"running",…}`.
+
+use std::os::unix::fs::PermissionsExt;
+use std::path::{Path, PathBuf};
+use std::sync::{Arc, Mutex};
+use std::time::Duration;
+
+use serde_json::{Value, json};
+use tokio::io::{AsyncBufReadExt, AsyncWriteExt, BufReader};
+use tokio::net::{UnixListener, UnixStream};
+
+use crate::safety::StopReason;
+use crate::session::{SessionControl, SessionOptions, SessionReport, run_session};
+
+/// Errors of the command interface.
+#[derive(Debug, thiserror::Error)]
+pub enum ServerError {
+    /// The socket could not be set up.
+    #[error("command socket {path}: {source}")]
+    Socket {
+        /// The socket path.
+        path: PathBuf,
+        /// Cause.
+        source: std::io::Error,
+    },
+    /// Another daemon answers on the socket.
+    #[error("another legd is running on {0}")]
+    InUse(PathBuf),
+}
+
+/// The socket path: `$LEG_SOCKET`, else `$XDG_RUNTIME_DIR/leg/legd.sock`, else
+/// `/tmp/leg-<uid>/legd.sock`.
+pub fn default_socket_path() -> PathBuf {
+    if let Some(p) = std::env::var_os("LEG_SOCKET") {
+        return PathBuf::from(p);
+    }
+    if let Some(d) = std::env::var_os("XDG_RUNTIME_DIR") {
+        return Path::new(&d).join("leg").join("legd.sock");
+    }
+    // SAFETY: geteuid has no preconditions and cannot fail.
+    let uid = unsafe { libc::geteuid() };
+    PathBuf::from(format!("/tmp/leg-{uid}/legd.sock"))
+}
+
+/// The report as JSON (what `leg run` prints and tests read).
+pub fn report_json(r: &SessionReport) -> Value {
+    let o = &r.outcome;
+    let q = |h: &crate::rt::timing::DurationHistogram, p: f64| h.quantile_ns(p) as f64 * 1e-3;
+    json!({
+        "type": "done",
+        "output": r.output,
+        "experiment": r.experiment,
+        "devices": r.devices,
+        "cycles": o.cycles,
+        "fault": o.fault.map(|f| f.to_string()),
+        "fault_code": o.fault.map(|f| f.code()),
+        "late_cycles": o.stats.late_cycles,
+        "skipped_cycles": o.stats.skipped_cycles,
+        "clamped_cycles": o.clamped_cycles,
+        "lateness_us": {"p50": q(&o.stats.lateness, 0.5), "p99": q(&o.stats.lateness, 0.99),
+                        "p999": q(&o.stats.lateness, 0.999), "max": o.stats.lateness.max_ns() as f64 * 1e-3},
+        "work_us": {"p50": q(&o.stats.work, 0.5), "p99": q(&o.stats.work, 0.99),
+                    "p999": q(&o.stats.work, 0.999), "max": o.stats.work.max_ns() as f64 * 1e-3},
+        "messages": r.messages,
+        "sensor_samples": r.sensor_samples,
+        "sensor_errors": r.sensor_errors,
+        "dropped_cycle_records": r.dropped_cycle_records,
+        "recorder_dropped": r.recorder_dropped,
+        "frames_sent": r.frames_sent,
+        "drive_state": r.drive_state.map(|s| s.to_string()),
+        "sim_drive": r.sim_drive.as_ref().map(|d| json!({
+            "state": d.state.to_string(),
+            "quick_stop_seen": d.quick_stop_seen,
+            "steps": d.steps,
+            "last_torques_nm": d.last_torques,
+        })),
+        "rt_warnings": r.rt_warnings,
+        "wall_s": r.wall_s,
+        "summary": r.summary(),
+    })
+}
+
+struct Running {
+    ctl: SessionControl,
+    name: String,
+    output: PathBuf,
+    duration_s: f64,
+}
+
+/// The daemon's state shared by connections.
+pub struct Daemon {
+    /// Template of every session (rig, devices, live); `spec` and `output` are replaced per run.
+    pub template: SessionOptions,
+    /// Where recordings go when the client names no output.
+    pub output_dir: PathBuf,
+    running: Mutex<Option<Running>>,
+}
+
+impl Daemon {
+    /// A daemon running sessions like `template`.
+    pub fn new(template: SessionOptions, output_dir: PathBuf) -> Self {
+        Self {
+            template,
+            output_dir,
+            running: Mutex::new(None),
+        }
+    }
+
+    fn lock(&self) -> std::sync::MutexGuard<'_, Option<Running>> {
+        self.running.lock().unwrap_or_else(|p| p.into_inner())
+    }
+
+    /// Ask the running session to stop; false when idle.
+    pub fn stop(&self, reason: StopReason) -> bool {
+        match &*self.lock() {
+            Some(r) => {
+                r.ctl.stop.request(reason);
+                true
+            }
+            None => false,
+        }
+    }
+
+    /// Whether a session runs.
+    pub fn busy(&self) -> bool {
+        self.lock().is_some()
+    }
+}
+
+/// A UTC timestamp `YYYYmmdd-HHMMSS` for file names.
+pub fn timestamp() -> String {
+    let secs = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_secs());
+    let (days, rem) = ((secs / 86_400) as i64, secs % 86_400);
+    // Civil date from days since 1970-01-01 (H. Hinnant's algorithm).
+    let z = days + 719_468;
+    let era = z.div_euclid(146_097);
+    let doe = z - era * 146_097;
+    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
+    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
+    let mp = (5 * doy + 2) / 153;
+    let d = doy - (153 * mp + 2) / 5 + 1;
+    let m = if mp < 10 { mp + 3 } else { mp - 9 };
+    let y = yoe + era * 400 + i64::from(m <= 2);
+    format!(
+        "{y:04}{m:02}{d:02}-{:02}{:02}{:02}",
+        rem / 3600,
+        rem / 60 % 60,
+        rem % 60
+    )
+}
+
+/// Bind the command socket (creating its private directory), refusing if a daemon answers there.
+pub async fn bind(path: &Path) -> Result<UnixListener, ServerError> {
+    let err = |source| ServerError::Socket {
+        path: path.to_owned(),
+        source,
+    };
+    if let Some(dir) = path.parent() {
+        std::fs::create_dir_all(dir).map_err(err)?;
+        std::fs::set_permissions(dir, std::fs::Permissions::from_mode(0o700)).map_err(err)?;
+    }
+    if path.exists() {
+        if UnixStream::connect(path).await.is_ok() {
+            return Err(ServerError::InUse(path.to_owned()));
+        }
+        // A stale socket of a crashed daemon.
+        std::fs::remove_file(path).map_err(err)?;
+    }
+    let l = UnixListener::bind(path).map_err(err)?;
+    std::fs::set_permissions(path, std::fs::Permissions::from_mode(0o600)).map_err(err)?;
+    Ok(l)
+}
+
+/// Whether the peer of `s` runs as our effective user.
+pub fn same_user(s: &UnixStream) -> bool {
+    match s.peer_cred() {
+        // SAFETY: geteuid has no preconditions and cannot fail.
+        Ok(c) => c.uid() == unsafe { libc::geteuid() },
+        Err(_) => false,
+    }
+}
+
+async fn send(w: &mut (impl AsyncWriteExt + Unpin), v: &Value) -> std::io::Result<()> {
+    let mut line = v.to_string();
+    line.push('\n');
+    w.write_all(line.as_bytes()).await
+}
+
+/// Serve clients on `listener` until the task is cancelled.
+pub async fn serve(listener: UnixListener, daemon: Arc<Daemon>) {
+    loop {
+        let Ok((stream, _)) = listener.accept().await else {
+            continue;
+        };
+        let d = daemon.clone();
+        tokio::spawn(async move {
+            if let Err(e) = connection(stream, d).await {
+                tracing::debug!("client connection: {e}");
+            }
+        });
+    }
+}
+
+async fn connection(stream: UnixStream, daemon: Arc<Daemon>) -> std::io::Result<()> {
+    if !same_user(&stream) {
+        tracing::warn!("refused a command connection from another user");
+        let (_, mut w) = stream.into_split();
+        return send(
+            &mut w,
+            &json!({"type":"error","message":"permission denied: only the daemon's user may command it"}),
+        )
+        .await;
+    }
+    let (r, mut w) = stream.into_split();
+    let mut lines = BufReader::new(r).lines();
+    while let Some(line) = lines.next_line().await? {
+        let req: Value = match serde_json::from_str(&line) {
+            Ok(v) => v,
+            Err(e) => {
+                send(&mut w, &json!({"type":"error","message":format!("bad request: {e}")})).await?;
+                continue;
+            }
+        };
+        match req.get("cmd").and_then(Value::as_str) {
+            Some("status") => {
+                let v = match &*daemon.lock() {
+                    None => json!({"type":"status","state":"idle"}),
+                    Some(r) => json!({
+                        "type":"status","state":"running","experiment":r.name,
+                        "output":r.output,"duration_s":r.duration_s,
+                        "t_s": r.ctl.counters.t_us.load(std::sync::atomic::Ordering::Relaxed) as f64 * 1e-6,
+                    }),
+                };
+                send(&mut w, &v).await?;
+            }
+            Some("stop") => {
+                let v = if daemon.stop(StopReason::Client) {
+                    json!({"type":"stopping"})
+                } else {
+                    json!({"type":"error","message":"no experiment is running"})
+                };
+                send(&mut w, &v).await?;
+            }
+            Some("run") => run(&req, &daemon, &mut w).await?,
+            _ => {
+                send(&mut w, &json!({"type":"error","message":"unknown command; expected run, stop or status"})).await?;
+            }
+        }
+    }
+    Ok(())
+}
+
+async fn run(
+    req: &Value,
+    daemon: &Arc<Daemon>,
+    w: &mut (impl AsyncWriteExt + Unpin),
+) -> std::io::Result<()> {
+    let text = req.get("experiment").and_then(Value::as_str).unwrap_or("");
+    let file = req
+        .get("file")
+        .and_then(Value::as_str)
+        .unwrap_or("<experiment>");
+    let spec = match crate::experiment::ExperimentSpec::from_toml_str(text, file) {
+        Ok(s) => s,
+        Err(e) => {
+            return send(w, &json!({"type":"error","message":e.to_string()})).await;
+        }
+    };
+    let output = req
+        .get("output")
+        .and_then(Value::as_str)
+        .map(PathBuf::from)
+        .unwrap_or_else(|| {
+            daemon
+                .output_dir
+                .join(format!("{}-{}.mcap", spec.name, timestamp()))
+        });
+    let ctl = SessionControl::default();
+    let busy = {
+        let mut g = daemon.lock();
+        match &*g {
+            Some(r) => Some(format!("busy: experiment {:?} is running", r.name)),
+            None => {
+                *g = Some(Running {
+                    ctl: ctl.clone(),
+                    name: spec.name.clone(),
+                    output: output.clone(),
+                    duration_s: spec.duration_s,
+                });
+                None
+            }
+        }
+    };
+    if let Some(msg) = busy {
+        return send(w, &json!({"type":"error","message":msg})).await;
+    }
+    let mut opts = daemon.template.clone();
+    opts.spec = spec;
+    opts.spec_text = text.to_string();
+    opts.output = output.clone();
+    if let Some(dir) = output.parent()
+        && !dir.as_os_str().is_empty()
+    {
+        let _ = std::fs::create_dir_all(dir);
+    }
+    let rt = tokio::runtime::Handle::current();
+    let (tx, mut rx) = tokio::sync::oneshot::channel();
+    let thread_ctl = ctl.clone();
+    let d = daemon.clone();
+    let duration_s = opts.spec.duration_s;
+    let spawned = std::thread::Builder::new()
+        .name("leg-session".into())
+        .spawn(move || {
+            let r = run_session(&opts, &rt, &thread_ctl);
+            *d.lock() = None;
+            let _ = tx.send(r);
+        });
+    if let Err(e) = spawned {
+        *daemon.lock() = None;
+        return send(w, &json!({"type":"error","message":format!("starting the session: {e}")})).await;
+    }
+    send(
+        w,
+        &json!({"type":"accepted","output":output,"duration_s":duration_s}),
+    )
+    .await?;
+    let mut tick = tokio::time::interval(Duration::from_millis(200));
+    loop {
+        tokio::select! {
+            r = &mut rx => {
+                let v = match r {
+                    Ok(Ok(rep)) => report_json(&rep),
+                    Ok(Err(e)) => json!({"type":"error","message":e.to_string()}),
+                    Err(_) => json!({"type":"error","message":"the session thread ended without a report"}),
+                };
+                // The client may have gone; the session is over either way.
+                let _ = send(w, &v).await;
+                return Ok(());
+            }
+            _ = tick.tick() => {
+                let t = ctl.counters.t_us.load(std::sync::atomic::Ordering::Relaxed) as f64 * 1e-6;
+                // A client that went away does not stop the experiment; keep waiting for the end.
+                let _ = send(w, &json!({"type":"progress","t_s":t})).await;
+            }
+        }
+    }
+}

@@ -1,0 +1,604 @@
+//! One experiment session end to end: pre-flight refusal, devices up, drive enabled, the control
+//! thread at 1 kHz, the recorder, and an orderly end whatever happens.
+//!
+//! Threads: the caller's (which waits), the **control thread** (`leg-control`: SCHED_FIFO and
+//! `mlockall` when permitted, absolute-deadline sleeps, no allocation or blocking), the **logger**
+//! (`leg-logger`: cycle records → recorder messages), the **recorder** (`leg-recorder`: MCAP writer),
+//! and the tokio runtime's workers (CAN and serial I/O, the drive bridge, the sensor-stream recorder
+//! task, fault injection, signals). Hand-offs: lock-free cells for the latest device data, bounded
+//! lock-free queues for records.
+//!
+//! However the experiment ends (finished, fault, stop request, signal) the same path follows: torque
+//! zero and quick stop from the control thread in the faulting cycle, then the drive's safe stop by
+//! SDO (quick stop, disable voltage), the fault and the drive's final state recorded, the recording
+//! finished and renamed into place.
+
+pub mod inject;
+pub mod sink;
+
+use std::collections::BTreeMap;
+use std::path::PathBuf;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::time::{Duration, Instant};
+
+use leg_drivers::cia402::State;
+use leg_estimator::RigConfig;
+use leg_estimator::sensors::calibration::Calibration;
+use leg_recorder::convert::event;
+use leg_recorder::info::AttachmentFile;
+use leg_recorder::record::Record;
+use leg_recorder::recorder::DEFAULT_QUEUE_CAPACITY;
+use leg_recorder::schema::pb;
+use leg_recorder::{Recorder, SessionInfo, WriterOptions};
+
+use crate::control::cycle::{CycleHook, LoopConfig, Outcome, StopFlag, run_experiment};
+use crate::devices::rt_links::{DriveCells, MonoClock, RtDrive, RtSensor, reading, spawn_drive_bridge};
+use crate::devices::{self, DeviceOptions, SimBench};
+use crate::experiment::ExperimentSpec;
+use crate::experiment::control::KneeController;
+use crate::experiment::preflight;
+use crate::live::{EventPublisher, LiveConfig, LivePublisher};
+use crate::rt::clock::now_ns;
+use crate::rt::sched::try_realtime;
+use crate::safety::{SafetyConfig, SafetyLayer};
+use inject::{Injection, InjectionKind};
+use sink::{LoggerSettings, RtSink, SinkCounters, spawn_logger};
+
+/// Errors of a session that prevent it from running (faults during the run are not errors: they
+/// end the experiment and are reported in [`SessionReport`]).
+#[derive(Debug, thiserror::Error)]
+pub enum SessionError {
+    /// The experiment breaks the rig's limits on the model: refused before any torque.
+    #[error("{0} (nothing was sent to the drive)")]
+    Refused(#[from] preflight::PreflightError),
+    /// The devices could not be brought up.
+    #[error(transparent)]
+    Devices(#[from] devices::DeviceError),
+    /// The recording could not be created or finished.
+    #[error("recording: {0}")]
+    Recorder(#[from] leg_recorder::RecorderError),
+    /// A thread could not be started or panicked.
+    #[error("{0}")]
+    Thread(String),
+}
+
+/// Everything a session needs.
+#[derive(Debug, Clone)]
+pub struct SessionOptions {
+    /// The rig.
+    pub rig: RigConfig,
+    /// The rig file's text, stored in the recording (the embedded default when `None`).
+    pub rig_text: Option<String>,
+    /// The experiment.
+    pub spec: ExperimentSpec,
+    /// The experiment file's text, stored in the recording.
+    pub spec_text: String,
+    /// Devices to use.
+    pub devices: DeviceOptions,
+    /// Output MCAP path.
+    pub output: PathBuf,
+    /// Live state over iceoryx2 (None: off).
+    pub live: Option<LiveConfig>,
+    /// Faults to inject (tests, demonstrations).
+    pub injections: Vec<Injection>,
+    /// Override of the stall limit [ms].
+    pub stall_limit_ms: Option<u32>,
+    /// SCHED_FIFO priority to ask for on the control thread.
+    pub rt_priority: i32,
+}
+
+/// Shared with the caller while a session runs: stop it, watch its progress.
+#[derive(Debug, Default, Clone)]
+pub struct SessionControl {
+    /// Stop request (signals, `leg stop`).
+    pub stop: Arc<StopFlag>,
+    /// Progress counters.
+    pub counters: Arc<SinkCounters>,
+}
+
+/// How a session went.
+#[derive(Debug, Clone)]
+pub struct SessionReport {
+    /// The recording.
+    pub output: PathBuf,
+    /// Experiment name.
+    pub experiment: String,
+    /// Devices used.
+    pub devices: String,
+    /// The control loop's outcome (cycles, fault, timing).
+    pub outcome: Outcome,
+    /// Records the control thread could not hand to the logger.
+    pub dropped_cycle_records: u64,
+    /// Messages dropped by the recorder.
+    pub recorder_dropped: u64,
+    /// Messages in the recording.
+    pub messages: u64,
+    /// Sensor-board samples recorded.
+    pub sensor_samples: u64,
+    /// Sensor-board decoder: frames with a bad CRC or framing.
+    pub sensor_errors: u64,
+    /// CAN frames sent by the control thread.
+    pub frames_sent: u64,
+    /// The drive's CiA 402 state after the safe stop (None: unreadable).
+    pub drive_state: Option<State>,
+    /// The simulated drive's account, if simulated.
+    pub sim_drive: Option<devices::sim::SimDriveReport>,
+    /// SCHED_FIFO / mlockall warnings.
+    pub rt_warnings: Vec<String>,
+    /// Wall time of the control loop [s].
+    pub wall_s: f64,
+}
+
+impl SessionReport {
+    /// A short multi-line summary.
+    pub fn summary(&self) -> String {
+        use std::fmt::Write;
+        let o = &self.outcome;
+        let mut s = String::new();
+        let _ = writeln!(s, "recording: {}", self.output.display());
+        let end = match &o.fault {
+            None => "finished".to_string(),
+            Some(f) => format!("ended by fault: {f}"),
+        };
+        let _ = writeln!(
+            s,
+            "experiment {:?}: {} cycles in {:.1} s, {end}",
+            self.experiment, o.cycles, self.wall_s
+        );
+        let _ = writeln!(
+            s,
+            "timing: lateness p50 {:.0} µs, p99 {:.0} µs, max {:.1} ms; work p99.9 {:.0} µs; {} late cycles, {} grid points skipped",
+            o.stats.lateness.quantile_ns(0.5) as f64 * 1e-3,
+            o.stats.lateness.quantile_ns(0.99) as f64 * 1e-3,
+            o.stats.lateness.max_ns() as f64 * 1e-6,
+            o.stats.work.quantile_ns(0.999) as f64 * 1e-3,
+            o.stats.late_cycles,
+            o.stats.skipped_cycles
+        );
+        let _ = writeln!(
+            s,
+            "recorded {} messages ({} sensor samples, {} bad sensor frames); dropped: {} cycle records, {} messages",
+            self.messages,
+            self.sensor_samples,
+            self.sensor_errors,
+            self.dropped_cycle_records,
+            self.recorder_dropped
+        );
+        let _ = write!(
+            s,
+            "drive after stop: {}",
+            self.drive_state
+                .map_or("unknown (statusword unreadable)".to_string(), |st| format!("\"{st}\""))
+        );
+        s
+    }
+}
+
+/// Test hook: an injected stall of the control thread.
+struct StallHook {
+    at_cycle: Option<u64>,
+    stall: Duration,
+}
+
+impl CycleHook for StallHook {
+    fn after_cycle(&mut self, cycle: u64) {
+        if self.at_cycle == Some(cycle) {
+            self.at_cycle = None;
+            std::thread::sleep(self.stall);
+        }
+    }
+}
+
+fn session_info(o: &SessionOptions) -> SessionInfo {
+    let mut info = SessionInfo::new("daemon");
+    info.rig = Some(o.rig.clone());
+    let mut exp = BTreeMap::new();
+    exp.insert("name".to_string(), o.spec.name.clone());
+    exp.insert("duration_s".to_string(), o.spec.duration_s.to_string());
+    exp.insert("mode".to_string(), format!("{:?}", o.spec.mode).to_lowercase());
+    if let Some([a, b]) = o.spec.segments.identification_s {
+        exp.insert("identification_s".to_string(), format!("{a},{b}"));
+    }
+    if let Some([a, b]) = o.spec.segments.validation_s {
+        exp.insert("validation_s".to_string(), format!("{a},{b}"));
+    }
+    info.experiment = exp;
+    info.session
+        .insert("devices".to_string(), o.devices.describe());
+    info.session
+        .insert("seed".to_string(), o.devices.seed.to_string());
+    info.attachments.push(AttachmentFile {
+        name: "experiment.toml".into(),
+        media_type: "application/toml".into(),
+        data: o.spec_text.clone().into_bytes(),
+    });
+    info.attachments.push(AttachmentFile {
+        name: "rig.toml".into(),
+        media_type: "application/toml".into(),
+        data: o
+            .rig_text
+            .clone()
+            .unwrap_or_else(|| leg_estimator::config::DEFAULT_RIG_TOML.to_string())
+            .into_bytes(),
+    });
+    info
+}
+
+fn sensor_record(
+    s: &leg_drivers::sensor_board::link::ReceivedSample,
+    cal: &Calibration,
+    clock: &MonoClock,
+) -> Record {
+    let r = reading(s, cal, clock);
+    let p = &s.frame.payload;
+    Record::Sensor(pb::SensorSample {
+        seq: u64::from(s.frame.seq),
+        host_time_ns: r.rx_ns,
+        board_time_s: s.frame.board_time_us as f64 * 1e-6,
+        raw_valid: true,
+        hall_pivot_counts: u32::from(p.hall_counts[0]),
+        hall_knee_counts: u32::from(p.hall_counts[1]),
+        shunt_code: u32::from(p.shunt_code),
+        accel_x_counts: i32::from(p.accel_counts[0]),
+        accel_y_counts: i32::from(p.accel_counts[1]),
+        accel_z_counts: i32::from(p.accel_counts[2]),
+        gyro_x_counts: i32::from(p.gyro_counts[0]),
+        gyro_y_counts: i32::from(p.gyro_counts[1]),
+        gyro_z_counts: i32::from(p.gyro_counts[2]),
+        imu_fresh: p
+            .status
+            .contains(leg_drivers::sensor_board::StatusFlags::IMU_FRESH),
+        q1_hall_rad: r.q1_hall_rad,
+        q2_hall_rad: r.q2_hall_rad,
+        current_a: r.current_a,
+        tau2_meas_nm: r.tau2_nm,
+        accel_x_m_s2: r.accel_m_s2[0],
+        accel_y_m_s2: r.accel_m_s2[1],
+        accel_z_m_s2: r.accel_m_s2[2],
+        gyro_x_rad_s: r.gyro_rad_s[0],
+        gyro_y_rad_s: r.gyro_rad_s[1],
+        gyro_z_rad_s: r.gyro_rad_s[2],
+        negative_zero_mask: 0,
+    })
+}
+
+/// Run one session on the runtime `rt` (call from a thread that is not a runtime worker).
+pub fn run_session(
+    o: &SessionOptions,
+    rt: &tokio::runtime::Handle,
+    ctl: &SessionControl,
+) -> Result<SessionReport, SessionError> {
+    let rig = &o.rig;
+    // 1. Pre-flight: the experiment on the model of the rig; refused before anything moves.
+    let prediction = preflight::check(&o.spec, rig)?;
+    tracing::info!(
+        "pre-flight: peak torque {:.3} N·m, knee {:.3}…{:.3} rad, knee speed {:.2} rad/s",
+        prediction.max_torque_nm,
+        prediction.knee_range_rad[0],
+        prediction.knee_range_rad[1],
+        prediction.max_knee_speed_rad_s
+    );
+
+    // 2. Devices, through the real driver stack.
+    let clock = MonoClock::new();
+    let cells = Arc::new(DriveCells::default());
+    let devs = rt.block_on(devices::open(rig, &o.devices, cells.clone()))?;
+    let cal = Calibration::from_config(rig);
+    let w = &rig.watchdogs;
+    let period_ns = u64::from(w.period_us) * 1000;
+    let lockstep = o.devices.lockstep();
+    let stall_ms = o.stall_limit_ms.unwrap_or(if lockstep {
+        w.lockstep_stall_limit_ms
+    } else {
+        w.stall_limit_ms
+    });
+    let mut safety_cfg = SafetyConfig::from_rig(
+        rig,
+        u64::from(w.heartbeat_timeout_ms) * 1_000_000,
+        u64::from(w.sensor_timeout_ms) * 1_000_000,
+        u64::from(stall_ms) * 1_000_000,
+    );
+    if o.devices.any_sim() && !o.devices.all_simulated() {
+        tracing::warn!(
+            "one device is simulated and one real: the optical-vs-Hall encoder cross-check is off"
+        );
+        safety_cfg.encoder_disagreement_rad = f64::INFINITY;
+    }
+    let (fb_in, fb_out) = crate::devices::rt_links::feedback_channel();
+    let (drive_rec_tx, drive_rec_rx) = crossbeam_channel::bounded(16_384);
+    let bridge = {
+        let pdos = devs.drive.pdos().clone();
+        let _g = rt.enter();
+        spawn_drive_bridge(
+            devs.master.clone(),
+            devs.drive.cyclic(),
+            o.devices.node,
+            pdos.tpdo2.cob_id,
+            cal.optical_counts_per_rad,
+            rig.motor.gear_ratio,
+            cells.clone(),
+            fb_in,
+            Some(drive_rec_tx),
+            clock,
+        )
+    };
+
+    // 3. The recording, before the drive is enabled, so everything from here on is in it.
+    let info = session_info(o);
+    let recorder = Arc::new(Recorder::start(
+        &o.output,
+        &info,
+        &WriterOptions::default(),
+        DEFAULT_QUEUE_CAPACITY,
+    )?);
+    recorder.try_record(event(
+        now_ns(),
+        0.0,
+        "start",
+        &format!("{} on {}", o.spec.name, o.devices.describe()),
+    ));
+
+    let ended = |recorder: Arc<Recorder>, what: &str| -> Result<u64, SessionError> {
+        recorder.try_record(event(now_ns(), 0.0, "stop", what));
+        match Arc::try_unwrap(recorder) {
+            Ok(r) => Ok(r.finish()?.messages),
+            Err(_) => Err(SessionError::Thread("recorder still shared".into())),
+        }
+    };
+
+    // 4. Enable the drive.
+    if let Err(e) = rt.block_on(devs.drive.enable_operation()) {
+        let state = rt.block_on(devs.drive.safe_stop());
+        bridge.abort();
+        recorder.try_record(Record::Fault(pb::Fault {
+            host_time_ns: now_ns(),
+            source: "drive".into(),
+            code: crate::live::fault::DRIVE_FAULT,
+            severity: "fatal".into(),
+            message: format!("enabling the drive failed: {e}; drive left in {state:?}"),
+        }));
+        ended(recorder, "drive could not be enabled")?;
+        return Err(devices::DeviceError::Drive(e).into());
+    }
+
+    // 5. First feedback: a few SYNCs until the drive's TPDOs and a board sample are in (in lock-step
+    //    each steps the plant once at zero torque), so the first cycle does not see "no data".
+    let mut board = devs.board;
+    let Some(latest) = board.take_rt_latest() else {
+        return Err(SessionError::Thread("sensor-board link already in use".into()));
+    };
+    let board_latest = |b: &leg_drivers::sensor_board::link::SensorBoardLink| b.latest().is_some();
+    let primed = rt.block_on(async {
+        let until = tokio::time::Instant::now() + Duration::from_secs(2);
+        while tokio::time::Instant::now() < until {
+            if cells.feedback_count.load(Ordering::Acquire) > 0 && board_latest(&board) {
+                return true;
+            }
+            let _ = devs.master.try_send(leg_drivers::canopen::sync::SyncProducer::frame());
+            let _ = devs.drive.cyclic().send_rpdo(
+                leg_drivers::cia402::Command::EnableOperation.controlword(),
+                0,
+            );
+            tokio::time::sleep(Duration::from_millis(5)).await;
+        }
+        false
+    });
+    // Let the answers to the priming SYNCs arrive, so lock-step counting starts from a quiet bus.
+    std::thread::sleep(Duration::from_millis(20));
+    if !primed {
+        let state = rt.block_on(devs.drive.safe_stop());
+        bridge.abort();
+        let what = format!(
+            "no {} within 2 s of enabling the drive; drive left in {state:?}",
+            if cells.feedback_count.load(Ordering::Acquire) == 0 {
+                "drive feedback (TPDO)"
+            } else {
+                "sensor-board sample"
+            }
+        );
+        recorder.try_record(Record::Fault(pb::Fault {
+            host_time_ns: now_ns(),
+            source: "session".into(),
+            code: crate::live::fault::OTHER,
+            severity: "fatal".into(),
+            message: what.clone(),
+        }));
+        ended(recorder, &what)?;
+        return Err(SessionError::Thread(what));
+    }
+
+    // 6. Sensor stream → recorder (every sample, not only the ones the cycle used).
+    let (stop_tx, mut stop_rx) = tokio::sync::oneshot::channel::<()>();
+    let sensor_task = {
+        let recorder = recorder.clone();
+        let cal = cal.clone();
+        rt.spawn(async move {
+            let mut n = 0u64;
+            loop {
+                tokio::select! {
+                    s = board.recv() => match s {
+                        Some(s) => {
+                            recorder.try_record(sensor_record(&s, &cal, &clock));
+                            n += 1;
+                        }
+                        None => {
+                            // Line closed: wait for the end of the session.
+                            let _ = (&mut stop_rx).await;
+                            break;
+                        }
+                    },
+                    _ = &mut stop_rx => break,
+                }
+            }
+            (n, board.stats())
+        })
+    };
+
+    // 7. Logger thread and fault injection.
+    let (tx, rx) = crossbeam_channel::bounded(16_384);
+    let logger = spawn_logger(
+        rx,
+        drive_rec_rx,
+        recorder.clone(),
+        LoggerSettings {
+            period_ns,
+            rated_knee_nm: rig.motor.rated_knee_torque_nm(),
+        },
+    )
+    .map_err(|e| SessionError::Thread(format!("starting the logger thread: {e}")))?;
+    let start_ns = Arc::new(AtomicU64::new(0));
+    let inject_task = inject::spawn(
+        rt,
+        &o.injections,
+        devs.sim.as_ref(),
+        start_ns.clone(),
+    );
+    let stall = o
+        .injections
+        .iter()
+        .find_map(|i| match i.kind {
+            InjectionKind::Stall { ms } => Some((i.at_s, ms)),
+            _ => None,
+        });
+
+    // 8. The control thread.
+    let last_sync = Arc::new(AtomicU64::new(0));
+    // Lock-step: wait for the data of this cycle's own SYNC (the plant does not move meanwhile; a
+    // long wait makes the cycle late, which is counted, instead of feeding it stale data).
+    let wait_ns = if lockstep {
+        (u64::from(stall_ms) * 1_000_000 / 2).clamp(period_ns, 50_000_000)
+    } else {
+        0
+    };
+    let mut drive_link = RtDrive::new(
+        devs.master.clone(),
+        devs.drive.cyclic(),
+        cells.clone(),
+        fb_out,
+        last_sync.clone(),
+        wait_ns,
+    );
+    let mut sensor_link = RtSensor::new(latest, cal.clone(), clock, last_sync, wait_ns);
+    let controller = KneeController::new(&o.spec, rig.leg.params().beta(), rig.leg.gravity_m_s2);
+    let live_cfg = o.live.clone();
+    let counters = ctl.counters.clone();
+    let stop = ctl.stop.clone();
+    let duration = o.spec.duration_s;
+    let prio = o.rt_priority;
+    let experiment_name = o.spec.name.clone();
+    let t0 = Instant::now();
+    let control = std::thread::Builder::new()
+        .name("leg-control".into())
+        .spawn(move || {
+            let setup = try_realtime(prio);
+            for w in &setup.warnings {
+                tracing::warn!("control thread: {w}");
+            }
+            let (live, events) = match &live_cfg {
+                Some(c) => (
+                    LivePublisher::new(c)
+                        .map_err(|e| tracing::warn!("live state off: {e}"))
+                        .ok(),
+                    EventPublisher::new(c)
+                        .map_err(|e| tracing::warn!("live events off: {e}"))
+                        .ok(),
+                ),
+                None => (None, None),
+            };
+            let mut sink = RtSink::new(tx, live, events, counters);
+            sink.started(now_ns(), &experiment_name);
+            let mut safety = SafetyLayer::new(safety_cfg);
+            let mut hook = StallHook {
+                at_cycle: stall.map(|(t, _)| (t * 1e9 / period_ns as f64).round() as u64),
+                stall: Duration::from_millis(stall.map_or(0, |(_, ms)| ms)),
+            };
+            start_ns.store(now_ns(), Ordering::Release);
+            let out = run_experiment(
+                LoopConfig { period_ns },
+                duration,
+                &controller,
+                &mut safety,
+                &mut drive_link,
+                &mut sensor_link,
+                &mut sink,
+                &stop,
+                &mut hook,
+            );
+            (out, drive_link.frames_sent(), setup.warnings)
+        })
+        .map_err(|e| SessionError::Thread(format!("starting the control thread: {e}")))?;
+    let joined = control.join();
+    // 9. Whatever happened: the drive's safe stop by SDO right away.
+    let drive_state = rt.block_on(devs.drive.safe_stop());
+    let wall_s = t0.elapsed().as_secs_f64();
+    let (outcome, frames_sent, rt_warnings) = match joined {
+        Ok(x) => x,
+        Err(_) => {
+            recorder.try_record(event(now_ns(), 0.0, "fault", "control thread panicked"));
+            let _ = ended(recorder, "control thread panicked");
+            return Err(SessionError::Thread("the control thread panicked".into()));
+        }
+    };
+    if let Some(t) = inject_task {
+        t.abort();
+    }
+    let _ = stop_tx.send(());
+    let (sensor_samples, board_stats) = rt
+        .block_on(sensor_task)
+        .map_err(|e| SessionError::Thread(format!("sensor recording task: {e}")))?;
+    bridge.abort();
+    let log = logger
+        .join()
+        .map_err(|_| SessionError::Thread("the logger thread panicked".into()))?;
+    let sim_drive = devs.sim.as_ref().and_then(SimBench::drive_report);
+    let state_text = drive_state.map_or("unknown".to_string(), |s| s.to_string());
+    recorder.try_record(event(
+        now_ns(),
+        outcome.cycles as f64 * period_ns as f64 * 1e-9,
+        "drive_state",
+        &format!(
+            "drive after stop: {state_text}{}",
+            sim_drive.as_ref().map_or(String::new(), |r| format!(
+                "; simulated drive: state {}, quick stop seen {}, last torques {:?} N·m",
+                r.state, r.quick_stop_seen, r.last_torques
+            ))
+        ),
+    ));
+    let sensor_errors = board_stats.decoder.crc_errors + board_stats.decoder.framing_errors;
+    recorder.try_record(event(
+        now_ns(),
+        0.0,
+        "sensor_link",
+        &format!(
+            "{sensor_samples} samples; decoder {:?}; line {:?}",
+            board_stats.decoder, board_stats.line
+        ),
+    ));
+    let recorder_dropped = recorder.dropped();
+    let what = match &outcome.fault {
+        None => "completed".to_string(),
+        Some(f) => format!("{}: {f}", f.code()),
+    };
+    let messages = ended(recorder, &what)?;
+    drop(devs.sim);
+    Ok(SessionReport {
+        output: o.output.clone(),
+        experiment: o.spec.name.clone(),
+        devices: o.devices.describe(),
+        dropped_cycle_records: ctl.counters.dropped.load(Ordering::Relaxed),
+        recorder_dropped,
+        messages,
+        sensor_samples,
+        sensor_errors,
+        frames_sent,
+        drive_state,
+        sim_drive,
+        rt_warnings,
+        wall_s,
+        outcome: {
+            let _ = log;
+            outcome
+        },
+    })
+}

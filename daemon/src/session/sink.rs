@@ -1,0 +1,327 @@
+//! Where the control cycle's records go: [`RtSink`] (on the control thread) publishes live state and
+//! events over iceoryx2 and pushes each [`CycleRecord`] by value into a bounded lock-free queue; the
+//! logger thread ([`spawn_logger`]) turns them into recorder messages. Nothing on the control thread
+//! allocates or waits: a full queue drops the record and counts it.
+
+use std::fmt::Write as _;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::thread::JoinHandle;
+
+use crossbeam_channel::{Receiver, Sender, TrySendError};
+use leg_recorder::Recorder;
+use leg_recorder::record::Record;
+use leg_recorder::schema::pb;
+
+use crate::control::cycle::{CycleRecord, CycleSink, Phase};
+use crate::control::links::DriveFeedback;
+use crate::live::{EventKind, EventPublisher, LiveEvent, LivePublisher, LiveState};
+use crate::safety::{FaultCause, Verdict};
+
+/// A message from the control thread to the logger.
+#[derive(Debug, Clone, Copy)]
+pub enum RtMsg {
+    /// One cycle.
+    Cycle(CycleRecord),
+    /// The fault that ended the experiment (sent once, after the cycle's record).
+    Fault(CycleRecord, FaultCause),
+}
+
+/// Counters shared between the control thread and the session.
+#[derive(Debug, Default)]
+pub struct SinkCounters {
+    /// Cycles handed to the sink.
+    pub cycles: AtomicU64,
+    /// Records dropped because the logger queue was full.
+    pub dropped: AtomicU64,
+    /// Live-state publish failures.
+    pub live_failures: AtomicU64,
+    /// Experiment time of the latest cycle [µs] (progress).
+    pub t_us: AtomicU64,
+}
+
+/// A fixed-capacity text buffer for event texts (no allocation).
+struct FixedText {
+    buf: [u8; crate::live::EVENT_TEXT_LEN],
+    len: usize,
+}
+
+impl FixedText {
+    fn new() -> Self {
+        Self {
+            buf: [0; crate::live::EVENT_TEXT_LEN],
+            len: 0,
+        }
+    }
+
+    fn as_str(&self) -> &str {
+        std::str::from_utf8(&self.buf[..self.len]).unwrap_or("")
+    }
+}
+
+impl std::fmt::Write for FixedText {
+    fn write_str(&mut self, s: &str) -> std::fmt::Result {
+        for c in s.chars() {
+            let mut b = [0u8; 4];
+            let e = c.encode_utf8(&mut b);
+            if self.len + e.len() > self.buf.len() {
+                return Ok(()); // truncate silently
+            }
+            self.buf[self.len..self.len + e.len()].copy_from_slice(e.as_bytes());
+            self.len += e.len();
+        }
+        Ok(())
+    }
+}
+
+/// The control thread's sink.
+pub struct RtSink {
+    tx: Sender<RtMsg>,
+    live: Option<LivePublisher>,
+    events: Option<EventPublisher>,
+    counters: Arc<SinkCounters>,
+    phase: Phase,
+    fault_flags: u32,
+}
+
+impl RtSink {
+    /// A sink sending to `tx`, publishing on `live`/`events` if given (create them on the control
+    /// thread: they are not `Send`).
+    pub fn new(
+        tx: Sender<RtMsg>,
+        live: Option<LivePublisher>,
+        events: Option<EventPublisher>,
+        counters: Arc<SinkCounters>,
+    ) -> Self {
+        Self {
+            tx,
+            live,
+            events,
+            counters,
+            phase: Phase::Preparing,
+            fault_flags: 0,
+        }
+    }
+
+    fn push(&self, m: RtMsg) {
+        match self.tx.try_send(m) {
+            Ok(()) => {}
+            Err(TrySendError::Full(_)) | Err(TrySendError::Disconnected(_)) => {
+                self.counters.dropped.fetch_add(1, Ordering::Relaxed);
+            }
+        }
+    }
+
+    fn emit(&self, kind: EventKind, rec: &CycleRecord, text: &str) {
+        if let Some(ev) = &self.events {
+            let e = LiveEvent::new(
+                kind,
+                rec.wake_ns,
+                rec.cycle,
+                rec.phase as u32,
+                self.fault_flags,
+                text,
+            );
+            let _ = ev.emit(e);
+        }
+    }
+
+    /// Publish an event outside a cycle (start of the experiment).
+    pub fn started(&self, cycle_time_ns: u64, text: &str) {
+        if let Some(ev) = &self.events {
+            let e = LiveEvent::new(
+                EventKind::ExperimentStarted,
+                cycle_time_ns,
+                0,
+                Phase::Preparing as u32,
+                0,
+                text,
+            );
+            let _ = ev.emit(e);
+        }
+    }
+}
+
+fn live_state(rec: &CycleRecord, fault_flags: u32) -> LiveState {
+    let mut s = LiveState {
+        time_ns: rec.wake_ns,
+        cycle: rec.cycle,
+        q2_optical: rec.drive.q2_rad,
+        knee_torque_commanded: rec.commanded_nm,
+        phase: rec.phase as u32,
+        fault_flags,
+        ..LiveState::default()
+    };
+    if let Some(x) = rec.sensor {
+        s.q1_hall = x.q1_hall_rad;
+        s.q2_hall = x.q2_hall_rad;
+        s.accel = x.accel_m_s2;
+        s.gyro = x.gyro_rad_s;
+        s.motor_current = x.current_a;
+        s.knee_torque_measured = x.tau2_nm;
+    }
+    if let Verdict::Torque { clamped: true, .. } = rec.verdict {
+        s.fault_flags |= crate::live::fault::TORQUE_LIMIT;
+    }
+    s
+}
+
+impl CycleSink for RtSink {
+    fn cycle(&mut self, rec: &CycleRecord) {
+        if let Some(p) = &mut self.live
+            && p.publish(&live_state(rec, self.fault_flags)).is_err()
+        {
+            self.counters.live_failures.fetch_add(1, Ordering::Relaxed);
+        }
+        self.push(RtMsg::Cycle(*rec));
+        if rec.phase != self.phase {
+            let mut t = FixedText::new();
+            let _ = write!(t, "{} at t = {:.3} s", rec.phase.name(), rec.t_s);
+            let kind = if rec.phase == Phase::Finished {
+                EventKind::ExperimentFinished
+            } else {
+                EventKind::PhaseChanged
+            };
+            self.phase = rec.phase;
+            if rec.phase != Phase::Aborted {
+                self.emit(kind, rec, t.as_str());
+            }
+        }
+        self.counters.cycles.fetch_add(1, Ordering::Relaxed);
+        self.counters
+            .t_us
+            .store((rec.t_s * 1e6) as u64, Ordering::Relaxed);
+    }
+
+    fn fault(&mut self, rec: &CycleRecord, cause: &FaultCause) {
+        self.fault_flags |= cause.flag();
+        self.push(RtMsg::Fault(*rec, *cause));
+        let mut t = FixedText::new();
+        let _ = write!(t, "{cause}");
+        self.emit(EventKind::Fault, rec, t.as_str());
+        // Republish so a live reader sees the fault flags of the final state.
+        if let Some(p) = &mut self.live {
+            let _ = p.publish(&live_state(rec, self.fault_flags));
+        }
+    }
+}
+
+/// What the logger needs to convert cycle records to messages.
+#[derive(Debug, Clone, Copy)]
+pub struct LoggerSettings {
+    /// Nominal period [ns].
+    pub period_ns: u64,
+    /// Knee torque of 1000 ‰ [N·m] (rated motor torque × gear ratio).
+    pub rated_knee_nm: f64,
+}
+
+/// What the logger counted.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct LoggerReport {
+    /// Cycle records received.
+    pub cycles: u64,
+    /// Drive-feedback messages written (every TPDO set the bridge decoded).
+    pub drive_messages: u64,
+    /// Late cycles (lateness ≥ one period) seen.
+    pub late_cycles: u64,
+    /// Grid points skipped.
+    pub skipped: u64,
+}
+
+/// Start the logger thread: converts control-thread messages into recorder messages.
+pub fn spawn_logger(
+    rx: Receiver<RtMsg>,
+    drive_rx: Receiver<DriveFeedback>,
+    recorder: Arc<Recorder>,
+    s: LoggerSettings,
+) -> std::io::Result<JoinHandle<LoggerReport>> {
+    std::thread::Builder::new()
+        .name("leg-logger".into())
+        .spawn(move || {
+            let mut rep = LoggerReport::default();
+            let mut prev_wake = None::<u64>;
+            let mut t_s = 0.0;
+            let (mut rt_open, mut drive_open) = (true, true);
+            let never_rt = crossbeam_channel::never();
+            let never_drive = crossbeam_channel::never();
+            while rt_open || drive_open {
+                let m = crossbeam_channel::select! {
+                    recv(if rt_open { &rx } else { &never_rt }) -> m => match m {
+                        Ok(m) => m,
+                        Err(_) => { rt_open = false; continue; }
+                    },
+                    recv(if drive_open { &drive_rx } else { &never_drive }) -> d => {
+                        match d {
+                            Ok(d) => {
+                                rep.drive_messages += 1;
+                                recorder.try_record(Record::Drive(pb::DriveFeedback {
+                                    seq: rep.drive_messages - 1,
+                                    host_time_ns: d.rx_ns,
+                                    device_time_s: t_s,
+                                    raw_valid: true,
+                                    position_counts: i64::from(d.position_counts),
+                                    velocity_counts_s: d.velocity_raw,
+                                    torque_actual_permille: i32::from(d.torque_permille),
+                                    statusword: u32::from(d.statusword),
+                                    q2_opt_rad: d.q2_rad,
+                                    qd2_opt_rad_s: d.qd2_rad_s,
+                                    torque_actual_nm: d.torque_actual_nm,
+                                    negative_zero_mask: 0,
+                                }));
+                            }
+                            Err(_) => drive_open = false,
+                        }
+                        continue;
+                    }
+                };
+                match m {
+                    RtMsg::Cycle(c) => {
+                        t_s = c.t_s;
+                        rep.cycles += 1;
+                        rep.skipped += c.skipped;
+                        if c.lateness_ns >= s.period_ns {
+                            rep.late_cycles += 1;
+                        }
+                        let permille = (c.commanded_nm / s.rated_knee_nm * 1000.0)
+                            .round()
+                            .clamp(-32767.0, 32767.0) as i32;
+                        recorder.try_record(Record::Torque(pb::TorqueCommand {
+                            seq: c.cycle,
+                            host_time_ns: c.wake_ns + c.work_ns,
+                            device_time_s: c.t_s,
+                            raw_valid: true,
+                            target_torque_permille: permille,
+                            tau2_cmd_nm: c.commanded_nm,
+                            limited: c.commanded_nm != c.requested_nm,
+                        }));
+                        let period = prev_wake.map_or(s.period_ns, |p| c.wake_ns.saturating_sub(p));
+                        prev_wake = Some(c.wake_ns);
+                        recorder.try_record(Record::Timing(pb::LoopTiming {
+                            seq: c.cycle,
+                            host_time_ns: c.wake_ns,
+                            period_ns: period,
+                            nominal_period_ns: s.period_ns,
+                            compute_ns: c.work_ns,
+                            overruns: rep.late_cycles,
+                        }));
+                    }
+                    RtMsg::Fault(c, cause) => {
+                        recorder.try_record(Record::Fault(pb::Fault {
+                            host_time_ns: c.wake_ns,
+                            source: "safety".into(),
+                            code: cause.flag(),
+                            severity: "fatal".into(),
+                            message: format!(
+                                "{}: {cause} (cycle {}, t = {:.3} s; torque {:.3} N·m sent, quick stop commanded)",
+                                cause.code(),
+                                c.cycle,
+                                c.t_s,
+                                c.commanded_nm
+                            ),
+                        }));
+                    }
+                }
+            }
+            rep
+        })
+}

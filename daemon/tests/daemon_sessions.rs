@@ -1,0 +1,308 @@
+//! End-to-end sessions on the simulated bench through the real driver paths (SLCAN on a pty to the
+//! mocked CiA 402 drive, the mocked sensor board on a pty): a clean run, the pre-flight refusal, and
+//! every fault path. Each fault test asserts what the daemon issue demands: torque zero from the
+//! faulting cycle on, quick stop, the fault recorded with its cause, the recording readable.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+use leg_recorder::Session;
+use serde_json::Value;
+
+fn leg() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_leg"))
+}
+
+/// A multisine torque experiment of `seconds` (validation = last 30 %).
+fn experiment(dir: &Path, name: &str, seconds: f64, amplitude_scale: f64) -> PathBuf {
+    let v0 = seconds * 0.7;
+    let text = format!(
+        r#"name = "{name}"
+duration_s = {seconds}
+ramp_s = 0.3
+mode = "torque"
+
+[excitation]
+kind = "multisine"
+components = [
+  {{ freq_hz = 0.67, amplitude = {a1}, phase_rad = 0.0 }},
+  {{ freq_hz = 1.79, amplitude = {a2}, phase_rad = -0.6 }},
+]
+
+[segments]
+identification_s = [0.0, {v0}]
+validation_s = [{v0}, {seconds}]
+"#,
+        a1 = 0.25 * amplitude_scale,
+        a2 = 0.12 * amplitude_scale,
+    );
+    let p = dir.join(format!("{name}.toml"));
+    std::fs::write(&p, text).unwrap();
+    p
+}
+
+struct Run {
+    status: std::process::ExitStatus,
+    report: Value,
+    stderr: String,
+}
+
+fn run_sim(exp: &Path, out: &Path, extra: &[&str]) -> Run {
+    let o = leg()
+        .args(["run", "--sim", "--quiet", "--json", "--no-live", "-o"])
+        .arg(out)
+        .arg(exp)
+        .args(extra)
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&o.stdout).into_owned();
+    let stderr = String::from_utf8_lossy(&o.stderr).into_owned();
+    let report = stdout
+        .lines()
+        .rev()
+        .find_map(|l| serde_json::from_str::<Value>(l).ok())
+        .unwrap_or_else(|| panic!("no JSON report; stdout {stdout}\nstderr {stderr}"));
+    Run {
+        status: o.status,
+        report,
+        stderr,
+    }
+}
+
+/// The fault path: torque zero in and after the faulting cycle, quick stop (or the drive's own
+/// Fault state, which removes torque too), the fault recorded with `code`, the recording readable.
+fn assert_fault_path(r: &Run, out: &Path, code: &str) {
+    assert!(!r.status.success(), "a fault must fail the run: {}", r.stderr);
+    assert_eq!(r.report["fault_code"], code, "report {}", r.report);
+    let sim = &r.report["sim_drive"];
+    let quick_stop = sim["quick_stop_seen"].as_bool().unwrap();
+    let state = sim["state"].as_str().unwrap();
+    assert!(
+        quick_stop || state == "Fault",
+        "no quick stop and not in Fault: {sim}"
+    );
+    assert_ne!(state, "Operation enabled", "motor left enabled: {sim}");
+    for t in sim["last_torques_nm"].as_array().unwrap().iter().take(1) {
+        assert_eq!(t.as_f64().unwrap(), 0.0, "torque after the stop: {sim}");
+    }
+    let s = Session::load(out).expect("the recording is readable");
+    assert_eq!(s.faults.len(), 1, "exactly one fault recorded");
+    assert!(
+        s.faults[0].message.starts_with(code),
+        "fault message {:?}",
+        s.faults[0].message
+    );
+    // Torque zero from the faulting cycle on: the last command is the fault cycle's.
+    let last = s.torque.last().expect("torque commands recorded");
+    assert_eq!(last.tau2_cmd_nm, 0.0, "the faulting cycle commands zero");
+    let stop = s
+        .events
+        .iter()
+        .find(|e| e.kind == "stop")
+        .expect("stop event");
+    assert!(stop.detail.starts_with(code), "stop event {:?}", stop.detail);
+}
+
+#[test]
+fn lockstep_session_records_every_step_and_is_identifiable() {
+    let dir = tempfile::tempdir().unwrap();
+    let exp = experiment(dir.path(), "clean", 4.0, 1.0);
+    let out = dir.path().join("clean.mcap");
+    let r = run_sim(&exp, &out, &[]);
+    assert!(r.status.success(), "{}\n{}", r.report, r.stderr);
+    assert!(r.report["fault"].is_null());
+    assert_eq!(r.report["drive_state"], "Switch on disabled");
+    let cycles = r.report["cycles"].as_u64().unwrap();
+    let s = Session::load(&out).unwrap();
+    // Lock-step: one plant step per SYNC, so one board sample and one TPDO set per cycle (+ the
+    // priming SYNCs before the experiment and the safe-stop SYNC after it).
+    assert!(s.sensors.len() as u64 >= cycles, "{} < {cycles}", s.sensors.len());
+    assert!(s.sensors.len() as u64 <= cycles + 10);
+    assert_eq!(s.sensors.len(), s.drive.len(), "board and drive in step");
+    assert!(s.faults.is_empty());
+    // The torque sent follows the experiment (ramped multisine, within the clamp).
+    let peak = s
+        .torque
+        .iter()
+        .map(|t| t.tau2_cmd_nm.abs())
+        .fold(0.0, f64::max);
+    assert!(peak > 0.2 && peak <= 0.37 + 1e-9, "peak torque {peak}");
+    // Identifiable: WLS-Hall on the recording reproduces the benchmark.
+    let json = dir.path().join("id.json");
+    let o = leg()
+        .args(["identify", "--methods", "wls_hall", "--split", "0.7", "--json"])
+        .arg(&json)
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let id: Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    let fit = id["methods"][0]["validation"]["fit_percent"]["q2"]
+        .as_f64()
+        .unwrap_or_else(|| panic!("{id}"));
+    assert!(fit > 80.0, "q2 fit {fit} %");
+}
+
+#[test]
+fn experiment_beyond_the_limits_is_refused_before_any_torque() {
+    let dir = tempfile::tempdir().unwrap();
+    let exp = experiment(dir.path(), "violent", 2.0, 30.0);
+    let out = dir.path().join("violent.mcap");
+    let o = leg()
+        .args(["run", "--sim", "--quiet", "--no-live", "-o"])
+        .arg(&out)
+        .arg(&exp)
+        .output()
+        .unwrap();
+    assert!(!o.status.success());
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("refused"), "{err}");
+    assert!(err.contains("nothing was sent to the drive"), "{err}");
+    assert!(!out.exists(), "no recording, no device was opened");
+    assert!(!leg_recorder::writer::temp_path(&out).exists());
+}
+
+#[test]
+fn sensor_board_line_closed_mid_experiment() {
+    let dir = tempfile::tempdir().unwrap();
+    let exp = experiment(dir.path(), "close", 4.0, 1.0);
+    let out = dir.path().join("close.mcap");
+    let r = run_sim(&exp, &out, &["--inject", "board-close@1.0"]);
+    assert_fault_path(&r, &out, "sensor_stale");
+}
+
+#[test]
+fn garbage_on_the_sensor_line() {
+    let dir = tempfile::tempdir().unwrap();
+    let exp = experiment(dir.path(), "garbage", 4.0, 1.0);
+    let out = dir.path().join("garbage.mcap");
+    let r = run_sim(&exp, &out, &["--inject", "board-garbage@1.0"]);
+    assert_fault_path(&r, &out, "sensor_stale");
+    let s = Session::load(&out).unwrap();
+    let link = s
+        .events
+        .iter()
+        .find(|e| e.kind == "sensor_link")
+        .expect("link statistics recorded");
+    assert!(
+        !link.detail.contains("discarded_bytes: 0,"),
+        "garbage must be seen and discarded: {}",
+        link.detail
+    );
+}
+
+#[test]
+fn drive_heartbeat_stops() {
+    let dir = tempfile::tempdir().unwrap();
+    let exp = experiment(dir.path(), "heartbeat", 4.0, 1.0);
+    let out = dir.path().join("hb.mcap");
+    let r = run_sim(&exp, &out, &["--inject", "heartbeat-stop@1.0"]);
+    assert_fault_path(&r, &out, "heartbeat_lost");
+}
+
+#[test]
+fn drive_emergency() {
+    let dir = tempfile::tempdir().unwrap();
+    let exp = experiment(dir.path(), "emcy", 4.0, 1.0);
+    let out = dir.path().join("emcy.mcap");
+    let r = run_sim(&exp, &out, &["--inject", "emcy@1.0:0x2310"]);
+    // The EMCY and the drive's Fault statusword arrive together; either may be seen first.
+    let code = r.report["fault_code"].as_str().unwrap_or("").to_string();
+    assert!(code == "emcy" || code == "drive_fault", "{}", r.report);
+    assert_fault_path(&r, &out, &code);
+    assert_eq!(r.report["sim_drive"]["state"], "Fault");
+}
+
+#[test]
+fn injected_50ms_stall_in_real_time_ends_through_the_fault_path() {
+    let dir = tempfile::tempdir().unwrap();
+    let exp = experiment(dir.path(), "stall", 4.0, 1.0);
+    let out = dir.path().join("stall.mcap");
+    let r = run_sim(
+        &exp,
+        &out,
+        &["--sim-mode", "realtime", "--inject", "stall@1.0:50"],
+    );
+    // The host may stall on its own before the injection; a stall is a stall.
+    assert_fault_path(&r, &out, "stall");
+}
+
+fn wait_for(path: &Path, what: &str, timeout: Duration) {
+    let t0 = Instant::now();
+    while !path.exists() {
+        assert!(t0.elapsed() < timeout, "{what} did not appear");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
+#[test]
+fn sigterm_ends_the_experiment_the_same_orderly_way() {
+    let dir = tempfile::tempdir().unwrap();
+    let exp = experiment(dir.path(), "term", 20.0, 1.0);
+    let out = dir.path().join("term.mcap");
+    let child = leg()
+        .args(["run", "--sim", "--quiet", "--json", "--no-live", "-o"])
+        .arg(&out)
+        .arg(&exp)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    wait_for(
+        &leg_recorder::writer::temp_path(&out),
+        "the recording",
+        Duration::from_secs(30),
+    );
+    std::thread::sleep(Duration::from_millis(1500));
+    // SAFETY: kill with a valid pid and signal.
+    unsafe { libc::kill(child.id() as i32, libc::SIGTERM) };
+    let o = child.wait_with_output().unwrap();
+    let stdout = String::from_utf8_lossy(&o.stdout).into_owned();
+    let report: Value = stdout
+        .lines()
+        .rev()
+        .find_map(|l| serde_json::from_str(l).ok())
+        .unwrap_or_else(|| panic!("{stdout} {}", String::from_utf8_lossy(&o.stderr)));
+    let r = Run {
+        status: o.status,
+        report,
+        stderr: String::from_utf8_lossy(&o.stderr).into_owned(),
+    };
+    assert_fault_path(&r, &out, "stop");
+    assert!(r.report["fault"].as_str().unwrap().contains("Terminate"));
+    assert!(r.report["cycles"].as_u64().unwrap() < 15_000);
+}
+
+#[test]
+fn sigkill_leaves_a_recoverable_recording() {
+    let dir = tempfile::tempdir().unwrap();
+    let exp = experiment(dir.path(), "kill", 20.0, 1.0);
+    let out = dir.path().join("kill.mcap");
+    let mut child = leg()
+        .args(["run", "--sim", "--quiet", "--no-live", "-o"])
+        .arg(&out)
+        .arg(&exp)
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let tmp = leg_recorder::writer::temp_path(&out);
+    wait_for(&tmp, "the recording", Duration::from_secs(30));
+    std::thread::sleep(Duration::from_millis(2500));
+    child.kill().unwrap();
+    child.wait().unwrap();
+    assert!(!out.exists(), "a killed run cannot finish the file");
+    let fixed = dir.path().join("kill-recovered.mcap");
+    let o = leg()
+        .args(["recover", "-o"])
+        .arg(&fixed)
+        .arg(&tmp)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let s = Session::load(&fixed).unwrap();
+    // Chunks are flushed every 0.5 s: at most about a second is lost of the ≥ 2 s recorded.
+    assert!(s.sensors.len() > 1000, "{} samples recovered", s.sensors.len());
+    assert!(s.torque.len() > 1000);
+}
