@@ -623,7 +623,10 @@ mod tests {
             (FaultCause::Stop(StopReason::Client), fault::STOP_REQUEST),
             (FaultCause::Emcy { code: 0 }, fault::DRIVE_EMCY),
             (FaultCause::DriveFault { statusword: 0 }, fault::DRIVE_FAULT),
-            (FaultCause::HeartbeatLost { age_ns: 0 }, fault::DRIVE_HEARTBEAT),
+            (
+                FaultCause::HeartbeatLost { age_ns: 0 },
+                fault::DRIVE_HEARTBEAT,
+            ),
             (FaultCause::SensorStale { age_ns: 0 }, fault::SENSOR_TIMEOUT),
             (FaultCause::Stall { lateness_ns: 0 }, fault::CYCLE_STALL),
             (FaultCause::NonFinite { what: "" }, fault::OTHER),

@@ -230,7 +230,11 @@ async fn connection(stream: UnixStream, daemon: Arc<Daemon>) -> std::io::Result<
         let req: Value = match serde_json::from_str(&line) {
             Ok(v) => v,
             Err(e) => {
-                send(&mut w, &json!({"type":"error","message":format!("bad request: {e}")})).await?;
+                send(
+                    &mut w,
+                    &json!({"type":"error","message":format!("bad request: {e}")}),
+                )
+                .await?;
                 continue;
             }
         };
@@ -330,7 +334,11 @@ async fn run(
         });
     if let Err(e) = spawned {
         *daemon.lock() = None;
-        return send(w, &json!({"type":"error","message":format!("starting the session: {e}")})).await;
+        return send(
+            w,
+            &json!({"type":"error","message":format!("starting the session: {e}")}),
+        )
+        .await;
     }
     send(
         w,

@@ -73,7 +73,11 @@ fn run_sim(exp: &Path, out: &Path, extra: &[&str]) -> Run {
 /// The fault path: torque zero in and after the faulting cycle, quick stop (or the drive's own
 /// Fault state, which removes torque too), the fault recorded with `code`, the recording readable.
 fn assert_fault_path(r: &Run, out: &Path, code: &str) {
-    assert!(!r.status.success(), "a fault must fail the run: {}", r.stderr);
+    assert!(
+        !r.status.success(),
+        "a fault must fail the run: {}",
+        r.stderr
+    );
     assert_eq!(r.report["fault_code"], code, "report {}", r.report);
     let sim = &r.report["sim_drive"];
     let quick_stop = sim["quick_stop_seen"].as_bool().unwrap();
@@ -101,7 +105,11 @@ fn assert_fault_path(r: &Run, out: &Path, code: &str) {
         .iter()
         .find(|e| e.kind == "stop")
         .expect("stop event");
-    assert!(stop.detail.starts_with(code), "stop event {:?}", stop.detail);
+    assert!(
+        stop.detail.starts_with(code),
+        "stop event {:?}",
+        stop.detail
+    );
 }
 
 #[test]
@@ -117,7 +125,11 @@ fn lockstep_session_records_every_step_and_is_identifiable() {
     let s = Session::load(&out).unwrap();
     // Lock-step: one plant step per SYNC, so one board sample and one TPDO set per cycle (+ the
     // priming SYNCs before the experiment and the safe-stop SYNC after it).
-    assert!(s.sensors.len() as u64 >= cycles, "{} < {cycles}", s.sensors.len());
+    assert!(
+        s.sensors.len() as u64 >= cycles,
+        "{} < {cycles}",
+        s.sensors.len()
+    );
     assert!(s.sensors.len() as u64 <= cycles + 10);
     assert_eq!(s.sensors.len(), s.drive.len(), "board and drive in step");
     assert!(s.faults.is_empty());
@@ -131,7 +143,14 @@ fn lockstep_session_records_every_step_and_is_identifiable() {
     // Identifiable: WLS-Hall on the recording reproduces the benchmark.
     let json = dir.path().join("id.json");
     let o = leg()
-        .args(["identify", "--methods", "wls_hall", "--split", "0.7", "--json"])
+        .args([
+            "identify",
+            "--methods",
+            "wls_hall",
+            "--split",
+            "0.7",
+            "--json",
+        ])
         .arg(&json)
         .arg(&out)
         .output()
@@ -303,6 +322,10 @@ fn sigkill_leaves_a_recoverable_recording() {
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let s = Session::load(&fixed).unwrap();
     // Chunks are flushed every 0.5 s: at most about a second is lost of the ≥ 2 s recorded.
-    assert!(s.sensors.len() > 1000, "{} samples recovered", s.sensors.len());
+    assert!(
+        s.sensors.len() > 1000,
+        "{} samples recovered",
+        s.sensors.len()
+    );
     assert!(s.torque.len() > 1000);
 }

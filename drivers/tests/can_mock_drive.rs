@@ -560,3 +560,66 @@ async fn emcy_is_decoded_and_the_drive_reports_fault_in_its_tpdo() {
         "no torque in Fault"
     );
 }
+
+/// The drive's own watchdog: with RPDO1 deadline monitoring (0x1400:05) configured by start-up, a
+/// drive whose set-points stop (host crashed, frozen or unplugged) faults by itself, sends EMCY
+/// 0x8250 and removes torque — whatever the host does next.
+#[tokio::test]
+async fn rpdo_deadline_stops_the_motor_when_set_points_stop() {
+    let name = bus_name();
+    let cfg = RigConfig::default();
+    let mock = spawn_mock_drive(
+        Arc::new(VirtualBus::join(&name)),
+        MockDrive::new(
+            MockDriveConfig::for_rig(node(), &cfg),
+            Bench::with_noise(&cfg, 1, false),
+        ),
+    );
+    let master = Master::new(
+        Arc::new(VirtualBus::join(&name)),
+        Duration::from_millis(300),
+    );
+    let mut events = master.subscribe();
+    let mut dc = DriveConfig::new(node());
+    dc.gear_ratio = cfg.motor.gear_ratio;
+    dc.max_knee_torque_nm = cfg.limits.knee_torque_nm;
+    dc.rpdo_timeout_ms = 60;
+    let mut drive = Drive::new(master.clone(), dc);
+    tokio::time::sleep(Duration::from_millis(20)).await;
+    drive.start_up().await.unwrap();
+    assert_eq!(
+        mock.with(|d| d.object(0x1400, 5).map(as_i32)),
+        Some(60),
+        "start-up writes the RPDO1 deadline"
+    );
+    drive.enable_operation().await.unwrap();
+    let cyc = drive.cyclic();
+    for _ in 0..20 {
+        cyc.send_torque(0.3).unwrap();
+        tokio::time::sleep(Duration::from_millis(5)).await;
+    }
+    assert_eq!(mock.with(|d| d.state()), State::OperationEnabled);
+    let stopped = Instant::now();
+    // Set-points stop. Within the deadline (plus a margin for the scheduler) the drive faults.
+    let emcy = tokio::time::timeout(Duration::from_secs(2), async {
+        loop {
+            if let Ok(MasterEvent::Emergency { emcy, .. }) = events.recv().await
+                && !emcy.is_reset()
+            {
+                return emcy.code;
+            }
+        }
+    })
+    .await
+    .expect("an EMCY");
+    let after = stopped.elapsed();
+    assert_eq!(emcy, leg_drivers::mock::drive::EMCY_RPDO_TIMEOUT);
+    assert!(after >= Duration::from_millis(55), "fired early: {after:?}");
+    assert_eq!(mock.with(|d| d.state()), State::Fault);
+    // A SYNC now steps the plant with zero torque.
+    master
+        .try_send(leg_drivers::canopen::sync::SyncProducer::frame())
+        .unwrap();
+    tokio::time::sleep(Duration::from_millis(20)).await;
+    assert_eq!(mock.with(|d| d.torque_log().last().copied()), Some(0.0));
+}

@@ -830,7 +830,10 @@ impl RigConfig {
         if !(1..=127).contains(&self.devices.drive_node) {
             return bad(
                 "devices.drive_node",
-                format!("must be a CANopen node id 1…127, got {}", self.devices.drive_node),
+                format!(
+                    "must be a CANopen node id 1…127, got {}",
+                    self.devices.drive_node
+                ),
             );
         }
         let w = &self.watchdogs;
@@ -844,12 +847,18 @@ impl RigConfig {
             ("watchdogs.heartbeat_timeout_ms", w.heartbeat_timeout_ms),
             ("watchdogs.sensor_timeout_ms", w.sensor_timeout_ms),
             ("watchdogs.stall_limit_ms", w.stall_limit_ms),
-            ("watchdogs.lockstep_stall_limit_ms", w.lockstep_stall_limit_ms),
+            (
+                "watchdogs.lockstep_stall_limit_ms",
+                w.lockstep_stall_limit_ms,
+            ),
         ] {
             if u64::from(v) * 1000 <= u64::from(w.period_us) {
                 return bad(
                     key,
-                    format!("must exceed one control period ({} µs), got {v} ms", w.period_us),
+                    format!(
+                        "must exceed one control period ({} µs), got {v} ms",
+                        w.period_us
+                    ),
                 );
             }
         }

@@ -34,6 +34,8 @@ enum Command {
     BenchRecorder(cli::bench_recorder::BenchRecorderArgs),
     /// Show the daemon's live state (read-only) in the terminal.
     Watch(cli::watch::WatchArgs),
+    /// Benchmark the daemon's cycle against a bare loop on the simulated bench (timing, CPU, RSS, bus load).
+    BenchDaemon(cli::bench_daemon::BenchDaemonArgs),
     /// Benchmark live state: publish cost and publish→subscriber latency.
     BenchLive(cli::bench_live::BenchLiveArgs),
     /// Run an experiment: through the daemon, or with `--sim` on the simulated bench in this process.
@@ -77,6 +79,7 @@ fn dispatch(cli: &Cli) -> Result<()> {
         Command::BenchRecorder(a) => cli::bench_recorder::run(a),
         Command::Watch(a) => cli::watch::run(a),
         Command::BenchLive(a) => cli::bench_live::run(a),
+        Command::BenchDaemon(a) => cli::bench_daemon::run(a),
         Command::LiveDemo(a) => cli::live_demo::run(a),
         Command::Drive(a) => cli::drive::run(a),
         Command::Run(a) => cli::run::run(a),

@@ -1,5 +1,6 @@
 //! One module per `leg` subcommand.
 
+pub mod bench_daemon;
 pub mod bench_live;
 pub mod bench_recorder;
 pub mod drive;

@@ -291,11 +291,7 @@ fn run_in_process(a: &RunArgs, spec: ExperimentSpec, text: String) -> Result<Val
         .spawn(move || run_session(&opts, &handle, &thread_ctl))
         .context("starting the session thread")?;
     while !session.is_finished() {
-        let t = ctl
-            .counters
-            .t_us
-            .load(std::sync::atomic::Ordering::Relaxed) as f64
-            * 1e-6;
+        let t = ctl.counters.t_us.load(std::sync::atomic::Ordering::Relaxed) as f64 * 1e-6;
         pb.set_position((t * 10.0) as u64);
         pb.set_message(format!("t = {t:.1} s"));
         std::thread::sleep(Duration::from_millis(100));
@@ -373,7 +369,9 @@ pub fn stop(a: &ClientArgs) -> Result<()> {
     let v = one_shot(a, &json!({"cmd":"stop"}))?;
     match v.get("type").and_then(Value::as_str) {
         Some("stopping") => {
-            println!("stopping the running experiment (torque zero, quick stop, recording finalized)");
+            println!(
+                "stopping the running experiment (torque zero, quick stop, recording finalized)"
+            );
             Ok(())
         }
         _ => bail!(
@@ -435,7 +433,10 @@ pub fn daemon(bench: &BenchArgs, socket: Option<PathBuf>, output_dir: PathBuf) -
             template
                 .live
                 .as_ref()
-                .map_or("off".to_string(), |l| format!("on iceoryx2 prefix {:?}", l.prefix))
+                .map_or("off".to_string(), |l| format!(
+                    "on iceoryx2 prefix {:?}",
+                    l.prefix
+                ))
         );
         let server = tokio::spawn(crate::server::serve(listener, daemon.clone()));
         use tokio::signal::unix::{SignalKind, signal};

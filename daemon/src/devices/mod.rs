@@ -95,9 +95,10 @@ impl DeviceOptions {
         let drive = match d.drive.as_str() {
             "sim" => DriveChoice::Sim,
             "sim-virtual" => DriveChoice::SimVirtual,
-            spec => DriveChoice::Real(spec.parse().map_err(|e| {
-                DeviceError::Config(format!("devices.drive = {spec:?}: {e}"))
-            })?),
+            spec => DriveChoice::Real(
+                spec.parse()
+                    .map_err(|e| DeviceError::Config(format!("devices.drive = {spec:?}: {e}")))?,
+            ),
         };
         let board = match d.board.as_str() {
             "sim" => BoardChoice::Sim,

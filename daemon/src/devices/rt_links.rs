@@ -91,20 +91,36 @@ impl DriveCells {
     }
 }
 
+/// What the drive bridge needs to decode the feedback.
+#[derive(Debug, Clone, Copy)]
+pub struct BridgeConfig {
+    /// The drive's node id.
+    pub node: NodeId,
+    /// COB-ID of the last TPDO sent per SYNC (the feedback is decoded when it arrives).
+    pub tpdo_last_cob: u16,
+    /// Optical encoder counts per knee radian.
+    pub optical_counts_per_rad: f64,
+    /// Gear ratio (motor rpm → knee rad/s).
+    pub gear_ratio: f64,
+}
+
 /// Start the I/O task that keeps `cells` up to date from the master: TPDO feedback (decoded when the
 /// last TPDO of a SYNC arrives), the heartbeat age (polled every 5 ms) and EMCY / link events.
 pub fn spawn_drive_bridge(
     master: Master,
     cyclic: CyclicHandle,
-    node: NodeId,
-    tpdo_last_cob: u16,
-    optical_counts_per_rad: f64,
-    gear_ratio: f64,
+    cfg: BridgeConfig,
     cells: Arc<DriveCells>,
     mut feedback: FeedbackInput,
     record: Option<crossbeam_channel::Sender<DriveFeedback>>,
     clock: MonoClock,
 ) -> JoinHandle<()> {
+    let BridgeConfig {
+        node,
+        tpdo_last_cob,
+        optical_counts_per_rad,
+        gear_ratio,
+    } = cfg;
     tokio::spawn(async move {
         let mut events = master.subscribe();
         let mut hb_tick = tokio::time::interval(Duration::from_millis(5));
@@ -265,7 +281,10 @@ impl DriveLink for RtDrive {
         self.cells
             .commanded_bits
             .store(nm.to_bits(), Ordering::Relaxed);
-        let p = self.cyclic.scale().knee_nm_to_permille(nm, self.cyclic.max_permille());
+        let p = self
+            .cyclic
+            .scale()
+            .knee_nm_to_permille(nm, self.cyclic.max_permille());
         self.cyclic
             .send_rpdo(Command::EnableOperation.controlword(), p)
             .map_err(|_| LinkError::Unavailable("CAN transmit queue"))?;
@@ -274,7 +293,9 @@ impl DriveLink for RtDrive {
     }
 
     fn quick_stop(&mut self) -> Result<(), LinkError> {
-        self.cells.commanded_bits.store(0f64.to_bits(), Ordering::Relaxed);
+        self.cells
+            .commanded_bits
+            .store(0f64.to_bits(), Ordering::Relaxed);
         self.cyclic
             .send_rpdo(Command::QuickStop.controlword(), 0)
             .map_err(|_| LinkError::Unavailable("CAN transmit queue"))?;

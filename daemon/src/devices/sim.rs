@@ -249,7 +249,7 @@ impl SimBench {
         cells: Arc<DriveCells>,
     ) -> Result<Self, DeviceError> {
         let bench = Bench::with_noise(rig, opts.seed, opts.noise);
-        let cal = bench.calibration().clone();
+        let cal = *bench.calibration();
         let dt = bench.dt();
         let (tap_tx, tap_rx) = mpsc::unbounded_channel();
         let mut plant_task = None;
@@ -260,7 +260,9 @@ impl SimBench {
             Some(on_virtual_bus) => {
                 let mut mock = MockDrive::new(
                     MockDriveConfig::for_rig(opts.node, rig),
-                    bench.take().ok_or(DeviceError::Sim("bench taken twice".into()))?,
+                    bench
+                        .take()
+                        .ok_or(DeviceError::Sim("bench taken twice".into()))?,
                 );
                 if opts.board {
                     mock.set_sample_tap(tap_tx.clone());
@@ -336,14 +338,16 @@ impl SimBench {
     /// through Quick stop active, and the torque it applied in its last plant steps.
     pub fn drive_report(&self) -> Option<SimDriveReport> {
         let d = self.drive.as_ref()?;
-        Some(d.handle.with(|m| SimDriveReport {
-            state: m.state(),
-            quick_stop_seen: m
-                .transitions()
-                .iter()
-                .any(|(_, to)| *to == State::QuickStopActive),
-            steps: m.torque_log().len() as u64,
-            last_torques: m.torque_log().iter().rev().take(5).copied().collect(),
+        Some(d.handle.with(|m| {
+            SimDriveReport {
+                state: m.state(),
+                quick_stop_seen: m
+                    .transitions()
+                    .iter()
+                    .any(|(_, to)| *to == State::QuickStopActive),
+                steps: m.torque_log().len() as u64,
+                last_torques: m.torque_log().iter().rev().take(5).copied().collect(),
+            }
         }))
     }
 }

@@ -11,8 +11,8 @@ use leg_estimator::model::leg::{Beta, Leg};
 use nalgebra::Vector2;
 
 use super::signal::{Ref, Reference};
-use crate::live::ExperimentPhase;
 use super::spec::{ExperimentSpec, Mode, PositionControl};
+use crate::live::ExperimentPhase;
 
 /// The state the controller sees: measured joint angles and speeds.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]

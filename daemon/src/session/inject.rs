@@ -43,7 +43,11 @@ impl std::str::FromStr for Injection {
     type Err = String;
 
     fn from_str(s: &str) -> Result<Self, Self::Err> {
-        let bad = |why: &str| format!("fault injection {s:?}: {why} (expected KIND@SECONDS[:ARG], KIND one of board-close, board-garbage, heartbeat-stop, emcy, stall)");
+        let bad = |why: &str| {
+            format!(
+                "fault injection {s:?}: {why} (expected KIND@SECONDS[:ARG], KIND one of board-close, board-garbage, heartbeat-stop, emcy, stall)"
+            )
+        };
         let (kind, rest) = s.split_once('@').ok_or_else(|| bad("missing @"))?;
         let (at, arg) = match rest.split_once(':') {
             Some((a, b)) => (a, Some(b)),

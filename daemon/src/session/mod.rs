@@ -33,7 +33,9 @@ use leg_recorder::schema::pb;
 use leg_recorder::{Recorder, SessionInfo, WriterOptions};
 
 use crate::control::cycle::{CycleHook, LoopConfig, Outcome, StopFlag, run_experiment};
-use crate::devices::rt_links::{DriveCells, MonoClock, RtDrive, RtSensor, reading, spawn_drive_bridge};
+use crate::devices::rt_links::{
+    BridgeConfig, DriveCells, MonoClock, RtDrive, RtSensor, reading, spawn_drive_bridge,
+};
 use crate::devices::{self, DeviceOptions, SimBench};
 use crate::experiment::ExperimentSpec;
 use crate::experiment::control::KneeController;
@@ -120,6 +122,8 @@ pub struct SessionReport {
     pub sensor_errors: u64,
     /// CAN frames sent by the control thread.
     pub frames_sent: u64,
+    /// Drive feedback sets (TPDO1 + TPDO2) received and recorded.
+    pub drive_feedback_messages: u64,
     /// The drive's CiA 402 state after the safe stop (None: unreadable).
     pub drive_state: Option<State>,
     /// The simulated drive's account, if simulated.
@@ -169,10 +173,19 @@ impl SessionReport {
             s,
             "drive after stop: {}",
             self.drive_state
-                .map_or("unknown (statusword unreadable)".to_string(), |st| format!("\"{st}\""))
+                .map_or("unknown (statusword unreadable)".to_string(), |st| format!(
+                    "\"{st}\""
+                ))
         );
         s
     }
+}
+
+/// What the control thread gets once the drive is enabled and primed.
+struct Go {
+    drive: RtDrive,
+    sensor: RtSensor,
+    tx: crossbeam_channel::Sender<sink::RtMsg>,
 }
 
 /// Test hook: an injected stall of the control thread.
@@ -196,7 +209,10 @@ fn session_info(o: &SessionOptions) -> SessionInfo {
     let mut exp = BTreeMap::new();
     exp.insert("name".to_string(), o.spec.name.clone());
     exp.insert("duration_s".to_string(), o.spec.duration_s.to_string());
-    exp.insert("mode".to_string(), format!("{:?}", o.spec.mode).to_lowercase());
+    exp.insert(
+        "mode".to_string(),
+        format!("{:?}", o.spec.mode).to_lowercase(),
+    );
     if let Some([a, b]) = o.spec.segments.identification_s {
         exp.insert("identification_s".to_string(), format!("{a},{b}"));
     }
@@ -270,6 +286,9 @@ pub fn run_session(
     ctl: &SessionControl,
 ) -> Result<SessionReport, SessionError> {
     let rig = &o.rig;
+    // This thread orchestrates the motor (enable, hand-over, safe stop): it must not wait behind
+    // ordinary processes either, so it runs at SCHED_FIFO below the I/O threads when permitted.
+    let _ = crate::rt::sched::try_fifo((o.rt_priority - 30).max(1));
     // 1. Pre-flight: the experiment on the model of the rig; refused before anything moves.
     let prediction = preflight::check(&o.spec, rig)?;
     tracing::info!(
@@ -313,10 +332,12 @@ pub fn run_session(
         spawn_drive_bridge(
             devs.master.clone(),
             devs.drive.cyclic(),
-            o.devices.node,
-            pdos.tpdo2.cob_id,
-            cal.optical_counts_per_rad,
-            rig.motor.gear_ratio,
+            BridgeConfig {
+                node: o.devices.node,
+                tpdo_last_cob: pdos.tpdo2.cob_id,
+                optical_counts_per_rad: cal.optical_counts_per_rad,
+                gear_ratio: rig.motor.gear_ratio,
+            },
             cells.clone(),
             fb_in,
             Some(drive_rec_tx),
@@ -347,8 +368,82 @@ pub fn run_session(
         }
     };
 
-    // 4. Enable the drive.
+    // 4. The control thread: real-time set-up and live publishers first (both may take a while),
+    //    then it waits for the go, given once the drive is enabled and primed, so nothing delays
+    //    the first set-point beyond the drive's own deadline.
+    let controller = KneeController::new(&o.spec, rig.leg.params().beta(), rig.leg.gravity_m_s2);
+    let live_cfg = o.live.clone();
+    let counters = ctl.counters.clone();
+    let stop = ctl.stop.clone();
+    let duration = o.spec.duration_s;
+    let prio = o.rt_priority;
+    let experiment_name = o.spec.name.clone();
+    let start_ns = Arc::new(AtomicU64::new(0));
+    let stall = o.injections.iter().find_map(|i| match i.kind {
+        InjectionKind::Stall { ms } => Some((i.at_s, ms)),
+        _ => None,
+    });
+    let (ready_tx, ready_rx) = std::sync::mpsc::channel::<()>();
+    let (go_tx, go_rx) = std::sync::mpsc::channel::<Option<Go>>();
+    let thread_start = start_ns.clone();
+    let control = std::thread::Builder::new()
+        .name("leg-control".into())
+        .spawn(move || {
+            let setup = try_realtime(prio);
+            for w in &setup.warnings {
+                tracing::warn!("control thread: {w}");
+            }
+            let (live, events) = match &live_cfg {
+                Some(c) => (
+                    LivePublisher::new(c)
+                        .map_err(|e| tracing::warn!("live state off: {e}"))
+                        .ok(),
+                    EventPublisher::new(c)
+                        .map_err(|e| tracing::warn!("live events off: {e}"))
+                        .ok(),
+                ),
+                None => (None, None),
+            };
+            let _ = ready_tx.send(());
+            let Ok(Some(go)) = go_rx.recv() else {
+                return None;
+            };
+            let Go {
+                drive: mut drive_link,
+                sensor: mut sensor_link,
+                tx,
+            } = go;
+            let mut sink = RtSink::new(tx, live, events, counters);
+            sink.started(now_ns(), &experiment_name);
+            let mut safety = SafetyLayer::new(safety_cfg);
+            let mut hook = StallHook {
+                at_cycle: stall.map(|(t, _)| (t * 1e9 / period_ns as f64).round() as u64),
+                stall: Duration::from_millis(stall.map_or(0, |(_, ms)| ms)),
+            };
+            thread_start.store(now_ns(), Ordering::Release);
+            let out = run_experiment(
+                LoopConfig { period_ns },
+                duration,
+                &controller,
+                &mut safety,
+                &mut drive_link,
+                &mut sensor_link,
+                &mut sink,
+                &stop,
+                &mut hook,
+            );
+            Some((out, drive_link.frames_sent(), setup.warnings))
+        })
+        .map_err(|e| SessionError::Thread(format!("starting the control thread: {e}")))?;
+    let abort_control = |go_tx: &std::sync::mpsc::Sender<Option<Go>>| {
+        let _ = go_tx.send(None);
+    };
+    let _ = ready_rx.recv_timeout(Duration::from_secs(10));
+
+    // 5. Enable the drive.
     if let Err(e) = rt.block_on(devs.drive.enable_operation()) {
+        abort_control(&go_tx);
+        let _ = control.join();
         let state = rt.block_on(devs.drive.safe_stop());
         bridge.abort();
         recorder.try_record(Record::Fault(pb::Fault {
@@ -362,11 +457,14 @@ pub fn run_session(
         return Err(devices::DeviceError::Drive(e).into());
     }
 
-    // 5. First feedback: a few SYNCs until the drive's TPDOs and a board sample are in (in lock-step
+    // 6. First feedback: a few SYNCs until the drive's TPDOs and a board sample are in (in lock-step
     //    each steps the plant once at zero torque), so the first cycle does not see "no data".
     let mut board = devs.board;
     let Some(latest) = board.take_rt_latest() else {
-        return Err(SessionError::Thread("sensor-board link already in use".into()));
+        abort_control(&go_tx);
+        return Err(SessionError::Thread(
+            "sensor-board link already in use".into(),
+        ));
     };
     let board_latest = |b: &leg_drivers::sensor_board::link::SensorBoardLink| b.latest().is_some();
     let primed = rt.block_on(async {
@@ -375,7 +473,9 @@ pub fn run_session(
             if cells.feedback_count.load(Ordering::Acquire) > 0 && board_latest(&board) {
                 return true;
             }
-            let _ = devs.master.try_send(leg_drivers::canopen::sync::SyncProducer::frame());
+            let _ = devs
+                .master
+                .try_send(leg_drivers::canopen::sync::SyncProducer::frame());
             let _ = devs.drive.cyclic().send_rpdo(
                 leg_drivers::cia402::Command::EnableOperation.controlword(),
                 0,
@@ -384,9 +484,18 @@ pub fn run_session(
         }
         false
     });
-    // Let the answers to the priming SYNCs arrive, so lock-step counting starts from a quiet bus.
-    std::thread::sleep(Duration::from_millis(20));
+    // Let the answers to the priming SYNCs arrive, so lock-step counting starts from a quiet bus;
+    // set-points keep coming so the drive's own deadline (0x1400:05) stays satisfied.
+    for _ in 0..4 {
+        let _ = devs.drive.cyclic().send_rpdo(
+            leg_drivers::cia402::Command::EnableOperation.controlword(),
+            0,
+        );
+        std::thread::sleep(Duration::from_millis(5));
+    }
     if !primed {
+        abort_control(&go_tx);
+        let _ = control.join();
         let state = rt.block_on(devs.drive.safe_stop());
         bridge.abort();
         let what = format!(
@@ -408,11 +517,10 @@ pub fn run_session(
         return Err(SessionError::Thread(what));
     }
 
-    // 6. Sensor stream → recorder (every sample, not only the ones the cycle used).
+    // 7. Sensor stream → recorder (every sample, not only the ones the cycle used).
     let (stop_tx, mut stop_rx) = tokio::sync::oneshot::channel::<()>();
     let sensor_task = {
         let recorder = recorder.clone();
-        let cal = cal.clone();
         rt.spawn(async move {
             let mut n = 0u64;
             loop {
@@ -435,7 +543,7 @@ pub fn run_session(
         })
     };
 
-    // 7. Logger thread and fault injection.
+    // 8. Logger thread and fault injection.
     let (tx, rx) = crossbeam_channel::bounded(16_384);
     let logger = spawn_logger(
         rx,
@@ -447,22 +555,9 @@ pub fn run_session(
         },
     )
     .map_err(|e| SessionError::Thread(format!("starting the logger thread: {e}")))?;
-    let start_ns = Arc::new(AtomicU64::new(0));
-    let inject_task = inject::spawn(
-        rt,
-        &o.injections,
-        devs.sim.as_ref(),
-        start_ns.clone(),
-    );
-    let stall = o
-        .injections
-        .iter()
-        .find_map(|i| match i.kind {
-            InjectionKind::Stall { ms } => Some((i.at_s, ms)),
-            _ => None,
-        });
+    let inject_task = inject::spawn(rt, &o.injections, devs.sim.as_ref(), start_ns.clone());
 
-    // 8. The control thread.
+    // 9. Hand over to the control thread.
     let last_sync = Arc::new(AtomicU64::new(0));
     // Lock-step: wait for the data of this cycle's own SYNC (the plant does not move meanwhile; a
     // long wait makes the cycle late, which is counted, instead of feeding it stale data).
@@ -471,7 +566,7 @@ pub fn run_session(
     } else {
         0
     };
-    let mut drive_link = RtDrive::new(
+    let drive_link = RtDrive::new(
         devs.master.clone(),
         devs.drive.cyclic(),
         cells.clone(),
@@ -479,62 +574,20 @@ pub fn run_session(
         last_sync.clone(),
         wait_ns,
     );
-    let mut sensor_link = RtSensor::new(latest, cal.clone(), clock, last_sync, wait_ns);
-    let controller = KneeController::new(&o.spec, rig.leg.params().beta(), rig.leg.gravity_m_s2);
-    let live_cfg = o.live.clone();
-    let counters = ctl.counters.clone();
-    let stop = ctl.stop.clone();
-    let duration = o.spec.duration_s;
-    let prio = o.rt_priority;
-    let experiment_name = o.spec.name.clone();
+    let sensor_link = RtSensor::new(latest, cal, clock, last_sync, wait_ns);
     let t0 = Instant::now();
-    let control = std::thread::Builder::new()
-        .name("leg-control".into())
-        .spawn(move || {
-            let setup = try_realtime(prio);
-            for w in &setup.warnings {
-                tracing::warn!("control thread: {w}");
-            }
-            let (live, events) = match &live_cfg {
-                Some(c) => (
-                    LivePublisher::new(c)
-                        .map_err(|e| tracing::warn!("live state off: {e}"))
-                        .ok(),
-                    EventPublisher::new(c)
-                        .map_err(|e| tracing::warn!("live events off: {e}"))
-                        .ok(),
-                ),
-                None => (None, None),
-            };
-            let mut sink = RtSink::new(tx, live, events, counters);
-            sink.started(now_ns(), &experiment_name);
-            let mut safety = SafetyLayer::new(safety_cfg);
-            let mut hook = StallHook {
-                at_cycle: stall.map(|(t, _)| (t * 1e9 / period_ns as f64).round() as u64),
-                stall: Duration::from_millis(stall.map_or(0, |(_, ms)| ms)),
-            };
-            start_ns.store(now_ns(), Ordering::Release);
-            let out = run_experiment(
-                LoopConfig { period_ns },
-                duration,
-                &controller,
-                &mut safety,
-                &mut drive_link,
-                &mut sensor_link,
-                &mut sink,
-                &stop,
-                &mut hook,
-            );
-            (out, drive_link.frames_sent(), setup.warnings)
-        })
-        .map_err(|e| SessionError::Thread(format!("starting the control thread: {e}")))?;
+    let _ = go_tx.send(Some(Go {
+        drive: drive_link,
+        sensor: sensor_link,
+        tx,
+    }));
     let joined = control.join();
-    // 9. Whatever happened: the drive's safe stop by SDO right away.
+    // 10. Whatever happened: the drive's safe stop by SDO right away.
     let drive_state = rt.block_on(devs.drive.safe_stop());
     let wall_s = t0.elapsed().as_secs_f64();
     let (outcome, frames_sent, rt_warnings) = match joined {
-        Ok(x) => x,
-        Err(_) => {
+        Ok(Some(x)) => x,
+        Ok(None) | Err(_) => {
             recorder.try_record(event(now_ns(), 0.0, "fault", "control thread panicked"));
             let _ = ended(recorder, "control thread panicked");
             return Err(SessionError::Thread("the control thread panicked".into()));
@@ -592,13 +645,11 @@ pub fn run_session(
         sensor_samples,
         sensor_errors,
         frames_sent,
+        drive_feedback_messages: log.drive_messages,
         drive_state,
         sim_drive,
         rt_warnings,
         wall_s,
-        outcome: {
-            let _ = log;
-            outcome
-        },
+        outcome,
     })
 }

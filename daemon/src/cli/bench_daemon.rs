@@ -1,0 +1,375 @@
+//! `leg bench-daemon`: the daemon's cycle against a bare absolute-deadline loop run alongside, on the
+//! simulated bench in real-time mode, with 0, 1 and 8 live-state subscribers. Prints what it measured:
+//! lateness percentiles and missed deadlines of both loops, the daemon's work per cycle, the live
+//! latency, CPU per thread group, RSS, CAN frames per cycle and the bus load they make at 1 Mbit/s.
+
+use std::collections::BTreeMap;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::Duration;
+
+use anyhow::{Context, Result, anyhow};
+use clap::Args;
+use serde_json::json;
+
+use crate::cli::run::{BenchArgs, io_runtime};
+use crate::experiment::ExperimentSpec;
+use crate::live::{LiveConfig, LiveSubscriber, monotonic_ns};
+use crate::rt::grid::DeadlineGrid;
+use crate::rt::timing::DurationHistogram;
+use crate::session::{SessionControl, SessionReport, run_session};
+
+/// Arguments of `leg bench-daemon`.
+#[derive(Debug, Args)]
+pub struct BenchDaemonArgs {
+    /// Seconds per configuration.
+    #[arg(long, default_value_t = 60.0)]
+    pub seconds: f64,
+    /// Subscriber counts to run, one session each.
+    #[arg(long, value_delimiter = ',', default_value = "0,1,8")]
+    pub subscribers: Vec<usize>,
+    /// Stall limit for the benchmark sessions [ms] (large, so host stalls are counted, not fatal).
+    #[arg(long, default_value_t = 1000)]
+    pub stall_limit_ms: u32,
+    /// Print JSON instead of the table.
+    #[arg(long)]
+    pub json: bool,
+    /// Directory for the benchmark's recordings (default: a temporary directory).
+    #[arg(long)]
+    pub output_dir: Option<std::path::PathBuf>,
+}
+
+/// Bits of a CAN 2.0A data frame with `n` data bytes, without and with worst-case bit stuffing
+/// (including the 3-bit interframe space).
+pub fn can_frame_bits(n: u32) -> (u32, u32) {
+    let nominal = 47 + 8 * n;
+    let stuffable = 34 + 8 * n;
+    (nominal, nominal + (stuffable - 1) / 4)
+}
+
+/// Per-thread CPU ticks: tid → (group, utime + stime).
+fn thread_cpu_ticks() -> BTreeMap<u64, (String, u64)> {
+    let mut out = BTreeMap::new();
+    let Ok(dir) = std::fs::read_dir("/proc/self/task") else {
+        return out;
+    };
+    for e in dir.flatten() {
+        let Some(tid) = e.file_name().to_str().and_then(|t| t.parse::<u64>().ok()) else {
+            continue;
+        };
+        let Ok(stat) = std::fs::read_to_string(e.path().join("stat")) else {
+            continue;
+        };
+        // pid (comm) state ... utime stime are fields 14 and 15.
+        let (Some(open), Some(close)) = (stat.find('('), stat.rfind(')')) else {
+            continue;
+        };
+        let comm = stat[open + 1..close].to_string();
+        let rest: Vec<&str> = stat[close + 2..].split_whitespace().collect();
+        let t = rest
+            .get(11)
+            .and_then(|v| v.parse::<u64>().ok())
+            .unwrap_or(0)
+            + rest
+                .get(12)
+                .and_then(|v| v.parse::<u64>().ok())
+                .unwrap_or(0);
+        let group = match comm.as_str() {
+            "leg-control" | "leg-logger" | "leg-recorder" => "daemon",
+            c if c.starts_with("leg-io") => "io+sim",
+            "bare-loop" => "bare-loop",
+            "live-sub" => "subscribers",
+            _ => "other",
+        };
+        out.insert(tid, (group.to_string(), t));
+    }
+    out
+}
+
+/// Samples per-thread CPU while a run goes on (threads that end before the run does are still
+/// counted up to their last sample); returns CPU seconds per group.
+fn cpu_sampler(stop: Arc<AtomicBool>) -> BTreeMap<String, f64> {
+    let mut first: BTreeMap<u64, (String, u64)> = thread_cpu_ticks();
+    let mut last = first.clone();
+    while !stop.load(Ordering::Relaxed) {
+        std::thread::sleep(Duration::from_millis(100));
+        for (tid, v) in thread_cpu_ticks() {
+            first.entry(tid).or_insert_with(|| (v.0.clone(), 0));
+            last.insert(tid, v);
+        }
+    }
+    // SAFETY: sysconf has no preconditions.
+    let hz = unsafe { libc::sysconf(libc::_SC_CLK_TCK) }.max(1) as f64;
+    let mut out = BTreeMap::new();
+    for (tid, (group, t1)) in last {
+        let t0 = first.get(&tid).map_or(0, |x| x.1);
+        *out.entry(group).or_insert(0.0) += t1.saturating_sub(t0) as f64 / hz;
+    }
+    out
+}
+
+fn bare_loop(stop: Arc<AtomicBool>, period_ns: u64, prio: i32) -> (DurationHistogram, u64, u64) {
+    let _ = crate::rt::sched::try_fifo(prio);
+    let mut grid = DeadlineGrid::new(crate::rt::clock::now_ns() + period_ns, period_ns);
+    let mut h = DurationHistogram::default();
+    let (mut late, mut skipped) = (0u64, 0u64);
+    while !stop.load(Ordering::Relaxed) {
+        crate::rt::clock::sleep_until_ns(grid.next_deadline_ns());
+        let w = grid.on_wake(crate::rt::clock::now_ns());
+        h.record(w.lateness_ns);
+        if w.lateness_ns >= period_ns {
+            late += 1;
+        }
+        skipped += w.skipped;
+    }
+    (h, late, skipped)
+}
+
+fn subscriber(cfg: LiveConfig, stop: Arc<AtomicBool>) -> Vec<u64> {
+    let sub = loop {
+        if stop.load(Ordering::Relaxed) {
+            return Vec::new();
+        }
+        match LiveSubscriber::new(&cfg) {
+            Ok(s) => break s,
+            Err(_) => std::thread::sleep(Duration::from_millis(5)),
+        }
+    };
+    let mut lat = Vec::with_capacity(200_000);
+    while !stop.load(Ordering::Relaxed) {
+        match sub.receive() {
+            Ok(Some(s)) => {
+                if s.cycle > 200 {
+                    lat.push(monotonic_ns().saturating_sub(s.publish_time_ns));
+                }
+            }
+            Ok(None) => std::thread::yield_now(),
+            Err(_) => break,
+        }
+    }
+    lat
+}
+
+fn pct(v: &mut [u64], p: f64) -> f64 {
+    if v.is_empty() {
+        return f64::NAN;
+    }
+    v.sort_unstable();
+    let n = v.len();
+    v[(((p * n as f64).ceil() as usize).max(1) - 1).min(n - 1)] as f64 * 1e-3
+}
+
+fn one(a: &BenchDaemonArgs, subs: usize, dir: &std::path::Path) -> Result<serde_json::Value> {
+    let text = format!(
+        r#"name = "bench"
+duration_s = {}
+ramp_s = 1.0
+mode = "torque"
+[excitation]
+kind = "multisine"
+components = [
+  {{ freq_hz = 0.31, amplitude = 0.25, phase_rad = 0.0 }},
+  {{ freq_hz = 1.13, amplitude = 0.125, phase_rad = -1.88 }},
+  {{ freq_hz = 2.71, amplitude = 0.06, phase_rad = -6.28 }},
+]
+"#,
+        a.seconds
+    );
+    let spec = ExperimentSpec::from_toml_str(&text, "<benchmark>")?;
+    let prefix = format!("leg-bench-daemon-{}-{subs}", std::process::id());
+    let bench = BenchArgs {
+        rig: None,
+        sim: true,
+        drive: None,
+        board: None,
+        sim_mode: Some("realtime".into()),
+        seed: 1,
+        no_noise: false,
+        stall_limit_ms: Some(a.stall_limit_ms),
+        no_live: false,
+        live_prefix: Some(prefix.clone()),
+        rt_priority: 80,
+    };
+    let mut opts = bench.template(spec, text)?;
+    opts.output = dir.join(format!("bench-{subs}.mcap"));
+    let period_ns = u64::from(opts.rig.watchdogs.period_us) * 1000;
+    let rt = io_runtime(80)?;
+    let stop = Arc::new(AtomicBool::new(false));
+    let bare = {
+        let stop = stop.clone();
+        std::thread::Builder::new()
+            .name("bare-loop".into())
+            .spawn(move || bare_loop(stop, period_ns, 80))?
+    };
+    let live_cfg = LiveConfig::with_prefix(prefix);
+    let subs_h: Vec<_> = (0..subs)
+        .map(|_| {
+            let (c, s) = (live_cfg.clone(), stop.clone());
+            std::thread::Builder::new()
+                .name("live-sub".into())
+                .spawn(move || subscriber(c, s))
+        })
+        .collect::<std::io::Result<_>>()?;
+    let cpu_stop = Arc::new(AtomicBool::new(false));
+    let sampler = {
+        let s = cpu_stop.clone();
+        std::thread::spawn(move || cpu_sampler(s))
+    };
+    let wall0 = std::time::Instant::now();
+    let ctl = SessionControl::default();
+    let report: SessionReport = run_session(&opts, rt.handle(), &ctl)?;
+    let wall = wall0.elapsed().as_secs_f64();
+    cpu_stop.store(true, Ordering::Relaxed);
+    let cpu_s = sampler
+        .join()
+        .map_err(|_| anyhow!("CPU sampler panicked"))?;
+    let rss_kib = leg_recorder::bench::rss_kib();
+    stop.store(true, Ordering::Relaxed);
+    let (bare_h, bare_late, bare_skipped) =
+        bare.join().map_err(|_| anyhow!("bare loop panicked"))?;
+    let mut lat = Vec::new();
+    for h in subs_h {
+        lat.extend(h.join().map_err(|_| anyhow!("subscriber panicked"))?);
+    }
+    let cpu = |g: &str| cpu_s.get(g).copied().unwrap_or(0.0) / wall * 100.0;
+    let o = &report.outcome;
+    let cycles = o.cycles.max(1) as f64;
+    // Frames: SYNC (0 bytes) + RPDO1 (4) from the host, TPDO1 (6) + TPDO2 (8) from the drive per
+    // SYNC, heartbeat (1) every heartbeat period.
+    let hb_per_cycle = period_ns as f64 / (f64::from(opts.rig.watchdogs.heartbeat_period_ms) * 1e6);
+    let tx_per_cycle = report.frames_sent as f64 / cycles;
+    let rx_per_cycle = 2.0 * report.drive_feedback_messages as f64 / cycles + hb_per_cycle;
+    let per_cycle_bits = |i: usize| {
+        let b = |n| {
+            let (a, w) = can_frame_bits(n);
+            if i == 0 { a as f64 } else { w as f64 }
+        };
+        (tx_per_cycle / 2.0) * (b(0) + b(4))
+            + ((rx_per_cycle - hb_per_cycle) / 2.0) * (b(6) + b(8))
+            + hb_per_cycle * b(1)
+    };
+    let load = |i| per_cycle_bits(i) / (period_ns as f64 * 1e-9) / 1e6 * 100.0;
+    let q = |h: &DurationHistogram, p: f64| h.quantile_ns(p) as f64 * 1e-3;
+    Ok(json!({
+        "subscribers": subs,
+        "seconds": wall,
+        "cycles": o.cycles,
+        "fault": o.fault.map(|f| f.to_string()),
+        "daemon_lateness_us": {"p50": q(&o.stats.lateness, 0.5), "p90": q(&o.stats.lateness, 0.9),
+            "p99": q(&o.stats.lateness, 0.99), "p999": q(&o.stats.lateness, 0.999),
+            "max": o.stats.lateness.max_ns() as f64 * 1e-3},
+        "daemon_missed": o.stats.late_cycles, "daemon_skipped": o.stats.skipped_cycles,
+        "bare_lateness_us": {"p50": q(&bare_h, 0.5), "p90": q(&bare_h, 0.9), "p99": q(&bare_h, 0.99),
+            "p999": q(&bare_h, 0.999), "max": bare_h.max_ns() as f64 * 1e-3},
+        "bare_missed": bare_late, "bare_skipped": bare_skipped, "bare_cycles": bare_h.count(),
+        "work_us": {"p50": q(&o.stats.work, 0.5), "p99": q(&o.stats.work, 0.99),
+            "p999": q(&o.stats.work, 0.999), "max": o.stats.work.max_ns() as f64 * 1e-3},
+        "live_latency_us": {"n": lat.len(), "p50": pct(&mut lat, 0.5), "p99": pct(&mut lat, 0.99)},
+        "cpu_percent": {"daemon": cpu("daemon"), "io_and_sim": cpu("io+sim"),
+            "bare_loop": cpu("bare-loop"), "subscribers": cpu("subscribers")},
+        "rss_mib": rss_kib as f64 / 1024.0,
+        "can_frames_per_cycle": {"host_tx": tx_per_cycle, "drive_rx": rx_per_cycle},
+        "bus_load_percent_1mbit": {"nominal": load(0), "worst_case_stuffing": load(1)},
+        "recorder_dropped": report.recorder_dropped,
+        "dropped_cycle_records": report.dropped_cycle_records,
+    }))
+}
+
+/// Run `leg bench-daemon`.
+pub fn run(a: &BenchDaemonArgs) -> Result<()> {
+    iceoryx2::prelude::set_log_level_from_env_or(iceoryx2::prelude::LogLevel::Error);
+    let tmp = tempfile::tempdir().context("temporary directory")?;
+    let dir = a
+        .output_dir
+        .clone()
+        .unwrap_or_else(|| tmp.path().to_owned());
+    std::fs::create_dir_all(&dir)?;
+    let mut all = Vec::new();
+    for &n in &a.subscribers {
+        eprintln!(
+            "bench-daemon: {} s with {n} live subscriber(s) …",
+            a.seconds
+        );
+        all.push(one(a, n, &dir)?);
+    }
+    if a.json {
+        println!("{}", serde_json::to_string_pretty(&all)?);
+        return Ok(());
+    }
+    let f = |v: &serde_json::Value| v.as_f64().unwrap_or(f64::NAN);
+    for r in &all {
+        println!(
+            "== {} subscriber(s), {:.1} s, {} cycles{}",
+            r["subscribers"],
+            f(&r["seconds"]),
+            r["cycles"],
+            r["fault"]
+                .as_str()
+                .map_or(String::new(), |x| format!(", FAULT: {x}"))
+        );
+        for (name, key, missed) in [
+            ("daemon", "daemon_lateness_us", "daemon_missed"),
+            ("bare loop", "bare_lateness_us", "bare_missed"),
+        ] {
+            let l = &r[key];
+            println!(
+                "  lateness {name:<9} p50 {:>8.1} µs  p90 {:>8.1}  p99 {:>9.1}  p99.9 {:>9.1}  max {:>9.1} µs; {} missed (> 1 period late)",
+                f(&l["p50"]),
+                f(&l["p90"]),
+                f(&l["p99"]),
+                f(&l["p999"]),
+                f(&l["max"]),
+                r[missed]
+            );
+        }
+        let w = &r["work_us"];
+        println!(
+            "  work (wake → RPDO)  p50 {:>8.1} µs  p99 {:>8.1}  p99.9 {:>9.1}  max {:>9.1} µs",
+            f(&w["p50"]),
+            f(&w["p99"]),
+            f(&w["p999"]),
+            f(&w["max"])
+        );
+        let l = &r["live_latency_us"];
+        if r["subscribers"].as_u64() != Some(0) {
+            println!(
+                "  live latency        p50 {:>8.1} µs  p99 {:>8.1} µs  ({} samples)",
+                f(&l["p50"]),
+                f(&l["p99"]),
+                l["n"]
+            );
+        }
+        let c = &r["cpu_percent"];
+        println!(
+            "  CPU % of one core: daemon threads {:.1}, I/O runtime incl. simulated devices {:.1}; RSS {:.1} MiB",
+            f(&c["daemon"]),
+            f(&c["io_and_sim"]),
+            f(&r["rss_mib"])
+        );
+        let fr = &r["can_frames_per_cycle"];
+        let bl = &r["bus_load_percent_1mbit"];
+        println!(
+            "  CAN frames per cycle: {:.2} host → drive, {:.2} drive → host; bus load at 1 Mbit/s {:.1} % ({:.1} % with worst-case stuffing)",
+            f(&fr["host_tx"]),
+            f(&fr["drive_rx"]),
+            f(&bl["nominal"]),
+            f(&bl["worst_case_stuffing"])
+        );
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::can_frame_bits;
+
+    #[test]
+    fn frame_bits_match_the_can_2_0a_format() {
+        // SOF 1 + ID 11 + RTR 1 + IDE 1 + r0 1 + DLC 4 + data + CRC 15 + delimiters/ACK/EOF 10 + IFS 3.
+        assert_eq!(can_frame_bits(0).0, 47);
+        assert_eq!(can_frame_bits(8).0, 111);
+        // Worst-case stuffing: one stuff bit per 4 bits after the first of the 34 + 8n stuffable.
+        assert_eq!(can_frame_bits(8).1, 111 + 24);
+        assert_eq!(can_frame_bits(0).1, 47 + 8);
+    }
+}
