@@ -33,20 +33,25 @@ pub enum DeviceError {
     #[error("simulated bench: {0}")]
     Sim(String),
     /// The CAN link could not be opened.
-    #[error("opening the drive's CAN link {spec}: {source}")]
+    #[error("opening the drive's CAN link {spec}: {cause}")]
     Can {
         /// The spec.
         spec: String,
-        /// Cause.
-        #[source]
-        source: leg_drivers::can::CanError,
+        /// Cause (part of the message).
+        cause: leg_drivers::can::CanError,
     },
     /// The sensor board could not be opened.
     #[error(transparent)]
     Board(#[from] leg_drivers::sensor_board::link::LinkError),
     /// The drive did not come up.
     #[error("drive start-up: {0}")]
-    Drive(#[from] leg_drivers::cia402::drive::DriveError),
+    Drive(leg_drivers::cia402::drive::DriveError),
+}
+
+impl From<leg_drivers::cia402::drive::DriveError> for DeviceError {
+    fn from(e: leg_drivers::cia402::drive::DriveError) -> Self {
+        Self::Drive(e)
+    }
 }
 
 /// The drive: simulated or real.
@@ -158,10 +163,10 @@ impl DeviceOptions {
             BoardChoice::Sim => "simulated (pty)".to_string(),
             BoardChoice::Real(p) => format!("real on {}", p.display()),
         };
-        let mode = if self.any_sim() {
-            format!(", plant {}", self.sim_mode.name())
-        } else {
-            String::new()
+        let mode = match (&self.drive, &self.board) {
+            (DriveChoice::Real(_), BoardChoice::Sim) => ", board plant on the wall clock".to_string(),
+            (DriveChoice::Real(_), BoardChoice::Real(_)) => String::new(),
+            _ => format!(", plant {}", self.sim_mode.name()),
         };
         format!("drive {drive}, sensor board {board}{mode}")
     }
@@ -181,6 +186,8 @@ pub struct Devices {
     pub drive_link: String,
     /// Where the board was found.
     pub board_link: String,
+    /// What the drive's start-up found and configured.
+    pub startup: leg_drivers::cia402::drive::StartupReport,
 }
 
 /// Start simulated devices, open the links and bring the drive up (start-up only; enabling
@@ -218,9 +225,9 @@ pub async fn open(
             .map_err(|e| DeviceError::Sim(format!("simulated drive spec: {e}")))?,
         _ => return Err(DeviceError::Sim("simulated drive missing".into())),
     };
-    let transport = can::open(&spec).await.map_err(|source| DeviceError::Can {
+    let transport = can::open(&spec).await.map_err(|cause| DeviceError::Can {
         spec: spec.to_string(),
-        source,
+        cause,
     })?;
     let master = Master::new(transport, Duration::from_millis(500));
     let w = &rig.watchdogs;
@@ -231,7 +238,7 @@ pub async fn open(
     cfg.heartbeat_timeout = Duration::from_millis(u64::from(w.heartbeat_timeout_ms));
     cfg.rpdo_timeout_ms = w.drive_rpdo_timeout_ms;
     let mut drive = Drive::new(master.clone(), cfg);
-    drive.start_up().await?;
+    let startup = drive.start_up().await?;
     let (board, board_link) = match (&opts.board, sim.as_ref().and_then(|s| s.board.as_ref())) {
         (BoardChoice::Real(p), _) => (
             SensorBoardLink::open(p, opts.board_baud)?,
@@ -250,5 +257,6 @@ pub async fn open(
         sim,
         drive_link: spec.to_string(),
         board_link,
+        startup,
     })
 }

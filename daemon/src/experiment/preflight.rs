@@ -52,12 +52,12 @@ pub enum PreflightError {
         violations: Vec<Violation>,
     },
     /// The simulation itself failed.
-    #[error("experiment `{name}` refused: its simulation diverged ({source})")]
+    #[error("experiment `{name}` refused: its simulation diverged ({cause})")]
     Diverged {
         /// Experiment name.
         name: String,
-        /// Cause.
-        source: leg_estimator::bench::BenchError,
+        /// Cause (part of the message).
+        cause: leg_estimator::bench::BenchError,
     },
 }
 
@@ -179,9 +179,9 @@ pub fn predict(spec: &ExperimentSpec, rig: &RigConfig) -> Result<Prediction, Pre
                 &mut violations,
             );
         }
-        bench.step(tau).map_err(|source| PreflightError::Diverged {
+        bench.step(tau).map_err(|cause| PreflightError::Diverged {
             name: spec.name.clone(),
-            source,
+            cause,
         })?;
     }
     // Report peaks, not first-crossing values.

@@ -53,16 +53,28 @@ use sink::{LoggerSettings, RtSink, SinkCounters, spawn_logger};
 pub enum SessionError {
     /// The experiment breaks the rig's limits on the model: refused before any torque.
     #[error("{0} (nothing was sent to the drive)")]
-    Refused(#[from] preflight::PreflightError),
+    Refused(preflight::PreflightError),
     /// The devices could not be brought up.
     #[error(transparent)]
     Devices(#[from] devices::DeviceError),
     /// The recording could not be created or finished.
     #[error("recording: {0}")]
-    Recorder(#[from] leg_recorder::RecorderError),
+    Recorder(leg_recorder::RecorderError),
     /// A thread could not be started or panicked.
     #[error("{0}")]
     Thread(String),
+}
+
+impl From<preflight::PreflightError> for SessionError {
+    fn from(e: preflight::PreflightError) -> Self {
+        Self::Refused(e)
+    }
+}
+
+impl From<leg_recorder::RecorderError> for SessionError {
+    fn from(e: leg_recorder::RecorderError) -> Self {
+        Self::Recorder(e)
+    }
 }
 
 /// Everything a session needs.
@@ -360,6 +372,21 @@ pub fn run_session(
         &format!("{} on {}", o.spec.name, o.devices.describe()),
     ));
 
+    recorder.try_record(event(
+        now_ns(),
+        0.0,
+        "drive_startup",
+        &format!(
+            "drive on {}, board on {}: rated torque {} mN·m, max torque {} ‰, own set-point deadline {}",
+            devs.drive_link,
+            devs.board_link,
+            devs.startup.rated_torque_mnm,
+            devs.startup.max_torque_permille,
+            devs.startup
+                .rpdo_deadline_ms
+                .map_or("not supported by the drive".to_string(), |ms| format!("{ms} ms"))
+        ),
+    ));
     let ended = |recorder: Arc<Recorder>, what: &str| -> Result<u64, SessionError> {
         recorder.try_record(event(now_ns(), 0.0, "stop", what));
         match Arc::try_unwrap(recorder) {

@@ -26,13 +26,12 @@ pub type BoxFuture<'a, T> = Pin<Box<dyn Future<Output = T> + Send + 'a>>;
 #[derive(Debug, thiserror::Error)]
 pub enum CanError {
     /// An I/O error on the underlying device, with what was being done.
-    #[error("{context}: {source}")]
+    #[error("{context}: {cause}")]
     Io {
         /// What the transport was doing.
         context: String,
-        /// The I/O error.
-        #[source]
-        source: std::io::Error,
+        /// The I/O error (part of the message, so not also reported as a source).
+        cause: std::io::Error,
     },
     /// The other end closed the link (serial port hung up, bus dropped).
     #[error("CAN link {0} closed")]
@@ -60,10 +59,10 @@ pub enum CanError {
 
 impl CanError {
     /// An [`CanError::Io`] with context.
-    pub fn io(context: impl Into<String>, source: std::io::Error) -> Self {
+    pub fn io(context: impl Into<String>, cause: std::io::Error) -> Self {
         Self::Io {
             context: context.into(),
-            source,
+            cause,
         }
     }
 }

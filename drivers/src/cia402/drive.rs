@@ -56,13 +56,12 @@ impl DriveConfig {
 #[derive(Debug, thiserror::Error)]
 pub enum DriveError {
     /// A CANopen operation failed.
-    #[error("{context}: {source}")]
+    #[error("{context}: {cause}")]
     Master {
         /// What was being done.
         context: String,
         /// The failure.
-        #[source]
-        source: MasterError,
+        cause: MasterError,
     },
     /// A state-machine step did not reach its target in time.
     #[error(
@@ -131,7 +130,7 @@ pub enum DriveError {
 
 fn ctx(context: impl Into<String>) -> impl FnOnce(MasterError) -> DriveError {
     let context = context.into();
-    move |source| DriveError::Master { context, source }
+    move |cause| DriveError::Master { context, cause }
 }
 
 /// The identity object 0x1018.
@@ -226,6 +225,8 @@ pub struct StartupReport {
     pub rated_torque_mnm: u32,
     /// Max torque written to 0x6072 [‰].
     pub max_torque_permille: u16,
+    /// The RPDO1 deadline the drive accepted (0x1400:05) [ms]; `None` if not configured or refused.
+    pub rpdo_deadline_ms: Option<u16>,
 }
 
 /// A CiA 402 drive.
@@ -455,10 +456,25 @@ impl Drive {
         for pdo in [&self.pdos.rpdo1, &self.pdos.tpdo1, &self.pdos.tpdo2] {
             m.configure_pdo(n, pdo).await.map_err(ctx("mapping PDOs"))?;
         }
+        let mut rpdo_deadline_ms = None;
         if self.cfg.rpdo_timeout_ms > 0 {
-            m.sdo_download(n, 0x1400, 5, &self.cfg.rpdo_timeout_ms.to_le_bytes())
+            match m
+                .sdo_download(n, 0x1400, 5, &self.cfg.rpdo_timeout_ms.to_le_bytes())
                 .await
-                .map_err(ctx("writing the RPDO1 deadline (event timer 0x1400:05)"))?;
+            {
+                Ok(()) => rpdo_deadline_ms = Some(self.cfg.rpdo_timeout_ms),
+                // A drive without deadline monitoring aborts the write: run without it (the host's
+                // watchdogs remain), but say so.
+                Err(MasterError::Sdo(crate::canopen::sdo::SdoError::Aborted { code, .. })) => {
+                    tracing::warn!(
+                        "drive {n} refuses the RPDO1 deadline 0x1400:05 ({code}): it will not stop \
+                         the motor by itself if the host stops sending set-points"
+                    );
+                }
+                Err(e) => {
+                    return Err(ctx("writing the RPDO1 deadline (event timer 0x1400:05)")(e));
+                }
+            }
         }
         m.sdo_download(
             n,
@@ -475,6 +491,7 @@ impl Drive {
         Ok(StartupReport {
             rated_torque_mnm: rated,
             max_torque_permille: self.max_permille,
+            rpdo_deadline_ms,
         })
     }
 

@@ -1,0 +1,109 @@
+//! The daemon's session against an independent CiA 402 drive: Python `canopen` (tests/python/
+//! can_cia402_peer.py) behind SLCAN on a socat-linked pty pair, with the simulated sensor board. The
+//! peer has no RPDO deadline (0x1400:05), so the session must say so and run without it.
+
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+struct Kill(Child);
+
+impl Drop for Kill {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+#[test]
+fn session_runs_against_the_python_canopen_drive() {
+    let python = leg_tests::python();
+    let dir = tempfile::tempdir().unwrap();
+    let (a, b) = (dir.path().join("peer"), dir.path().join("host"));
+    let _socat = Kill(
+        Command::new("socat")
+            .arg(format!("pty,raw,echo=0,link={}", a.display()))
+            .arg(format!("pty,raw,echo=0,link={}", b.display()))
+            .stderr(Stdio::null())
+            .spawn()
+            .expect("socat (installed by scripts/setup-test-env.sh)"),
+    );
+    let t0 = Instant::now();
+    while !(a.exists() && b.exists()) {
+        assert!(t0.elapsed() < Duration::from_secs(10), "socat ptys");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let script = leg_tests::workspace_root().join("tests/python/can_cia402_peer.py");
+    let mut peer = Kill(
+        Command::new(&python)
+            .arg(&script)
+            .arg("--port")
+            .arg(&a)
+            .args(["--node", "1", "--timeout", "60"])
+            .stdout(Stdio::null())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap(),
+    );
+    {
+        use std::io::BufRead;
+        let err = peer.0.stderr.take().unwrap();
+        let mut line = String::new();
+        std::io::BufReader::new(err).read_line(&mut line).unwrap();
+        assert!(line.contains("peer ready"), "peer: {line}");
+    }
+    let exp = dir.path().join("gentle.toml");
+    std::fs::write(
+        &exp,
+        r#"name = "gentle"
+duration_s = 3.0
+ramp_s = 0.5
+mode = "torque"
+[excitation]
+kind = "multisine"
+components = [{ freq_hz = 0.7, amplitude = 0.05, phase_rad = 0.0 }]
+"#,
+    )
+    .unwrap();
+    let out = dir.path().join("py.mcap");
+    let o = Command::new(env!("CARGO_BIN_EXE_leg"))
+        .args(["run", "--quiet", "--json", "--no-live", "--board", "sim", "--drive"])
+        .arg(format!("slcan:{}", b.display()))
+        .arg("-o")
+        .arg(&out)
+        .arg(&exp)
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        o.status.success(),
+        "{stdout}\n{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let report: serde_json::Value = serde_json::from_str(stdout.trim()).unwrap();
+    assert!(report["fault"].is_null(), "{report}");
+    assert_eq!(report["drive_state"], "Switch on disabled");
+    assert!(report["cycles"].as_u64().unwrap() >= 2900);
+    let s = leg_recorder::Session::load(&out).unwrap();
+    assert!(
+        s.drive.len() > 500,
+        "{} feedback sets from the peer",
+        s.drive.len()
+    );
+    let startup = s
+        .events
+        .iter()
+        .find(|e| e.kind == "drive_startup")
+        .expect("start-up recorded");
+    assert!(
+        startup.detail.contains("not supported by the drive"),
+        "{}",
+        startup.detail
+    );
+    // The torque reached the peer: its position moved.
+    let moved = s
+        .drive
+        .iter()
+        .map(|d| d.q2_opt_rad.abs())
+        .fold(0.0, f64::max);
+    assert!(moved > 1e-4, "knee did not move: {moved}");
+}
