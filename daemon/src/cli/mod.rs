@@ -1,5 +1,6 @@
 //! One module per `leg` subcommand.
 
+pub mod bench_daemon;
 pub mod bench_live;
 pub mod bench_recorder;
 pub mod drive;
@@ -11,5 +12,6 @@ pub mod import;
 pub mod inspect;
 pub mod live_demo;
 pub mod recover;
+pub mod run;
 pub mod sim;
 pub mod watch;

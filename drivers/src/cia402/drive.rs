@@ -30,6 +30,10 @@ pub struct DriveConfig {
     pub step_timeout: Duration,
     /// Statusword polling interval while waiting for a step.
     pub poll_interval: Duration,
+    /// Deadline monitoring of RPDO1 by the drive itself (event timer 0x1400:05) [ms]; 0 = off. With
+    /// it set, a drive that gets no set-point for this long faults and removes torque on its own,
+    /// whatever happened to the host.
+    pub rpdo_timeout_ms: u16,
 }
 
 impl DriveConfig {
@@ -43,6 +47,7 @@ impl DriveConfig {
             heartbeat_timeout: Duration::from_millis(200),
             step_timeout: Duration::from_secs(1),
             poll_interval: Duration::from_millis(5),
+            rpdo_timeout_ms: 0,
         }
     }
 }
@@ -51,13 +56,12 @@ impl DriveConfig {
 #[derive(Debug, thiserror::Error)]
 pub enum DriveError {
     /// A CANopen operation failed.
-    #[error("{context}: {source}")]
+    #[error("{context}: {cause}")]
     Master {
         /// What was being done.
         context: String,
         /// The failure.
-        #[source]
-        source: MasterError,
+        cause: MasterError,
     },
     /// A state-machine step did not reach its target in time.
     #[error(
@@ -126,7 +130,7 @@ pub enum DriveError {
 
 fn ctx(context: impl Into<String>) -> impl FnOnce(MasterError) -> DriveError {
     let context = context.into();
-    move |source| DriveError::Master { context, source }
+    move |cause| DriveError::Master { context, cause }
 }
 
 /// The identity object 0x1018.
@@ -221,6 +225,8 @@ pub struct StartupReport {
     pub rated_torque_mnm: u32,
     /// Max torque written to 0x6072 [‰].
     pub max_torque_permille: u16,
+    /// The RPDO1 deadline the drive accepted (0x1400:05) [ms]; `None` if not configured or refused.
+    pub rpdo_deadline_ms: Option<u16>,
 }
 
 /// A CiA 402 drive.
@@ -450,6 +456,26 @@ impl Drive {
         for pdo in [&self.pdos.rpdo1, &self.pdos.tpdo1, &self.pdos.tpdo2] {
             m.configure_pdo(n, pdo).await.map_err(ctx("mapping PDOs"))?;
         }
+        let mut rpdo_deadline_ms = None;
+        if self.cfg.rpdo_timeout_ms > 0 {
+            match m
+                .sdo_download(n, 0x1400, 5, &self.cfg.rpdo_timeout_ms.to_le_bytes())
+                .await
+            {
+                Ok(()) => rpdo_deadline_ms = Some(self.cfg.rpdo_timeout_ms),
+                // A drive without deadline monitoring aborts the write: run without it (the host's
+                // watchdogs remain), but say so.
+                Err(MasterError::Sdo(crate::canopen::sdo::SdoError::Aborted { code, .. })) => {
+                    tracing::warn!(
+                        "drive {n} refuses the RPDO1 deadline 0x1400:05 ({code}): it will not stop \
+                         the motor by itself if the host stops sending set-points"
+                    );
+                }
+                Err(e) => {
+                    return Err(ctx("writing the RPDO1 deadline (event timer 0x1400:05)")(e));
+                }
+            }
+        }
         m.sdo_download(
             n,
             od::PRODUCER_HEARTBEAT,
@@ -465,6 +491,7 @@ impl Drive {
         Ok(StartupReport {
             rated_torque_mnm: rated,
             max_torque_permille: self.max_permille,
+            rpdo_deadline_ms,
         })
     }
 
