@@ -66,7 +66,15 @@ components = [{ freq_hz = 0.7, amplitude = 0.05, phase_rad = 0.0 }]
     .unwrap();
     let out = dir.path().join("py.mcap");
     let o = Command::new(env!("CARGO_BIN_EXE_leg"))
-        .args(["run", "--quiet", "--json", "--no-live", "--board", "sim", "--drive"])
+        .args([
+            "run",
+            "--quiet",
+            "--json",
+            "--no-live",
+            "--board",
+            "sim",
+            "--drive",
+        ])
         .arg(format!("slcan:{}", b.display()))
         .arg("-o")
         .arg(&out)

@@ -163,6 +163,12 @@ fn writer_loop(
             Err(RecvTimeoutError::Timeout) => {}
             Err(RecvTimeoutError::Disconnected) => break,
         }
+        if !opts.batch_interval.is_zero() {
+            std::thread::sleep(
+                opts.batch_interval
+                    .min(next_flush.saturating_duration_since(Instant::now())),
+            );
+        }
         if Instant::now() >= next_flush {
             let s = stats(&w);
             w.write(&s)?;

@@ -38,6 +38,10 @@ pub struct WriterOptions {
     pub chunk_size: u64,
     /// The open chunk is closed and handed to the OS at least this often.
     pub flush_interval: Duration,
+    /// After draining its queue the writer thread sleeps this long before waiting again, so a
+    /// steady 1 kHz producer wakes it 1/batch_interval times a second instead of once per message
+    /// (and never pays a futex wake-up on the producer side). Zero: wake per message.
+    pub batch_interval: Duration,
 }
 
 impl Default for WriterOptions {
@@ -48,6 +52,7 @@ impl Default for WriterOptions {
             compression: ChunkCompression::Lz4,
             chunk_size: 1 << 20,
             flush_interval: Duration::from_millis(500),
+            batch_interval: Duration::from_millis(5),
         }
     }
 }

@@ -75,8 +75,9 @@ fn thread_cpu_ticks() -> BTreeMap<u64, (String, u64)> {
                 .and_then(|v| v.parse::<u64>().ok())
                 .unwrap_or(0);
         let group = match comm.as_str() {
-            "leg-control" | "leg-logger" | "leg-recorder" => "daemon",
-            c if c.starts_with("leg-io") => "io+sim",
+            "leg-control" | "leg-logger" | "leg-recorder" => comm.as_str(),
+            c if c.starts_with("leg-io") => "io",
+            c if c.starts_with("leg-sim") => "sim",
             "bare-loop" => "bare-loop",
             "live-sub" => "subscribers",
             _ => "other",
@@ -232,6 +233,7 @@ components = [
         lat.extend(h.join().map_err(|_| anyhow!("subscriber panicked"))?);
     }
     let cpu = |g: &str| cpu_s.get(g).copied().unwrap_or(0.0) / wall * 100.0;
+    let daemon_cpu = cpu("leg-control") + cpu("leg-logger") + cpu("leg-recorder") + cpu("io");
     let o = &report.outcome;
     let cycles = o.cycles.max(1) as f64;
     // Frames: SYNC (0 bytes) + RPDO1 (4) from the host, TPDO1 (6) + TPDO2 (8) from the drive per
@@ -265,7 +267,8 @@ components = [
         "work_us": {"p50": q(&o.stats.work, 0.5), "p99": q(&o.stats.work, 0.99),
             "p999": q(&o.stats.work, 0.999), "max": o.stats.work.max_ns() as f64 * 1e-3},
         "live_latency_us": {"n": lat.len(), "p50": pct(&mut lat, 0.5), "p99": pct(&mut lat, 0.99)},
-        "cpu_percent": {"daemon": cpu("daemon"), "io_and_sim": cpu("io+sim"),
+        "cpu_percent": {"daemon": daemon_cpu, "control": cpu("leg-control"),
+            "logger": cpu("leg-logger"), "recorder": cpu("leg-recorder"), "io": cpu("io"), "sim": cpu("sim"),
             "bare_loop": cpu("bare-loop"), "subscribers": cpu("subscribers")},
         "rss_mib": rss_kib as f64 / 1024.0,
         "can_frames_per_cycle": {"host_tx": tx_per_cycle, "drive_rx": rx_per_cycle},
@@ -341,9 +344,13 @@ pub fn run(a: &BenchDaemonArgs) -> Result<()> {
         }
         let c = &r["cpu_percent"];
         println!(
-            "  CPU % of one core: daemon threads {:.1}, I/O runtime incl. simulated devices {:.1}; RSS {:.1} MiB",
+            "  CPU % of one core: daemon {:.1} (control {:.1}, logger {:.1}, recorder {:.1}, I/O runtime {:.1}); simulated devices {:.1}; RSS {:.1} MiB",
             f(&c["daemon"]),
-            f(&c["io_and_sim"]),
+            f(&c["control"]),
+            f(&c["logger"]),
+            f(&c["recorder"]),
+            f(&c["io"]),
+            f(&c["sim"]),
             f(&r["rss_mib"])
         );
         let fr = &r["can_frames_per_cycle"];

@@ -164,7 +164,9 @@ impl DeviceOptions {
             BoardChoice::Real(p) => format!("real on {}", p.display()),
         };
         let mode = match (&self.drive, &self.board) {
-            (DriveChoice::Real(_), BoardChoice::Sim) => ", board plant on the wall clock".to_string(),
+            (DriveChoice::Real(_), BoardChoice::Sim) => {
+                ", board plant on the wall clock".to_string()
+            }
             (DriveChoice::Real(_), BoardChoice::Real(_)) => String::new(),
             _ => format!(", plant {}", self.sim_mode.name()),
         };

@@ -104,8 +104,9 @@ pub struct BridgeConfig {
     pub gear_ratio: f64,
 }
 
-/// Start the I/O task that keeps `cells` up to date from the master: TPDO feedback (decoded when the
-/// last TPDO of a SYNC arrives), the heartbeat age (polled every 5 ms) and EMCY / link events.
+/// Keep `cells` and `feedback` up to date from the master: TPDO feedback (decoded by a hook on the
+/// master's receive task when the last TPDO of a SYNC arrives), and a task for the heartbeat age
+/// (polled every 10 ms) and EMCY / link events. Aborting the returned task removes the hook.
 pub fn spawn_drive_bridge(
     master: Master,
     cyclic: CyclicHandle,
@@ -121,38 +122,47 @@ pub fn spawn_drive_bridge(
         optical_counts_per_rad,
         gear_ratio,
     } = cfg;
+    // Feedback: decoded on the master's receive task when the last TPDO of a SYNC arrives (no task
+    // of our own to wake per frame).
+    {
+        let cells = cells.clone();
+        let cyclic = cyclic.clone();
+        master.set_pdo_hook(Box::new(move |f| {
+            if f.frame.id() != u32::from(tpdo_last_cob) {
+                return;
+            }
+            let Some(fb) = cyclic.feedback() else {
+                return;
+            };
+            let fault = matches!(fb.state, State::Fault | State::FaultReactionActive);
+            let d = DriveFeedback {
+                q2_rad: f64::from(fb.position_counts) / optical_counts_per_rad,
+                qd2_rad_s: f64::from(fb.velocity) * std::f64::consts::TAU / 60.0 / gear_ratio,
+                torque_actual_nm: fb.torque_nm,
+                statusword: fb.statusword,
+                fault,
+                heartbeat_age_ns: 0,
+                emcy_code: None,
+                rx_ns: clock.ns(fb.tpdo1_at.max(fb.tpdo2_at)),
+                position_counts: fb.position_counts,
+                velocity_raw: fb.velocity,
+                torque_permille: fb.torque_permille,
+            };
+            feedback.write(Some(d));
+            cells.feedback_count.fetch_add(1, Ordering::Release);
+            if let Some(r) = &record {
+                let _ = r.try_send(d);
+            }
+        }));
+    }
+    let hook_owner = master.clone();
     tokio::spawn(async move {
         let mut events = master.subscribe();
-        let mut hb_tick = tokio::time::interval(Duration::from_millis(5));
+        let mut hb_tick = tokio::time::interval(Duration::from_millis(10));
         hb_tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
-        let mut after = Instant::now();
+        let _clear = ClearHook(hook_owner);
         loop {
             tokio::select! {
-                f = master.wait_pdo(tpdo_last_cob, after, Duration::from_millis(50)) => {
-                    let Some(f) = f else { continue };
-                    after = f.host_time;
-                    if let Some(fb) = cyclic.feedback() {
-                        let fault = matches!(fb.state, State::Fault | State::FaultReactionActive);
-                        let d = DriveFeedback {
-                            q2_rad: f64::from(fb.position_counts) / optical_counts_per_rad,
-                            qd2_rad_s: f64::from(fb.velocity) * std::f64::consts::TAU / 60.0 / gear_ratio,
-                            torque_actual_nm: fb.torque_nm,
-                            statusword: fb.statusword,
-                            fault,
-                            heartbeat_age_ns: 0,
-                            emcy_code: None,
-                            rx_ns: clock.ns(fb.tpdo1_at.max(fb.tpdo2_at)),
-                            position_counts: fb.position_counts,
-                            velocity_raw: fb.velocity,
-                            torque_permille: fb.torque_permille,
-                        };
-                        feedback.write(Some(d));
-                        cells.feedback_count.fetch_add(1, Ordering::Release);
-                        if let Some(r) = &record {
-                            let _ = r.try_send(d);
-                        }
-                    }
-                }
                 _ = hb_tick.tick() => {
                     if let Some(t) = master.last_heartbeat(node)
                         && master.heartbeat_state(node).is_some()
@@ -180,10 +190,20 @@ pub fn spawn_drive_bridge(
     })
 }
 
-/// A 20 µs sleep while waiting for lock-step data: it leaves the core to the I/O threads that
+/// Removes the feedback hook when the bridge task ends (aborted at the end of a session), so the
+/// hook's record channel closes too.
+struct ClearHook(Master);
+
+impl Drop for ClearHook {
+    fn drop(&mut self) {
+        self.0.clear_pdo_hook();
+    }
+}
+
+/// A 50 µs sleep while waiting for lock-step data: it leaves the core to the I/O threads that
 /// deliver the data (spinning at SCHED_FIFO priority would starve them on a 2-core machine).
 fn nap() {
-    crate::rt::clock::sleep_until_ns(now_ns() + 20_000);
+    crate::rt::clock::sleep_until_ns(now_ns() + 50_000);
 }
 
 /// The knee drive for the control cycle.

@@ -115,6 +115,9 @@ pub struct SimBoard {
 
 /// A running simulated bench (either device or both).
 pub struct SimBench {
+    /// The simulated devices' own runtime (threads `leg-sim`), so the simulation's CPU is not
+    /// counted as the daemon's and it cannot delay the daemon's I/O.
+    runtime: Option<tokio::runtime::Runtime>,
     /// The simulated drive, if the drive is simulated.
     pub drive: Option<SimDrive>,
     /// The simulated board, if the board is simulated.
@@ -131,6 +134,10 @@ impl Drop for SimBench {
         }
         if let Some(b) = &self.board {
             b.task.abort();
+        }
+        if let Some(rt) = self.runtime.take() {
+            // Allowed from async contexts too (a plain drop is not).
+            rt.shutdown_background();
         }
     }
 }
@@ -248,6 +255,31 @@ impl SimBench {
         opts: &SimOptions,
         cells: Arc<DriveCells>,
     ) -> Result<Self, DeviceError> {
+        let runtime = tokio::runtime::Builder::new_multi_thread()
+            .worker_threads(1)
+            .thread_name("leg-sim")
+            .enable_all()
+            .build()
+            .map_err(|e| DeviceError::Sim(format!("starting the simulation runtime: {e}")))?;
+        let guard = runtime.enter();
+        let r = Self::start_in_runtime(rig, opts, cells);
+        drop(guard);
+        r.map(|mut s| {
+            s.runtime = Some(runtime);
+            s
+        })
+    }
+
+    /// A handle on the simulation's runtime (for tasks that talk to the simulated devices).
+    pub fn handle(&self) -> Option<tokio::runtime::Handle> {
+        self.runtime.as_ref().map(|r| r.handle().clone())
+    }
+
+    fn start_in_runtime(
+        rig: &RigConfig,
+        opts: &SimOptions,
+        cells: Arc<DriveCells>,
+    ) -> Result<Self, DeviceError> {
         let bench = Bench::with_noise(rig, opts.seed, opts.noise);
         let cal = *bench.calibration();
         let dt = bench.dt();
@@ -327,6 +359,7 @@ impl SimBench {
             None
         };
         Ok(Self {
+            runtime: None,
             drive,
             board,
             mode: opts.mode,

@@ -101,6 +101,8 @@ pub fn spawn(
     };
     let board = sim.board.as_ref().map(|b| b.control.clone());
     let drive = sim.drive.as_ref().map(|d| d.handle.plant());
+    // Run where the simulated devices' I/O lives.
+    let rt = sim.handle().unwrap_or_else(|| rt.clone());
     Some(rt.spawn(async move {
         let mut list = list;
         list.sort_by(|a, b| a.at_s.total_cmp(&b.at_s));

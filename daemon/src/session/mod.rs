@@ -549,21 +549,26 @@ pub fn run_session(
     let sensor_task = {
         let recorder = recorder.clone();
         rt.spawn(async move {
+            // Drained in batches every 5 ms (the link buffers 4096 samples): one wake-up per batch
+            // instead of one per sample.
             let mut n = 0u64;
+            let mut tick = tokio::time::interval(Duration::from_millis(5));
+            tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
             loop {
                 tokio::select! {
-                    s = board.recv() => match s {
-                        Some(s) => {
+                    _ = tick.tick() => {
+                        while let Some(s) = board.try_recv() {
                             recorder.try_record(sensor_record(&s, &cal, &clock));
                             n += 1;
                         }
-                        None => {
-                            // Line closed: wait for the end of the session.
-                            let _ = (&mut stop_rx).await;
-                            break;
+                    }
+                    _ = &mut stop_rx => {
+                        while let Some(s) = board.try_recv() {
+                            recorder.try_record(sensor_record(&s, &cal, &clock));
+                            n += 1;
                         }
-                    },
-                    _ = &mut stop_rx => break,
+                        break;
+                    }
                 }
             }
             (n, board.stats())

@@ -242,38 +242,53 @@ pub fn spawn_logger(
             let mut prev_wake = None::<u64>;
             let mut t_s = 0.0;
             let (mut rt_open, mut drive_open) = (true, true);
-            let never_rt = crossbeam_channel::never();
-            let never_drive = crossbeam_channel::never();
+            // Poll in batches (every 5 ms) instead of blocking per message: the control thread's
+            // try_send then never has a sleeping receiver to wake (no futex call in the cycle), and
+            // this thread wakes 200 times a second instead of 2000.
+            let mut batch: Vec<RtMsg> = Vec::with_capacity(256);
             while rt_open || drive_open {
-                let m = crossbeam_channel::select! {
-                    recv(if rt_open { &rx } else { &never_rt }) -> m => match m {
-                        Ok(m) => m,
-                        Err(_) => { rt_open = false; continue; }
-                    },
-                    recv(if drive_open { &drive_rx } else { &never_drive }) -> d => {
-                        match d {
-                            Ok(d) => {
-                                rep.drive_messages += 1;
-                                recorder.try_record(Record::Drive(pb::DriveFeedback {
-                                    seq: rep.drive_messages - 1,
-                                    host_time_ns: d.rx_ns,
-                                    device_time_s: t_s,
-                                    raw_valid: true,
-                                    position_counts: i64::from(d.position_counts),
-                                    velocity_counts_s: d.velocity_raw,
-                                    torque_actual_permille: i32::from(d.torque_permille),
-                                    statusword: u32::from(d.statusword),
-                                    q2_opt_rad: d.q2_rad,
-                                    qd2_opt_rad_s: d.qd2_rad_s,
-                                    torque_actual_nm: d.torque_actual_nm,
-                                    negative_zero_mask: 0,
-                                }));
-                            }
-                            Err(_) => drive_open = false,
+                loop {
+                    match drive_rx.try_recv() {
+                        Ok(d) => {
+                            rep.drive_messages += 1;
+                            recorder.try_record(Record::Drive(pb::DriveFeedback {
+                                seq: rep.drive_messages - 1,
+                                host_time_ns: d.rx_ns,
+                                device_time_s: t_s,
+                                raw_valid: true,
+                                position_counts: i64::from(d.position_counts),
+                                velocity_counts_s: d.velocity_raw,
+                                torque_actual_permille: i32::from(d.torque_permille),
+                                statusword: u32::from(d.statusword),
+                                q2_opt_rad: d.q2_rad,
+                                qd2_opt_rad_s: d.qd2_rad_s,
+                                torque_actual_nm: d.torque_actual_nm,
+                                negative_zero_mask: 0,
+                            }));
                         }
-                        continue;
+                        Err(crossbeam_channel::TryRecvError::Empty) => break,
+                        Err(crossbeam_channel::TryRecvError::Disconnected) => {
+                            drive_open = false;
+                            break;
+                        }
                     }
-                };
+                }
+                batch.clear();
+                loop {
+                    match rx.try_recv() {
+                        Ok(m) => batch.push(m),
+                        Err(crossbeam_channel::TryRecvError::Empty) => break,
+                        Err(crossbeam_channel::TryRecvError::Disconnected) => {
+                            rt_open = false;
+                            break;
+                        }
+                    }
+                }
+                if batch.is_empty() && (rt_open || drive_open) {
+                    std::thread::sleep(std::time::Duration::from_millis(5));
+                    continue;
+                }
+                for &m in &batch {
                 match m {
                     RtMsg::Cycle(c) => {
                         t_s = c.t_s;
@@ -320,6 +335,7 @@ pub fn spawn_logger(
                             ),
                         }));
                     }
+                }
                 }
             }
             rep

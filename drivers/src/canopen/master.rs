@@ -98,11 +98,15 @@ pub enum MasterEvent {
     LinkDown(String),
 }
 
+/// A function the receive task calls with every TPDO, right after storing it.
+pub type PdoHook = Box<dyn FnMut(&ReceivedFrame) + Send>;
+
 struct Inner {
     transport: Arc<dyn CanTransport>,
     sdo_routes: Mutex<HashMap<u8, mpsc::UnboundedSender<ReceivedFrame>>>,
     pdos: Mutex<HashMap<u16, ReceivedFrame>>,
     pdo_notify: Notify,
+    pdo_hook: Mutex<Option<PdoHook>>,
     heartbeats: Mutex<HashMap<u8, HeartbeatConsumer>>,
     events: broadcast::Sender<MasterEvent>,
     down: Mutex<Option<String>>,
@@ -147,6 +151,7 @@ impl Master {
             sdo_routes: Mutex::new(HashMap::new()),
             pdos: Mutex::new(HashMap::new()),
             pdo_notify: Notify::new(),
+            pdo_hook: Mutex::new(None),
             heartbeats: Mutex::new(HashMap::new()),
             events,
             down: Mutex::new(None),
@@ -232,6 +237,18 @@ impl Master {
         lock(&self.inner.heartbeats)
             .get(&node.get())
             .map(HeartbeatConsumer::last_seen)
+    }
+
+    /// Have the receive task call `hook` with every TPDO as soon as it is stored (replacing an
+    /// earlier hook). The hook runs on the receive task: it must be quick and must not block. It
+    /// lets a consumer act on feedback without a task of its own to wake.
+    pub fn set_pdo_hook(&self, hook: PdoHook) {
+        *lock(&self.inner.pdo_hook) = Some(hook);
+    }
+
+    /// Remove the PDO hook.
+    pub fn clear_pdo_hook(&self) {
+        *lock(&self.inner.pdo_hook) = None;
     }
 
     /// The newest frame received on PDO COB-ID `cob_id` (non-blocking).
@@ -410,6 +427,9 @@ async fn rx_task(inner: Arc<Inner>) {
             }
             CobKind::Tpdo(..) => {
                 lock(&inner.pdos).insert(f.frame.id() as u16, f);
+                if let Some(h) = lock(&inner.pdo_hook).as_mut() {
+                    h(&f);
+                }
                 inner.pdo_notify.notify_waiters();
             }
             CobKind::Emcy(node) => {
