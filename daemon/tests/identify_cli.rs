@@ -31,7 +31,15 @@ fn identify_writes_the_documented_json() {
         "stderr: {}",
         String::from_utf8_lossy(&out.stderr)
     );
-    for label in ["WLS-Hall", "WLS-IMU", "ML-latent-q1", "Σe²(q1)"] {
+    for label in [
+        "WLS-Hall",
+        "WLS-IMU",
+        "MLE-IMU",
+        "ML-latent-q1",
+        "RLS",
+        "HEKF",
+        "Σe²(q1)",
+    ] {
         assert!(stdout.contains(label), "table lacks {label}:\n{stdout}");
     }
     let v: serde_json::Value =
@@ -45,17 +53,24 @@ fn identify_writes_the_documented_json() {
         .iter()
         .map(|m| m["id"].as_str().expect("id"))
         .collect();
-    assert_eq!(ids, ["wls_hall", "wls_imu", "ml_latent"]);
+    // Every method, in the report order of `docs/identify.md`.
+    assert_eq!(
+        ids,
+        ["wls_hall", "wls_imu", "mle_imu", "ml_latent", "rls", "hekf"]
+    );
     let truth = leg_estimator::RigConfig::default().leg.params().beta();
     for m in methods {
         assert!(m["error"].is_null(), "{m}");
         let beta = m["beta"].as_array().expect("beta");
         assert_eq!(beta.len(), 9);
         assert_eq!(m["sigma"].as_array().expect("sigma").len(), 9);
-        // β4 (first mass moment, dominant in gravity) is recovered by every method within 5 %.
+        // β4 (first mass moment, dominant in gravity) is recovered by every method within 5 %;
+        // the HEKF (the thesis's weakest comparison method, errors of 4–11 % on sessions this
+        // short, docs/identification.md) within 15 %.
         let b4 = beta[3].as_f64().expect("β4");
+        let tol = if m["id"] == "hekf" { 0.15 } else { 0.05 };
         assert!(
-            (b4 - truth[3]).abs() < 0.05 * truth[3],
+            (b4 - truth[3]).abs() < tol * truth[3],
             "{}: β4 = {b4}",
             m["id"]
         );
