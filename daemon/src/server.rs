@@ -86,6 +86,9 @@ pub fn report_json(r: &SessionReport) -> Value {
             "last_torques_nm": d.last_torques,
         })),
         "rt_warnings": r.rt_warnings,
+        "filter_cost_us": r.filter_cost.as_ref().map(|h| json!({
+            "p50": q(h, 0.5), "p99": q(h, 0.99), "p999": q(h, 0.999), "max": h.max_ns() as f64 * 1e-3,
+        })),
         "wall_s": r.wall_s,
         "summary": r.summary(),
     })

@@ -132,6 +132,30 @@ fn lockstep_session_records_every_step_and_is_identifiable() {
     );
     assert!(s.sensors.len() as u64 <= cycles + 10);
     assert_eq!(s.sensors.len(), s.drive.len(), "board and drive in step");
+    // The online estimate of every cycle is recorded, and it follows the Hall benchmark.
+    assert!(
+        s.estimates.len() as u64 >= cycles - 2,
+        "{} estimates",
+        s.estimates.len()
+    );
+    assert!(s.estimates.iter().all(|e| e.estimator == "ukf"));
+    let hall: Vec<(u64, f64)> = s
+        .sensors
+        .iter()
+        .map(|x| (x.host_time_ns, x.q1_hall_rad))
+        .collect();
+    let mut se2 = 0.0;
+    let mut n = 0;
+    for e in s.estimates.iter().skip(1000) {
+        // The sample the cycle used is the latest received before the estimate.
+        let k = hall.partition_point(|h| h.0 <= e.host_time_ns + 2_000_000);
+        if k > 0 {
+            se2 += (e.q1_rad - hall[k - 1].1).powi(2);
+            n += 1;
+        }
+    }
+    let rmse = (se2 / n as f64).sqrt().to_degrees();
+    assert!(rmse < 1.0, "recorded estimate vs Hall: {rmse:.3}° RMSE");
     assert!(s.faults.is_empty());
     // The torque sent follows the experiment (ramped multisine, within the clamp).
     let peak = s

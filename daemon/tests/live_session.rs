@@ -37,6 +37,8 @@ validation_s = [1.2, 2.0]
         no_live: false,
         live_prefix: Some(prefix.clone()),
         rt_priority: 80,
+        estimator: "ukf".into(),
+        params: None,
     };
     let mut opts = bench.template(spec, text.into()).unwrap();
     opts.output = dir.path().join("live.mcap");
@@ -59,6 +61,7 @@ validation_s = [1.2, 2.0]
     let mut last_cycle = None;
     let mut n = 0;
     let mut kinds = Vec::new();
+    let (mut se2, mut ne) = (0.0, 0usize);
     while !session.is_finished() || n == 0 {
         while let Some(s) = sub.receive().unwrap() {
             assert!(s.is_compatible());
@@ -71,6 +74,12 @@ validation_s = [1.2, 2.0]
             }
             if s.phase != ExperimentPhase::Finished as u32 {
                 assert!(s.q2_optical.is_finite() && s.q1_hall.is_finite() && s.gyro[2].is_finite());
+                // The online UKF runs in the cycle; after 0.5 s it tracks the Hall benchmark.
+                assert_eq!(s.estimate_valid, 1, "no estimate in cycle {}", s.cycle);
+                if s.cycle > 500 {
+                    se2 += (s.estimate_q1 - s.q1_hall).powi(2);
+                    ne += 1;
+                }
             }
             n += 1;
         }
@@ -85,6 +94,13 @@ validation_s = [1.2, 2.0]
     let report = session.join().unwrap().unwrap();
     assert!(report.outcome.fault.is_none());
     assert!(n > 200, "{n} live samples received");
+    let rmse_deg = (se2 / ne.max(1) as f64).sqrt().to_degrees();
+    assert!(
+        ne > 100 && rmse_deg < 0.5,
+        "UKF q1 RMSE vs Hall {rmse_deg:.3}° over {ne} samples"
+    );
+    let cost = report.filter_cost.expect("the filter ran");
+    assert!(cost.count() > 1000);
     for p in ["ramp_in", "identification", "validation", "ramp_out"] {
         assert!(phases.contains(p), "phase {p} not seen: {phases:?}");
     }

@@ -190,6 +190,8 @@ components = [
         no_live: false,
         live_prefix: Some(prefix.clone()),
         rt_priority: 80,
+        estimator: "ukf".into(),
+        params: None,
     };
     let mut opts = bench.template(spec, text)?;
     opts.output = dir.join(format!("bench-{subs}.mcap"));
@@ -266,6 +268,9 @@ components = [
         "bare_missed": bare_late, "bare_skipped": bare_skipped, "bare_cycles": bare_h.count(),
         "work_us": {"p50": q(&o.stats.work, 0.5), "p99": q(&o.stats.work, 0.99),
             "p999": q(&o.stats.work, 0.999), "max": o.stats.work.max_ns() as f64 * 1e-3},
+        "filter_cost_us": report.filter_cost.as_ref().map(|h| json!({
+            "p50": q(h, 0.5), "p99": q(h, 0.99), "p999": q(h, 0.999), "max": h.max_ns() as f64 * 1e-3,
+        })),
         "live_latency_us": {"n": lat.len(), "p50": pct(&mut lat, 0.5), "p99": pct(&mut lat, 0.99)},
         "cpu_percent": {"daemon": daemon_cpu, "control": cpu("leg-control"),
             "logger": cpu("leg-logger"), "recorder": cpu("leg-recorder"), "io": cpu("io"), "sim": cpu("sim"),
@@ -333,6 +338,15 @@ pub fn run(a: &BenchDaemonArgs) -> Result<()> {
             f(&w["p999"]),
             f(&w["max"])
         );
+        if let Some(fc) = r["filter_cost_us"].as_object() {
+            println!(
+                "  online UKF per cycle p50 {:>8.1} µs  p99 {:>8.1}  p99.9 {:>9.1}  max {:>9.1} µs",
+                f(&fc["p50"]),
+                f(&fc["p99"]),
+                f(&fc["p999"]),
+                f(&fc["max"])
+            );
+        }
         let l = &r["live_latency_us"];
         if r["subscribers"].as_u64() != Some(0) {
             println!(

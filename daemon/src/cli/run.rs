@@ -58,6 +58,13 @@ pub struct BenchArgs {
     /// SCHED_FIFO priority of the control thread (used when permitted).
     #[arg(long, default_value_t = 80)]
     pub rt_priority: i32,
+    /// Online estimator of the pivot angle in the cycle: `ukf`, `ekf` or `off`.
+    #[arg(long, default_value = "ukf")]
+    pub estimator: String,
+    /// Identified parameters for the estimator (`leg identify --json` report); default: the rig's
+    /// nominal values, with a warning.
+    #[arg(long)]
+    pub params: Option<PathBuf>,
 }
 
 impl BenchArgs {
@@ -115,6 +122,16 @@ impl BenchArgs {
             injections: Vec::new(),
             stall_limit_ms: self.stall_limit_ms,
             rt_priority: self.rt_priority,
+            estimator: match self.estimator.as_str() {
+                "off" | "none" => None,
+                id => Some(crate::session::EstimatorOptions {
+                    kind: leg_estimator::online::FilterKind::from_id(id).ok_or_else(|| {
+                        anyhow!("--estimator must be ukf, ekf or off, got {id:?}")
+                    })?,
+                    sensors: leg_estimator::online::SensorSet::All,
+                    params: self.params.clone(),
+                }),
+            },
         })
     }
 }

@@ -188,8 +188,10 @@ fn render(s: &LiveState, last_event: Option<&LiveEvent>) -> Vec<String> {
     ];
     lines.push(if s.estimate_valid != 0 {
         format!(
-            "estimate q1 {:>8.2}°  q2 {:>8.2}°  q̇1 {:>8.3} rad/s  q̇2 {:>8.3} rad/s",
+            "estimate q1 {:>8.2}° (Hall {:>8.2}°, error {:>6.3}°)  q2 {:>8.2}°  q̇1 {:>8.3} rad/s  q̇2 {:>8.3} rad/s",
             deg(s.estimate_q1),
+            deg(s.q1_hall),
+            deg(s.estimate_q1 - s.q1_hall),
             deg(s.estimate_q2),
             s.estimate_dq1,
             s.estimate_dq2

@@ -100,6 +100,20 @@ pub struct SessionOptions {
     pub stall_limit_ms: Option<u32>,
     /// SCHED_FIFO priority to ask for on the control thread.
     pub rt_priority: i32,
+    /// The online estimator of q1 run in the cycle (None: off).
+    pub estimator: Option<EstimatorOptions>,
+}
+
+/// The online estimator the control thread runs.
+#[derive(Debug, Clone)]
+pub struct EstimatorOptions {
+    /// UKF or EKF.
+    pub kind: leg_estimator::online::FilterKind,
+    /// Sensors it uses.
+    pub sensors: leg_estimator::online::SensorSet,
+    /// Identified parameters (`leg identify --json`); the rig's nominal values when `None` or
+    /// unusable (with a warning, recorded in the session).
+    pub params: Option<PathBuf>,
 }
 
 /// Shared with the caller while a session runs: stop it, watch its progress.
@@ -144,6 +158,8 @@ pub struct SessionReport {
     pub rt_warnings: Vec<String>,
     /// Wall time of the control loop [s].
     pub wall_s: f64,
+    /// Cost of the online filter's steps on the control thread (None: no filter ran).
+    pub filter_cost: Option<crate::rt::timing::DurationHistogram>,
 }
 
 impl SessionReport {
@@ -198,6 +214,7 @@ struct Go {
     drive: RtDrive,
     sensor: RtSensor,
     tx: crossbeam_channel::Sender<sink::RtMsg>,
+    filter: Option<sink::OnlineFilter>,
 }
 
 /// Test hook: an injected stall of the control thread.
@@ -439,8 +456,10 @@ pub fn run_session(
                 drive: mut drive_link,
                 sensor: mut sensor_link,
                 tx,
+                filter,
             } = go;
-            let mut sink = RtSink::new(tx, live, events, counters);
+            let with_filter = filter.is_some();
+            let mut sink = RtSink::new(tx, live, events, counters).with_filter(filter);
             sink.started(now_ns(), &experiment_name);
             let mut safety = SafetyLayer::new(safety_cfg);
             let mut hook = StallHook {
@@ -459,7 +478,8 @@ pub fn run_session(
                 &stop,
                 &mut hook,
             );
-            Some((out, drive_link.frames_sent(), setup.warnings))
+            let cost = with_filter.then(|| sink.filter_cost().clone());
+            Some((out, drive_link.frames_sent(), setup.warnings, cost))
         })
         .map_err(|e| SessionError::Thread(format!("starting the control thread: {e}")))?;
     let abort_control = |go_tx: &std::sync::mpsc::Sender<Option<Go>>| {
@@ -577,11 +597,47 @@ pub fn run_session(
 
     // 8. Logger thread and fault injection.
     let (tx, rx) = crossbeam_channel::bounded(16_384);
+    let filter = o.estimator.as_ref().and_then(|e| {
+        use leg_estimator::online::{FilterParams, FilterSettings, OnlineFilter};
+        let (params, warning) = FilterParams::load_or_nominal(e.params.as_deref(), rig, None);
+        if let Some(w) = &warning {
+            tracing::warn!("online estimator: {w}");
+        }
+        let settings = FilterSettings::new(e.kind, e.sensors, rig);
+        recorder.try_record(event(
+            now_ns(),
+            0.0,
+            "estimator",
+            &format!(
+                "{} with {} on {}{}",
+                e.kind.id(),
+                e.sensors.id(),
+                e.params
+                    .as_ref()
+                    .map_or("the rig's nominal β".to_string(), |p| p
+                        .display()
+                        .to_string()),
+                warning.map_or(String::new(), |w| format!(" (warning: {w})"))
+            ),
+        ));
+        match OnlineFilter::new(&params, &settings) {
+            Ok(f) => Some(f),
+            Err(err) => {
+                tracing::warn!("online estimator off: {err}");
+                None
+            }
+        }
+    });
+    let estimator_name = match (&filter, &o.estimator) {
+        (Some(_), Some(e)) => e.kind.id(),
+        _ => "none",
+    };
     let logger = spawn_logger(
         rx,
         drive_rec_rx,
         recorder.clone(),
         LoggerSettings {
+            estimator: estimator_name,
             period_ns,
             rated_knee_nm: rig.motor.rated_knee_torque_nm(),
         },
@@ -612,12 +668,13 @@ pub fn run_session(
         drive: drive_link,
         sensor: sensor_link,
         tx,
+        filter,
     }));
     let joined = control.join();
     // 10. Whatever happened: the drive's safe stop by SDO right away.
     let drive_state = rt.block_on(devs.drive.safe_stop());
     let wall_s = t0.elapsed().as_secs_f64();
-    let (outcome, frames_sent, rt_warnings) = match joined {
+    let (outcome, frames_sent, rt_warnings, filter_cost) = match joined {
         Ok(Some(x)) => x,
         Ok(None) | Err(_) => {
             recorder.try_record(event(now_ns(), 0.0, "fault", "control thread panicked"));
@@ -682,6 +739,7 @@ pub fn run_session(
         sim_drive,
         rt_warnings,
         wall_s,
+        filter_cost,
         outcome,
     })
 }

@@ -16,6 +16,7 @@ use leg_recorder::schema::pb;
 use crate::control::cycle::{CycleRecord, CycleSink, Phase};
 use crate::control::links::DriveFeedback;
 use crate::live::{EventKind, EventPublisher, LiveEvent, LivePublisher, LiveState};
+use crate::rt::timing::DurationHistogram;
 use crate::safety::{FaultCause, Verdict};
 
 /// A message from the control thread to the logger.
@@ -23,6 +24,8 @@ use crate::safety::{FaultCause, Verdict};
 pub enum RtMsg {
     /// One cycle.
     Cycle(CycleRecord),
+    /// The online estimate of a cycle (cycle index, host time [ns], estimate).
+    Estimate(u64, u64, leg_estimator::online::Estimate),
     /// The fault that ended the experiment (sent once, after the cycle's record).
     Fault(CycleRecord, FaultCause),
 }
@@ -82,7 +85,18 @@ pub struct RtSink {
     counters: Arc<SinkCounters>,
     phase: Phase,
     fault_flags: u32,
+    filter: Option<OnlineFilter>,
+    last_imu_seq: Option<u32>,
+    filter_cost: DurationHistogram,
 }
+
+/// The online estimator of q1 run on the control thread, and what it is fed.
+///
+/// Each cycle it gets the measured knee torque (shunt) as input and the optical q2 plus the IMU
+/// (only when the board delivered a new sample) as measurements; its estimate goes to the live
+/// state (next to the Hall benchmark) and to `/estimate/live` in the recording. It costs a few µs
+/// per cycle (measured by `leg bench-daemon`).
+pub use leg_estimator::online::OnlineFilter;
 
 impl RtSink {
     /// A sink sending to `tx`, publishing on `live`/`events` if given (create them on the control
@@ -100,7 +114,38 @@ impl RtSink {
             counters,
             phase: Phase::Preparing,
             fault_flags: 0,
+            filter: None,
+            last_imu_seq: None,
+            filter_cost: DurationHistogram::default(),
         }
+    }
+
+    /// Run `filter` every cycle.
+    pub fn with_filter(mut self, filter: Option<OnlineFilter>) -> Self {
+        self.filter = filter;
+        self
+    }
+
+    /// Cost of the online filter's steps.
+    pub fn filter_cost(&self) -> &DurationHistogram {
+        &self.filter_cost
+    }
+
+    fn estimate(&mut self, rec: &CycleRecord) -> Option<leg_estimator::online::Estimate> {
+        let f = self.filter.as_mut()?;
+        let s = rec.sensor?;
+        let fresh = self.last_imu_seq != Some(s.seq);
+        self.last_imu_seq = Some(s.seq);
+        let meas = leg_estimator::online::Measurement {
+            q2_opt: rec.drive.q2_rad.is_finite().then_some(rec.drive.q2_rad),
+            accel: fresh.then_some([s.accel_m_s2[0], s.accel_m_s2[1]]),
+            gyro_z: fresh.then_some(s.gyro_rad_s[2]),
+        };
+        let t0 = crate::rt::clock::now_ns();
+        let e = f.step(s.tau2_nm, &meas);
+        self.filter_cost
+            .record(crate::rt::clock::now_ns().saturating_sub(t0));
+        Some(e)
     }
 
     fn push(&self, m: RtMsg) {
@@ -142,7 +187,11 @@ impl RtSink {
     }
 }
 
-fn live_state(rec: &CycleRecord, fault_flags: u32) -> LiveState {
+fn live_state(
+    rec: &CycleRecord,
+    fault_flags: u32,
+    est: Option<&leg_estimator::online::Estimate>,
+) -> LiveState {
     let mut s = LiveState {
         time_ns: rec.wake_ns,
         cycle: rec.cycle,
@@ -163,17 +212,29 @@ fn live_state(rec: &CycleRecord, fault_flags: u32) -> LiveState {
     if let Verdict::Torque { clamped: true, .. } = rec.verdict {
         s.fault_flags |= crate::live::fault::TORQUE_LIMIT;
     }
+    if let Some(e) = est {
+        s.estimate_q1 = e.q[0];
+        s.estimate_q2 = e.q[1];
+        s.estimate_dq1 = e.qd[0];
+        s.estimate_dq2 = e.qd[1];
+        s.estimate_valid = 1;
+    }
     s
 }
 
 impl CycleSink for RtSink {
     fn cycle(&mut self, rec: &CycleRecord) {
+        let est = self.estimate(rec);
         if let Some(p) = &mut self.live
-            && p.publish(&live_state(rec, self.fault_flags)).is_err()
+            && p.publish(&live_state(rec, self.fault_flags, est.as_ref()))
+                .is_err()
         {
             self.counters.live_failures.fetch_add(1, Ordering::Relaxed);
         }
         self.push(RtMsg::Cycle(*rec));
+        if let Some(e) = est {
+            self.push(RtMsg::Estimate(rec.cycle, rec.wake_ns, e));
+        }
         if rec.phase != self.phase {
             let mut t = FixedText::new();
             let _ = write!(t, "{} at t = {:.3} s", rec.phase.name(), rec.t_s);
@@ -201,7 +262,7 @@ impl CycleSink for RtSink {
         self.emit(EventKind::Fault, rec, t.as_str());
         // Republish so a live reader sees the fault flags of the final state.
         if let Some(p) = &mut self.live {
-            let _ = p.publish(&live_state(rec, self.fault_flags));
+            let _ = p.publish(&live_state(rec, self.fault_flags, None));
         }
     }
 }
@@ -211,6 +272,8 @@ impl CycleSink for RtSink {
 pub struct LoggerSettings {
     /// Nominal period [ns].
     pub period_ns: u64,
+    /// Name of the online estimator (`ukf`, `ekf`) recorded with its estimates.
+    pub estimator: &'static str,
     /// Knee torque of 1000 ‰ [N·m] (rated motor torque × gear ratio).
     pub rated_knee_nm: f64,
 }
@@ -318,6 +381,18 @@ pub fn spawn_logger(
                             nominal_period_ns: s.period_ns,
                             compute_ns: c.work_ns,
                             overruns: rep.late_cycles,
+                        }));
+                    }
+                    RtMsg::Estimate(cycle, host, e) => {
+                        recorder.try_record(Record::Estimate(pb::LiveEstimate {
+                            seq: cycle,
+                            host_time_ns: host,
+                            estimator: s.estimator.to_string(),
+                            q1_rad: e.q[0],
+                            qd1_rad_s: e.qd[0],
+                            q2_rad: e.q[1],
+                            qd2_rad_s: e.qd[1],
+                            q1_std_rad: e.sigma_q1_rad,
                         }));
                     }
                     RtMsg::Fault(c, cause) => {
