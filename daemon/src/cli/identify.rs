@@ -1,17 +1,22 @@
 //! `leg identify`: identify β1…β9 from a session with every selected method, validate each model by
 //! windowed open-loop simulation against the Hall benchmark, print a Table-3.5-style comparison and
-//! optionally write the JSON report described in `docs/identify.md`.
+//! optionally write the JSON report described in `docs/identify.md`, an HTML report with plots
+//! (`identify_report`) and a URDF of the physical parameters one method implies.
 
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result, bail};
 use clap::Args;
 use leg_estimator::RigConfig;
+use leg_estimator::identify::physical::{KnownGeometry, physical_from_beta, physical_sigma};
 use leg_estimator::identify::validate::{ValidateSettings, Validation, validate};
 use leg_estimator::identify::{Dataset, Estimate, IdentifySettings, Method, Prepared, run_method};
 use leg_estimator::interchange::{InterchangeRow, read_csv_file};
 use leg_estimator::model::leg::{BETA_NAMES, BETA_UNITS};
+use leg_estimator::model::urdf::leg_urdf_with;
 use serde_json::{Value, json};
+
+use super::identify_report::{PhysicalSummary, ReportInput, render};
 
 /// Version tag of the JSON report (`schema` field); bump on incompatible changes.
 pub const JSON_SCHEMA: &str = "leg-identify/1";
@@ -19,7 +24,7 @@ pub const JSON_SCHEMA: &str = "leg-identify/1";
 /// Arguments of `leg identify`.
 #[derive(Debug, Args)]
 pub struct IdentifyArgs {
-    /// Session to identify from (`.csv` interchange file; `.mcap` once the recorder's reader lands).
+    /// Session to identify from: an MCAP recording (`.mcap`) or an interchange CSV (`.csv`).
     pub session: PathBuf,
     /// Rig configuration (TOML) giving l_s and g; defaults to the embedded `configs/rig.toml`.
     #[arg(long)]
@@ -30,12 +35,22 @@ pub struct IdentifyArgs {
     /// Identify on the first FRACTION of SESSION and validate on the rest (default 0.7).
     #[arg(long)]
     pub split: Option<f64>,
-    /// Comma-separated methods: wls_hall, wls_imu, ml_latent (default: all).
+    /// Comma-separated methods: wls_hall, wls_imu, mle_imu, ml_latent, rls, hekf (default: all).
     #[arg(long, value_delimiter = ',')]
     pub methods: Vec<String>,
     /// Write the JSON report here.
     #[arg(long)]
     pub json: Option<PathBuf>,
+    /// Write a self-contained HTML report (tables and plots on the validation data) here.
+    #[arg(long)]
+    pub report: Option<PathBuf>,
+    /// Write a URDF with the physical parameters implied by one method's β̂ here (l1, l2, m1, m2
+    /// from the rig file; see `docs/identify.md`).
+    #[arg(long)]
+    pub urdf: Option<PathBuf>,
+    /// Method whose β̂ goes into the URDF (default: the smallest validation Σe²(q1)).
+    #[arg(long, requires = "urdf")]
+    pub urdf_method: Option<String>,
     /// Re-initialization period W of the validation simulation [s]; 0 = one open-loop run.
     #[arg(long, default_value_t = 1.0)]
     pub window: f64,
@@ -61,7 +76,18 @@ pub struct IdentifyArgs {
 }
 
 /// One method's outcome: its estimate and validation, or why it failed.
-type MethodResult = (Method, Result<(Estimate, Validation), String>);
+pub type MethodResult = (Method, Result<(Estimate, Validation), String>);
+
+/// Index of the successful method with the smallest validation Σe²(q1), if any.
+pub fn best_method(results: &[MethodResult]) -> Option<usize> {
+    results
+        .iter()
+        .enumerate()
+        .filter_map(|(i, (_, r))| r.as_ref().ok().map(|(_, v)| (i, v.q1.sse)))
+        .filter(|(_, sse)| sse.is_finite())
+        .min_by(|a, b| a.1.total_cmp(&b.1))
+        .map(|(i, _)| i)
+}
 
 /// Grid rate for MCAP sessions [Hz].
 pub const MCAP_GRID_HZ: f64 = 1000.0;
@@ -103,6 +129,19 @@ pub fn load_session(path: &Path) -> Result<(Vec<InterchangeRow>, Option<RigConfi
 /// Run `leg identify`.
 pub fn run(args: &IdentifyArgs) -> Result<()> {
     let methods = parse_methods(&args.methods)?;
+    let urdf_method = args
+        .urdf_method
+        .as_deref()
+        .map(|s| parse_methods(&[s.to_string()]).map(|v| v[0]))
+        .transpose()?;
+    if let Some(m) = urdf_method
+        && !methods.contains(&m)
+    {
+        bail!(
+            "--urdf-method {} is not among the selected --methods",
+            m.id()
+        );
+    }
     let (rows, session_rig) = load_session(&args.session)?;
     let rig = match (&args.rig, session_rig) {
         (Some(p), _) => RigConfig::load(p)?,
@@ -174,6 +213,34 @@ pub fn run(args: &IdentifyArgs) -> Result<()> {
     bar.finish_and_clear();
 
     print_table(&results, &vset, p_val.len(), p_val.ts);
+    let best = best_method(&results);
+    let physical = if args.urdf.is_some() || args.report.is_some() {
+        let pick = match urdf_method {
+            Some(m) => results.iter().position(|(x, _)| *x == m),
+            None => best,
+        };
+        match pick.map(|i| &results[i]) {
+            Some((m, Ok((e, _)))) => Some(
+                physical_from_beta(&e.beta, &KnownGeometry::from_params(&rig.leg.params()))
+                    .map(|params| PhysicalSummary {
+                        method: *m,
+                        sigma: physical_sigma(&params, &e.sigma),
+                        implied_l1_m: e.consistency.implied_l1_m,
+                        params,
+                    })
+                    .map_err(|err| {
+                        anyhow::anyhow!("physical parameters from {}: {err}", m.label())
+                    }),
+            ),
+            Some((m, Err(err))) => Some(Err(anyhow::anyhow!(
+                "--urdf-method {}: the method failed: {err}",
+                m.id()
+            ))),
+            None => None,
+        }
+    } else {
+        None
+    };
     if let Some(out) = &args.json {
         let report = json!({
             "schema": JSON_SCHEMA,
@@ -199,10 +266,102 @@ pub fn run(args: &IdentifyArgs) -> Result<()> {
         std::fs::write(out, text + "\n").with_context(|| format!("writing {}", out.display()))?;
         eprintln!("wrote {}", out.display());
     }
+    if let Some(out) = &args.report {
+        let validation = match &args.validate {
+            Some(p) => format!("session {}", p.display()),
+            None => format!(
+                "the last {:.0} % of the session",
+                100.0 * (1.0 - args.split.unwrap_or(0.7))
+            ),
+        };
+        let html = render(&ReportInput {
+            session: &args.session.display().to_string(),
+            validation: &validation,
+            p_val: &p_val,
+            vset: &vset,
+            results: &results,
+            best,
+            physical: physical
+                .as_ref()
+                .map(|r| r.as_ref().cloned().map_err(|e| format!("{e:#}"))),
+        });
+        std::fs::write(out, html).with_context(|| format!("writing {}", out.display()))?;
+        eprintln!("wrote {}", out.display());
+    }
+    if let Some(out) = &args.urdf {
+        let ph = match physical {
+            Some(r) => r?,
+            None => bail!("--urdf: no method succeeded"),
+        };
+        let text = urdf_text(&ph, &rig, &args.session);
+        std::fs::write(out, text).with_context(|| format!("writing {}", out.display()))?;
+        eprintln!(
+            "wrote {} (physical parameters from {})",
+            out.display(),
+            ph.method.label()
+        );
+    }
     if results.iter().all(|(_, r)| r.is_err()) {
         bail!("every method failed");
     }
     Ok(())
+}
+
+/// The URDF document for `ph`, with the assumptions behind it in an XML comment. Negative friction
+/// estimates are written as 0 in the `<dynamics>` tags (simulators reject negative values).
+fn urdf_text(ph: &PhysicalSummary, rig: &RigConfig, session: &Path) -> String {
+    let p = &ph.params;
+    let mut q = *p;
+    let mut clamped = Vec::new();
+    for (name, v) in [
+        ("viscous pivot (damping)", &mut q.viscous_pivot),
+        ("viscous knee (damping)", &mut q.viscous_knee),
+        ("Coulomb pivot (friction)", &mut q.coulomb_pivot),
+        ("Coulomb knee (friction)", &mut q.coulomb_knee),
+    ] {
+        if *v < 0.0 {
+            clamped.push(format!("{name} {:e}", *v));
+            *v = 0.0;
+        }
+    }
+    let comment = format!(
+        "Written by `leg identify` from {session}, method {label} ({id}).\n\
+         Physical parameters implied by the identified base parameters beta1..beta9 (thesis (3.85)).\n\
+         beta cannot separate every physical parameter: l1, l2, m1 and m2 are taken from the rig file\n\
+         ({rig}: l1 = {l1} m, l2 = {l2} m, m1 = {m1} kg, m2 = {m2} kg) and the rest solved from beta:\n\
+         \x20 lc2 = beta5/m2, I2 = beta2 - m2 lc2^2, lc1 = (beta4 - m2 l1)/m1, I1 = beta1 - m2 l1^2 - m1 lc1^2\n\
+         (I1, I2 about each link's centre of mass; written isotropic, only the pivot-axis component matters).\n\
+         beta3 (= m2 l1 lc2) is not used; beta3/beta5 = {il1:.4} m (equals l1 for a consistent estimate).\n\
+         Results: lc1 = {lc1:.6} m (sigma {s0:.2e}), I1 = {i1:.6e} kg m^2 (sigma {s1:.2e}),\n\
+         \x20 lc2 = {lc2:.6} m (sigma {s2:.2e}), I2 = {i2:.6e} kg m^2 (sigma {s3:.2e});\n\
+         \x20 sigma: first-order propagation of the estimator's sigma(beta), beta errors taken as independent.\n\
+         Joint <dynamics>: damping = viscous friction beta6 (pivot) / beta7 (knee) [N m s/rad],\n\
+         \x20 friction = Coulomb friction beta8 / beta9 [N m]{clamp}.\n\
+         Frames: plane x -> X, y -> Z; joint axes (0,-1,0); links hang along -Z at q = 0; gravity (0,0,-g).",
+        session = session.display(),
+        label = ph.method.label(),
+        id = ph.method.id(),
+        rig = rig.name,
+        l1 = p.l1,
+        l2 = p.l2,
+        m1 = p.m1,
+        m2 = p.m2,
+        il1 = ph.implied_l1_m,
+        lc1 = p.lc1,
+        i1 = p.i1,
+        lc2 = p.lc2,
+        i2 = p.i2,
+        s0 = ph.sigma[0],
+        s1 = ph.sigma[1],
+        s2 = ph.sigma[2],
+        s3 = ph.sigma[3],
+        clamp = if clamped.is_empty() {
+            String::new()
+        } else {
+            format!("; negative estimates written as 0: {}", clamped.join(", "))
+        },
+    );
+    leg_urdf_with(&q, "leg", Some(&comment), true)
 }
 
 fn parse_methods(list: &[String]) -> Result<Vec<Method>> {

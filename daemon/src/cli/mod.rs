@@ -8,6 +8,7 @@ pub mod estimate;
 pub mod excite;
 pub mod export;
 pub mod identify;
+pub mod identify_report;
 pub mod import;
 pub mod inspect;
 pub mod live_demo;

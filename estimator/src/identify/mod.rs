@@ -23,6 +23,7 @@ pub mod filter;
 pub mod hekf;
 pub mod latent;
 pub mod mle_imu;
+pub mod physical;
 pub mod prepare;
 pub mod regressor;
 pub mod rls;

@@ -106,15 +106,7 @@ pub fn validate(beta: &Beta, p: &Prepared, s: &ValidateSettings) -> Validation {
         n.max(1)
     };
     let vs = s.coulomb_smoothing_rad_s.max(1e-9);
-    let accel = |q: &Vector2<f64>, qd: &Vector2<f64>, u: f64| -> Vector2<f64> {
-        let fr = Vector2::new(
-            beta[5] * qd[0] + beta[7] * (qd[0] / vs).tanh(),
-            beta[6] * qd[1] + beta[8] * (qd[1] / vs).tanh(),
-        );
-        let tau = Vector2::new(0.0, u) - fr;
-        leg.acceleration(beta, q, qd, &tau)
-            .unwrap_or_else(|| Vector2::repeat(f64::NAN))
-    };
+    let accel = |q: &Vector2<f64>, qd: &Vector2<f64>, u: f64| sim_accel(&leg, beta, vs, q, qd, u);
     let mut sim = vec![[f64::NAN; 4]; n];
     let (mut windows, mut failed) = (0, 0);
     let mut start = 0;
@@ -146,27 +138,13 @@ pub fn validate(beta: &Beta, p: &Prepared, s: &ValidateSettings) -> Validation {
     let idx: Vec<usize> = (0..n).filter(|&k| sim[k][0].is_finite()).collect();
     let pick = |f: &dyn Fn(usize) -> f64| idx.iter().map(|&k| f(k)).collect::<Vec<_>>();
     let score = |c: usize, r: &[f64]| ChannelScore::new(&pick(&|k| sim[k][c]), &pick(&|k| r[k]));
-    let bt: [f64; 9] = std::array::from_fn(|i| beta[i]);
-    let (mut t1, mut t2e) = (0.0, 0.0);
-    let mut t2_pred = Vec::with_capacity(n);
-    for k in 0..n {
-        let (s1, c1) = p.q1_hall[k].sin_cos();
-        let x = Sample {
-            s1,
-            c1,
-            qd1: p.qd1_hall[k],
-            qdd1: p.qdd1_hall[k],
-            q2: p.q2[k],
-            qd2: p.qd2[k],
-            qdd2: p.qdd2[k],
-        };
-        let (z1, z2) = rows_vs(&x, p.g, p.coulomb_vs);
-        let a = dot(&z1, &bt);
-        let b = dot(&z2, &bt);
-        t1 += a * a;
-        t2e += (b - p.tau2_f[k]).powi(2);
-        t2_pred.push(b);
-    }
+    let (t1_pred, t2_pred) = predicted_torques(beta, p);
+    let t1: f64 = t1_pred.iter().map(|a| a * a).sum();
+    let t2e: f64 = t2_pred
+        .iter()
+        .zip(&p.tau2_f)
+        .map(|(b, m)| (b - m).powi(2))
+        .sum();
     let nn = n.max(1) as f64;
     Validation {
         window_s: s.window_s.is_finite().then_some(s.window_s),
@@ -181,4 +159,107 @@ pub fn validate(beta: &Beta, p: &Prepared, s: &ValidateSettings) -> Validation {
         tau2_fit_percent: ChannelScore::new(&t2_pred, &p.tau2_f).fit_percent,
         simulated: sim,
     }
+}
+
+/// Accelerations of the validation model: the leg under the knee torque `u` with viscous friction and
+/// Coulomb friction smoothed as F_c·tanh(q̇/v_s); NaN where D is not positive definite.
+fn sim_accel(
+    leg: &Leg,
+    beta: &Beta,
+    vs: f64,
+    q: &Vector2<f64>,
+    qd: &Vector2<f64>,
+    u: f64,
+) -> Vector2<f64> {
+    let fr = Vector2::new(
+        beta[5] * qd[0] + beta[7] * (qd[0] / vs).tanh(),
+        beta[6] * qd[1] + beta[8] * (qd[1] / vs).tanh(),
+    );
+    let tau = Vector2::new(0.0, u) - fr;
+    leg.acceleration(beta, q, qd, &tau)
+        .unwrap_or_else(|| Vector2::repeat(f64::NAN))
+}
+
+/// Torques `beta` predicts on the Hall kinematics of `p` (inverse dynamics Z β): the pivot row
+/// (ideally 0, the pivot is unactuated) and the knee row (compare with `p.tau2_f`) [N·m].
+pub fn predicted_torques(beta: &Beta, p: &Prepared) -> (Vec<f64>, Vec<f64>) {
+    let bt: [f64; 9] = std::array::from_fn(|i| beta[i]);
+    (0..p.len())
+        .map(|k| {
+            let (s1, c1) = p.q1_hall[k].sin_cos();
+            let x = Sample {
+                s1,
+                c1,
+                qd1: p.qd1_hall[k],
+                qdd1: p.qdd1_hall[k],
+                q2: p.q2[k],
+                qd2: p.qd2[k],
+                qdd2: p.qdd2[k],
+            };
+            let (z1, z2) = rows_vs(&x, p.g, p.coulomb_vs);
+            (dot(&z1, &bt), dot(&z2, &bt))
+        })
+        .unzip()
+}
+
+/// Per-sample signals of one validated parameter set, for plots (`leg identify --report`).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Traces {
+    /// Time of the validation samples [s].
+    pub t: Vec<f64>,
+    /// Simulated q1 (windowed open loop; NaN in diverged windows) [rad].
+    pub q1_sim: Vec<f64>,
+    /// Simulated q2 [rad].
+    pub q2_sim: Vec<f64>,
+    /// Predicted pivot torque on the Hall kinematics (ideal: 0) [N·m].
+    pub tau1_pred: Vec<f64>,
+    /// Predicted knee torque on the Hall kinematics [N·m].
+    pub tau2_pred: Vec<f64>,
+    /// Accelerometer x_s the IMU model predicts on the simulated trajectory, l_s q̈1 + g sin q1 [m/s²].
+    pub ax_pred: Vec<f64>,
+    /// Accelerometer y_s predicted on the simulated trajectory, l_s q̇1² + g cos q1 [m/s²].
+    pub ay_pred: Vec<f64>,
+    /// Gyroscope z_s predicted on the simulated trajectory, q̇1 + gyro bias [rad/s].
+    pub gz_pred: Vec<f64>,
+}
+
+/// The signals behind a [`Validation`] of `beta` on `p` (as returned by [`validate`] with the same
+/// settings `s`): simulated angles, predicted torques, and the IMU readings the measurement model
+/// predicts on the simulated trajectory (q̈1 from the model's forward dynamics at each simulated
+/// state, `gyro_bias` added to the gyroscope).
+pub fn traces(
+    beta: &Beta,
+    p: &Prepared,
+    s: &ValidateSettings,
+    v: &Validation,
+    gyro_bias: f64,
+) -> Traces {
+    let leg = Leg::new(p.g);
+    let vs = s.coulomb_smoothing_rad_s.max(1e-9);
+    let (tau1_pred, tau2_pred) = predicted_torques(beta, p);
+    let n = p.len().min(v.simulated.len());
+    let mut out = Traces {
+        t: p.t[..n].to_vec(),
+        q1_sim: Vec::with_capacity(n),
+        q2_sim: Vec::with_capacity(n),
+        tau1_pred: tau1_pred[..n].to_vec(),
+        tau2_pred: tau2_pred[..n].to_vec(),
+        ax_pred: Vec::with_capacity(n),
+        ay_pred: Vec::with_capacity(n),
+        gz_pred: Vec::with_capacity(n),
+    };
+    for (k, x) in v.simulated[..n].iter().enumerate() {
+        let (q, qd) = (Vector2::new(x[0], x[1]), Vector2::new(x[2], x[3]));
+        let qdd1 = if x[0].is_finite() {
+            sim_accel(&leg, beta, vs, &q, &qd, p.tau2[k])[0]
+        } else {
+            f64::NAN
+        };
+        out.q1_sim.push(x[0]);
+        out.q2_sim.push(x[1]);
+        out.ax_pred.push(p.l_s * qdd1 + p.g * x[0].sin());
+        out.ay_pred.push(p.l_s * x[2] * x[2] + p.g * x[0].cos());
+        out.gz_pred.push(x[2] + gyro_bias);
+    }
+    out
 }
