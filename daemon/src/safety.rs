@@ -32,6 +32,8 @@ pub struct SafetyConfig {
     pub heartbeat_timeout_ns: u64,
     /// Sensor-board stream watchdog [ns].
     pub sensor_timeout_ns: u64,
+    /// Drive feedback (TPDO) watchdog [ns]: heartbeats alone do not prove the feedback is current.
+    pub feedback_timeout_ns: u64,
     /// A control-thread wake-up later than this is a stall [ns].
     pub stall_limit_ns: u64,
 }
@@ -55,6 +57,7 @@ impl SafetyConfig {
             encoder_disagreement_rad: 0.1,
             heartbeat_timeout_ns,
             sensor_timeout_ns,
+            feedback_timeout_ns: sensor_timeout_ns,
             stall_limit_ns,
         }
     }
@@ -88,6 +91,11 @@ pub struct Observation {
     pub heartbeat_age_ns: u64,
     /// Time since the last sensor-board sample [ns].
     pub sensor_age_ns: u64,
+    /// Time since the drive feedback (TPDOs) was received [ns].
+    pub feedback_age_ns: u64,
+    /// Receive time of the board sample minus that of the drive feedback [s]: the optical angle is
+    /// carried forward by this much (at the drive's speed) before it is compared with the Hall angle.
+    pub stream_skew_s: f64,
     /// An EMCY error code received since the last cycle.
     pub emcy_code: Option<u16>,
     /// The drive's statusword shows a fault (statusword given).
@@ -123,6 +131,11 @@ pub enum FaultCause {
         /// Age of the last sample [ns].
         age_ns: u64,
     },
+    /// No drive feedback (TPDO) within the timeout.
+    FeedbackStale {
+        /// Age of the last feedback [ns].
+        age_ns: u64,
+    },
     /// The control thread woke up later than the stall limit.
     Stall {
         /// Lateness [ns].
@@ -153,6 +166,7 @@ impl FaultCause {
             Self::DriveFault { .. } => "drive_fault",
             Self::HeartbeatLost { .. } => "heartbeat_lost",
             Self::SensorStale { .. } => "sensor_stale",
+            Self::FeedbackStale { .. } => "feedback_stale",
             Self::Stall { .. } => "stall",
             Self::NonFinite { .. } => "non_finite",
             Self::Limit { .. } => "limit",
@@ -168,6 +182,7 @@ impl FaultCause {
             Self::DriveFault { .. } => fault::DRIVE_FAULT,
             Self::HeartbeatLost { .. } => fault::DRIVE_HEARTBEAT,
             Self::SensorStale { .. } => fault::SENSOR_TIMEOUT,
+            Self::FeedbackStale { .. } => fault::DRIVE_FEEDBACK,
             Self::Stall { .. } => fault::CYCLE_STALL,
             Self::Limit { what, .. } if what.starts_with("knee angle") => fault::KNEE_ANGLE_LIMIT,
             Self::Limit { what, .. } if what.starts_with("knee speed") => fault::KNEE_SPEED_LIMIT,
@@ -195,6 +210,13 @@ impl fmt::Display for FaultCause {
                 write!(
                     f,
                     "sensor-board stream stale (no sample for {:.1} ms)",
+                    *age_ns as f64 * 1e-6
+                )
+            }
+            Self::FeedbackStale { age_ns } => {
+                write!(
+                    f,
+                    "drive feedback stale (no TPDO for {:.1} ms)",
                     *age_ns as f64 * 1e-6
                 )
             }
@@ -320,6 +342,11 @@ impl SafetyLayer {
                 age_ns: o.sensor_age_ns,
             });
         }
+        if o.feedback_age_ns > c.feedback_timeout_ns {
+            return Some(FaultCause::FeedbackStale {
+                age_ns: o.feedback_age_ns,
+            });
+        }
         if o.cycle_lateness_ns > c.stall_limit_ns {
             return Some(FaultCause::Stall {
                 lateness_ns: o.cycle_lateness_ns,
@@ -377,9 +404,11 @@ impl SafetyLayer {
         })
         .or_else(|| {
             o.q2_hall_rad.and_then(|h| {
+                // The two streams are received at different times; compare at the Hall sample's time.
+                let carried = o.q2_opt_rad + o.qd2_rad_s * o.stream_skew_s.clamp(-0.05, 0.05);
                 symmetric(
                     "knee optical − Hall disagreement",
-                    o.q2_opt_rad - h,
+                    carried - h,
                     c.encoder_disagreement_rad,
                 )
             })
@@ -411,6 +440,51 @@ mod tests {
             sensor_age_ns: 1_000_000,
             ..Observation::default()
         }
+    }
+
+    #[test]
+    fn stale_drive_feedback_faults_even_with_heartbeats() {
+        let mut s = layer();
+        let o = Observation {
+            feedback_age_ns: 25_000_000,
+            ..ok_obs()
+        };
+        assert_eq!(
+            s.evaluate(0.1, &o),
+            Verdict::Fault {
+                cause: FaultCause::FeedbackStale { age_ns: 25_000_000 },
+                new: true
+            }
+        );
+    }
+
+    #[test]
+    fn encoder_cross_check_compares_at_the_same_instant() {
+        // Knee at 4 rad/s; the board sample was received 30 ms after the drive feedback: the Hall
+        // angle is 0.12 rad ahead of the optical one without being wrong.
+        let moving = Observation {
+            q2_opt_rad: 0.0,
+            qd2_rad_s: 4.0,
+            q2_hall_rad: Some(0.12),
+            stream_skew_s: 0.03,
+            ..ok_obs()
+        };
+        assert!(matches!(
+            layer().evaluate(0.1, &moving),
+            Verdict::Torque { .. }
+        ));
+        // The same angles without the time difference are a real disagreement.
+        let wrong = Observation {
+            stream_skew_s: 0.0,
+            ..moving
+        };
+        assert!(matches!(
+            layer().evaluate(0.1, &wrong),
+            Verdict::Fault {
+                cause: FaultCause::Limit { .. },
+                ..
+            }
+        ));
     }
 
     #[test]
@@ -628,6 +702,10 @@ mod tests {
                 fault::DRIVE_HEARTBEAT,
             ),
             (FaultCause::SensorStale { age_ns: 0 }, fault::SENSOR_TIMEOUT),
+            (
+                FaultCause::FeedbackStale { age_ns: 0 },
+                fault::DRIVE_FEEDBACK,
+            ),
             (FaultCause::Stall { lateness_ns: 0 }, fault::CYCLE_STALL),
             (FaultCause::NonFinite { what: "" }, fault::OTHER),
             (lim("knee angle (Hall)"), fault::KNEE_ANGLE_LIMIT),

@@ -162,6 +162,15 @@ pub fn run_experiment(
             } else {
                 wake_ns.saturating_sub(start)
             },
+            feedback_age_ns: if fb.rx_ns != 0 {
+                wake_ns.saturating_sub(fb.rx_ns)
+            } else {
+                wake_ns.saturating_sub(start)
+            },
+            stream_skew_s: match sample {
+                Some(s) if fb.rx_ns != 0 => (s.rx_ns as f64 - fb.rx_ns as f64) * 1e-9,
+                _ => 0.0,
+            },
             emcy_code: fb.emcy_code,
             drive_fault_statusword: fb.fault.then_some(fb.statusword),
             cycle_lateness_ns: wake.lateness_ns,

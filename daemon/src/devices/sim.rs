@@ -258,6 +258,11 @@ impl SimBench {
         let runtime = tokio::runtime::Builder::new_multi_thread()
             .worker_threads(1)
             .thread_name("leg-sim")
+            // The simulated devices stand for hardware with its own CPUs: they must not starve
+            // behind ordinary processes (SCHED_FIFO below the daemon's threads, when permitted).
+            .on_thread_start(|| {
+                let _ = crate::rt::sched::try_fifo(40);
+            })
             .enable_all()
             .build()
             .map_err(|e| DeviceError::Sim(format!("starting the simulation runtime: {e}")))?;

@@ -218,11 +218,13 @@ pub mod fault {
     pub const STOP_REQUEST: u32 = 1 << 8;
     /// The drive reported a fault state (CiA 402 statusword).
     pub const DRIVE_FAULT: u32 = 1 << 9;
+    /// The drive's feedback (TPDOs) stopped arriving.
+    pub const DRIVE_FEEDBACK: u32 = 1 << 10;
     /// Any other fault; the event record's text says which.
     pub const OTHER: u32 = 1 << 31;
 
     /// Names of the known bits, for display.
-    pub const NAMES: [(u32, &str); 11] = [
+    pub const NAMES: [(u32, &str); 12] = [
         (TORQUE_LIMIT, "torque_limit"),
         (KNEE_ANGLE_LIMIT, "knee_angle_limit"),
         (KNEE_SPEED_LIMIT, "knee_speed_limit"),
@@ -233,6 +235,7 @@ pub mod fault {
         (CYCLE_STALL, "cycle_stall"),
         (STOP_REQUEST, "stop_request"),
         (DRIVE_FAULT, "drive_fault"),
+        (DRIVE_FEEDBACK, "drive_feedback"),
         (OTHER, "other"),
     ];
 
