@@ -141,7 +141,10 @@ fn run(
     let mut safety = SafetyLayer::new(safety_cfg);
     let mut sink = Sink::default();
     let outcome = run_experiment(
-        LoopConfig { period_ns: MS },
+        LoopConfig {
+            period_ns: MS,
+            compensate_stream_skew: false,
+        },
         seconds,
         &ctl,
         &mut safety,

@@ -14,6 +14,14 @@ fn leg() -> Command {
     Command::new(env!("CARGO_BIN_EXE_leg"))
 }
 
+/// Sessions run at 1 kHz with real-time threads; nine of them at once on a 2-core machine (the test
+/// harness's default parallelism) measure the machine, not the daemon. One at a time.
+static ONE_AT_A_TIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
+fn serial() -> std::sync::MutexGuard<'static, ()> {
+    ONE_AT_A_TIME.lock().unwrap_or_else(|p| p.into_inner())
+}
+
 /// A multisine torque experiment of `seconds` (validation = last 30 %).
 fn experiment(dir: &Path, name: &str, seconds: f64, amplitude_scale: f64) -> PathBuf {
     let v0 = seconds * 0.7;
@@ -114,6 +122,7 @@ fn assert_fault_path(r: &Run, out: &Path, code: &str) {
 
 #[test]
 fn lockstep_session_records_every_step_and_is_identifiable() {
+    let _serial = serial();
     let dir = tempfile::tempdir().unwrap();
     let exp = experiment(dir.path(), "clean", 4.0, 1.0);
     let out = dir.path().join("clean.mcap");
@@ -189,6 +198,7 @@ fn lockstep_session_records_every_step_and_is_identifiable() {
 
 #[test]
 fn experiment_beyond_the_limits_is_refused_before_any_torque() {
+    let _serial = serial();
     let dir = tempfile::tempdir().unwrap();
     let exp = experiment(dir.path(), "violent", 2.0, 30.0);
     let out = dir.path().join("violent.mcap");
@@ -208,6 +218,7 @@ fn experiment_beyond_the_limits_is_refused_before_any_torque() {
 
 #[test]
 fn sensor_board_line_closed_mid_experiment() {
+    let _serial = serial();
     let dir = tempfile::tempdir().unwrap();
     let exp = experiment(dir.path(), "close", 4.0, 1.0);
     let out = dir.path().join("close.mcap");
@@ -217,6 +228,7 @@ fn sensor_board_line_closed_mid_experiment() {
 
 #[test]
 fn garbage_on_the_sensor_line() {
+    let _serial = serial();
     let dir = tempfile::tempdir().unwrap();
     let exp = experiment(dir.path(), "garbage", 4.0, 1.0);
     let out = dir.path().join("garbage.mcap");
@@ -237,6 +249,7 @@ fn garbage_on_the_sensor_line() {
 
 #[test]
 fn drive_heartbeat_stops() {
+    let _serial = serial();
     let dir = tempfile::tempdir().unwrap();
     let exp = experiment(dir.path(), "heartbeat", 4.0, 1.0);
     let out = dir.path().join("hb.mcap");
@@ -246,6 +259,7 @@ fn drive_heartbeat_stops() {
 
 #[test]
 fn drive_emergency() {
+    let _serial = serial();
     let dir = tempfile::tempdir().unwrap();
     let exp = experiment(dir.path(), "emcy", 4.0, 1.0);
     let out = dir.path().join("emcy.mcap");
@@ -259,6 +273,7 @@ fn drive_emergency() {
 
 #[test]
 fn injected_50ms_stall_in_real_time_ends_through_the_fault_path() {
+    let _serial = serial();
     let dir = tempfile::tempdir().unwrap();
     let exp = experiment(dir.path(), "stall", 4.0, 1.0);
     let out = dir.path().join("stall.mcap");
@@ -281,6 +296,7 @@ fn wait_for(path: &Path, what: &str, timeout: Duration) {
 
 #[test]
 fn sigterm_ends_the_experiment_the_same_orderly_way() {
+    let _serial = serial();
     let dir = tempfile::tempdir().unwrap();
     let exp = experiment(dir.path(), "term", 20.0, 1.0);
     let out = dir.path().join("term.mcap");
@@ -319,6 +335,7 @@ fn sigterm_ends_the_experiment_the_same_orderly_way() {
 
 #[test]
 fn sigkill_leaves_a_recoverable_recording() {
+    let _serial = serial();
     let dir = tempfile::tempdir().unwrap();
     let exp = experiment(dir.path(), "kill", 20.0, 1.0);
     let out = dir.path().join("kill.mcap");

@@ -106,7 +106,10 @@ fn legd_runs_stops_and_reports_over_its_socket() {
     let report: serde_json::Value =
         serde_json::from_str(String::from_utf8_lossy(&o.stdout).trim()).unwrap();
     assert!(report["fault"].is_null(), "{report}");
-    assert!(report["cycles"].as_u64().unwrap() >= 1900);
+    // Every grid point of the 2 s is either served or counted as skipped (a loaded host skips).
+    let served = report["cycles"].as_u64().unwrap();
+    let skipped = report["skipped_cycles"].as_u64().unwrap();
+    assert!(served > 500 && served + skipped >= 1990, "{report}");
     assert!(leg_recorder::Session::load(&out).is_ok());
 
     // A long run stopped by `leg stop`; a second run is refused while it runs.

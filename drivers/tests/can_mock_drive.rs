@@ -594,12 +594,13 @@ async fn rpdo_deadline_stops_the_motor_when_set_points_stop() {
     );
     drive.enable_operation().await.unwrap();
     let cyc = drive.cyclic();
+    let mut stopped = Instant::now();
     for _ in 0..20 {
         cyc.send_torque(0.3).unwrap();
+        stopped = Instant::now();
         tokio::time::sleep(Duration::from_millis(5)).await;
     }
     assert_eq!(mock.with(|d| d.state()), State::OperationEnabled);
-    let stopped = Instant::now();
     // Set-points stop. Within the deadline (plus a margin for the scheduler) the drive faults.
     let emcy = tokio::time::timeout(Duration::from_secs(2), async {
         loop {
@@ -614,7 +615,8 @@ async fn rpdo_deadline_stops_the_motor_when_set_points_stop() {
     .expect("an EMCY");
     let after = stopped.elapsed();
     assert_eq!(emcy, leg_drivers::mock::drive::EMCY_RPDO_TIMEOUT);
-    assert!(after >= Duration::from_millis(55), "fired early: {after:?}");
+    // Counted from the drive's receipt of the last set-point, which is after its sending.
+    assert!(after >= Duration::from_millis(59), "fired early: {after:?}");
     assert_eq!(mock.with(|d| d.state()), State::Fault);
     // A SYNC now steps the plant with zero torque.
     master

@@ -85,6 +85,10 @@ impl StopFlag {
 pub struct LoopConfig {
     /// Cycle period [ns] (1 ms = 1 kHz).
     pub period_ns: u64,
+    /// Carry the optical knee angle forward by the difference of the streams' receive times before
+    /// the encoder cross-check (real time). Off in lock-step simulation, where the plant moves one
+    /// step per SYNC whatever the wall clock says, so receive-time differences are not motion.
+    pub compensate_stream_skew: bool,
 }
 
 /// How an experiment ended.
@@ -168,7 +172,9 @@ pub fn run_experiment(
                 wake_ns.saturating_sub(start)
             },
             stream_skew_s: match sample {
-                Some(s) if fb.rx_ns != 0 => (s.rx_ns as f64 - fb.rx_ns as f64) * 1e-9,
+                Some(s) if fb.rx_ns != 0 && cfg.compensate_stream_skew => {
+                    (s.rx_ns as f64 - fb.rx_ns as f64) * 1e-9
+                }
                 _ => 0.0,
             },
             emcy_code: fb.emcy_code,

@@ -468,7 +468,10 @@ pub fn run_session(
             };
             thread_start.store(now_ns(), Ordering::Release);
             let out = run_experiment(
-                LoopConfig { period_ns },
+                LoopConfig {
+                    period_ns,
+                    compensate_stream_skew: !lockstep,
+                },
                 duration,
                 &controller,
                 &mut safety,
