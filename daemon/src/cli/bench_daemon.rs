@@ -126,7 +126,20 @@ fn bare_loop(stop: Arc<AtomicBool>, period_ns: u64, prio: i32) -> (DurationHisto
     (h, late, skipped)
 }
 
-fn subscriber(cfg: LiveConfig, stop: Arc<AtomicBool>) -> Vec<u64> {
+fn subscriber(
+    cfg: LiveConfig,
+    stop: Arc<AtomicBool>,
+    counters: Arc<crate::session::sink::SinkCounters>,
+) -> Vec<u64> {
+    // Attach once the experiment runs. (Eight clients retrying to open the service every few ms
+    // during the session's start-up coincided with SDO time-outs while enabling the drive in a
+    // second session of the same process; not understood yet, see docs/performance.md.)
+    while counters.cycles.load(Ordering::Relaxed) == 0 {
+        if stop.load(Ordering::Relaxed) {
+            return Vec::new();
+        }
+        std::thread::sleep(Duration::from_millis(2));
+    }
     let sub = loop {
         if stop.load(Ordering::Relaxed) {
             return Vec::new();
@@ -205,12 +218,13 @@ components = [
             .spawn(move || bare_loop(stop, period_ns, 80))?
     };
     let live_cfg = LiveConfig::with_prefix(prefix);
+    let ctl = SessionControl::default();
     let subs_h: Vec<_> = (0..subs)
         .map(|_| {
-            let (c, s) = (live_cfg.clone(), stop.clone());
+            let (c, s, k) = (live_cfg.clone(), stop.clone(), ctl.counters.clone());
             std::thread::Builder::new()
                 .name("live-sub".into())
-                .spawn(move || subscriber(c, s))
+                .spawn(move || subscriber(c, s, k))
         })
         .collect::<std::io::Result<_>>()?;
     let cpu_stop = Arc::new(AtomicBool::new(false));
@@ -219,7 +233,6 @@ components = [
         std::thread::spawn(move || cpu_sampler(s))
     };
     let wall0 = std::time::Instant::now();
-    let ctl = SessionControl::default();
     let report: SessionReport = run_session(&opts, rt.handle(), &ctl)?;
     let wall = wall0.elapsed().as_secs_f64();
     cpu_stop.store(true, Ordering::Relaxed);

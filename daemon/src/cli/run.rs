@@ -239,13 +239,14 @@ fn identify(recording: &Path, experiment: &Path) -> Result<()> {
     super::identify::run(&w.a)
 }
 
-/// The I/O runtime: one worker (the load is many small events; a second worker only adds wake-ups
-/// between the two), at SCHED_FIFO 20 below the control thread when permitted (it delivers the
-/// cycle's data; behind ordinary processes it would starve it on a loaded machine).
+/// The I/O runtime: two workers, at SCHED_FIFO 20 below the control thread when permitted (they
+/// deliver the cycle's data; behind ordinary processes they would starve it on a loaded machine).
+/// One worker would save wake-ups, but then start-up SDO transfers timed out now and then on this
+/// machine, so two it is.
 pub fn io_runtime(control_priority: i32) -> Result<tokio::runtime::Runtime> {
     let prio = (control_priority - 20).max(1);
     tokio::runtime::Builder::new_multi_thread()
-        .worker_threads(1)
+        .worker_threads(2)
         .thread_name("leg-io")
         .on_thread_start(move || {
             let _ = crate::rt::sched::try_fifo(prio);
