@@ -110,3 +110,81 @@ fn identify_rejects_unknown_methods_and_formats() {
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("unsupported session format"));
 }
+
+#[test]
+fn constrain_makes_every_estimate_consistent_and_keeps_the_original() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let csv = dir.path().join("s.csv");
+    // A pivot without friction: the true β6 = β8 = 0, so noisy estimates land on either side of 0.
+    let rig = dir.path().join("frictionless-pivot.toml");
+    std::fs::write(
+        &rig,
+        "[leg]\nviscous_pivot_nm_s_rad = 0.0\ncoulomb_pivot_nm = 0.0\n",
+    )
+    .expect("rig");
+    assert!(
+        leg()
+            .args(["sim", "--seconds", "6", "--seed", "9", "--rig"])
+            .arg(&rig)
+            .arg("-o")
+            .arg(&csv)
+            .status()
+            .expect("sim")
+            .success()
+    );
+    let report = |extra: &[&str]| -> serde_json::Value {
+        let json = dir.path().join("r.json");
+        let out = leg()
+            .arg("identify")
+            .arg(&csv)
+            .args([
+                "--split",
+                "0.6",
+                "--methods",
+                "wls_hall,wls_imu,rls,hekf",
+                "--json",
+            ])
+            .arg(&json)
+            .args(extra)
+            .output()
+            .expect("identify");
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        serde_json::from_str(&std::fs::read_to_string(&json).expect("json")).expect("JSON")
+    };
+    let free = report(&[]);
+    let inconsistent: Vec<usize> = free["methods"]
+        .as_array()
+        .expect("methods")
+        .iter()
+        .enumerate()
+        .filter(|(_, m)| m["consistency"]["consistent"] == false)
+        .map(|(i, _)| i)
+        .collect();
+    // With zero pivot friction some estimate comes out negative (deterministic for this seed);
+    // without one this test would prove nothing.
+    assert!(
+        !inconsistent.is_empty(),
+        "no inconsistent estimate to constrain: {free}"
+    );
+    let con = report(&["--constrain"]);
+    assert_eq!(con["constrained"], true);
+    for (i, m) in con["methods"]
+        .as_array()
+        .expect("methods")
+        .iter()
+        .enumerate()
+    {
+        assert_eq!(m["consistency"]["consistent"], true, "{m}");
+        if inconsistent.contains(&i) {
+            assert_eq!(m["beta_unconstrained"], free["methods"][i]["beta"], "{m}");
+            assert_ne!(m["beta"], free["methods"][i]["beta"]);
+        } else {
+            assert!(m["beta_unconstrained"].is_null());
+            assert_eq!(m["beta"], free["methods"][i]["beta"]);
+        }
+    }
+}

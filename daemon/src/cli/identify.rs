@@ -73,6 +73,12 @@ pub struct IdentifyArgs {
     /// Do not estimate a gyro bias in ml_latent.
     #[arg(long)]
     pub no_gyro_bias: bool,
+    /// Constrain every estimate to physical consistency: the nearest consistent β in the estimate's
+    /// own σ metric (positive inertias, D positive definite over the visited knee range, non-negative
+    /// mass moments and friction). Validation then uses the constrained β; the JSON keeps the
+    /// unconstrained one as `beta_unconstrained`.
+    #[arg(long)]
+    pub constrain: bool,
 }
 
 /// One method's outcome: its estimate and validation, or why it failed.
@@ -198,16 +204,29 @@ pub fn run(args: &IdentifyArgs) -> Result<()> {
         Prepared::new(&valid, &settings.prep).context("preprocessing the validation data")?;
 
     let mut results: Vec<MethodResult> = Vec::new();
+    let mut unconstrained: Vec<Option<leg_estimator::model::leg::Beta>> = Vec::new();
     let bar = indicatif::ProgressBar::new(methods.len() as u64);
+    let c_max = leg_estimator::identify::constrain::max_cos2(&p_id);
     for &m in &methods {
         bar.set_message(m.label());
+        let mut original = None;
         let r = run_method(m, &p_id, &settings)
-            .map(|e| {
+            .map(|mut e| {
+                if args.constrain {
+                    let (b, changed) =
+                        leg_estimator::identify::constrain::constrain(&e.beta, &e.sigma, c_max);
+                    if changed {
+                        original = Some(e.beta);
+                        e.beta = b;
+                        e.consistency = leg_estimator::identify::Consistency::check(&b, &p_id);
+                    }
+                }
                 let v = validate(&e.beta, &p_val, &vset);
                 (e, v)
             })
             .map_err(|e| e.to_string());
         results.push((m, r));
+        unconstrained.push(original);
         bar.inc(1);
     }
     bar.finish_and_clear();
@@ -260,7 +279,12 @@ pub fn run(args: &IdentifyArgs) -> Result<()> {
             },
             "beta_names": BETA_NAMES,
             "beta_units": BETA_UNITS,
-            "methods": results.iter().map(|(m, r)| method_json(*m, r)).collect::<Vec<_>>(),
+            "constrained": args.constrain,
+            "methods": results
+                .iter()
+                .zip(&unconstrained)
+                .map(|((m, r), u)| method_json(*m, r, u.as_ref()))
+                .collect::<Vec<_>>(),
         });
         let text = serde_json::to_string_pretty(&report)?;
         std::fs::write(out, text + "\n").with_context(|| format!("writing {}", out.display()))?;
@@ -384,10 +408,16 @@ fn finite(x: f64) -> Value {
     if x.is_finite() { json!(x) } else { Value::Null }
 }
 
-fn method_json(m: Method, r: &Result<(Estimate, Validation), String>) -> Value {
+fn method_json(
+    m: Method,
+    r: &Result<(Estimate, Validation), String>,
+    unconstrained: Option<&leg_estimator::model::leg::Beta>,
+) -> Value {
     match r {
         Err(e) => json!({"id": m.id(), "label": m.label(), "error": e}),
         Ok((e, v)) => json!({
+            "beta_unconstrained": unconstrained
+                .map(|b| b.iter().map(|&x| finite(x)).collect::<Vec<_>>()),
             "id": m.id(),
             "label": m.label(),
             "error": null,

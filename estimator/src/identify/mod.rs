@@ -16,6 +16,7 @@
 //! * `hekf` — hybrid EKF on the state augmented with β (thesis 2.5.3), a comparison method.
 
 pub mod consistency;
+pub mod constrain;
 pub mod dataset;
 pub mod dense;
 pub mod diff;
