@@ -42,6 +42,8 @@ enum Command {
     BenchLive(cli::bench_live::BenchLiveArgs),
     /// Run an experiment: through the daemon, or with `--sim` on the simulated bench in this process.
     Run(cli::run::RunArgs),
+    /// Known-truth studies: `identify` (Monte Carlo, every method) and `walker` (Table 3.3).
+    Study(cli::study::StudyArgs),
     /// Stop the experiment the daemon is running (torque zero, quick stop, recording finalized).
     Stop(cli::run::ClientArgs),
     /// Show what the daemon is doing.
@@ -86,6 +88,7 @@ fn dispatch(cli: &Cli) -> Result<()> {
         Command::LiveDemo(a) => cli::live_demo::run(a),
         Command::Drive(a) => cli::drive::run(a),
         Command::Run(a) => cli::run::run(a),
+        Command::Study(a) => cli::study::run(a),
         Command::Stop(a) => cli::run::stop(a),
         Command::Status(a) => cli::run::status(a),
     }

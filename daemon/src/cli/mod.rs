@@ -15,4 +15,5 @@ pub mod live_demo;
 pub mod recover;
 pub mod run;
 pub mod sim;
+pub mod study;
 pub mod watch;
