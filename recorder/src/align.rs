@@ -176,6 +176,15 @@ pub fn align(session: &Session, rate_hz: f64) -> Result<AlignedDataset, Recorder
     let sg = stream_gaps(Topic::SensorBoard.name(), &sb, Some(&sseq));
     let dg = stream_gaps(Topic::DriveFeedback.name(), &dt, Some(&dseq));
 
+    // On the lock-step simulated bench every SYNC produces exactly one board sample and one TPDO set
+    // (the daemon records `pairing = one_to_one`): pair them by order. Receive times cannot tell which
+    // answer belongs to which SYNC when one path is slower than half a period.
+    let one_to_one = sensors.len() == drive.len()
+        && session
+            .metadata
+            .get("session")
+            .and_then(|m| m.get("pairing"))
+            .is_some_and(|p| p == "one_to_one");
     let s_tol = (sg.nominal_period_s * 0.25e9) as u64;
     let s_stale = (sg.nominal_period_s * 1.5e9) as u64;
     let d_stale = (dg.nominal_period_s * 0.75e9) as u64;
@@ -207,12 +216,19 @@ pub fn align(session: &Session, rate_hz: f64) -> Result<AlignedDataset, Recorder
         let s = sensors[i];
         // The drive feedback received nearest in host time to this sample (both answer the same
         // SYNC on a synchronous bench).
-        let Some(j) = nearest(&dt, s.host_time_ns) else {
+        let j = if one_to_one {
+            Some(i)
+        } else {
+            nearest(&dt, s.host_time_ns)
+        };
+        let Some(j) = j else {
             continue;
         };
         let d = drive[j];
         let stale = (s_stale > 0 && g.saturating_sub(sb[i]) > s_stale)
-            || (d_stale > 0 && d.host_time_ns.abs_diff(s.host_time_ns) > d_stale.max(s_stale));
+            || (!one_to_one
+                && d_stale > 0
+                && d.host_time_ns.abs_diff(s.host_time_ns) > d_stale.max(s_stale));
         if stale {
             in_gaps += 1;
         }

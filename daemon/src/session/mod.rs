@@ -253,6 +253,11 @@ fn session_info(o: &SessionOptions) -> SessionInfo {
         .insert("devices".to_string(), o.devices.describe());
     info.session
         .insert("seed".to_string(), o.devices.seed.to_string());
+    if o.devices.lockstep() && o.devices.all_simulated() {
+        // One board sample and one TPDO set per SYNC: the aligner pairs them by order.
+        info.session
+            .insert("pairing".to_string(), "one_to_one".to_string());
+    }
     info.attachments.push(AttachmentFile {
         name: "experiment.toml".into(),
         media_type: "application/toml".into(),
