@@ -76,8 +76,6 @@ pub struct DriveCells {
     pub last_heartbeat_ns: AtomicU64,
     /// Pending EMCY: `0x1_0000 | code`, or 0. Taken (swapped to 0) by the cycle.
     pub emcy: AtomicU32,
-    /// Number of EMCY messages received (error resets excluded).
-    pub emcy_count: AtomicU64,
     /// The CAN link failed.
     pub link_down: AtomicBool,
     /// The last commanded knee torque, as f64 bits (read by a simulated plant that has no drive).
@@ -173,7 +171,6 @@ pub fn spawn_drive_bridge(
                 ev = events.recv() => match ev {
                     Ok(MasterEvent::Emergency { node: n, emcy, .. }) if n == node && !emcy.is_reset() => {
                         cells.emcy.store(0x1_0000 | u32::from(emcy.code), Ordering::Release);
-                        cells.emcy_count.fetch_add(1, Ordering::Relaxed);
                     }
                     Ok(MasterEvent::LinkDown(why)) => {
                         tracing::error!("CAN link down: {why}");

@@ -122,8 +122,6 @@ pub struct SimBench {
     pub drive: Option<SimDrive>,
     /// The simulated board, if the board is simulated.
     pub board: Option<SimBoard>,
-    /// The mode.
-    pub mode: SimMode,
     plant_task: Option<JoinHandle<()>>,
 }
 
@@ -367,7 +365,6 @@ impl SimBench {
             runtime: None,
             drive,
             board,
-            mode: opts.mode,
             plant_task,
         })
     }

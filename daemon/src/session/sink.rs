@@ -281,14 +281,10 @@ pub struct LoggerSettings {
 /// What the logger counted.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
 pub struct LoggerReport {
-    /// Cycle records received.
-    pub cycles: u64,
     /// Drive-feedback messages written (every TPDO set the bridge decoded).
     pub drive_messages: u64,
     /// Late cycles (lateness ≥ one period) seen.
     pub late_cycles: u64,
-    /// Grid points skipped.
-    pub skipped: u64,
 }
 
 /// Start the logger thread: converts control-thread messages into recorder messages.
@@ -355,8 +351,6 @@ pub fn spawn_logger(
                 match m {
                     RtMsg::Cycle(c) => {
                         t_s = c.t_s;
-                        rep.cycles += 1;
-                        rep.skipped += c.skipped;
                         if c.lateness_ns >= s.period_ns {
                             rep.late_cycles += 1;
                         }
