@@ -6,67 +6,17 @@
 //! within the errors documented in docs/identification.md ("MuJoCo-generated session").
 
 use leg_estimator::RigConfig;
-use leg_estimator::excitation::Multisine;
 use leg_estimator::identify::validate::{ValidateSettings, validate};
 use leg_estimator::identify::{
     Dataset, IdentifySettings, Method, Prepared, relative_errors, run_method,
 };
-use leg_estimator::interchange::read_csv_file;
 use leg_estimator::model::leg::Beta;
 
 #[test]
 fn mujoco_session_is_identified_within_the_documented_errors() {
     let rig = RigConfig::default();
     let l = &rig.leg;
-    let seconds = 20.0;
-    let rate = 1000.0;
-    let n = (seconds * rate) as usize;
-    let ex = Multisine::default_knee_torque();
-    let tau: Vec<f64> = (0..n)
-        .map(|k| {
-            ex.value(k as f64 / rate, seconds)
-                .clamp(-rig.limits.knee_torque_nm, rig.limits.knee_torque_nm)
-        })
-        .collect();
-    let imu = &rig.sensors.imu;
-    let knee_torque_per_amp = rig.motor.torque_constant_nm_a * rig.motor.gear_ratio;
-    let input = serde_json::json!({
-        "params": {
-            "l1": l.l1_m, "lc1": l.lc1_m, "m1": l.m1_kg, "i1": l.i1_kg_m2,
-            "lc2": l.lc2_m, "m2": l.m2_kg, "i2": l.i2_kg_m2,
-            "b1": l.viscous_pivot_nm_s_rad, "b2": l.viscous_knee_nm_s_rad,
-            "fc1": l.coulomb_pivot_nm, "fc2": l.coulomb_knee_nm,
-            "vs": rig.simulation.coulomb_smoothing_rad_s,
-            "l_s": imu.distance_m, "g": l.gravity_m_s2,
-        },
-        "tau": tau,
-        "rate_hz": rate,
-        "substeps": 10,
-        "noise": {
-            "accel": imu.accel_noise_density_m_s2_rthz * imu.rate_hz.sqrt(),
-            "gyro": imu.gyro_noise_density_rad_s_rthz * imu.rate_hz.sqrt(),
-            "torque": rig.sensors.shunt.noise_a * knee_torque_per_amp,
-            "hall_counts": rig.sensors.hall.noise_counts,
-            "hall_bits": rig.sensors.hall.bits,
-            "optical_counts_per_rad": rig.sensors.optical.counts_per_rev as f64 * rig.motor.gear_ratio
-                / std::f64::consts::TAU,
-        },
-        "seed": 7,
-    });
-    let dir = tempfile::tempdir().expect("tempdir");
-    let json = dir.path().join("session.json");
-    let csv = dir.path().join("session.csv");
-    std::fs::write(&json, input.to_string()).expect("write input");
-    let out = leg_tests::run_python(
-        "mujoco_leg_session.py",
-        &[
-            json.to_str().expect("utf-8 path"),
-            csv.to_str().expect("utf-8 path"),
-        ],
-    );
-    eprintln!("mujoco: {}", out.trim());
-    let rows = read_csv_file(&csv).expect("MuJoCo CSV reads as an interchange session");
-    assert_eq!(rows.len(), n);
+    let rows = leg_tests::mujoco_leg_session(&rig, 20.0, 7, serde_json::json!({}));
 
     // β from the physical parameters, (3.85).
     let truth = Beta::from_column_slice(&[

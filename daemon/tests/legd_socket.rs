@@ -80,14 +80,25 @@ fn legd_runs_stops_and_reports_over_its_socket() {
     );
     // SAFETY: geteuid has no preconditions.
     if unsafe { libc::geteuid() } == 0 {
-        let o = leg()
-            .args(["status", "--socket"])
+        // Connect as `nobody` with a world-executable client (the `leg` binary in a fresh clone
+        // under a private temporary directory is not executable by another user): the connection
+        // must be refused for lack of permission, not for any other reason.
+        let o = Command::new("/usr/bin/python3")
+            .args([
+                "-c",
+                "import socket, sys; s = socket.socket(socket.AF_UNIX); s.connect(sys.argv[1])",
+            ])
             .arg(&sock)
             .uid(65534)
             .gid(65534)
             .output()
             .unwrap();
+        let err = String::from_utf8_lossy(&o.stderr);
         assert!(!o.status.success(), "another user must not reach legd");
+        assert!(
+            err.contains("Permission denied") || err.contains("PermissionError"),
+            "refused for another reason: {err}"
+        );
     }
     assert!(status(&sock).contains("idle"));
 

@@ -16,6 +16,7 @@
 
 pub mod bench;
 pub mod config;
+pub mod discrepancy;
 pub mod excitation;
 pub mod identify;
 pub mod integrate;

@@ -13,8 +13,13 @@ a symmetric anti-aliasing window sees of the jump of a held torque). Sensor mode
 accelerometer, gyroscope and current shunt, a 14-bit Hall encoder with noise on both joints, the
 optical encoder quantized to counts_per_rev * gear_ratio per knee turn.
 
+Optional hidden effects, in MuJoCo's own terms (for the discrepancy tests): "knee_armature" (rotor
+inertia added to the knee's diagonal inertia, MuJoCo joint `armature`) and "knee_stiffness" (a knee
+spring -k*q2, MuJoCo joint `stiffness` with springref 0); both 0 when absent.
+
 Usage: mujoco_leg_session.py INPUT.json OUTPUT.csv
 INPUT: {"params": {l1, lc1, m1, i1, lc2, m2, i2, b1, b2, fc1, fc2, vs, l_s, g},
+        "knee_armature": J, "knee_stiffness": k,
         "tau": [...], "rate_hz": 1000, "substeps": 10,
         "noise": {"accel": s, "gyro": s, "torque": s, "hall_counts": s, "hall_bits": b,
                   "optical_counts_per_rad": c}, "seed": k}
@@ -30,6 +35,8 @@ p = cfg["params"]
 rate = float(cfg["rate_hz"])
 sub = int(cfg["substeps"])
 dt = 1.0 / (rate * sub)
+armature = float(cfg.get("knee_armature", 0.0))
+stiffness = float(cfg.get("knee_stiffness", 0.0))
 xml = f"""
 <mujoco model="leg">
   <compiler angle="radian"/>
@@ -40,7 +47,8 @@ xml = f"""
       <inertial pos="0 0 {-p['lc1']!r}" mass="{p['m1']!r}" diaginertia="{p['i1']!r} {p['i1']!r} {p['i1']!r}"/>
       <site name="imu" pos="0 0 {-p['l_s']!r}" xyaxes="1 0 0 0 0 1"/>
       <body name="link2" pos="0 0 {-p['l1']!r}">
-        <joint name="knee" type="hinge" axis="0 -1 0" pos="0 0 0" damping="{p['b2']!r}"/>
+        <joint name="knee" type="hinge" axis="0 -1 0" pos="0 0 0" damping="{p['b2']!r}"
+               armature="{armature!r}" stiffness="{stiffness!r}" springref="0"/>
         <inertial pos="0 0 {-p['lc2']!r}" mass="{p['m2']!r}" diaginertia="{p['i2']!r} {p['i2']!r} {p['i2']!r}"/>
       </body>
     </body>

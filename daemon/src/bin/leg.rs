@@ -22,6 +22,9 @@ enum Command {
     Excite(cli::excite::ExciteArgs),
     /// Identify β1…β9 from a session and validate the models against the Hall benchmark.
     Identify(cli::identify::IdentifyArgs),
+    /// Search a session for physical effects the model lacks, add them, and show the gap shrink
+    /// (the rig's `[effects]` are ignored).
+    Discrepancy(cli::discrepancy::DiscrepancyArgs),
     /// Run the online filters (UKF, EKF) over a session and score q1, q̇1 against the Hall benchmark.
     Estimate(cli::estimate::EstimateArgs),
     /// Import an interchange CSV into a session recording (MCAP).
@@ -76,6 +79,7 @@ fn dispatch(cli: &Cli) -> Result<()> {
         Command::Sim(a) => cli::sim::run(a),
         Command::Excite(a) => cli::excite::run(a),
         Command::Identify(a) => cli::identify::run(a),
+        Command::Discrepancy(a) => cli::discrepancy::run(a),
         Command::Estimate(a) => cli::estimate::run(a),
         Command::Import(a) => cli::import::run(a),
         Command::Export(a) => cli::export::run(a),

@@ -3,6 +3,8 @@
 pub mod bench_daemon;
 pub mod bench_live;
 pub mod bench_recorder;
+pub mod discrepancy;
+pub mod discrepancy_report;
 pub mod drive;
 pub mod estimate;
 pub mod excite;

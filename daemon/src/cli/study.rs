@@ -4,9 +4,15 @@
 
 use std::path::PathBuf;
 
-use anyhow::{Context, Result};
+use std::path::Path;
+
+use anyhow::{Context, Result, bail};
 use clap::{Args, Subcommand};
 use leg_estimator::RigConfig;
+use leg_estimator::discrepancy::study::{
+    Case, StudySettings as DiscrepancyStudySettings, calibration_markdown, calibration_table,
+    default_cases, run_study as run_discrepancy_study,
+};
 use leg_estimator::identify::study::{StudySettings, run_study};
 use leg_estimator::walker_study::{Table33Settings, run_table33};
 
@@ -30,6 +36,32 @@ pub enum StudyCommand {
         /// Length of each identification session [s].
         #[arg(long, default_value_t = 30.0)]
         seconds: f64,
+        /// Rig configuration; defaults to the embedded `configs/rig.toml`.
+        #[arg(long)]
+        rig: Option<PathBuf>,
+        /// Write the full results as JSON.
+        #[arg(long)]
+        json: Option<PathBuf>,
+    },
+    /// The hidden-effect study of the discrepancy workflow: simulated sessions with library effects
+    /// (one or two), none, or an out-of-library effect switched on; the confusion matrix of what the
+    /// workflow names and the held-out gap reduction.
+    Discrepancy {
+        /// Seeds (runs) per case.
+        #[arg(long, default_value_t = 10)]
+        seeds: usize,
+        /// Seeds for the clean case (the acceptance asks for ≥ 20).
+        #[arg(long, default_value_t = 20)]
+        clean_seeds: usize,
+        /// Length of each identification session [s] (validation: 2/3 of it).
+        #[arg(long, default_value_t = 30.0)]
+        seconds: f64,
+        /// Only the clean case, and print the threshold calibration table.
+        #[arg(long)]
+        calibrate: bool,
+        /// Comma-separated case filter: effect ids, `clean`, `pairs`, `drag` (default: all).
+        #[arg(long, value_delimiter = ',')]
+        cases: Vec<String>,
         /// Rig configuration; defaults to the embedded `configs/rig.toml`.
         #[arg(long)]
         rig: Option<PathBuf>,
@@ -78,6 +110,23 @@ pub fn run(a: &StudyArgs) -> Result<()> {
                     .with_context(|| format!("writing {}", p.display()))?;
             }
         }
+        StudyCommand::Discrepancy {
+            seeds,
+            clean_seeds,
+            seconds,
+            calibrate,
+            cases,
+            rig,
+            json,
+        } => discrepancy(
+            *seeds,
+            *clean_seeds,
+            *seconds,
+            *calibrate,
+            cases,
+            rig.as_deref(),
+            json.as_deref(),
+        )?,
         StudyCommand::Walker { runs, json } => {
             let settings = Table33Settings {
                 runs: *runs,
@@ -97,6 +146,103 @@ pub fn run(a: &StudyArgs) -> Result<()> {
                     .with_context(|| format!("writing {}", p.display()))?;
             }
         }
+    }
+    Ok(())
+}
+
+/// First noise seed of `leg study discrepancy --calibrate` (the study itself starts at 5000).
+pub const CALIBRATION_FIRST_SEED: u64 = 90_000;
+
+fn discrepancy(
+    seeds: usize,
+    clean_seeds: usize,
+    seconds: f64,
+    calibrate: bool,
+    filter: &[String],
+    rig: Option<&Path>,
+    json: Option<&Path>,
+) -> Result<()> {
+    if !(seconds.is_finite() && seconds >= 5.0) {
+        bail!("--seconds must be at least 5, got {seconds}");
+    }
+    let rig = RigConfig::load_or_default(rig)?;
+    let all = default_cases();
+    let keep = |c: &Case| {
+        if calibrate {
+            return c.hidden.is_empty();
+        }
+        if filter.is_empty() {
+            return true;
+        }
+        let label = c.label();
+        filter.iter().any(|f| match f.as_str() {
+            "pairs" => c.hidden.len() == 2,
+            "drag" => label.starts_with("quadratic_drag"),
+            other => label == other,
+        })
+    };
+    let cases: Vec<Case> = all.into_iter().filter(keep).collect();
+    if cases.is_empty() {
+        bail!("--cases {filter:?} selects no case");
+    }
+    let mut settings = DiscrepancyStudySettings {
+        seconds,
+        validation_seconds: seconds * 2.0 / 3.0,
+        ..DiscrepancyStudySettings::default()
+    };
+    if calibrate {
+        // Calibration seeds are disjoint from the study's, so the study's clean runs test the
+        // thresholds out of sample.
+        settings.first_seed = CALIBRATION_FIRST_SEED;
+    }
+    // The clean case takes its own seed count; run it separately when it differs.
+    let (clean, other): (Vec<Case>, Vec<Case>) =
+        cases.into_iter().partition(|c| c.hidden.is_empty());
+    let total = clean.len() * clean_seeds + other.len() * seeds;
+    let bar = indicatif::ProgressBar::new(total as u64);
+    let mut report: Option<leg_estimator::discrepancy::study::StudyReport> = None;
+    for (list, n) in [(&clean, clean_seeds), (&other, seeds)] {
+        if list.is_empty() || n == 0 {
+            continue;
+        }
+        let offset = bar.position();
+        let r = run_discrepancy_study(&rig, list, n, &settings, &|done| {
+            bar.set_position(offset + done as u64)
+        });
+        report = Some(match report.take() {
+            None => r,
+            Some(mut acc) => {
+                acc.cases.extend(r.cases);
+                acc.runs.extend(r.runs);
+                acc.wall_time_s += r.wall_time_s;
+                acc
+            }
+        });
+    }
+    bar.finish_and_clear();
+    let Some(report) = report else {
+        bail!("no runs (seed counts are zero)");
+    };
+    println!("{}", report.markdown());
+    for c in &report.cases {
+        println!(
+            "{}: correct {}/{}, all hidden named within two iterations {}, high-confidence namings {}",
+            c.case, c.correct, c.runs, c.all_named_within_two, c.high_confidence_named
+        );
+    }
+    let failed = report.runs.iter().filter(|r| r.error.is_some()).count();
+    println!(
+        "{} runs ({} failed) of {seconds} s sessions in {:.1} s",
+        report.runs.len(),
+        failed,
+        report.wall_time_s
+    );
+    if calibrate || report.cases.iter().any(|c| c.case == "clean") {
+        println!("\n{}", calibration_markdown(&calibration_table(&report)));
+    }
+    if let Some(p) = json {
+        std::fs::write(p, serde_json::to_string_pretty(&report)?)
+            .with_context(|| format!("writing {}", p.display()))?;
     }
     Ok(())
 }

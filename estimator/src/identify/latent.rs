@@ -40,10 +40,62 @@ use super::regressor::coulomb;
 use super::{Consistency, Estimate, IdentifyError, Method, Prepared, wls};
 use crate::model::leg::{Beta, N_BETA};
 
-/// Number of global unknowns (β1…β9, gyro bias).
+/// Number of global unknowns of the plain estimator (β1…β9, gyro bias).
 const NG: usize = N_BETA + 1;
 /// Residual groups: gyro, accel x, accel y, pivot torque, knee torque.
-const NR: usize = 5;
+pub const NR: usize = 5;
+/// Index of the gyro-bias global.
+const BIAS: usize = N_BETA;
+/// Most extra linear columns [`ml_latent_extended`] takes.
+pub const MAX_EXTRA: usize = 24;
+/// Globals of the extended estimator: β1…β9, gyro bias, up to [`MAX_EXTRA`] extra columns.
+pub const NG_EXT: usize = NG + MAX_EXTRA;
+
+/// Extra linear terms of the residuals, for model extensions (the discrepancy workflow's candidate
+/// effects): with parameters θ, residual group g at sample k becomes r_g(k) − Σ_j θ_j c_j,g(k).
+/// The columns depend on the data only, so they enter the problem linearly.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct ExtraColumns {
+    /// Number of columns m.
+    pub m: usize,
+    /// c_j,g(k) at index k·m + j, on the prepared grid.
+    pub values: Vec<[f64; NR]>,
+}
+
+impl ExtraColumns {
+    /// No extra columns.
+    pub fn none() -> Self {
+        Self::default()
+    }
+
+    /// Columns from per-column series (each of length n).
+    pub fn from_columns(cols: &[Vec<[f64; NR]>], n: usize) -> Result<Self, IdentifyError> {
+        let m = cols.len();
+        if m > MAX_EXTRA {
+            return Err(IdentifyError::Settings(format!(
+                "{m} extra columns; at most {MAX_EXTRA}"
+            )));
+        }
+        if let Some(c) = cols.iter().find(|c| c.len() != n) {
+            return Err(IdentifyError::Settings(format!(
+                "extra column of length {} on a grid of {n}",
+                c.len()
+            )));
+        }
+        let mut values = Vec::with_capacity(n * m);
+        for k in 0..n {
+            for c in cols {
+                values.push(c[k]);
+            }
+        }
+        Ok(Self { m, values })
+    }
+
+    #[inline(always)]
+    fn at(&self, k: usize) -> &[[f64; NR]] {
+        &self.values[k * self.m..(k + 1) * self.m]
+    }
+}
 
 /// Settings of the latent-q1 ML estimator.
 #[derive(Debug, Clone, PartialEq)]
@@ -75,7 +127,7 @@ impl Default for LatentSettings {
 }
 
 /// The measured signals the latent ML uses, on the prepared grid, with per-sample constants.
-struct Problem<'a> {
+struct Problem<'a, const G: usize> {
     p: &'a Prepared,
     /// sin q2, cos q2 per sample.
     sc2: Vec<(f64, f64)>,
@@ -86,40 +138,43 @@ struct Problem<'a> {
     tau2: Vec<f64>,
     /// Inverse variances of the groups.
     w: [f64; NR],
-    bias: bool,
+    /// Which globals are estimated (the others stay at their current values).
+    active: [bool; G],
+    /// Extra linear columns (globals NG.. in order).
+    extra: &'a ExtraColumns,
 }
 
 /// Normal equations in bordered-band form.
-pub(crate) struct Normal {
+pub(crate) struct Normal<const G: usize> {
     /// H(i, i−d) for d = 0, 1, 2.
     pub hqq: Vec<[f64; 3]>,
     /// H(q_i, globals).
-    pub hqg: Vec<[f64; NG]>,
+    pub hqg: Vec<[f64; G]>,
     /// H(globals, globals).
-    pub hgg: [[f64; NG]; NG],
+    pub hgg: [[f64; G]; G],
     /// Gradient, q part.
     pub gq: Vec<f64>,
     /// Gradient, globals.
-    pub gg: [f64; NG],
+    pub gg: [f64; G],
 }
 
-impl Normal {
+impl<const G: usize> Normal<G> {
     fn new(n: usize) -> Self {
         Self {
             hqq: vec![[0.0; 3]; n],
-            hqg: vec![[0.0; NG]; n],
-            hgg: [[0.0; NG]; NG],
+            hqg: vec![[0.0; G]; n],
+            hgg: [[0.0; G]; G],
             gq: vec![0.0; n],
-            gg: [0.0; NG],
+            gg: [0.0; G],
         }
     }
 
     fn clear(&mut self) {
         self.hqq.fill([0.0; 3]);
-        self.hqg.fill([0.0; NG]);
-        self.hgg = [[0.0; NG]; NG];
+        self.hqg.fill([0.0; G]);
+        self.hgg = [[0.0; G]; G];
         self.gq.fill(0.0);
-        self.gg = [0.0; NG];
+        self.gg = [0.0; G];
     }
 }
 
@@ -140,8 +195,8 @@ struct Local {
     c12: f64,
 }
 
-impl Problem<'_> {
-    fn new<'a>(p: &'a Prepared, bias: bool) -> Problem<'a> {
+impl<const G: usize> Problem<'_, G> {
+    fn new<'a>(p: &'a Prepared, active: [bool; G], extra: &'a ExtraColumns) -> Problem<'a, G> {
         Problem {
             p,
             sc2: p.q2_w.iter().map(|q| q.sin_cos()).collect(),
@@ -150,13 +205,14 @@ impl Problem<'_> {
                 .map(|k| 0.5 * (p.tau2[k.saturating_sub(1)] + p.tau2[k]))
                 .collect(),
             w: [1.0; NR],
-            bias,
+            active,
+            extra,
         }
     }
 
     /// Residuals and regressor rows at interior sample k for trajectory `q` and globals `g`.
     #[inline(always)]
-    fn local(&self, q: &[f64], glob: &[f64; NG], k: usize) -> Local {
+    fn local(&self, q: &[f64], glob: &[f64; G], k: usize) -> Local {
         let p = self.p;
         let h = p.ts;
         let v = (q[k + 1] - q[k - 1]) / (2.0 * h);
@@ -196,14 +252,23 @@ impl Problem<'_> {
             t1 += z1[i] * glob[i];
             t2 += z2[i] * glob[i];
         }
+        let mut r = [
+            p.gz[k] - glob[BIAS] - v,
+            p.ax[k] - p.l_s * a - g * s1,
+            p.ay[k] - p.l_s * v * v - g * c1,
+            -t1,
+            self.tau2[k] - t2,
+        ];
+        if self.extra.m > 0 {
+            for (j, c) in self.extra.at(k).iter().enumerate() {
+                let th = glob[NG + j];
+                for gi in 0..NR {
+                    r[gi] -= th * c[gi];
+                }
+            }
+        }
         Local {
-            r: [
-                p.gz[k] - glob[N_BETA] - v,
-                p.ax[k] - p.l_s * a - g * s1,
-                p.ay[k] - p.l_s * v * v - g * c1,
-                -t1,
-                self.tau2[k] - t2,
-            ],
+            r,
             z: [z1, z2],
             v,
             cf,
@@ -217,7 +282,7 @@ impl Problem<'_> {
     }
 
     /// Sums of squared raw residuals per group and the weighted cost ½ Σ w r².
-    fn sums(&self, q: &[f64], glob: &[f64; NG]) -> ([f64; NR], f64) {
+    fn sums(&self, q: &[f64], glob: &[f64; G]) -> ([f64; NR], f64) {
         let mut s = [0.0; NR];
         for k in 1..self.p.len() - 1 {
             let r = self.local(q, glob, k).r;
@@ -229,13 +294,13 @@ impl Problem<'_> {
         (s, 0.5 * c)
     }
 
-    fn cost(&self, q: &[f64], glob: &[f64; NG]) -> f64 {
+    fn cost(&self, q: &[f64], glob: &[f64; G]) -> f64 {
         self.sums(q, glob).1
     }
 
     /// Assemble gradient and Hessian (Gauss–Newton part, plus the second-order part when `full`)
     /// in one pass over the samples. Returns the cost.
-    fn normal(&self, q: &[f64], glob: &[f64; NG], full: bool, ne: &mut Normal) -> f64 {
+    fn normal(&self, q: &[f64], glob: &[f64; G], full: bool, ne: &mut Normal<G>) -> f64 {
         let p = self.p;
         let n = p.len();
         let h = p.ts;
@@ -289,7 +354,7 @@ impl Problem<'_> {
                 }
             }
             // q–β block and β–β block from the torque rows (residual = −Zβ (+τ2)).
-            let mut hqb = [[0.0; NG]; 3];
+            let mut hqb = [[0.0; G]; 3];
             let (w3, w4) = (w[3], w[4]);
             for u in 0..3 {
                 let (a3, a4) = (w3 * jq[3][u], w4 * jq[4][u]);
@@ -297,12 +362,31 @@ impl Problem<'_> {
                     hqb[u][i] = -(a3 * l.z[0][i] + a4 * l.z[1][i]);
                 }
             }
-            if self.bias {
+            if self.active[BIAS] {
                 for u in 0..3 {
-                    hqb[u][N_BETA] = -w[0] * jq[0][u];
+                    hqb[u][BIAS] = -w[0] * jq[0][u];
                 }
-                ne.gg[N_BETA] -= w[0] * r[0];
-                ne.hgg[N_BETA][N_BETA] += w[0];
+                ne.gg[BIAS] -= w[0] * r[0];
+                ne.hgg[BIAS][BIAS] += w[0];
+            }
+            if self.extra.m > 0 {
+                // Extra columns: ∂r_g/∂θ_j = −c_j,g; cross terms with q, β, the bias and each other.
+                let cols = self.extra.at(k);
+                for (j, c) in cols.iter().enumerate() {
+                    let gj = NG + j;
+                    let wc: [f64; NR] = std::array::from_fn(|gi| w[gi] * c[gi]);
+                    for u in 0..3 {
+                        hqb[u][gj] = -(0..NR).map(|gi| wc[gi] * jq[gi][u]).sum::<f64>();
+                    }
+                    ne.gg[gj] -= (0..NR).map(|gi| wc[gi] * r[gi]).sum::<f64>();
+                    for i in 0..N_BETA {
+                        ne.hgg[gj][i] += wc[3] * l.z[0][i] + wc[4] * l.z[1][i];
+                    }
+                    ne.hgg[gj][BIAS] += wc[0];
+                    for (j2, c2) in cols[..=j].iter().enumerate() {
+                        ne.hgg[gj][NG + j2] += (0..NR).map(|gi| wc[gi] * c2[gi]).sum::<f64>();
+                    }
+                }
             }
             let (wr3, wr4) = (w3 * r[3], w4 * r[4]);
             for i in 0..N_BETA {
@@ -355,12 +439,12 @@ impl Problem<'_> {
                 for v in 0..=u {
                     ne.hqq[i][u - v] += hl[u][v];
                 }
-                for c in 0..NG {
+                for c in 0..G {
                     ne.hqg[i][c] += hqb[u][c];
                 }
             }
         }
-        for a in 0..NG {
+        for a in 0..G {
             for c in 0..a {
                 ne.hgg[c][a] = ne.hgg[a][c];
             }
@@ -453,65 +537,91 @@ pub(crate) fn dense_spd_solve<const K: usize>(a: &[[f64; K]; K], b: &[f64; K]) -
 }
 
 /// Work buffers of the step computation (allocated once per run).
-struct Work {
+struct Work<const G: usize> {
     band: Vec<[f64; 3]>,
-    x: Vec<[f64; NG + 1]>,
+    x: Vec<[f64; G]>,
+    xr: Vec<[f64; 1]>,
     dq: Vec<f64>,
     trial: Vec<f64>,
 }
 
+impl<const G: usize> Work<G> {
+    fn new(n: usize) -> Self {
+        Self {
+            band: vec![[0.0; 3]; n],
+            x: vec![[0.0; G]; n],
+            xr: vec![[0.0; 1]; n],
+            dq: vec![0.0; n],
+            trial: vec![0.0; n],
+        }
+    }
+}
+
 /// Solve the damped bordered-band system for the step; returns the global step and the damped
-/// Schur complement, the q step in `wk.dq`.
-fn solve_step(
-    ne: &Normal,
+/// Schur complement (inactive globals: unit rows), the q step in `wk.dq`.
+fn solve_step<const G: usize>(
+    ne: &Normal<G>,
     lambda: f64,
-    bias: bool,
-    wk: &mut Work,
-) -> Result<([f64; NG], [[f64; NG]; NG]), IdentifyError> {
+    active: &[bool; G],
+    wk: &mut Work<G>,
+) -> Result<([f64; G], [[f64; G]; G]), IdentifyError> {
     let n = ne.hqq.len();
     wk.band.copy_from_slice(&ne.hqq);
     for row in wk.band.iter_mut() {
         row[0] += lambda * row[0].abs().max(1e-12);
     }
     band_cholesky(&mut wk.band)?;
-    // Columns 0..NG: A⁻¹ Hqg; column NG: A⁻¹(−gq).
+    // X = A⁻¹ Hqg; xr = A⁻¹(−gq).
     for i in 0..n {
-        wk.x[i][..NG].copy_from_slice(&ne.hqg[i]);
-        wk.x[i][NG] = -ne.gq[i];
+        wk.x[i] = ne.hqg[i];
+        wk.xr[i][0] = -ne.gq[i];
     }
     band_solve(&wk.band, &mut wk.x);
+    band_solve(&wk.band, &mut wk.xr);
     let mut s = ne.hgg;
     let mut rhs = ne.gg.map(|g| -g);
     for i in 0..n {
         let hg = &ne.hqg[i];
         let xi = &wk.x[i];
-        for a in 0..NG {
-            rhs[a] -= hg[a] * xi[NG];
+        let xr = wk.xr[i][0];
+        for a in 0..G {
+            if !active[a] {
+                continue;
+            }
+            rhs[a] -= hg[a] * xr;
             for b in 0..=a {
                 s[a][b] -= hg[a] * xi[b];
             }
         }
     }
-    for a in 0..NG {
+    for a in 0..G {
         for b in 0..a {
             s[b][a] = s[a][b];
         }
     }
-    for a in 0..NG {
+    for a in 0..G {
         s[a][a] += lambda * ne.hgg[a][a].abs().max(1e-12);
-    }
-    if !bias {
-        for a in 0..NG {
-            s[N_BETA][a] = 0.0;
-            s[a][N_BETA] = 0.0;
+        if a >= NG && active[a] {
+            // A whisker of ridge on the extra columns keeps a collinear candidate solvable; its
+            // collinearity is reported separately.
+            s[a][a] += 1e-9 * ne.hgg[a][a].abs().max(1e-12);
         }
-        s[N_BETA][N_BETA] = 1.0;
-        rhs[N_BETA] = 0.0;
+    }
+    for a in 0..G {
+        if !active[a] {
+            for b in 0..G {
+                s[a][b] = 0.0;
+                s[b][a] = 0.0;
+            }
+            s[a][a] = 1.0;
+            rhs[a] = 0.0;
+        }
     }
     let dg = dense_spd_solve(&s, &rhs)
         .ok_or_else(|| IdentifyError::Numerical("ml_latent: Schur complement not SPD".into()))?;
-    for (d, row) in wk.dq.iter_mut().zip(&wk.x) {
-        *d = row[NG] - (0..NG).map(|b| row[b] * dg[b]).sum::<f64>();
+    for i in 0..n {
+        let row = &wk.x[i];
+        wk.dq[i] = wk.xr[i][0] - (0..G).map(|b| row[b] * dg[b]).sum::<f64>();
     }
     Ok((dg, s))
 }
@@ -553,30 +663,159 @@ pub fn noise_levels(p: &Prepared, s: &LatentSettings) -> [f64; NR] {
 
 /// Run the latent-q1 ML estimator.
 pub fn ml_latent(p: &Prepared, s: &LatentSettings) -> Result<Estimate, IdentifyError> {
+    let mut active = [true; NG];
+    active[BIAS] = s.gyro_bias;
+    let extra = ExtraColumns::none();
+    let fit = solve::<NG>(p, s, &extra, active, None, None)?;
+    Ok(fit.estimate)
+}
+
+/// Starting point and fixed values for [`ml_latent_extended`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct LatentStart {
+    /// Latent q1 on the prepared grid.
+    pub q1: Vec<f64>,
+    /// Globals (β1…β9, gyro bias, extra θ), any length up to [`NG_EXT`]; missing ones start at 0.
+    pub globals: Vec<f64>,
+}
+
+/// Result of [`ml_latent_extended`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct LatentFit {
+    /// The β estimate (with σ, cost, iterations).
+    pub estimate: Estimate,
+    /// Latent q1 at the solution.
+    pub q1: Vec<f64>,
+    /// Globals at the solution: β1…β9, gyro bias, θ1…θm.
+    pub globals: Vec<f64>,
+    /// Covariance of the active globals (inverse Schur complement of the Fisher matrix), row-major
+    /// `globals.len()`²; rows of fixed globals are zero.
+    pub covariance: Vec<f64>,
+    /// Fisher information of the globals with q1 marginalized (the Schur complement), row-major.
+    pub information: Vec<f64>,
+    /// Σ r² per residual group (raw units), over the interior samples.
+    pub group_sse: [f64; NR],
+    /// Inverse noise variances used as weights.
+    pub weights: [f64; NR],
+    /// Interior samples (residuals per group).
+    pub samples: usize,
+}
+
+impl LatentFit {
+    /// ½ Σ w r² at the solution.
+    pub fn cost(&self) -> f64 {
+        self.estimate.cost
+    }
+}
+
+/// The latent-q1 ML with extra linear columns and a choice of which globals to estimate.
+///
+/// Globals are ordered β1…β9, gyro bias, θ1…θm (m = `extra.m`). `estimate` flags each of them
+/// (length 10 + m); a fixed global keeps its value from `start` (0 without one), so
+/// `estimate = [false; …]` only re-fits the latent q1 — the held-out evaluation of a model.
+/// `weights` overrides the noise levels of [`noise_levels`].
+pub fn ml_latent_extended(
+    p: &Prepared,
+    s: &LatentSettings,
+    extra: &ExtraColumns,
+    estimate: &[bool],
+    start: Option<&LatentStart>,
+    weights: Option<[f64; NR]>,
+) -> Result<LatentFit, IdentifyError> {
+    let ng = NG + extra.m;
+    if estimate.len() != ng {
+        return Err(IdentifyError::Settings(format!(
+            "ml_latent_extended: {} flags for {ng} globals",
+            estimate.len()
+        )));
+    }
+    // The smallest compiled size that holds the globals: the work per sample grows with its square.
+    fn sized<const G: usize>(
+        p: &Prepared,
+        s: &LatentSettings,
+        extra: &ExtraColumns,
+        estimate: &[bool],
+        start: Option<&LatentStart>,
+        weights: Option<[f64; NR]>,
+    ) -> Result<LatentFit, IdentifyError> {
+        let mut active = [false; G];
+        active[..estimate.len()].copy_from_slice(estimate);
+        solve::<G>(p, s, extra, active, start, weights)
+    }
+    match ng {
+        0..=14 => sized::<14>(p, s, extra, estimate, start, weights),
+        15..=18 => sized::<18>(p, s, extra, estimate, start, weights),
+        19..=24 => sized::<24>(p, s, extra, estimate, start, weights),
+        _ => sized::<NG_EXT>(p, s, extra, estimate, start, weights),
+    }
+}
+
+/// Residuals (gyro, a_x, a_y, pivot, knee) at every interior sample of `p` (k = 1…n−2) for a latent
+/// trajectory and globals, e.g. those of a [`LatentFit`].
+pub fn residuals(
+    p: &Prepared,
+    extra: &ExtraColumns,
+    q1: &[f64],
+    globals: &[f64],
+) -> Result<Vec<[f64; NR]>, IdentifyError> {
+    if q1.len() != p.len() || globals.len() > NG_EXT || p.len() < 3 {
+        return Err(IdentifyError::Settings(
+            "residuals: trajectory or globals do not match the data".into(),
+        ));
+    }
+    let mut g = [0.0; NG_EXT];
+    g[..globals.len()].copy_from_slice(globals);
+    let prob = Problem::<NG_EXT>::new(p, [true; NG_EXT], extra);
+    Ok((1..p.len() - 1).map(|k| prob.local(q1, &g, k).r).collect())
+}
+
+fn solve<const G: usize>(
+    p: &Prepared,
+    s: &LatentSettings,
+    extra: &ExtraColumns,
+    active: [bool; G],
+    start: Option<&LatentStart>,
+    weights: Option<[f64; NR]>,
+) -> Result<LatentFit, IdentifyError> {
     let n = p.len();
     if n < 20 {
         return Err(IdentifyError::Settings(
             "ml_latent: session too short".into(),
         ));
     }
-    let init = wls::wls_imu(p)?;
-    let mut q: Vec<f64> = p
-        .s1_imu
-        .iter()
-        .zip(&p.c1_imu)
-        .map(|(s, c)| s.atan2(*c))
-        .collect();
-    let mut glob: [f64; NG] = std::array::from_fn(|i| if i < N_BETA { init.beta[i] } else { 0.0 });
-    let mut prob = Problem::new(p, s.gyro_bias);
-    let sd = noise_levels(p, s);
-    prob.w = sd.map(|v| 1.0 / (v * v).max(1e-18));
-    let mut ne = Normal::new(n);
-    let mut wk = Work {
-        band: vec![[0.0; 3]; n],
-        x: vec![[0.0; NG + 1]; n],
-        dq: vec![0.0; n],
-        trial: vec![0.0; n],
+    if extra.m > G - NG || extra.values.len() != extra.m * n {
+        return Err(IdentifyError::Settings(
+            "ml_latent: extra columns do not match the data".into(),
+        ));
+    }
+    let mut glob = [0.0; G];
+    let mut q: Vec<f64> = match start {
+        Some(st) => {
+            if st.q1.len() != n || st.globals.len() > G {
+                return Err(IdentifyError::Settings(
+                    "ml_latent: start does not match the data".into(),
+                ));
+            }
+            glob[..st.globals.len()].copy_from_slice(&st.globals);
+            st.q1.clone()
+        }
+        None => {
+            let init = wls::wls_imu(p)?;
+            for i in 0..N_BETA {
+                glob[i] = init.beta[i];
+            }
+            p.s1_imu
+                .iter()
+                .zip(&p.c1_imu)
+                .map(|(s, c)| s.atan2(*c))
+                .collect()
+        }
     };
+    let mut prob = Problem::<G>::new(p, active, extra);
+    let sd = noise_levels(p, s);
+    prob.w = weights.unwrap_or(sd.map(|v| 1.0 / (v * v).max(1e-18)));
+    let mut ne = Normal::<G>::new(n);
+    let mut wk = Work::<G>::new(n);
     let mut iterations = 0;
     let mut lambda = 1e-8;
     while iterations < s.max_iterations {
@@ -585,7 +824,7 @@ pub fn ml_latent(p: &Prepared, s: &LatentSettings) -> Result<Estimate, IdentifyE
         let c0 = prob.normal(&q, &glob, full, &mut ne);
         let mut accepted = None;
         for _ in 0..12 {
-            let step = solve_step(&ne, lambda, s.gyro_bias, &mut wk);
+            let step = solve_step(&ne, lambda, &active, &mut wk);
             let Ok((dg, _)) = step else {
                 // The full Hessian is not positive definite here: fall back to Gauss–Newton for
                 // this iteration, then to damping.
@@ -621,24 +860,54 @@ pub fn ml_latent(p: &Prepared, s: &LatentSettings) -> Result<Estimate, IdentifyE
     }
     // Fisher information (Gauss–Newton matrix) at the solution for σ(β̂).
     let final_cost = prob.normal(&q, &glob, false, &mut ne);
-    let schur = solve_step(&ne, 0.0, s.gyro_bias, &mut wk)
+    let schur = solve_step(&ne, 0.0, &active, &mut wk)
         .map(|(_, sc)| sc)
-        .unwrap_or([[f64::NAN; NG]; NG]);
-    let cov = nalgebra::SMatrix::<f64, NG, NG>::from_fn(|i, j| schur[i][j])
+        .unwrap_or([[f64::NAN; G]; G]);
+    let info = nalgebra::DMatrix::<f64>::from_fn(G, G, |i, j| schur[i][j]);
+    let mut cov = info
+        .clone()
         .try_inverse()
-        .unwrap_or_else(|| nalgebra::SMatrix::<f64, NG, NG>::from_element(f64::NAN));
+        .unwrap_or_else(|| nalgebra::DMatrix::<f64>::from_element(G, G, f64::NAN));
+    for a in 0..G {
+        if !active[a] {
+            for b in 0..G {
+                cov[(a, b)] = 0.0;
+                cov[(b, a)] = 0.0;
+            }
+        }
+    }
     let beta = Beta::from_fn(|i, _| glob[i]);
     if !beta.iter().all(|v| v.is_finite()) {
         return Err(IdentifyError::Numerical("ml_latent: non-finite β".into()));
     }
-    Ok(Estimate {
-        method: Method::MlLatent,
-        beta,
-        sigma: Beta::from_fn(|i, _| cov[(i, i)].max(0.0).sqrt()),
-        runtime_s: 0.0,
-        iterations,
-        cost: final_cost,
-        gyro_bias_rad_s: s.gyro_bias.then_some(glob[N_BETA]),
-        consistency: Consistency::default(),
+    let (group_sse, _) = prob.sums(&q, &glob);
+    let ng = NG + extra.m;
+    let take = |m: &nalgebra::DMatrix<f64>| {
+        let mut v = Vec::with_capacity(ng * ng);
+        for i in 0..ng {
+            for j in 0..ng {
+                v.push(m[(i, j)]);
+            }
+        }
+        v
+    };
+    Ok(LatentFit {
+        estimate: Estimate {
+            method: Method::MlLatent,
+            beta,
+            sigma: Beta::from_fn(|i, _| cov[(i, i)].max(0.0).sqrt()),
+            runtime_s: 0.0,
+            iterations,
+            cost: final_cost,
+            gyro_bias_rad_s: active[BIAS].then_some(glob[BIAS]),
+            consistency: Consistency::default(),
+        },
+        covariance: take(&cov),
+        information: take(&info),
+        globals: glob[..ng].to_vec(),
+        q1: q,
+        group_sse,
+        weights: prob.w,
+        samples: n - 2,
     })
 }

@@ -96,8 +96,28 @@ pub struct Validation {
     pub simulated: Vec<[f64; 4]>,
 }
 
+/// Model terms beyond (3.86)–(3.90) for the validation simulation (the discrepancy workflow's
+/// fitted effects).
+#[derive(Clone, Copy, Default)]
+pub struct SimExtras<'a> {
+    /// Extra knee torque as a function of the state (q2, q̇2), added to the applied torque [N·m].
+    pub knee_torque: Option<&'a dyn Fn(f64, f64) -> f64>,
+    /// Inertia added to D22 (reflected rotor inertia) [kg·m²].
+    pub knee_inertia: f64,
+}
+
 /// Simulate `beta` on the validation data `p` and score it against the Hall benchmark.
 pub fn validate(beta: &Beta, p: &Prepared, s: &ValidateSettings) -> Validation {
+    validate_with(beta, p, s, SimExtras::default())
+}
+
+/// [`validate`] with extra model terms.
+pub fn validate_with(
+    beta: &Beta,
+    p: &Prepared,
+    s: &ValidateSettings,
+    extras: SimExtras<'_>,
+) -> Validation {
     let n = p.len();
     let leg = Leg::new(p.g);
     let win = if s.window_s.is_finite() && s.window_s > 0.0 {
@@ -106,7 +126,9 @@ pub fn validate(beta: &Beta, p: &Prepared, s: &ValidateSettings) -> Validation {
         n.max(1)
     };
     let vs = s.coulomb_smoothing_rad_s.max(1e-9);
-    let accel = |q: &Vector2<f64>, qd: &Vector2<f64>, u: f64| sim_accel(&leg, beta, vs, q, qd, u);
+    let accel = |q: &Vector2<f64>, qd: &Vector2<f64>, u: f64| {
+        sim_accel_with(&leg, beta, vs, q, qd, u, extras)
+    };
     let mut sim = vec![[f64::NAN; 4]; n];
     let (mut windows, mut failed) = (0, 0);
     let mut start = 0;
@@ -159,6 +181,33 @@ pub fn validate(beta: &Beta, p: &Prepared, s: &ValidateSettings) -> Validation {
         tau2_fit_percent: ChannelScore::new(&t2_pred, &p.tau2_f).fit_percent,
         simulated: sim,
     }
+}
+
+/// [`sim_accel`] with extra model terms.
+fn sim_accel_with(
+    leg: &Leg,
+    beta: &Beta,
+    vs: f64,
+    q: &Vector2<f64>,
+    qd: &Vector2<f64>,
+    u: f64,
+    extras: SimExtras<'_>,
+) -> Vector2<f64> {
+    if extras.knee_torque.is_none() && extras.knee_inertia == 0.0 {
+        return sim_accel(leg, beta, vs, q, qd, u);
+    }
+    let fr = Vector2::new(
+        beta[5] * qd[0] + beta[7] * (qd[0] / vs).tanh(),
+        beta[6] * qd[1] + beta[8] * (qd[1] / vs).tanh(),
+    );
+    let extra = extras.knee_torque.map_or(0.0, |f| f(q[1], qd[1]));
+    let tau = Vector2::new(0.0, u + extra) - fr;
+    let rhs = tau - leg.coriolis(beta, q, qd) - leg.gravity(beta, q);
+    let mut d = leg.mass_matrix(beta, q);
+    d[(1, 1)] += extras.knee_inertia;
+    d.cholesky()
+        .map(|c| c.solve(&rhs))
+        .unwrap_or_else(|| Vector2::repeat(f64::NAN))
 }
 
 /// Accelerations of the validation model: the leg under the knee torque `u` with viscous friction and

@@ -1,0 +1,409 @@
+//! `leg discrepancy`: search a session for a physical effect the textbook leg model lacks. The
+//! baseline model is identified, every candidate effect of the library is scored against it, the
+//! best supported one is added and the model re-identified, until nothing more is supported. The
+//! command prints the iterations, the fitted effects and the before/after gap on held-out data, and
+//! optionally writes the JSON report (`leg-discrepancy/1`) and an HTML report with plots
+//! (`discrepancy_report`).
+
+use std::path::PathBuf;
+use std::time::Duration;
+
+use anyhow::{Context, Result, bail};
+use clap::Args;
+use leg_estimator::RigConfig;
+use leg_estimator::config::EffectsConfig;
+use leg_estimator::discrepancy::evidence::{CandidateScore, Parameter};
+use leg_estimator::discrepancy::workflow::{DiscrepancyReport, SignalGap};
+use leg_estimator::discrepancy::{DiscrepancySettings, Verdict, run_with_traces};
+use leg_estimator::identify::{Dataset, PrepSettings, Prepared};
+use serde::Serialize;
+use serde_json::{Value, json};
+
+use super::discrepancy_report::{ReportInput, render};
+use super::identify::load_session;
+
+/// Shortest identification or held-out part accepted, as recorded [s].
+pub const MIN_PART_SECONDS: f64 = 3.0;
+/// Shortest identification or held-out part accepted after preprocessing (which trims the filter
+/// and difference transients at both ends) [s].
+pub const MIN_PREPARED_SECONDS: f64 = 2.0;
+
+/// The JSON document: the workflow's report (`leg-discrepancy/1`) with what it was run on.
+#[derive(Debug, Serialize)]
+struct JsonReport<'a> {
+    #[serde(flatten)]
+    report: &'a DiscrepancyReport,
+    /// The session, as given.
+    session: String,
+    /// `{"kind": "split", "fraction"}` or `{"kind": "file", "path"}`.
+    validation_source: Value,
+    /// Preprocessing and workflow settings.
+    settings: Value,
+}
+
+/// Candidates printed per iteration.
+const TOP_CANDIDATES: usize = 5;
+
+/// Arguments of `leg discrepancy`.
+#[derive(Debug, Args)]
+#[command(
+    after_help = "The rig's `[effects]` section is ignored: those switches configure hidden effects \
+                  of the simulated bench (and an MCAP of a simulated session embeds them), and the \
+                  workflow must find missing effects from the data alone."
+)]
+pub struct DiscrepancyArgs {
+    /// Session to analyse: an MCAP recording (`.mcap`) or an interchange CSV (`.csv`).
+    pub session: PathBuf,
+    /// Rig configuration (TOML); default: the rig embedded in the session, else `configs/rig.toml`.
+    /// Its `[effects]` section is always reset to "all off" before use.
+    #[arg(long)]
+    pub rig: Option<PathBuf>,
+    /// Judge the models on this other session instead of a split of SESSION.
+    #[arg(long, conflicts_with = "split")]
+    pub validate: Option<PathBuf>,
+    /// Identify on the first FRACTION of SESSION and judge on the rest (default 0.7).
+    #[arg(long)]
+    pub split: Option<f64>,
+    /// Write the JSON report here.
+    #[arg(long)]
+    pub json: Option<PathBuf>,
+    /// Write a self-contained HTML report (tables and plots) here.
+    #[arg(long)]
+    pub report: Option<PathBuf>,
+    /// Most add-and-re-identify iterations.
+    #[arg(long, default_value_t = 4)]
+    pub max_iterations: usize,
+    /// Seed of the block bootstrap.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Coulomb shape v_s of the model [rad/s]: a number (0 = sign()), or `rig` for the rig's
+    /// `simulation.coulomb_smoothing_rad_s` (the simulated bench's value).
+    #[arg(long, default_value = "rig")]
+    pub coulomb_smoothing: String,
+    /// Butterworth cut-off of the preprocessing [Hz].
+    #[arg(long, default_value_t = 10.0)]
+    pub cutoff: f64,
+    /// Butterworth order.
+    #[arg(long, default_value_t = 4)]
+    pub order: usize,
+    /// Central-difference half-width n_cd [samples].
+    #[arg(long, default_value_t = 5)]
+    pub n_cd: usize,
+    /// Re-initialization period W of the validation simulation [s]; 0 = one open-loop run.
+    #[arg(long, default_value_t = 1.0)]
+    pub window: f64,
+    /// Skip the residual diagnostics (whiteness, correlations, binned views) in the report.
+    #[arg(long)]
+    pub no_diagnostics: bool,
+}
+
+/// Run `leg discrepancy`.
+pub fn run(args: &DiscrepancyArgs) -> Result<()> {
+    if let Some(f) = args.split
+        && !(f > 0.0 && f < 1.0)
+    {
+        bail!("--split must be strictly between 0 and 1, got {f}");
+    }
+    if args.max_iterations == 0 {
+        bail!("--max-iterations must be at least 1");
+    }
+    if !(args.window >= 0.0) {
+        bail!("--window must be 0 or positive, got {}", args.window);
+    }
+    let spinner = indicatif::ProgressBar::new_spinner();
+    spinner.enable_steady_tick(Duration::from_millis(120));
+    spinner.set_message(format!("reading {}", args.session.display()));
+    let (rows, session_rig) = load_session(&args.session)?;
+    let mut rig = match (&args.rig, session_rig) {
+        (Some(p), _) => RigConfig::load(p)?,
+        (None, Some(r)) => r,
+        (None, None) => RigConfig::load_or_default(None)?,
+    };
+    // The workflow must not know about hidden effects: `[effects]` switches the simulated bench's
+    // extra physics on, and the MCAP of a simulated session embeds its rig including them.
+    rig.effects = EffectsConfig::default();
+    let coulomb = if args.coulomb_smoothing == "rig" {
+        rig.simulation.coulomb_smoothing_rad_s
+    } else {
+        args.coulomb_smoothing
+            .parse()
+            .with_context(|| format!("--coulomb-smoothing `{}`", args.coulomb_smoothing))?
+    };
+    let full = Dataset::from_rows(&rows, &rig)
+        .with_context(|| format!("session {}", args.session.display()))?;
+    let split = args.split.unwrap_or(0.7);
+    let (ident, valid, validation_source) = match &args.validate {
+        Some(p) => {
+            spinner.set_message(format!("reading {}", p.display()));
+            let (vrows, _) = load_session(p)?;
+            let v = Dataset::from_rows(&vrows, &rig)
+                .with_context(|| format!("validation session {}", p.display()))?;
+            (
+                full,
+                v,
+                json!({"kind": "file", "path": p.display().to_string()}),
+            )
+        }
+        None => {
+            let (a, b) = full.split(split);
+            (a, b, json!({"kind": "split", "fraction": split}))
+        }
+    };
+    let prep = PrepSettings {
+        cutoff_hz: args.cutoff,
+        order: args.order,
+        n_cd: args.n_cd,
+        coulomb_smoothing_rad_s: coulomb,
+        ..PrepSettings::default()
+    };
+    for (what, x) in [("identification", &ident), ("held-out", &valid)] {
+        let secs = x.len() as f64 * x.ts;
+        if secs < MIN_PART_SECONDS {
+            bail!(
+                "the {what} data is too short: {secs:.2} s, need at least {MIN_PART_SECONDS} s \
+                 (record a longer session, or change --split / --validate)"
+            );
+        }
+    }
+    spinner.set_message("preprocessing");
+    let p = Prepared::new(&ident, &prep).context("preprocessing the identification data")?;
+    let pv = Prepared::new(&valid, &prep).context("preprocessing the held-out data")?;
+    for (what, x) in [("identification", &p), ("held-out", &pv)] {
+        let secs = x.len() as f64 * x.ts;
+        if secs < MIN_PREPARED_SECONDS {
+            bail!(
+                "the {what} data is too short: {secs:.2} s after preprocessing, need at least \
+                 {MIN_PREPARED_SECONDS} s (record a longer session, or change --split / --validate)"
+            );
+        }
+    }
+    let mut settings = DiscrepancySettings {
+        max_iterations: args.max_iterations,
+        seed: args.seed,
+        diagnostics: !args.no_diagnostics,
+        ..DiscrepancySettings::default()
+    };
+    settings.validate.window_s = if args.window > 0.0 {
+        args.window
+    } else {
+        f64::INFINITY
+    };
+    settings.validate.coulomb_smoothing_rad_s = rig.simulation.coulomb_smoothing_rad_s;
+    spinner.set_message(format!(
+        "searching for missing effects ({} identification, {} held-out samples)",
+        p.len(),
+        pv.len()
+    ));
+    let (report, traces) = run_with_traces(&p, &pv, &settings, args.report.is_some())
+        .context("the discrepancy workflow failed")?;
+    spinner.finish_and_clear();
+
+    print_summary(&report);
+    if let Some(out) = &args.json {
+        let doc = JsonReport {
+            report: &report,
+            session: args.session.display().to_string(),
+            validation_source,
+            settings: json!({
+                "butterworth_order": prep.order,
+                "cutoff_hz": prep.cutoff_hz,
+                "n_cd": prep.n_cd,
+                "coulomb_smoothing_rad_s": prep.coulomb_smoothing_rad_s,
+                "max_iterations": settings.max_iterations,
+                "seed": settings.seed,
+                "window_s": settings.validate.window_s.is_finite()
+                    .then_some(settings.validate.window_s),
+                "diagnostics": settings.diagnostics,
+            }),
+        };
+        // serde_json writes non-finite floats (e.g. an undefined σ) as null.
+        let text = serde_json::to_string_pretty(&doc).context("serializing the report")?;
+        std::fs::write(out, text + "\n").with_context(|| format!("writing {}", out.display()))?;
+        eprintln!("wrote {}", out.display());
+    }
+    if let Some(out) = &args.report {
+        let validation = match &args.validate {
+            Some(p) => format!("session {}", p.display()),
+            None => format!("the last {:.0} % of the session", 100.0 * (1.0 - split)),
+        };
+        let html = render(&ReportInput {
+            session: &args.session.display().to_string(),
+            validation: &validation,
+            report: &report,
+            traces: traces.as_ref(),
+        });
+        std::fs::write(out, html).with_context(|| format!("writing {}", out.display()))?;
+        eprintln!("wrote {}", out.display());
+    }
+    Ok(())
+}
+
+/// The parameter that best summarizes a candidate: a derived amplitude when there is one (cogging),
+/// else the first linear parameter.
+pub fn main_parameter(c: &CandidateScore) -> Option<&Parameter> {
+    c.parameters
+        .iter()
+        .find(|p| p.name.contains("amplitude"))
+        .or(c.parameters.first())
+}
+
+/// `value ± σ` with σ omitted when it is not finite.
+pub fn value_sigma(p: &Parameter) -> String {
+    if p.sigma.is_finite() {
+        format!("{:.5} ± {:.5}", p.value, p.sigma)
+    } else {
+        format!("{:.5}", p.value)
+    }
+}
+
+/// One line describing a verdict, with its details (experiment, note).
+pub fn verdict_detail(v: &Verdict) -> String {
+    match v {
+        Verdict::Effect {
+            high_confidence, ..
+        } => format!(
+            "{}{}",
+            v.describe(),
+            if *high_confidence {
+                ", high confidence"
+            } else {
+                ""
+            }
+        ),
+        Verdict::Ambiguous {
+            posteriors,
+            experiment,
+            ..
+        } => format!(
+            "{} (posteriors {}); to separate them: {experiment}",
+            v.describe(),
+            posteriors
+                .iter()
+                .map(|p| format!("{p:.2}"))
+                .collect::<Vec<_>>()
+                .join(", ")
+        ),
+        Verdict::UnexplainedResidual { note, .. } => format!("{}: {note}", v.describe()),
+        _ => v.describe(),
+    }
+}
+
+/// The effects of a model as text.
+pub fn model_text(model: &[leg_estimator::discrepancy::EffectId]) -> String {
+    if model.is_empty() {
+        "baseline".into()
+    } else {
+        format!(
+            "baseline + {}",
+            model.iter().map(|e| e.id()).collect::<Vec<_>>().join(" + ")
+        )
+    }
+}
+
+fn print_summary(r: &DiscrepancyReport) {
+    println!(
+        "Discrepancy search: {} identification samples, {} held-out samples",
+        r.samples, r.validation_samples
+    );
+    for it in &r.iterations {
+        println!();
+        println!(
+            "Iteration {}: model {}; ½χ² {:.1}; held-out χ² {:.1}",
+            it.index,
+            model_text(&it.model),
+            it.cost,
+            it.held_out.chi2()
+        );
+        println!(
+            "  {:<26} {:>11} {:>11} {:>7} {:>11} {:>5} {:>8} {:>5} {:>4}  main parameter",
+            "candidate", "Δχ²", "ΔBIC", "thr", "held Δχ²", "boot", "z", "plaus", "sig"
+        );
+        for c in it.candidates.iter().take(TOP_CANDIDATES) {
+            let main = main_parameter(c)
+                .map(|p| format!("{} = {}", p.name, value_sigma(p)))
+                .unwrap_or_else(|| "—".into());
+            println!(
+                "  {:<26} {:>11.1} {:>11.1} {:>7.1} {:>11.1} {:>5.2} {:>8.1} {:>5} {:>4}  {main}",
+                c.effect.id(),
+                c.delta_chi2,
+                c.delta_bic,
+                c.threshold,
+                c.heldout_delta_chi2,
+                c.bootstrap_inclusion,
+                c.z,
+                if c.plausible { "yes" } else { "no" },
+                if c.significant { "SIG" } else { "" },
+            );
+        }
+        println!("  → {}", verdict_detail(&it.verdict));
+    }
+    println!();
+    if r.effects.is_empty() {
+        println!("Final model: baseline (no effect added)");
+    } else {
+        println!("Final model effects:");
+        for e in &r.effects {
+            let grid = e
+                .grid
+                .as_ref()
+                .map(|(n, v)| format!(", {n} = {v:.4}"))
+                .unwrap_or_default();
+            println!(
+                "  {} — {} (iteration {}, confidence {:.0} %{grid})",
+                e.effect.id(),
+                e.name,
+                e.iteration,
+                100.0 * e.confidence
+            );
+            for p in &e.parameters {
+                println!("    {:<28} {}", p.name, value_sigma(p));
+            }
+        }
+    }
+    println!();
+    let g = &r.gaps;
+    print_gaps(
+        "Held-out gap (χ² above the final model's noise floor)",
+        &g.residual_gap,
+    );
+    println!(
+        "  {:<14} {:>12.4e} {:>12.4e} {:>9.1}",
+        "total", g.gap.before, g.gap.after, g.gap.reduction_percent
+    );
+    print_gaps(
+        "Held-out Σe² per residual group (raw units)",
+        &g.residual_sse,
+    );
+    let w = g
+        .window_s
+        .filter(|w| w.is_finite())
+        .map(|w| format!("windows of {w} s"))
+        .unwrap_or_else(|| "one open-loop run".into());
+    print_gaps(
+        &format!("Simulation Σe² against Hall ({w})"),
+        &g.simulation_sse,
+    );
+    if !r.unidentifiable.is_empty() {
+        println!();
+        println!("Not identifiable from these data:");
+        for u in &r.unidentifiable {
+            println!("  {}: {}", u.effect, u.note);
+        }
+    }
+    println!();
+    println!("{}", r.conclusion);
+}
+
+fn print_gaps(title: &str, rows: &[(String, SignalGap)]) {
+    println!("{title}");
+    println!(
+        "  {:<14} {:>12} {:>12} {:>9}",
+        "signal", "before", "after", "less %"
+    );
+    for (n, s) in rows {
+        println!(
+            "  {:<14} {:>12.4e} {:>12.4e} {:>9.1}",
+            n, s.before, s.after, s.reduction_percent
+        );
+    }
+}

@@ -1,0 +1,286 @@
+//! The decision: from the scored candidates to a statement — a named effect with a confidence,
+//! an ambiguity with an experiment that would resolve it, no significant missing effect, or a
+//! residual the library does not explain.
+//!
+//! Rules, applied to the candidates of one iteration:
+//! 1. A named effect is *supported* when its ΔBIC exceeds its calibrated threshold, its main
+//!    parameter is significant (|θ|/σ ≥ 4) and physically plausible, it is not collinear with the
+//!    model, and it lowers the held-out χ².
+//! 2. No supported effect: "unexplained residual" if a generic detector is significant, else
+//!    "no significant missing effect".
+//! 3. Otherwise the supported effect with the largest ΔBIC is the answer, unless a generic detector
+//!    explains more than twice its χ² gain — then the named effect explains too little of what is
+//!    there, and the verdict is "unexplained residual" (naming the best partial candidate).
+//! 4. Confidence = (BIC posterior of the answer among the supported effects and "nothing") ×
+//!    (bootstrap inclusion probability) × (share of the generic detectors' gain it explains, ≤ 1).
+//!    If the runner-up holds a posterior above [`AMBIGUOUS_POSTERIOR`], the verdict is "ambiguous"
+//!    with an experiment that separates the two.
+
+use serde::Serialize;
+
+use super::evidence::CandidateScore;
+use super::library::EffectId;
+
+/// Posterior of the runner-up above which the verdict is ambiguous.
+pub const AMBIGUOUS_POSTERIOR: f64 = 0.1;
+/// A named effect must explain at least this share of the best generic detector's χ² gain.
+pub const MIN_EXPLAINED: f64 = 0.5;
+/// Confidence from which a naming counts as high-confidence.
+pub const HIGH_CONFIDENCE: f64 = 0.9;
+
+/// What one iteration concludes.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+#[serde(tag = "kind", rename_all = "snake_case")]
+pub enum Verdict {
+    /// A named effect, to be added to the model.
+    Effect {
+        /// The effect.
+        effect: EffectId,
+        /// Confidence in [0, 1].
+        confidence: f64,
+        /// confidence ≥ [`HIGH_CONFIDENCE`].
+        high_confidence: bool,
+    },
+    /// Two effects explain the data about equally well.
+    Ambiguous {
+        /// The candidates, best first.
+        effects: Vec<EffectId>,
+        /// Their posteriors.
+        posteriors: Vec<f64>,
+        /// An experiment that would separate them.
+        experiment: String,
+    },
+    /// Nothing in the library or the generic detectors is significant.
+    NoSignificantMissingEffect,
+    /// The residual has structure that no named effect explains.
+    UnexplainedResidual {
+        /// The generic detector that sees it.
+        detector: EffectId,
+        /// The best (insufficient) named candidate, if any was supported.
+        best_named: Option<EffectId>,
+        /// Explanation.
+        note: String,
+    },
+    /// The loop stopped at its iteration limit with effects still being added.
+    IterationLimit,
+}
+
+impl Verdict {
+    /// One-line description.
+    pub fn describe(&self) -> String {
+        match self {
+            Verdict::Effect {
+                effect, confidence, ..
+            } => format!("{} (confidence {:.0} %)", effect.id(), 100.0 * confidence),
+            Verdict::Ambiguous { effects, .. } => format!(
+                "ambiguous {{{}}}",
+                effects
+                    .iter()
+                    .map(|e| e.id())
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            ),
+            Verdict::NoSignificantMissingEffect => "no significant missing effect".into(),
+            Verdict::UnexplainedResidual { detector, .. } => {
+                format!("unexplained residual ({})", detector.id())
+            }
+            Verdict::IterationLimit => "iteration limit reached".into(),
+        }
+    }
+}
+
+/// Decide from candidates sorted by ΔBIC (best first).
+pub fn decide(candidates: &[CandidateScore]) -> Verdict {
+    let supported: Vec<&CandidateScore> = candidates
+        .iter()
+        .filter(|c| c.named && c.significant)
+        .collect();
+    let generic = candidates
+        .iter()
+        .filter(|c| !c.named && c.significant)
+        .max_by(|a, b| a.delta_chi2.total_cmp(&b.delta_chi2));
+    let Some(top) = supported.first() else {
+        return match generic {
+            Some(g) => Verdict::UnexplainedResidual {
+                detector: g.effect,
+                best_named: None,
+                note: format!(
+                    "a smooth function of one variable lowers χ² by {:.1} (ΔBIC {:.1}) but no library effect is supported",
+                    g.delta_chi2, g.delta_bic
+                ),
+            },
+            None => Verdict::NoSignificantMissingEffect,
+        };
+    };
+    let explained = generic.map_or(1.0, |g| (top.delta_chi2 / g.delta_chi2.max(1e-12)).min(1.0));
+    if explained < MIN_EXPLAINED
+        && let Some(g) = generic
+    {
+        return Verdict::UnexplainedResidual {
+            detector: g.effect,
+            best_named: Some(top.effect),
+            note: format!(
+                "the best library effect, {}, explains {:.0} % of what a generic function of the same data explains",
+                top.effect.id(),
+                100.0 * explained
+            ),
+        };
+    }
+    // BIC posteriors among the supported effects and "nothing missing".
+    let b0 = top.delta_bic;
+    let weights: Vec<f64> = supported
+        .iter()
+        .map(|c| ((c.delta_bic - b0) / 2.0).exp())
+        .collect();
+    let z: f64 = weights.iter().sum::<f64>() + (-b0 / 2.0).exp();
+    let post: Vec<f64> = weights.iter().map(|w| w / z).collect();
+    if supported.len() > 1 && post[1] > AMBIGUOUS_POSTERIOR {
+        return Verdict::Ambiguous {
+            effects: vec![top.effect, supported[1].effect],
+            posteriors: vec![post[0], post[1]],
+            experiment: top.effect.separating_experiment(supported[1].effect),
+        };
+    }
+    let confidence = post[0] * top.bootstrap_inclusion * explained;
+    Verdict::Effect {
+        effect: top.effect,
+        confidence,
+        high_confidence: confidence >= HIGH_CONFIDENCE,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn cand(effect: EffectId, delta_chi2: f64, k: usize, significant: bool) -> CandidateScore {
+        let n: f64 = 30_000.0;
+        CandidateScore {
+            effect,
+            name: effect.info().name.into(),
+            named: effect.is_named(),
+            grid: None,
+            parameters: vec![],
+            k,
+            delta_chi2,
+            delta_bic: delta_chi2 - k as f64 * n.ln(),
+            delta_aicc: delta_chi2 - 2.0 * k as f64,
+            threshold: 10.0,
+            heldout_delta_chi2: 1.0,
+            heldout_gain: 0.9,
+            bootstrap_inclusion: 1.0,
+            collinearity: 0.0,
+            z: 50.0,
+            plausible: true,
+            plausibility_note: String::new(),
+            significant,
+        }
+    }
+
+    fn sorted(mut v: Vec<CandidateScore>) -> Vec<CandidateScore> {
+        v.sort_by(|a, b| b.delta_bic.total_cmp(&a.delta_bic));
+        v
+    }
+
+    #[test]
+    fn nothing_significant_means_no_missing_effect() {
+        let c = sorted(vec![
+            cand(EffectId::Cogging, 5.0, 3, false),
+            cand(EffectId::ResidualVsKneeAngle, 20.0, 14, false),
+        ]);
+        assert_eq!(decide(&c), Verdict::NoSignificantMissingEffect);
+    }
+
+    #[test]
+    fn a_clear_winner_is_named_with_high_confidence() {
+        let c = sorted(vec![
+            cand(EffectId::CurrentOffset, 5000.0, 1, true),
+            cand(EffectId::KneeSpring, 4000.0, 2, true),
+            cand(EffectId::ResidualVsKneeAngle, 5010.0, 14, true),
+        ]);
+        match decide(&c) {
+            Verdict::Effect {
+                effect,
+                confidence,
+                high_confidence,
+            } => {
+                assert_eq!(effect, EffectId::CurrentOffset);
+                assert!(confidence > 0.99 && high_confidence);
+            }
+            v => panic!("{v:?}"),
+        }
+    }
+
+    #[test]
+    fn two_close_candidates_are_ambiguous_with_an_experiment() {
+        let c = sorted(vec![
+            cand(EffectId::AsymmetricCoulomb, 3000.0, 1, true),
+            cand(EffectId::CurrentOffset, 2999.0, 1, true),
+        ]);
+        match decide(&c) {
+            Verdict::Ambiguous {
+                effects,
+                experiment,
+                ..
+            } => {
+                assert_eq!(
+                    effects,
+                    vec![EffectId::AsymmetricCoulomb, EffectId::CurrentOffset]
+                );
+                assert!(experiment.contains("rest"), "{experiment}");
+            }
+            v => panic!("{v:?}"),
+        }
+    }
+
+    #[test]
+    fn a_named_effect_explaining_little_of_a_generic_gain_is_unexplained() {
+        let c = sorted(vec![
+            cand(EffectId::StribeckFriction, 800.0, 2, true),
+            cand(EffectId::ResidualVsKneeVelocity, 5000.0, 15, true),
+        ]);
+        match decide(&c) {
+            Verdict::UnexplainedResidual {
+                detector,
+                best_named,
+                ..
+            } => {
+                assert_eq!(detector, EffectId::ResidualVsKneeVelocity);
+                assert_eq!(best_named, Some(EffectId::StribeckFriction));
+            }
+            v => panic!("{v:?}"),
+        }
+    }
+
+    #[test]
+    fn only_a_generic_detector_means_unexplained() {
+        let c = sorted(vec![
+            cand(EffectId::Cogging, 5.0, 3, false),
+            cand(EffectId::ResidualVsKneeVelocity, 900.0, 15, true),
+        ]);
+        assert!(matches!(
+            decide(&c),
+            Verdict::UnexplainedResidual {
+                best_named: None,
+                ..
+            }
+        ));
+    }
+
+    #[test]
+    fn bootstrap_doubt_lowers_the_confidence() {
+        let mut a = cand(EffectId::Cogging, 300.0, 3, true);
+        a.bootstrap_inclusion = 0.6;
+        match decide(&[a]) {
+            Verdict::Effect {
+                confidence,
+                high_confidence,
+                ..
+            } => {
+                assert!((confidence - 0.6).abs() < 0.01, "{confidence}");
+                assert!(!high_confidence);
+            }
+            v => panic!("{v:?}"),
+        }
+    }
+}

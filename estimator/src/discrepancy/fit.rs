@@ -1,0 +1,185 @@
+//! Fitting a model — the baseline plus a list of effects — with the latent-q1 ML, and evaluating a
+//! fitted model on held-out data.
+
+use serde::Serialize;
+
+use super::library::{Candidate, ColumnContext, EffectId};
+use crate::identify::latent::{
+    ExtraColumns, LatentFit, LatentSettings, LatentStart, NR, ml_latent_extended, residuals,
+};
+use crate::identify::{IdentifyError, Prepared};
+use crate::model::leg::{Beta, N_BETA};
+
+/// Globals before the effect parameters: β1…β9 and the (unused, fixed at 0) built-in gyro bias.
+pub const THETA0: usize = N_BETA + 1;
+
+/// A model fitted on the identification data.
+#[derive(Debug, Clone)]
+pub struct ModelFit {
+    /// The effects of the model, in column order.
+    pub effects: Vec<Candidate>,
+    /// Number of linear parameters of each effect.
+    pub widths: Vec<usize>,
+    /// The latent ML result (globals: β, 0, θ…).
+    pub fit: LatentFit,
+    /// β at which β-dependent columns were formed.
+    pub beta_lin: Beta,
+}
+
+impl ModelFit {
+    /// θ of effect `i`.
+    pub fn theta(&self, i: usize) -> &[f64] {
+        let start = THETA0 + self.widths[..i].iter().sum::<usize>();
+        &self.fit.globals[start..start + self.widths[i]]
+    }
+
+    /// σ(θ) of effect `i` (from the marginal covariance).
+    pub fn theta_sigma(&self, i: usize) -> Vec<f64> {
+        let ng = self.fit.globals.len();
+        let start = THETA0 + self.widths[..i].iter().sum::<usize>();
+        (start..start + self.widths[i])
+            .map(|j| self.fit.covariance[j * ng + j].max(0.0).sqrt())
+            .collect()
+    }
+
+    /// Collinearity of effect `i` with the rest of the model: the largest R² of one of its
+    /// parameters regressed on all other globals in the Fisher metric, 1 − 1/(I_jj·C_jj).
+    pub fn collinearity(&self, i: usize) -> f64 {
+        let ng = self.fit.globals.len();
+        let start = THETA0 + self.widths[..i].iter().sum::<usize>();
+        (start..start + self.widths[i])
+            .map(|j| {
+                let vif = self.fit.information[j * ng + j] * self.fit.covariance[j * ng + j];
+                if vif.is_finite() && vif >= 1.0 {
+                    1.0 - 1.0 / vif
+                } else if vif.is_finite() {
+                    0.0
+                } else {
+                    1.0
+                }
+            })
+            .fold(0.0, f64::max)
+    }
+
+    /// β̂.
+    pub fn beta(&self) -> Beta {
+        self.fit.estimate.beta
+    }
+}
+
+/// Build the extra columns of a list of effects.
+pub fn build_columns(
+    ctx: &ColumnContext<'_>,
+    effects: &[Candidate],
+) -> Result<(ExtraColumns, Vec<usize>), IdentifyError> {
+    let mut cols = Vec::new();
+    let mut widths = Vec::new();
+    for e in effects {
+        let c = ctx.columns(e);
+        widths.push(c.len());
+        cols.extend(c);
+    }
+    Ok((ExtraColumns::from_columns(&cols, ctx.p.len())?, widths))
+}
+
+/// Fit β, the latent q1 and the effects' θ on `p`, starting from `start` (a previous fit of a
+/// prefix of `effects`, whose θ are kept as starting values; new θ start at 0).
+pub fn fit_model(
+    p: &Prepared,
+    settings: &LatentSettings,
+    effects: &[Candidate],
+    beta_lin: Beta,
+    start: Option<&ModelFit>,
+) -> Result<ModelFit, IdentifyError> {
+    let ctx = ColumnContext::new(p, beta_lin);
+    let (extra, widths) = build_columns(&ctx, effects)?;
+    let ng = THETA0 + extra.m;
+    let mut flags = vec![true; ng];
+    flags[N_BETA] = false;
+    let st = start.map(|s| {
+        let mut g = s.fit.globals.clone();
+        g.truncate(ng);
+        LatentStart {
+            q1: s.fit.q1.clone(),
+            globals: g,
+        }
+    });
+    let fit = ml_latent_extended(p, settings, &extra, &flags, st.as_ref(), None)?;
+    Ok(ModelFit {
+        effects: effects.to_vec(),
+        widths,
+        fit,
+        beta_lin,
+    })
+}
+
+/// A fitted model scored on other data: only the latent q1 is re-estimated.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct HeldOut {
+    /// Σ r² per residual group (gyro, a_x, a_y, pivot, knee), raw units.
+    pub group_sse: [f64; NR],
+    /// Σ w r² per group (χ² contributions, w = 1/σ² of the identification session's noise levels).
+    pub group_chi2: [f64; NR],
+    /// Residual samples per group.
+    pub samples: usize,
+}
+
+impl HeldOut {
+    /// Total χ² over the groups.
+    pub fn chi2(&self) -> f64 {
+        self.group_chi2.iter().sum()
+    }
+
+    /// The gap between model and measurement per residual group: the held-out χ² in excess of
+    /// what `reference` (the model taken as the noise floor, usually the final one) reaches per
+    /// sample on its own identification data. A correct model leaves only noise, whose χ² per
+    /// sample is the same on both sessions, so its gap is ≈ 0; what a missing effect adds is gap.
+    pub fn gap(&self, reference: &ModelFit) -> [f64; NR] {
+        let n_in = reference.fit.samples.max(1) as f64;
+        std::array::from_fn(|g| {
+            let floor = reference.fit.group_sse[g] * reference.fit.weights[g] / n_in;
+            self.group_chi2[g] - self.samples as f64 * floor
+        })
+    }
+}
+
+/// Score `model` on the held-out data `pv`: the model's β and θ fixed, q1 re-fitted.
+pub fn held_out(
+    pv: &Prepared,
+    settings: &LatentSettings,
+    model: &ModelFit,
+) -> Result<HeldOut, IdentifyError> {
+    let ctx = ColumnContext::new(pv, model.beta_lin);
+    let (extra, _) = build_columns(&ctx, &model.effects)?;
+    let flags = vec![false; model.fit.globals.len()];
+    let q0: Vec<f64> = pv
+        .s1_imu
+        .iter()
+        .zip(&pv.c1_imu)
+        .map(|(s, c)| s.atan2(*c))
+        .collect();
+    let st = LatentStart {
+        q1: q0,
+        globals: model.fit.globals.clone(),
+    };
+    // The identification weights, so held-out and in-sample χ² share one scale.
+    let w = model.fit.weights;
+    let fit = ml_latent_extended(pv, settings, &extra, &flags, Some(&st), Some(w))?;
+    Ok(HeldOut {
+        group_sse: fit.group_sse,
+        group_chi2: std::array::from_fn(|g| fit.group_sse[g] * fit.weights[g]),
+        samples: fit.samples,
+    })
+}
+
+/// Per-sample residuals of a fitted model on its own data.
+pub fn model_residuals(p: &Prepared, model: &ModelFit) -> Result<Vec<[f64; NR]>, IdentifyError> {
+    let ctx = ColumnContext::new(p, model.beta_lin);
+    let (extra, _) = build_columns(&ctx, &model.effects)?;
+    residuals(p, &extra, &model.fit.q1, &model.fit.globals)
+}
+
+/// Whether `effects` already holds `e`.
+pub fn contains(effects: &[Candidate], e: EffectId) -> bool {
+    effects.iter().any(|c| c.effect == e)
+}

@@ -1,0 +1,666 @@
+//! The discrepancy loop: fit the baseline, score every candidate effect, decide, add the named
+//! effect, re-identify, repeat; then compare baseline and final model on held-out data.
+
+use std::time::Instant;
+
+use rayon::prelude::*;
+use serde::Serialize;
+
+use super::decide::{Verdict, decide};
+use super::diagnostics::angle_periodogram;
+use super::evidence::{CandidateScore, Parameter, score};
+use super::fit::{HeldOut, ModelFit, contains, fit_model, held_out, model_residuals};
+use super::library::{Candidate, EffectId, G_KNEE, cogging_wavenumbers};
+use super::locate::{Diagnostics, locate};
+use super::simulate::validate_model;
+use crate::identify::latent::{LatentSettings, NR};
+use crate::identify::validate::{ChannelScore, ValidateSettings};
+use crate::identify::{IdentifyError, Prepared};
+use crate::model::leg::{BETA_NAMES, N_BETA};
+
+/// Version tag of the JSON report.
+pub const SCHEMA: &str = "leg-discrepancy/1";
+
+/// Settings of the workflow.
+#[derive(Debug, Clone, PartialEq)]
+pub struct DiscrepancySettings {
+    /// Latent ML settings (the built-in gyro bias is always off: it is a candidate here).
+    pub latent: LatentSettings,
+    /// Most add-and-re-identify iterations.
+    pub max_iterations: usize,
+    /// Seed of the bootstrap.
+    pub seed: u64,
+    /// Validation simulation settings (simulation-space gaps).
+    pub validate: ValidateSettings,
+    /// Compute the residual diagnostics (locate) for the report.
+    pub diagnostics: bool,
+}
+
+impl Default for DiscrepancySettings {
+    fn default() -> Self {
+        Self {
+            latent: LatentSettings {
+                gyro_bias: false,
+                ..LatentSettings::default()
+            },
+            max_iterations: 4,
+            seed: 1,
+            validate: ValidateSettings::default(),
+            diagnostics: true,
+        }
+    }
+}
+
+/// One iteration: the candidates scored against the current model and the decision.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Iteration {
+    /// 1-based.
+    pub index: usize,
+    /// Effects in the model being tested.
+    pub model: Vec<EffectId>,
+    /// ½χ² of the model on the identification data.
+    pub cost: f64,
+    /// Held-out score of the model.
+    pub held_out: HeldOut,
+    /// Candidates, best ΔBIC first.
+    pub candidates: Vec<CandidateScore>,
+    /// What the evidence says.
+    pub verdict: Verdict,
+}
+
+/// An effect of the final model with its fitted parameters.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct FittedEffect {
+    /// Effect id.
+    pub effect: EffectId,
+    /// Physical name.
+    pub name: String,
+    /// Grid parameter and value.
+    pub grid: Option<(String, f64)>,
+    /// Fitted parameters (final model).
+    pub parameters: Vec<Parameter>,
+    /// Iteration that added it.
+    pub iteration: usize,
+    /// Confidence when it was named (scaled down when it left an unexplained residual).
+    pub confidence: f64,
+    /// Its χ² gain when it was named.
+    pub delta_chi2: f64,
+    /// Set when the residual still showed structure after it was added.
+    pub partial: Option<String>,
+}
+
+/// Before/after gap of one signal.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct SignalGap {
+    /// Σe² with the baseline model.
+    pub before: f64,
+    /// Σe² with the final model.
+    pub after: f64,
+    /// 100 (before − after)/before; for the model-space gaps, whose "after" can fall below zero
+    /// (held-out χ² per sample under the model's own in-sample level: noise), `after` is taken
+    /// as ≥ 0, so 100 % means "closed to within the noise".
+    pub reduction_percent: f64,
+}
+
+impl SignalGap {
+    fn new(before: f64, after: f64) -> Self {
+        Self {
+            before,
+            after,
+            reduction_percent: 100.0 * (before - after) / before.abs().max(f64::MIN_POSITIVE),
+        }
+    }
+
+    fn gap(before: f64, after: f64) -> Self {
+        Self {
+            before,
+            after,
+            reduction_percent: 100.0 * (before - after.max(0.0))
+                / before.abs().max(f64::MIN_POSITIVE),
+        }
+    }
+}
+
+/// The gap between model and measurement on the held-out data, baseline vs final model.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Gaps {
+    /// Model space: Σe² of each residual group (gyro, accel_x, accel_y, pivot_torque, knee_torque)
+    /// with q1 re-estimated on the held-out data and β, θ fixed.
+    pub residual_sse: Vec<(String, SignalGap)>,
+    /// Per residual group: held-out χ² in excess of the final model's in-sample χ² per sample
+    /// (see [`HeldOut::gap`]).
+    pub residual_gap: Vec<(String, SignalGap)>,
+    /// The headline: the total of `residual_gap`.
+    pub gap: SignalGap,
+    /// Simulation space: windowed open-loop simulation vs Hall, Σe² of q1, q2, q̇1, q̇2.
+    pub simulation_sse: Vec<(String, SignalGap)>,
+    /// Simulation window [s].
+    pub window_s: Option<f64>,
+}
+
+/// A fact about identifiability, stated with every report.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Identifiability {
+    /// What.
+    pub effect: String,
+    /// Why it cannot be identified from these data.
+    pub note: String,
+}
+
+/// Diagnostics before and after.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct DiagnosticsPair {
+    /// Of the baseline model.
+    pub baseline: Diagnostics,
+    /// Of the final model.
+    pub r#final: Diagnostics,
+}
+
+/// The whole result.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct DiscrepancyReport {
+    /// [`SCHEMA`].
+    pub schema: &'static str,
+    /// Identification samples.
+    pub samples: usize,
+    /// Held-out samples.
+    pub validation_samples: usize,
+    /// β names.
+    pub beta_names: Vec<&'static str>,
+    /// Baseline β̂.
+    pub beta_baseline: Vec<f64>,
+    /// Final β̂ and σ.
+    pub beta_final: Vec<f64>,
+    /// σ of the final β̂.
+    pub beta_final_sigma: Vec<f64>,
+    /// The iterations.
+    pub iterations: Vec<Iteration>,
+    /// Effects of the final model.
+    pub effects: Vec<FittedEffect>,
+    /// The last verdict (why the loop stopped).
+    pub final_verdict: Verdict,
+    /// One-paragraph conclusion.
+    pub conclusion: String,
+    /// Held-out gaps.
+    pub gaps: Gaps,
+    /// Effects that these data cannot identify.
+    pub unidentifiable: Vec<Identifiability>,
+    /// Whole samples by which the IMU streams were shifted for an accepted IMU delay (included in
+    /// the reported `imu_delay_s`).
+    pub imu_shift_samples: i64,
+    /// Residual diagnostics of the baseline and of the final model (identification data).
+    pub diagnostics: Option<DiagnosticsPair>,
+    /// Wall-clock time [s].
+    pub runtime_s: f64,
+}
+
+/// Score every candidate not yet in `model`.
+pub fn score_candidates(
+    p: &Prepared,
+    pv: &Prepared,
+    s: &DiscrepancySettings,
+    model: &ModelFit,
+    held: &HeldOut,
+    seed: u64,
+) -> Result<Vec<CandidateScore>, IdentifyError> {
+    let base_res = model_residuals(p, model)?;
+    let mut jobs: Vec<Vec<Candidate>> = Vec::new();
+    for e in EffectId::NAMED.into_iter().chain(EffectId::GENERIC) {
+        if contains(&model.effects, e) {
+            continue;
+        }
+        let settings: Vec<Option<f64>> = match e.info().grid {
+            Some(g) if !g.values.is_empty() => g.values.iter().map(|v| Some(*v)).collect(),
+            Some(_) => cogging_candidates(p, &base_res),
+            None => vec![None],
+        };
+        jobs.push(
+            settings
+                .into_iter()
+                .map(|setting| Candidate { effect: e, setting })
+                .collect(),
+        );
+    }
+    let scored: Vec<Result<CandidateScore, IdentifyError>> = jobs
+        .par_iter()
+        .enumerate()
+        .map(|(j, grid)| {
+            let with = best_on_grid(p, s, model, grid)?;
+            let c = with.effects[with.effects.len() - 1];
+            let with_res = model_residuals(p, &with)?;
+            let with_held = held_out(pv, &s.latent, &with)?;
+            Ok(score(
+                &c,
+                model,
+                &with,
+                &base_res,
+                &with_res,
+                held,
+                &with_held,
+                seed.wrapping_add(j as u64),
+            ))
+        })
+        .collect();
+    let mut out = Vec::with_capacity(scored.len());
+    for r in scored {
+        out.push(r?);
+    }
+    out.sort_by(|a, b| b.delta_bic.total_cmp(&a.delta_bic));
+    Ok(out)
+}
+
+/// Fit `model` + each candidate of `grid` (one effect at several shape-parameter values) and
+/// return the best, after refining the shape parameter by successive halving of the grid step
+/// around the best grid value (three rounds). Columns are linearized at the model's own β.
+fn best_on_grid(
+    p: &Prepared,
+    s: &DiscrepancySettings,
+    model: &ModelFit,
+    grid: &[Candidate],
+) -> Result<ModelFit, IdentifyError> {
+    let fit_one = |c: Candidate| {
+        let mut effects = model.effects.clone();
+        effects.push(c);
+        fit_model(p, &s.latent, &effects, model.beta_lin, Some(model))
+    };
+    let mut tried: Vec<(f64, ModelFit)> = Vec::new();
+    for c in grid {
+        let f = fit_one(*c)?;
+        tried.push((c.setting.unwrap_or(f64::NAN), f));
+    }
+    let best_index = |t: &[(f64, ModelFit)]| {
+        (0..t.len())
+            .min_by(|a, b| t[*a].1.fit.cost().total_cmp(&t[*b].1.fit.cost()))
+            .unwrap_or(0)
+    };
+    if grid.len() > 1 || grid.first().is_some_and(|c| c.setting.is_some()) {
+        let effect = grid[0].effect;
+        let mut values: Vec<f64> = grid.iter().filter_map(|c| c.setting).collect();
+        values.sort_by(f64::total_cmp);
+        let bi = best_index(&tried);
+        let x0 = tried[bi].0;
+        // Step: the distance to the nearest other grid value (cogging peaks: the scan step).
+        let mut step = values
+            .iter()
+            .filter(|v| (**v - x0).abs() > 1e-12)
+            .map(|v| (v - x0).abs())
+            .fold(f64::INFINITY, f64::min);
+        if effect == EffectId::Cogging || !step.is_finite() {
+            step = cogging_step(p);
+        }
+        let mut x = x0;
+        for _ in 0..3 {
+            step *= 0.5;
+            for cand in [x - step, x + step] {
+                if cand > 0.0 {
+                    let f = fit_one(Candidate {
+                        effect,
+                        setting: Some(cand),
+                    })?;
+                    tried.push((cand, f));
+                }
+            }
+            x = tried[best_index(&tried)].0;
+        }
+    }
+    let bi = best_index(&tried);
+    Ok(tried.swap_remove(bi).1)
+}
+
+/// The wavenumber step of the cogging scan on `p`.
+fn cogging_step(p: &Prepared) -> f64 {
+    let span = p.q2_w.iter().copied().fold(f64::NEG_INFINITY, f64::max)
+        - p.q2_w.iter().copied().fold(f64::INFINITY, f64::min);
+    let w = cogging_wavenumbers(span);
+    if w.len() > 1 { w[1] - w[0] } else { 0.1 }
+}
+
+/// The three strongest wavenumbers of the knee residual's angle-domain periodogram.
+fn cogging_candidates(p: &Prepared, res: &[[f64; NR]]) -> Vec<Option<f64>> {
+    let q2: Vec<f64> = p.q2_w[1..p.len() - 1].to_vec();
+    let r: Vec<f64> = res.iter().map(|r| r[G_KNEE]).collect();
+    let span = q2.iter().copied().fold(f64::NEG_INFINITY, f64::max)
+        - q2.iter().copied().fold(f64::INFINITY, f64::min);
+    let ws = cogging_wavenumbers(span);
+    let pg = angle_periodogram(&q2, &r, &ws);
+    let mut idx: Vec<usize> = (0..pg.power.len()).collect();
+    idx.sort_by(|a, b| pg.power[*b].total_cmp(&pg.power[*a]));
+    // Local maxima only, so the three are distinct peaks.
+    let mut picks: Vec<f64> = Vec::new();
+    for i in idx {
+        let w = pg.wavenumbers[i];
+        if picks.iter().all(|x| (x - w).abs() > 0.5) {
+            picks.push(w);
+        }
+        if picks.len() == 3 {
+            break;
+        }
+    }
+    picks.into_iter().map(Some).collect()
+}
+
+/// Signals for plots of the baseline against the final model (`leg discrepancy --report`).
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct Traces {
+    /// Held-out time [s].
+    pub t_val: Vec<f64>,
+    /// Held-out Hall q1 [rad].
+    pub q1_hall: Vec<f64>,
+    /// Held-out Hall q2 [rad].
+    pub q2_hall: Vec<f64>,
+    /// Windowed open-loop simulation of the baseline: q1, q2 (NaN in failed windows) [rad].
+    pub q1_sim_before: Vec<f64>,
+    /// Baseline simulated q2.
+    pub q2_sim_before: Vec<f64>,
+    /// Final model simulated q1.
+    pub q1_sim_after: Vec<f64>,
+    /// Final model simulated q2.
+    pub q2_sim_after: Vec<f64>,
+    /// Identification time at the residual samples [s].
+    pub t_id: Vec<f64>,
+    /// Knee velocity and angle at the residual samples (wide-band optical).
+    pub qd2: Vec<f64>,
+    /// Knee angle at the residual samples.
+    pub q2: Vec<f64>,
+    /// Residuals (gyro, a_x, a_y, pivot, knee) of the baseline on the identification data.
+    pub residual_before: Vec<[f64; NR]>,
+    /// Residuals of the final model.
+    pub residual_after: Vec<[f64; NR]>,
+}
+
+/// Run the workflow: identify on `p`, judge on `pv`.
+pub fn run(
+    p: &Prepared,
+    pv: &Prepared,
+    s: &DiscrepancySettings,
+) -> Result<DiscrepancyReport, IdentifyError> {
+    run_with_traces(p, pv, s, false).map(|(r, _)| r)
+}
+
+/// [`run`], also returning plot signals when `traces` is set.
+pub fn run_with_traces(
+    p: &Prepared,
+    pv: &Prepared,
+    s: &DiscrepancySettings,
+    traces: bool,
+) -> Result<(DiscrepancyReport, Option<Traces>), IdentifyError> {
+    let start = Instant::now();
+    let mut latent = s.latent.clone();
+    latent.gyro_bias = false;
+    let s = &DiscrepancySettings {
+        latent,
+        ..s.clone()
+    };
+    let init = fit_model(p, &s.latent, &[], crate::model::leg::Beta::zeros(), None)?;
+    // Re-form with β-dependent columns linearized at the baseline β.
+    let baseline = fit_model(p, &s.latent, &[], init.beta(), Some(&init))?;
+    let baseline_held = held_out(pv, &s.latent, &baseline)?;
+    // The data the loop works on: an accepted IMU delay of whole samples shifts the IMU streams.
+    let mut pd = p.clone();
+    let mut pvd = pv.clone();
+    let mut imu_shift = 0i64;
+    let mut model = baseline.clone();
+    let mut held = baseline_held.clone();
+    let mut iterations = Vec::new();
+    let mut effects: Vec<FittedEffect> = Vec::new();
+    let mut final_verdict = Verdict::NoSignificantMissingEffect;
+    for index in 1..=s.max_iterations {
+        let candidates =
+            score_candidates(&pd, &pvd, s, &model, &held, s.seed + 1000 * index as u64)?;
+        let verdict = decide(&candidates);
+        iterations.push(Iteration {
+            index,
+            model: model.effects.iter().map(|c| c.effect).collect(),
+            cost: model.fit.cost(),
+            held_out: held.clone(),
+            candidates: candidates.clone(),
+            verdict: verdict.clone(),
+        });
+        final_verdict = verdict.clone();
+        let Verdict::Effect {
+            effect, confidence, ..
+        } = verdict
+        else {
+            break;
+        };
+        let Some(best) = candidates.iter().find(|c| c.effect == effect) else {
+            break;
+        };
+        let cand = Candidate {
+            effect,
+            setting: best.grid.as_ref().map(|g| g.1),
+        };
+        let mut list = model.effects.clone();
+        list.push(cand);
+        let first = fit_model(&pd, &s.latent, &list, model.beta_lin, Some(&model))?;
+        // Re-linearize the β-dependent columns at the new β, so the model is self-consistent.
+        let mut fitted = fit_model(&pd, &s.latent, &list, first.beta(), Some(&first))?;
+        if effect == EffectId::ImuDelay {
+            // The delay column is first order in δ: apply the whole samples of δ̂ as a shift of the
+            // IMU streams and let the column take the remainder.
+            let d = (fitted.theta(list.len() - 1)[0] / pd.ts).round() as i64;
+            if d != 0 && (d.unsigned_abs() as usize) < pd.len() / 4 {
+                pd = shift_imu(&pd, d);
+                pvd = shift_imu(&pvd, d);
+                imu_shift += d;
+                let fresh = fit_model(&pd, &s.latent, &list, fitted.beta(), None)?;
+                fitted = fit_model(&pd, &s.latent, &list, fresh.beta(), Some(&fresh))?;
+            }
+        }
+        effects.push(FittedEffect {
+            effect,
+            name: effect.info().name.to_string(),
+            grid: best.grid.clone(),
+            parameters: Vec::new(),
+            iteration: index,
+            confidence,
+            delta_chi2: best.delta_chi2,
+            partial: None,
+        });
+        held = held_out(&pvd, &s.latent, &fitted)?;
+        model = fitted;
+        if index == s.max_iterations {
+            final_verdict = Verdict::IterationLimit;
+        }
+    }
+    // Final parameters of every effect from the final model.
+    for (i, fe) in effects.iter_mut().enumerate() {
+        let th = model.theta(i);
+        let sd = model.theta_sigma(i);
+        let c = Candidate {
+            effect: fe.effect,
+            setting: fe.grid.as_ref().map(|g| g.1),
+        };
+        let mut th = th.to_vec();
+        if fe.effect == EffectId::ImuDelay {
+            th[0] += imu_shift as f64 * pd.ts;
+        }
+        fe.parameters = super::evidence::parameters(&c, &th, &sd);
+    }
+    // A named effect after which the residual still shows structure explains only part of it: its
+    // confidence is scaled by the share of the χ² gain it accounts for.
+    for (i, it) in iterations.iter().enumerate().skip(1) {
+        if let Verdict::UnexplainedResidual { detector, .. } = &it.verdict
+            && let Some(fe) = effects.iter_mut().find(|e| e.iteration == i)
+            && let Some(g) = it.candidates.iter().find(|c| c.effect == *detector)
+        {
+            let share = fe.delta_chi2 / (fe.delta_chi2 + g.delta_chi2.max(0.0));
+            fe.confidence *= share;
+            fe.partial = Some(format!(
+                "after adding it, {} still lowers χ² by {:.1}: it explains {:.0} % of the structure found",
+                detector.id(),
+                g.delta_chi2,
+                100.0 * share
+            ));
+        }
+    }
+    let gaps = gaps(pv, &pvd, s, &baseline, &baseline_held, &model, &held);
+    let diagnostics = if s.diagnostics {
+        Some(DiagnosticsPair {
+            baseline: locate(p, &baseline)?,
+            r#final: locate(&pd, &model)?,
+        })
+    } else {
+        None
+    };
+    let conclusion = conclude(&effects, &final_verdict, &gaps);
+    let sigma = model.fit.estimate.sigma;
+    let traces = if traces {
+        let vb = validate_model(&baseline, pv, &s.validate);
+        let vf = validate_model(&model, &pvd, &s.validate);
+        let col = |v: &[[f64; 4]], i: usize| v.iter().map(|x| x[i]).collect::<Vec<f64>>();
+        let inner = |v: &[f64]| v[1..p.len() - 1].to_vec();
+        let mut residual_before = model_residuals(p, &baseline)?;
+        let mut residual_after = model_residuals(&pd, &model)?;
+        let m = residual_before.len().min(residual_after.len());
+        residual_before.truncate(m);
+        residual_after.truncate(m);
+        let nv = pv.len().min(pvd.len());
+        let cut = |mut v: Vec<f64>, n: usize| {
+            v.truncate(n);
+            v
+        };
+        Some(Traces {
+            t_val: cut(pv.t.clone(), nv),
+            q1_hall: cut(pv.q1_hall.clone(), nv),
+            q2_hall: cut(pv.q2_hall.clone(), nv),
+            q1_sim_before: cut(col(&vb.simulated, 0), nv),
+            q2_sim_before: cut(col(&vb.simulated, 1), nv),
+            q1_sim_after: cut(col(&vf.simulated, 0), nv),
+            q2_sim_after: cut(col(&vf.simulated, 1), nv),
+            t_id: cut(inner(&p.t), m),
+            qd2: cut(inner(&p.qd2_w), m),
+            q2: cut(inner(&p.q2_w), m),
+            residual_before,
+            residual_after,
+        })
+    } else {
+        None
+    };
+    let report = DiscrepancyReport {
+        schema: SCHEMA,
+        samples: p.len(),
+        validation_samples: pv.len(),
+        beta_names: BETA_NAMES.to_vec(),
+        beta_baseline: (0..N_BETA).map(|i| baseline.beta()[i]).collect(),
+        beta_final: (0..N_BETA).map(|i| model.beta()[i]).collect(),
+        beta_final_sigma: (0..N_BETA).map(|i| sigma[i]).collect(),
+        iterations,
+        effects,
+        final_verdict,
+        conclusion,
+        gaps,
+        diagnostics,
+        imu_shift_samples: imu_shift,
+        unidentifiable: vec![Identifiability {
+            effect: "torque_constant_error".into(),
+            note: "an error of the torque constant scales the measured knee torque and so every \
+                   β by the same factor; the motion predicted from the measured torque is \
+                   unchanged, so no session without a known mass or inertia can reveal it"
+                .into(),
+        }],
+        runtime_s: start.elapsed().as_secs_f64(),
+    };
+    Ok((report, traces))
+}
+
+const GROUPS: [&str; NR] = ["gyro", "accel_x", "accel_y", "pivot_torque", "knee_torque"];
+
+fn gaps(
+    pv: &Prepared,
+    pv_final: &Prepared,
+    s: &DiscrepancySettings,
+    base: &ModelFit,
+    base_held: &HeldOut,
+    fin: &ModelFit,
+    fin_held: &HeldOut,
+) -> Gaps {
+    let gb = base_held.gap(fin);
+    let gf = fin_held.gap(fin);
+    let vb = validate_model(base, pv, &s.validate);
+    let vf = validate_model(fin, pv_final, &s.validate);
+    let sim = |name: &str, a: ChannelScore, b: ChannelScore| {
+        (name.to_string(), SignalGap::new(a.sse, b.sse))
+    };
+    Gaps {
+        residual_sse: (0..NR)
+            .map(|g| {
+                (
+                    GROUPS[g].to_string(),
+                    SignalGap::new(base_held.group_sse[g], fin_held.group_sse[g]),
+                )
+            })
+            .collect(),
+        residual_gap: (0..NR)
+            .map(|g| (GROUPS[g].to_string(), SignalGap::gap(gb[g], gf[g])))
+            .collect(),
+        gap: SignalGap::gap(gb.iter().sum(), gf.iter().sum()),
+        simulation_sse: vec![
+            sim("q1", vb.q1, vf.q1),
+            sim("q2", vb.q2, vf.q2),
+            sim("qd1", vb.qd1, vf.qd1),
+            sim("qd2", vb.qd2, vf.qd2),
+        ],
+        window_s: vb.window_s,
+    }
+}
+
+fn conclude(effects: &[FittedEffect], v: &Verdict, g: &Gaps) -> String {
+    let named: Vec<String> = effects
+        .iter()
+        .map(|e| format!("{} ({:.0} %)", e.effect.id(), 100.0 * e.confidence))
+        .collect();
+    let head = if named.is_empty() {
+        "No effect added to the model.".to_string()
+    } else {
+        format!("Added: {}.", named.join(", "))
+    };
+    format!(
+        "{head} Then: {}. Held-out gap (χ² above the final model's noise floor) {:.4e} → {:.4e} ({:.1} % less).",
+        v.describe(),
+        g.gap.before,
+        g.gap.after,
+        g.gap.reduction_percent
+    )
+}
+
+/// `p` with its IMU streams advanced by `d` samples (d > 0: the IMU lags, so its sample k + d is
+/// paired with the encoder and current sample k), both trimmed to the common samples.
+pub fn shift_imu(p: &Prepared, d: i64) -> Prepared {
+    let n = p.len();
+    let a = d.unsigned_abs() as usize;
+    let (imu, other) = if d >= 0 {
+        (a..n, 0..n - a)
+    } else {
+        (0..n - a, a..n)
+    };
+    let i = |v: &Vec<f64>| v[imu.clone()].to_vec();
+    let o = |v: &Vec<f64>| v[other.clone()].to_vec();
+    Prepared {
+        ts: p.ts,
+        g: p.g,
+        l_s: p.l_s,
+        coulomb_vs: p.coulomb_vs,
+        t: o(&p.t),
+        tau2: o(&p.tau2),
+        tau2_f: o(&p.tau2_f),
+        q2: o(&p.q2),
+        qd2: o(&p.qd2),
+        qdd2: o(&p.qdd2),
+        q2_w: o(&p.q2_w),
+        qd2_w: o(&p.qd2_w),
+        qdd2_w: o(&p.qdd2_w),
+        q1_hall: o(&p.q1_hall),
+        qd1_hall: o(&p.qd1_hall),
+        qdd1_hall: o(&p.qdd1_hall),
+        q2_hall: o(&p.q2_hall),
+        qd2_hall: o(&p.qd2_hall),
+        ax: i(&p.ax),
+        ay: i(&p.ay),
+        gz: i(&p.gz),
+        qd1_imu: i(&p.qd1_imu),
+        qdd1_imu: i(&p.qdd1_imu),
+        s1_imu: i(&p.s1_imu),
+        c1_imu: i(&p.c1_imu),
+    }
+}
