@@ -106,7 +106,7 @@ pub fn score(
     };
     let bootstrap_inclusion = bootstrap(base, base_res, with_res, kf * n.ln() + thr, seed);
     let collinearity = with.collinearity(i);
-    if info.named && collinearity > 0.99999 {
+    if info.named && collinearity > COLLINEAR {
         plausible = false;
         note = format!(
             "not identifiable from these data: collinear with the model's other parameters (R² = {collinearity:.4})"
@@ -179,6 +179,9 @@ fn param(name: &str, value: f64, sigma: f64) -> Parameter {
         rel_sigma_percent: 100.0 * sigma / value.abs().max(f64::MIN_POSITIVE),
     }
 }
+
+/// R² with the other unknowns above which an effect counts as not identifiable (VIF 10⁵).
+pub const COLLINEAR: f64 = 0.99999;
 
 /// Minimum |θ|/σ of an effect's main parameter for it to count as present.
 pub const MIN_Z: f64 = 4.0;

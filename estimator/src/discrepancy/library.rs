@@ -263,7 +263,7 @@ impl EffectId {
         if pair(AsymmetricCoulomb, CurrentOffset) {
             "hold the knee still at several angles with the motor enabled: an offset reads at rest, asymmetric friction does not".into()
         } else if pair(KneeSpring, CurrentOffset) {
-            "hold the knee at several angles: a spring's torque changes with the angle, an offset does not".into()
+            "read the current sensor with the drive disabled (zero current): what it reads is the offset; a spring's preload is the rest of the constant torque".into()
         } else if pair(StribeckFriction, AsymmetricCoulomb) || pair(StribeckFriction, Backlash) {
             "slow constant-speed sweeps of the knee in both directions at several speeds: Stribeck friction falls with speed".into()
         } else if pair(Cogging, KneeSpring) {

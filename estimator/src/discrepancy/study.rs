@@ -408,14 +408,20 @@ impl StudyReport {
                 .iter()
                 .map(|k| c.outcomes.get(k).map_or(String::new(), |n| n.to_string()))
                 .collect();
+            let gap = if c.median_gap_reduction_percent.is_finite() {
+                format!(
+                    "{:.0} ({:.0})",
+                    c.median_gap_reduction_percent, c.min_gap_reduction_percent
+                )
+            } else {
+                "— (no gap)".to_string()
+            };
             s.push_str(&format!(
-                "| {} | {} | {}/{} | {:.0} ({:.0}) |\n",
+                "| {} | {} | {}/{} | {gap} |\n",
                 c.case,
                 cells.join(" | "),
                 c.correct,
                 c.runs,
-                c.median_gap_reduction_percent,
-                c.min_gap_reduction_percent
             ));
         }
         s

@@ -8,7 +8,7 @@ use serde::Serialize;
 
 use super::decide::{Verdict, decide};
 use super::diagnostics::angle_periodogram;
-use super::evidence::{CandidateScore, Parameter, score};
+use super::evidence::{COLLINEAR, CandidateScore, Parameter, score};
 use super::fit::{HeldOut, ModelFit, contains, fit_model, held_out, model_residuals};
 use super::library::{Candidate, EffectId, G_KNEE, cogging_wavenumbers};
 use super::locate::{Diagnostics, locate};
@@ -98,7 +98,8 @@ pub struct SignalGap {
     pub after: f64,
     /// 100 (before − after)/before; for the model-space gaps, whose "after" can fall below zero
     /// (held-out χ² per sample under the model's own in-sample level: noise), `after` is taken
-    /// as ≥ 0, so 100 % means "closed to within the noise".
+    /// as ≥ 0, so 100 % means "closed to within the noise", and a gap that was not positive
+    /// before has no reduction (NaN, null in JSON).
     pub reduction_percent: f64,
 }
 
@@ -115,8 +116,12 @@ impl SignalGap {
         Self {
             before,
             after,
-            reduction_percent: 100.0 * (before - after.max(0.0))
-                / before.abs().max(f64::MIN_POSITIVE),
+            // No gap before (a clean session): nothing to reduce, no percentage (null in JSON).
+            reduction_percent: if before > 0.0 {
+                100.0 * (before - after.max(0.0)) / before
+            } else {
+                f64::NAN
+            },
         }
     }
 }
@@ -494,6 +499,14 @@ pub fn run_with_traces(
             ));
         }
     }
+    let mut unidentifiable = vec![Identifiability {
+        effect: "torque_constant_error".into(),
+        note: "an error of the torque constant scales the measured knee torque and so every β by \
+               the same factor; the motion predicted from the measured torque is unchanged, so no \
+               session without a known mass or inertia can reveal it"
+            .into(),
+    }];
+    unidentifiable.extend(absorbed(&iterations, &effects));
     let gaps = gaps(pv, &pvd, s, &baseline, &baseline_held, &model, &held);
     let diagnostics = if s.diagnostics {
         Some(DiagnosticsPair {
@@ -552,16 +565,53 @@ pub fn run_with_traces(
         gaps,
         diagnostics,
         imu_shift_samples: imu_shift,
-        unidentifiable: vec![Identifiability {
-            effect: "torque_constant_error".into(),
-            note: "an error of the torque constant scales the measured knee torque and so every \
-                   β by the same factor; the motion predicted from the measured torque is \
-                   unchanged, so no session without a known mass or inertia can reveal it"
-                .into(),
-        }],
+        unidentifiable,
         runtime_s: start.elapsed().as_secs_f64(),
     };
     Ok((report, traces))
+}
+
+/// Effects that were supported on their own in an iteration but became collinear with the model
+/// once another effect was added: the added effect absorbed them, and the data cannot tell the two
+/// apart (e.g. a spring's preload and a current offset are the same constant torque).
+fn absorbed(iterations: &[Iteration], effects: &[FittedEffect]) -> Vec<Identifiability> {
+    let mut out: Vec<Identifiability> = Vec::new();
+    for (i, it) in iterations.iter().enumerate().skip(1) {
+        for c in it
+            .candidates
+            .iter()
+            .filter(|c| c.named && c.collinearity > COLLINEAR)
+        {
+            let earlier = iterations[..i].iter().find_map(|e| {
+                e.candidates
+                    .iter()
+                    .find(|x| x.effect == c.effect && x.significant)
+                    .map(|x| (e.index, x.delta_bic))
+            });
+            let Some((j, bic)) = earlier else { continue };
+            if out.iter().any(|o| o.effect == c.effect.id()) {
+                continue;
+            }
+            let with: Vec<&FittedEffect> =
+                effects.iter().filter(|e| e.iteration < it.index).collect();
+            let names: Vec<&str> = with.iter().map(|e| e.effect.id()).collect();
+            let experiment = with
+                .last()
+                .map(|e| c.effect.separating_experiment(e.effect))
+                .unwrap_or_default();
+            out.push(Identifiability {
+                effect: c.effect.id().into(),
+                note: format!(
+                    "supported on its own in iteration {j} (ΔBIC {bic:.0}) but collinear with the \
+                     model once {} was added (R² = {:.6}): these data cannot separate them. To \
+                     separate: {experiment}",
+                    names.join(" + "),
+                    c.collinearity
+                ),
+            });
+        }
+    }
+    out
 }
 
 const GROUPS: [&str; NR] = ["gyro", "accel_x", "accel_y", "pivot_torque", "knee_torque"];
