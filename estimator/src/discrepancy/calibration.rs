@@ -26,7 +26,7 @@ pub fn threshold(e: EffectId) -> f64 {
         EffectId::RotorInertia => 10.0,
         EffectId::Backlash => 10.0,
         EffectId::ImuDelay => 10.0,
-        EffectId::GyroBias => 450.0,
+        EffectId::GyroBias => 425.0,
         EffectId::AccelMisalignment => 10.0,
         EffectId::CurrentOffset => 10.0,
         EffectId::ResidualVsKneeVelocity => 10.0,
