@@ -183,3 +183,77 @@ pub fn model_residuals(p: &Prepared, model: &ModelFit) -> Result<Vec<[f64; NR]>,
 pub fn contains(effects: &[Candidate], e: EffectId) -> bool {
     effects.iter().any(|c| c.effect == e)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::RigConfig;
+    use crate::discrepancy::study::prep_for;
+    use crate::identify::Dataset;
+    use crate::identify::dataset::simulate_session;
+
+    fn session(seconds: f64, seed: u64) -> Prepared {
+        let rig = RigConfig::default();
+        let rows = simulate_session(&rig, seconds, seed, true).unwrap();
+        Prepared::new(&Dataset::from_rows(&rows, &rig).unwrap(), &prep_for(&rig)).unwrap()
+    }
+
+    fn settings() -> LatentSettings {
+        LatentSettings {
+            gyro_bias: false,
+            ..LatentSettings::default()
+        }
+    }
+
+    #[test]
+    fn extra_columns_recover_offsets_added_to_the_data() {
+        // Offsets added to the data directly (not by the bench): the columns and the extended
+        // solver must find them within 4 σ.
+        let mut p = session(10.0, 3);
+        for t in p.tau2.iter_mut() {
+            *t += 0.05;
+        }
+        for g in p.gz.iter_mut() {
+            *g += 0.01;
+        }
+        let s = settings();
+        let base = fit_model(&p, &s, &[], Beta::zeros(), None).unwrap();
+        let effects = [
+            Candidate {
+                effect: EffectId::CurrentOffset,
+                setting: None,
+            },
+            Candidate {
+                effect: EffectId::GyroBias,
+                setting: None,
+            },
+        ];
+        let m = fit_model(&p, &s, &effects, base.beta(), Some(&base)).unwrap();
+        for (i, truth) in [(0, 0.05), (1, 0.01)] {
+            let (v, sd) = (m.theta(i)[0], m.theta_sigma(i)[0]);
+            assert!(
+                sd > 0.0 && (v - truth).abs() < 4.0 * sd,
+                "θ{i} = {v} ± {sd}"
+            );
+        }
+        let gain = 2.0 * (base.fit.cost() - m.fit.cost());
+        assert!(gain > 1000.0, "χ² gain {gain} of the two columns");
+    }
+
+    #[test]
+    fn held_out_scoring_keeps_the_model_fixed() {
+        let p = session(8.0, 4);
+        let pv = session(6.0, 5);
+        let s = settings();
+        let m = fit_model(&p, &s, &[], Beta::zeros(), None).unwrap();
+        let h = held_out(&pv, &s, &m).unwrap();
+        // Re-scoring twice gives the same χ²; β did not move (no global is estimated).
+        let h2 = held_out(&pv, &s, &m).unwrap();
+        assert_eq!(h.group_chi2, h2.group_chi2);
+        assert!(h.chi2().is_finite() && h.samples > 1000);
+        // A model fitted on the data scored on itself: held-out χ² ≈ in-sample χ² (same q1 freedom).
+        let own = held_out(&p, &s, &m).unwrap();
+        let rel = (own.chi2() - 2.0 * m.fit.cost()).abs() / (2.0 * m.fit.cost());
+        assert!(rel < 1e-3, "self-scored χ² differs by {rel}");
+    }
+}
