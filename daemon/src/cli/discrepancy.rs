@@ -367,8 +367,11 @@ fn print_summary(r: &DiscrepancyReport) {
         &g.residual_gap,
     );
     println!(
-        "  {:<14} {:>12.4e} {:>12.4e} {:>9.1}",
-        "total", g.gap.before, g.gap.after, g.gap.reduction_percent
+        "  {:<14} {:>12.4e} {:>12.4e} {:>9}",
+        "total",
+        g.gap.before,
+        g.gap.after,
+        percent(g.gap.reduction_percent)
     );
     print_gaps(
         "Held-out Σe² per residual group (raw units)",
@@ -402,8 +405,20 @@ fn print_gaps(title: &str, rows: &[(String, SignalGap)]) {
     );
     for (n, s) in rows {
         println!(
-            "  {:<14} {:>12.4e} {:>12.4e} {:>9.1}",
-            n, s.before, s.after, s.reduction_percent
+            "  {:<14} {:>12.4e} {:>12.4e} {:>9}",
+            n,
+            s.before,
+            s.after,
+            percent(s.reduction_percent)
         );
+    }
+}
+
+/// A percentage with one decimal, or "—" where there is none (no gap to reduce).
+fn percent(x: f64) -> String {
+    if x.is_finite() {
+        format!("{x:.1}")
+    } else {
+        "—".into()
     }
 }

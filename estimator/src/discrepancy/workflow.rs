@@ -665,12 +665,16 @@ fn conclude(effects: &[FittedEffect], v: &Verdict, g: &Gaps) -> String {
     } else {
         format!("Added: {}.", named.join(", "))
     };
+    let change = if g.gap.reduction_percent.is_finite() {
+        format!("{:.1} % less", g.gap.reduction_percent)
+    } else {
+        "no gap to close".to_string()
+    };
     format!(
-        "{head} Then: {}. Held-out gap (χ² above the final model's noise floor) {:.4e} → {:.4e} ({:.1} % less).",
+        "{head} Then: {}. Held-out gap (χ² above the final model's noise floor) {:.4e} → {:.4e} ({change}).",
         v.describe(),
         g.gap.before,
         g.gap.after,
-        g.gap.reduction_percent
     )
 }
 
