@@ -20,7 +20,7 @@ use serde::Serialize;
 use serde_json::{Value, json};
 
 use super::discrepancy_report::{ReportInput, render};
-use super::identify::load_session;
+use super::identify::{coulomb_smoothing, load_session, window_s};
 
 /// Shortest identification or held-out part accepted, as recorded [s].
 pub const MIN_PART_SECONDS: f64 = 3.0;
@@ -122,13 +122,7 @@ pub fn run(args: &DiscrepancyArgs) -> Result<()> {
     // The workflow must not know about hidden effects: `[effects]` switches the simulated bench's
     // extra physics on, and the MCAP of a simulated session embeds its rig including them.
     rig.effects = EffectsConfig::default();
-    let coulomb = if args.coulomb_smoothing == "rig" {
-        rig.simulation.coulomb_smoothing_rad_s
-    } else {
-        args.coulomb_smoothing
-            .parse()
-            .with_context(|| format!("--coulomb-smoothing `{}`", args.coulomb_smoothing))?
-    };
+    let coulomb = coulomb_smoothing(&args.coulomb_smoothing, &rig)?;
     let full = Dataset::from_rows(&rows, &rig)
         .with_context(|| format!("session {}", args.session.display()))?;
     let split = args.split.unwrap_or(0.7);
@@ -183,11 +177,7 @@ pub fn run(args: &DiscrepancyArgs) -> Result<()> {
         diagnostics: !args.no_diagnostics,
         ..DiscrepancySettings::default()
     };
-    settings.validate.window_s = if args.window > 0.0 {
-        args.window
-    } else {
-        f64::INFINITY
-    };
+    settings.validate.window_s = window_s(args.window);
     settings.validate.coulomb_smoothing_rad_s = rig.simulation.coulomb_smoothing_rad_s;
     spinner.set_message(format!(
         "searching for missing effects ({} identification, {} held-out samples)",

@@ -132,6 +132,22 @@ pub fn load_session(path: &Path) -> Result<(Vec<InterchangeRow>, Option<RigConfi
     }
 }
 
+/// The model's Coulomb smoothing v_s from a `--coulomb-smoothing` value: a number [rad/s], or `rig`
+/// for the rig's `simulation.coulomb_smoothing_rad_s`.
+pub fn coulomb_smoothing(spec: &str, rig: &RigConfig) -> Result<f64> {
+    if spec == "rig" {
+        Ok(rig.simulation.coulomb_smoothing_rad_s)
+    } else {
+        spec.parse()
+            .with_context(|| format!("--coulomb-smoothing `{spec}`: a number or `rig`"))
+    }
+}
+
+/// The validation window from a `--window` value (0 = one open-loop run).
+pub fn window_s(window: f64) -> f64 {
+    if window > 0.0 { window } else { f64::INFINITY }
+}
+
 /// Run `leg identify`.
 pub fn run(args: &IdentifyArgs) -> Result<()> {
     let methods = parse_methods(&args.methods)?;
@@ -181,20 +197,10 @@ pub fn run(args: &IdentifyArgs) -> Result<()> {
     settings.prep.order = args.order;
     settings.prep.n_cd = args.n_cd;
     settings.prep.decimate = args.decimate.max(1);
-    settings.prep.coulomb_smoothing_rad_s = if args.coulomb_smoothing == "rig" {
-        rig.simulation.coulomb_smoothing_rad_s
-    } else {
-        args.coulomb_smoothing
-            .parse()
-            .with_context(|| format!("--coulomb-smoothing `{}`", args.coulomb_smoothing))?
-    };
+    settings.prep.coulomb_smoothing_rad_s = coulomb_smoothing(&args.coulomb_smoothing, &rig)?;
     settings.latent.gyro_bias = !args.no_gyro_bias;
     let vset = ValidateSettings {
-        window_s: if args.window > 0.0 {
-            args.window
-        } else {
-            f64::INFINITY
-        },
+        window_s: window_s(args.window),
         coulomb_smoothing_rad_s: rig.simulation.coulomb_smoothing_rad_s,
         ..ValidateSettings::default()
     };

@@ -183,7 +183,7 @@ pub fn validate_with(
     }
 }
 
-/// [`sim_accel`] with extra model terms.
+/// [`sim_accel`] with extra model terms (extra knee torque, added knee inertia).
 fn sim_accel_with(
     leg: &Leg,
     beta: &Beta,
@@ -193,9 +193,6 @@ fn sim_accel_with(
     u: f64,
     extras: SimExtras<'_>,
 ) -> Vector2<f64> {
-    if extras.knee_torque.is_none() && extras.knee_inertia == 0.0 {
-        return sim_accel(leg, beta, vs, q, qd, u);
-    }
     let fr = Vector2::new(
         beta[5] * qd[0] + beta[7] * (qd[0] / vs).tanh(),
         beta[6] * qd[1] + beta[8] * (qd[1] / vs).tanh(),
@@ -220,13 +217,7 @@ fn sim_accel(
     qd: &Vector2<f64>,
     u: f64,
 ) -> Vector2<f64> {
-    let fr = Vector2::new(
-        beta[5] * qd[0] + beta[7] * (qd[0] / vs).tanh(),
-        beta[6] * qd[1] + beta[8] * (qd[1] / vs).tanh(),
-    );
-    let tau = Vector2::new(0.0, u) - fr;
-    leg.acceleration(beta, q, qd, &tau)
-        .unwrap_or_else(|| Vector2::repeat(f64::NAN))
+    sim_accel_with(leg, beta, vs, q, qd, u, SimExtras::default())
 }
 
 /// Torques `beta` predicts on the Hall kinematics of `p` (inverse dynamics Z β): the pivot row
