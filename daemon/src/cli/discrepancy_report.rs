@@ -11,7 +11,7 @@ use leg_estimator::discrepancy::{EffectId, Traces};
 use leg_estimator::identify::latent::NR;
 
 use super::discrepancy::{main_parameter, model_text, value_sigma, verdict_detail};
-use super::identify_report::{Series, svg_plot};
+use super::identify_report::{Series, page_head, svg_plot};
 
 /// Bins of the fallback binned means (when the report carries no diagnostics).
 const BINS: usize = 20;
@@ -40,16 +40,11 @@ pub struct ReportInput<'a> {
 pub fn render(input: &ReportInput) -> String {
     let r = input.report;
     let mut h = String::new();
-    h.push_str(
-        "<!DOCTYPE html>\n<html lang=\"en\">\n<head>\n<meta charset=\"utf-8\">\n\
-         <title>leg discrepancy report</title>\n<style>\n\
-         body{font-family:sans-serif;margin:1.5em;max-width:1100px}\n\
-         table{border-collapse:collapse;margin:0.5em 0 1.5em 0;font-size:0.85em}\n\
-         th,td{border:1px solid #bbb;padding:2px 6px;text-align:right}\n\
-         th{background:#eee}\ntd.l,th.l{text-align:left}\n\
-         tr.sig td{background:#eef6ee}\n.conclusion{font-size:1.1em;border-left:4px solid #1f77b4;padding-left:0.6em}\n\
-         figure{margin:0 0 1.5em 0}\nfigcaption{font-size:0.9em;color:#333}\n</style>\n</head>\n<body>\n",
-    );
+    h.push_str(&page_head(
+        "leg discrepancy report",
+        "tr.sig td{background:#eef6ee}\n\
+         .conclusion{font-size:1.1em;border-left:4px solid #1f77b4;padding-left:0.6em}\n",
+    ));
     let _ = writeln!(h, "<h1>Model discrepancy report</h1>");
     let _ = writeln!(
         h,

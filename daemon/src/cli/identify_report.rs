@@ -47,19 +47,26 @@ pub struct ReportInput<'a> {
     pub physical: Option<Result<PhysicalSummary, String>>,
 }
 
+/// The start of a self-contained report page up to `<body>`: the shared style of the `leg` reports
+/// plus `extra_css`.
+pub fn page_head(title: &str, extra_css: &str) -> String {
+    format!(
+        "<!DOCTYPE html>\n<html lang=\"en\">\n<head>\n<meta charset=\"utf-8\">\n\
+         <title>{title}</title>\n<style>\n\
+         body{{font-family:sans-serif;margin:1.5em;max-width:1100px}}\n\
+         table{{border-collapse:collapse;margin:0.5em 0 1.5em 0;font-size:0.9em}}\n\
+         th,td{{border:1px solid #bbb;padding:2px 6px;text-align:right}}\n\
+         th{{background:#eee}}\ntd.l,th.l{{text-align:left}}\n\
+         figure{{margin:0 0 1.5em 0}}\nfigcaption{{font-size:0.9em;color:#333}}\n\
+         {extra_css}</style>\n</head>\n<body>\n"
+    )
+}
+
 /// Render the report as one HTML document.
 pub fn render(input: &ReportInput) -> String {
     let p = input.p_val;
     let mut h = String::new();
-    h.push_str(
-        "<!DOCTYPE html>\n<html lang=\"en\">\n<head>\n<meta charset=\"utf-8\">\n\
-         <title>leg identify report</title>\n<style>\n\
-         body{font-family:sans-serif;margin:1.5em;max-width:1000px}\n\
-         table{border-collapse:collapse;margin:0.5em 0 1.5em 0;font-size:0.9em}\n\
-         th,td{border:1px solid #bbb;padding:2px 6px;text-align:right}\n\
-         th{background:#eee}\ntd.l,th.l{text-align:left}\n\
-         .fail{color:#a00}\nfigure{margin:0 0 1.5em 0}\n</style>\n</head>\n<body>\n",
-    );
+    h.push_str(&page_head("leg identify report", ".fail{color:#a00}\n"));
     let _ = writeln!(h, "<h1>Identification report</h1>");
     let w = if input.vset.window_s.is_finite() {
         format!(

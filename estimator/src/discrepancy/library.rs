@@ -301,7 +301,7 @@ pub struct ColumnContext<'a> {
     pub p: &'a Prepared,
     /// β at which β-dependent (linearized) columns are formed.
     pub beta: Beta,
-    /// Low-passed accelerometer signals and their time derivatives, and the gyro derivative.
+    /// Low-passed accelerometer signals and their time derivatives (the gyro's is `qdd1_imu`).
     imu: ImuSignals,
 }
 
@@ -310,7 +310,6 @@ struct ImuSignals {
     ay_f: Vec<f64>,
     dax: Vec<f64>,
     day: Vec<f64>,
-    dgz: Vec<f64>,
 }
 
 impl<'a> ColumnContext<'a> {
@@ -332,7 +331,6 @@ impl<'a> ColumnContext<'a> {
                 ay_f,
                 dax,
                 day,
-                dgz: p.qdd1_imu.clone(),
             },
         }
     }
@@ -391,7 +389,7 @@ impl<'a> ColumnContext<'a> {
                 (0..p.len())
                     .map(|k| {
                         let mut c = [0.0; NR];
-                        c[G_GYRO] = -self.imu.dgz[k];
+                        c[G_GYRO] = -p.qdd1_imu[k];
                         c[G_AX] = -self.imu.dax[k];
                         c[G_AY] = -self.imu.day[k];
                         c

@@ -396,9 +396,9 @@ pub fn run_with_traces(
         latent,
         ..s.clone()
     };
-    let init = fit_model(p, &s.latent, &[], crate::model::leg::Beta::zeros(), None)?;
-    // Re-form with β-dependent columns linearized at the baseline β.
-    let baseline = fit_model(p, &s.latent, &[], init.beta(), Some(&init))?;
+    let mut baseline = fit_model(p, &s.latent, &[], crate::model::leg::Beta::zeros(), None)?;
+    // The baseline has no columns; later β-dependent ones are linearized at its β.
+    baseline.beta_lin = baseline.beta();
     let baseline_held = held_out(pv, &s.latent, &baseline)?;
     // The data the loop works on: an accepted IMU delay of whole samples shifts the IMU streams.
     let mut pd = p.clone();

@@ -3,6 +3,7 @@
 
 use super::diff::{central_difference, decimate, fcd, valid_range};
 use super::filter::{butter_lowpass, filtfilt};
+use super::regressor::Sample;
 use super::{Dataset, IdentifyError};
 
 /// Preprocessing settings.
@@ -188,5 +189,20 @@ impl Prepared {
     /// Whether there are no samples.
     pub fn is_empty(&self) -> bool {
         self.t.is_empty()
+    }
+
+    /// The regressor sample at `k` on the Hall benchmark's pivot kinematics and the filtered optical
+    /// knee signals (WLS-Hall, and the torque predictions of the validation).
+    pub fn hall_sample(&self, k: usize) -> Sample {
+        let (s1, c1) = self.q1_hall[k].sin_cos();
+        Sample {
+            s1,
+            c1,
+            qd1: self.qd1_hall[k],
+            qdd1: self.qdd1_hall[k],
+            q2: self.q2[k],
+            qd2: self.qd2[k],
+            qdd2: self.qdd2[k],
+        }
     }
 }

@@ -12,7 +12,7 @@ use nalgebra::Vector2;
 use serde::Serialize;
 
 use super::Prepared;
-use super::regressor::{Sample, dot, rows_vs};
+use super::regressor::{dot, rows_vs};
 use crate::integrate::{ChainState, rk4_zoh};
 use crate::model::PlanarChain;
 use crate::model::leg::{Beta, Leg};
@@ -226,17 +226,7 @@ pub fn predicted_torques(beta: &Beta, p: &Prepared) -> (Vec<f64>, Vec<f64>) {
     let bt: [f64; 9] = std::array::from_fn(|i| beta[i]);
     (0..p.len())
         .map(|k| {
-            let (s1, c1) = p.q1_hall[k].sin_cos();
-            let x = Sample {
-                s1,
-                c1,
-                qd1: p.qd1_hall[k],
-                qdd1: p.qdd1_hall[k],
-                q2: p.q2[k],
-                qd2: p.qd2[k],
-                qdd2: p.qdd2[k],
-            };
-            let (z1, z2) = rows_vs(&x, p.g, p.coulomb_vs);
+            let (z1, z2) = rows_vs(&p.hall_sample(k), p.g, p.coulomb_vs);
             (dot(&z1, &bt), dot(&z2, &bt))
         })
         .unzip()

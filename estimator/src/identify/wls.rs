@@ -12,18 +12,7 @@ type M9 = SMatrix<f64, N_BETA, N_BETA>;
 
 /// WLS-Hall: q1, q̇1, q̈1 from the Hall encoder (filtered central differences).
 pub fn wls_hall(p: &Prepared) -> Result<Estimate, IdentifyError> {
-    let samples = (0..p.len()).map(|k| {
-        let (s1, c1) = p.q1_hall[k].sin_cos();
-        Sample {
-            s1,
-            c1,
-            qd1: p.qd1_hall[k],
-            qdd1: p.qdd1_hall[k],
-            q2: p.q2[k],
-            qd2: p.qd2[k],
-            qdd2: p.qdd2[k],
-        }
-    });
+    let samples = (0..p.len()).map(|k| p.hall_sample(k));
     wls(
         Method::WlsHall,
         samples.collect(),
