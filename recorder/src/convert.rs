@@ -6,7 +6,7 @@ use std::collections::HashMap;
 use std::path::Path;
 
 use leg_estimator::RigConfig;
-use leg_estimator::bench::BenchSample;
+use leg_estimator::bench::{BenchSample, RawReadings, SiReadings};
 use leg_estimator::interchange::InterchangeRow;
 use leg_estimator::sensors::calibration::Calibration;
 
@@ -63,35 +63,7 @@ pub fn bench_step_records(
         torque_actual_nm: f64::from(torque_actual_permille) * rated / 1000.0,
         negative_zero_mask: 0,
     };
-    let r = &s.raw;
-    let si = &s.si;
-    let sensor = pb::SensorSample {
-        seq: s.step,
-        host_time_ns: host,
-        board_time_s: s.t_s,
-        raw_valid: true,
-        hall_pivot_counts: r.hall_counts[0],
-        hall_knee_counts: r.hall_counts[1],
-        shunt_code: u32::from(r.shunt_code),
-        accel_x_counts: i32::from(r.accel_counts[0]),
-        accel_y_counts: i32::from(r.accel_counts[1]),
-        accel_z_counts: i32::from(r.accel_counts[2]),
-        gyro_x_counts: i32::from(r.gyro_counts[0]),
-        gyro_y_counts: i32::from(r.gyro_counts[1]),
-        gyro_z_counts: i32::from(r.gyro_counts[2]),
-        imu_fresh: r.imu_fresh,
-        q1_hall_rad: si.q1_hall_rad,
-        q2_hall_rad: si.q2_hall_rad,
-        current_a: si.current_a,
-        tau2_meas_nm: si.tau2_meas_nm,
-        accel_x_m_s2: si.accel_m_s2[0],
-        accel_y_m_s2: si.accel_m_s2[1],
-        accel_z_m_s2: si.accel_m_s2[2],
-        gyro_x_rad_s: si.gyro_rad_s[0],
-        gyro_y_rad_s: si.gyro_rad_s[1],
-        gyro_z_rad_s: si.gyro_rad_s[2],
-        negative_zero_mask: 0,
-    };
+    let sensor = sensor_sample(s.step, host, s.t_s, &s.raw, &s.si);
     let torque = pb::TorqueCommand {
         seq: s.step,
         host_time_ns: host,
@@ -116,6 +88,44 @@ pub fn bench_step_records(
         Record::Torque(torque),
         Record::Timing(timing),
     ]
+}
+
+/// The sensor-board record of one sample from its raw counts and their calibration (the bench's
+/// samples and the daemon's received frames both become records through this).
+pub fn sensor_sample(
+    seq: u64,
+    host_time_ns: u64,
+    board_time_s: f64,
+    r: &RawReadings,
+    si: &SiReadings,
+) -> pb::SensorSample {
+    pb::SensorSample {
+        seq,
+        host_time_ns,
+        board_time_s,
+        raw_valid: true,
+        hall_pivot_counts: r.hall_counts[0],
+        hall_knee_counts: r.hall_counts[1],
+        shunt_code: u32::from(r.shunt_code),
+        accel_x_counts: i32::from(r.accel_counts[0]),
+        accel_y_counts: i32::from(r.accel_counts[1]),
+        accel_z_counts: i32::from(r.accel_counts[2]),
+        gyro_x_counts: i32::from(r.gyro_counts[0]),
+        gyro_y_counts: i32::from(r.gyro_counts[1]),
+        gyro_z_counts: i32::from(r.gyro_counts[2]),
+        imu_fresh: r.imu_fresh,
+        q1_hall_rad: si.q1_hall_rad,
+        q2_hall_rad: si.q2_hall_rad,
+        current_a: si.current_a,
+        tau2_meas_nm: si.tau2_meas_nm,
+        accel_x_m_s2: si.accel_m_s2[0],
+        accel_y_m_s2: si.accel_m_s2[1],
+        accel_z_m_s2: si.accel_m_s2[2],
+        gyro_x_rad_s: si.gyro_rad_s[0],
+        gyro_y_rad_s: si.gyro_rad_s[1],
+        gyro_z_rad_s: si.gyro_rad_s[2],
+        negative_zero_mask: 0,
+    }
 }
 
 /// The records of one interchange row (sample index `k`): sensor sample, drive feedback and torque

@@ -24,8 +24,9 @@ use std::time::{Duration, Instant};
 
 use leg_drivers::cia402::State;
 use leg_estimator::RigConfig;
+use leg_estimator::bench::{RawReadings, SiReadings};
 use leg_estimator::sensors::calibration::Calibration;
-use leg_recorder::convert::event;
+use leg_recorder::convert::{event, sensor_sample};
 use leg_recorder::info::AttachmentFile;
 use leg_recorder::record::Record;
 use leg_recorder::recorder::DEFAULT_QUEUE_CAPACITY;
@@ -282,35 +283,32 @@ fn sensor_record(
 ) -> Record {
     let r = reading(s, cal, clock);
     let p = &s.frame.payload;
-    Record::Sensor(pb::SensorSample {
-        seq: u64::from(s.frame.seq),
-        host_time_ns: r.rx_ns,
-        board_time_s: s.frame.board_time_us as f64 * 1e-6,
-        raw_valid: true,
-        hall_pivot_counts: u32::from(p.hall_counts[0]),
-        hall_knee_counts: u32::from(p.hall_counts[1]),
-        shunt_code: u32::from(p.shunt_code),
-        accel_x_counts: i32::from(p.accel_counts[0]),
-        accel_y_counts: i32::from(p.accel_counts[1]),
-        accel_z_counts: i32::from(p.accel_counts[2]),
-        gyro_x_counts: i32::from(p.gyro_counts[0]),
-        gyro_y_counts: i32::from(p.gyro_counts[1]),
-        gyro_z_counts: i32::from(p.gyro_counts[2]),
+    let raw = RawReadings {
+        optical_counts: 0,
+        hall_counts: p.hall_counts.map(u32::from),
+        shunt_code: p.shunt_code,
+        accel_counts: p.accel_counts,
+        gyro_counts: p.gyro_counts,
         imu_fresh: p
             .status
             .contains(leg_drivers::sensor_board::StatusFlags::IMU_FRESH),
+    };
+    let si = SiReadings {
+        q2_opt_rad: f64::NAN,
         q1_hall_rad: r.q1_hall_rad,
         q2_hall_rad: r.q2_hall_rad,
         current_a: r.current_a,
         tau2_meas_nm: r.tau2_nm,
-        accel_x_m_s2: r.accel_m_s2[0],
-        accel_y_m_s2: r.accel_m_s2[1],
-        accel_z_m_s2: r.accel_m_s2[2],
-        gyro_x_rad_s: r.gyro_rad_s[0],
-        gyro_y_rad_s: r.gyro_rad_s[1],
-        gyro_z_rad_s: r.gyro_rad_s[2],
-        negative_zero_mask: 0,
-    })
+        accel_m_s2: r.accel_m_s2,
+        gyro_rad_s: r.gyro_rad_s,
+    };
+    Record::Sensor(sensor_sample(
+        u64::from(s.frame.seq),
+        r.rx_ns,
+        s.frame.board_time_us as f64 * 1e-6,
+        &raw,
+        &si,
+    ))
 }
 
 /// Run one session on the runtime `rt` (call from a thread that is not a runtime worker).
