@@ -91,10 +91,13 @@ impl CycleSink for Sink {
     }
 }
 
-struct StallAt(u64, u64);
+/// Sleeps `.1` ns once, after the first served cycle at or past `.0` (a host preemption may skip the
+/// target grid point itself, so `==` would sometimes never fire).
+struct StallAt(u64, u64, bool);
 impl CycleHook for StallAt {
     fn after_cycle(&mut self, cycle: u64) {
-        if cycle == self.0 {
+        if cycle >= self.0 && !self.2 {
+            self.2 = true;
             std::thread::sleep(std::time::Duration::from_nanos(self.1));
         }
     }
@@ -244,7 +247,7 @@ fn injected_stall_ends_the_experiment_through_the_fault_path() {
         30 * MS,
         3.0,
         |_| {},
-        &mut StallAt(100, 60 * MS),
+        &mut StallAt(100, 60 * MS, false),
         &StopFlag::default(),
     );
     assert_fault_path(&r, "stall");

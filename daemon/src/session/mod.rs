@@ -226,7 +226,8 @@ struct StallHook {
 
 impl CycleHook for StallHook {
     fn after_cycle(&mut self, cycle: u64) {
-        if self.at_cycle == Some(cycle) {
+        // `>=`, not `==`: a host preemption may skip the target grid point itself.
+        if self.at_cycle.is_some_and(|at| cycle >= at) {
             self.at_cycle = None;
             std::thread::sleep(self.stall);
         }
