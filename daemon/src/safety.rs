@@ -326,6 +326,13 @@ impl SafetyLayer {
         if let Some(r) = o.stop {
             return Some(FaultCause::Stop(r));
         }
+        // A stall first: after a late wake-up, stale streams and a drive that missed its set-point
+        // deadline are symptoms of the stall, not separate causes.
+        if o.cycle_lateness_ns > c.stall_limit_ns {
+            return Some(FaultCause::Stall {
+                lateness_ns: o.cycle_lateness_ns,
+            });
+        }
         if let Some(code) = o.emcy_code {
             return Some(FaultCause::Emcy { code });
         }
@@ -345,11 +352,6 @@ impl SafetyLayer {
         if o.feedback_age_ns > c.feedback_timeout_ns {
             return Some(FaultCause::FeedbackStale {
                 age_ns: o.feedback_age_ns,
-            });
-        }
-        if o.cycle_lateness_ns > c.stall_limit_ns {
-            return Some(FaultCause::Stall {
-                lateness_ns: o.cycle_lateness_ns,
             });
         }
         let finite: [(&'static str, f64); 6] = [
@@ -655,6 +657,31 @@ mod tests {
             ..ok_obs()
         };
         assert!(matches!(s.evaluate(0.2, &obs), Verdict::Torque { .. }));
+    }
+
+    #[test]
+    fn a_stall_is_the_cause_when_streams_went_stale_during_it() {
+        let mut s = layer();
+        let limit = s.cfg.stall_limit_ns;
+        let obs = Observation {
+            cycle_lateness_ns: limit + 1,
+            sensor_age_ns: u64::MAX,
+            heartbeat_age_ns: u64::MAX,
+            emcy_code: Some(0x8250),
+            ..ok_obs()
+        };
+        let v = s.evaluate(0.1, &obs);
+        assert_eq!(s.fault().map(|c| c.code()), Some("stall"), "{v:?}");
+        // Without the stall the same observation names the drive's EMCY.
+        let mut s = layer();
+        s.evaluate(
+            0.1,
+            &Observation {
+                cycle_lateness_ns: limit,
+                ..obs
+            },
+        );
+        assert_eq!(s.fault().map(|c| c.code()), Some("emcy"));
     }
 
     #[test]

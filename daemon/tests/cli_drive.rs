@@ -56,7 +56,15 @@ async fn run_check(spec: &str, cycles: u32) -> std::process::Output {
             "--cycles",
             &cycles.to_string(),
         ])
-        .args(["--period-ms", "5", "--torque-permille", "30"])
+        // Heartbeat every 250 ms, lost after 1 s: a stall of this VM must not look like a loss.
+        .args([
+            "--period-ms",
+            "5",
+            "--torque-permille",
+            "30",
+            "--heartbeat-ms",
+            "250",
+        ])
         .kill_on_drop(true)
         .output();
     tokio::time::timeout(Duration::from_secs(60), fut)

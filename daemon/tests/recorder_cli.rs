@@ -267,7 +267,13 @@ fn sigkilled_writer_loses_at_most_one_second() {
     for (k, m) in s.sensors.iter().enumerate() {
         assert_eq!(m.seq, k as u64, "samples must be contiguous from the start");
     }
-    assert_eq!(s.drive.len(), s.sensors.len());
+    // A kill can fall between a sample and its paired drive record.
+    assert!(
+        s.drive.len().abs_diff(s.sensors.len()) <= 1,
+        "{} drive vs {} sensor records",
+        s.drive.len(),
+        s.sensors.len()
+    );
     let last = s.sensors.last().unwrap().host_time_ns;
     let first = s.sensors[0].host_time_ns;
     assert!(first <= started_ns + 1_000_000_000);

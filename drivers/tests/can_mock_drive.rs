@@ -583,13 +583,14 @@ async fn rpdo_deadline_stops_the_motor_when_set_points_stop() {
     let mut dc = DriveConfig::new(node());
     dc.gear_ratio = cfg.motor.gear_ratio;
     dc.max_knee_torque_nm = cfg.limits.knee_torque_nm;
-    dc.rpdo_timeout_ms = 60;
+    // Long enough that a stall of this VM between two 5 ms set-points cannot trip it.
+    dc.rpdo_timeout_ms = 250;
     let mut drive = Drive::new(master.clone(), dc);
     tokio::time::sleep(Duration::from_millis(20)).await;
     drive.start_up().await.unwrap();
     assert_eq!(
         mock.with(|d| d.object(0x1400, 5).map(as_i32)),
-        Some(60),
+        Some(250),
         "start-up writes the RPDO1 deadline"
     );
     drive.enable_operation().await.unwrap();
@@ -616,7 +617,10 @@ async fn rpdo_deadline_stops_the_motor_when_set_points_stop() {
     let after = stopped.elapsed();
     assert_eq!(emcy, leg_drivers::mock::drive::EMCY_RPDO_TIMEOUT);
     // Counted from the drive's receipt of the last set-point, which is after its sending.
-    assert!(after >= Duration::from_millis(59), "fired early: {after:?}");
+    assert!(
+        after >= Duration::from_millis(249),
+        "fired early: {after:?}"
+    );
     assert_eq!(mock.with(|d| d.state()), State::Fault);
     // A SYNC now steps the plant with zero torque.
     master

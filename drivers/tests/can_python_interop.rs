@@ -66,26 +66,26 @@ async fn python_canopen_drive_over_slcan_on_a_pty() {
     let master = Master::new(Arc::new(link), Duration::from_millis(1000));
     let mut events = master.subscribe();
 
-    // Wait for the peer's boot-up message (Python start-up takes a moment).
-    master.monitor_heartbeat(node, Duration::from_secs(60));
-    let t0 = Instant::now();
-    while master.heartbeat_state(node).is_none() {
-        if let Ok(Some(_)) = child.try_wait() {
-            panic!("Python peer exited early:\n{}", err_thread.join().unwrap());
-        }
-        assert!(
-            t0.elapsed() < Duration::from_secs(60),
-            "no boot-up from the Python peer"
-        );
-        tokio::time::sleep(Duration::from_millis(10)).await;
-    }
-
+    // Wait until the peer answers SDO (Python start-up takes a moment). Its boot-up message is not
+    // waited for: it may be routed by the receive task before monitoring starts, and then it is gone.
     let mut cfg = DriveConfig::new(node);
     cfg.heartbeat_period_ms = 50;
     cfg.heartbeat_timeout = Duration::from_millis(400);
     cfg.step_timeout = Duration::from_secs(3);
     let mut drive = Drive::new(master.clone(), cfg.clone());
-    let id = drive.identity().await.unwrap();
+    let t0 = Instant::now();
+    let id = loop {
+        if let Ok(Some(_)) = child.try_wait() {
+            panic!("Python peer exited early:\n{}", err_thread.join().unwrap());
+        }
+        match drive.identity().await {
+            Ok(id) => break id,
+            Err(e) => assert!(
+                t0.elapsed() < Duration::from_secs(60),
+                "the Python peer never answered: {e}"
+            ),
+        }
+    };
     assert_eq!(id.vendor_id, 0x0000_0CA1);
     assert_eq!(id.serial, 0x00C0_FFEE);
     let rep = drive.start_up().await.unwrap();

@@ -129,6 +129,28 @@ impl Default for WatchdogConfig {
     }
 }
 
+impl WatchdogConfig {
+    /// The watchdogs for the simulated bench in lock-step mode. Its plant moves only on SYNC, so a
+    /// stall of the host cannot hurt anything: the limits a stall of the whole machine would trip —
+    /// the stall limit, the heartbeat timeout and the drive's set-point deadline — are raised to
+    /// [`Self::lockstep_stall_limit_ms`] (never lowered). The sensor timeout stays: in lock-step a
+    /// sample's age is counted from its SYNC, which a stall does not make older.
+    pub fn for_lockstep(&self) -> Self {
+        let l = self.lockstep_stall_limit_ms;
+        Self {
+            stall_limit_ms: l,
+            heartbeat_timeout_ms: self.heartbeat_timeout_ms.max(l),
+            drive_rpdo_timeout_ms: if self.drive_rpdo_timeout_ms == 0 {
+                0
+            } else {
+                self.drive_rpdo_timeout_ms
+                    .max(u16::try_from(l).unwrap_or(u16::MAX))
+            },
+            ..self.clone()
+        }
+    }
+}
+
 /// Physical parameters of the leg (thesis table 3.4). Inertias are about each link's centre of mass.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]

@@ -90,3 +90,24 @@ fn config_round_trips_through_toml() {
     let back = RigConfig::from_toml_str(&text, "round-trip").expect("serialized config parses");
     assert_eq!(back, cfg);
 }
+
+#[test]
+fn lockstep_watchdogs_raise_what_a_host_stall_trips_and_keep_the_rest() {
+    let w = RigConfig::default().watchdogs;
+    let l = w.for_lockstep();
+    assert_eq!(l.stall_limit_ms, w.lockstep_stall_limit_ms);
+    assert_eq!(l.heartbeat_timeout_ms, w.lockstep_stall_limit_ms);
+    assert_eq!(
+        u32::from(l.drive_rpdo_timeout_ms),
+        w.lockstep_stall_limit_ms
+    );
+    assert_eq!(l.sensor_timeout_ms, w.sensor_timeout_ms);
+    assert_eq!(l.period_us, w.period_us);
+    // Never lowered; a disabled drive deadline stays disabled.
+    let mut big = w.clone();
+    big.heartbeat_timeout_ms = 5000;
+    big.drive_rpdo_timeout_ms = 0;
+    let l = big.for_lockstep();
+    assert_eq!(l.heartbeat_timeout_ms, 5000);
+    assert_eq!(l.drive_rpdo_timeout_ms, 0);
+}

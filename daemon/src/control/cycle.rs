@@ -236,6 +236,10 @@ pub fn run_experiment(
             break;
         }
         if done {
+            // The final torque-zero command goes out now, not with a SYNC that will not come.
+            if drive.flush().is_err() {
+                tracing::warn!("the final torque-zero command could not be queued");
+            }
             break;
         }
         hook.after_cycle(wake.cycle);

@@ -62,10 +62,16 @@ pub enum LinkError {
 pub trait DriveLink {
     /// Start a cycle: emit SYNC and return the latest feedback.
     fn sync(&mut self, now_ns: u64) -> DriveFeedback;
-    /// Send this cycle's torque command (RPDO).
+    /// This cycle's torque command (RPDO). A link may hold it and send it just before the next SYNC,
+    /// at which a synchronous RPDO takes effect anyway (see [`crate::devices::rt_links::RtDrive`]).
     fn send_torque(&mut self, nm: f64) -> Result<(), LinkError>;
-    /// Command quick stop (and torque zero). Called once when a fault latches.
+    /// Command quick stop (and torque zero), sending any held command first. Called once when a
+    /// fault latches.
     fn quick_stop(&mut self) -> Result<(), LinkError>;
+    /// Send a held command now (the loop calls this when it ends without a fault).
+    fn flush(&mut self) -> Result<(), LinkError> {
+        Ok(())
+    }
 }
 
 /// The sensor board as the cycle sees it.

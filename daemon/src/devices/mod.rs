@@ -192,6 +192,20 @@ pub struct Devices {
     pub startup: leg_drivers::cia402::drive::StartupReport,
 }
 
+/// The watchdogs a session on these devices runs with: the rig's, or in lock-step mode
+/// [`leg_estimator::config::WatchdogConfig::for_lockstep`] (a host stall cannot move a plant that
+/// waits for the SYNC, so it must not end the experiment either).
+pub fn effective_watchdogs(
+    rig: &RigConfig,
+    opts: &DeviceOptions,
+) -> leg_estimator::config::WatchdogConfig {
+    if opts.lockstep() {
+        rig.watchdogs.for_lockstep()
+    } else {
+        rig.watchdogs.clone()
+    }
+}
+
 /// Start simulated devices, open the links and bring the drive up (start-up only; enabling
 /// operation is the caller's, after the last checks). Must run within a tokio runtime.
 pub async fn open(
@@ -232,7 +246,7 @@ pub async fn open(
         cause,
     })?;
     let master = Master::new(transport, Duration::from_millis(500));
-    let w = &rig.watchdogs;
+    let w = &effective_watchdogs(rig, opts);
     let mut cfg = DriveConfig::new(opts.node);
     cfg.gear_ratio = rig.motor.gear_ratio;
     cfg.max_knee_torque_nm = rig.limits.knee_torque_nm;

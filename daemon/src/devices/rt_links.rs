@@ -11,6 +11,7 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicU32, AtomicU64, Ordering};
 use std::time::{Duration, Instant};
 
+use leg_drivers::can::CanFrame;
 use leg_drivers::canopen::NodeId;
 use leg_drivers::canopen::master::{Master, MasterEvent};
 use leg_drivers::canopen::sync::SyncProducer;
@@ -214,6 +215,10 @@ pub struct RtDrive {
     frames_sent: u64,
     expect_count: Option<u64>,
     lockstep_misses: u64,
+    /// The last cycle's RPDO, sent just before the next SYNC.
+    held_rpdo: Option<CanFrame>,
+    /// A held RPDO could not be queued; reported by the next [`DriveLink::send_torque`].
+    rpdo_lost: bool,
 }
 
 impl RtDrive {
@@ -238,6 +243,8 @@ impl RtDrive {
             frames_sent: 0,
             expect_count: None,
             lockstep_misses: 0,
+            held_rpdo: None,
+            rpdo_lost: false,
         }
     }
 
@@ -250,11 +257,29 @@ impl RtDrive {
     pub fn lockstep_misses(&self) -> u64 {
         self.lockstep_misses
     }
+
+    /// Queue the held RPDO, if any.
+    fn send_held(&mut self) -> Result<(), LinkError> {
+        let Some(f) = self.held_rpdo.take() else {
+            return Ok(());
+        };
+        self.master
+            .try_send(f)
+            .map_err(|_| LinkError::Unavailable("CAN transmit queue"))?;
+        self.frames_sent += 1;
+        Ok(())
+    }
 }
 
 impl DriveLink for RtDrive {
     fn sync(&mut self, now_ns_: u64) -> DriveFeedback {
         let before = self.cells.feedback_count.load(Ordering::Acquire);
+        // The previous cycle's RPDO and this SYNC are queued back to back: the I/O task wakes once
+        // and writes both at once, and the drive applies the RPDO at this SYNC as it would have
+        // had it come a period earlier (synchronous RPDO, transmission type 1).
+        if self.send_held().is_err() {
+            self.rpdo_lost = true;
+        }
         if self.master.try_send(SyncProducer::frame()).is_ok() {
             self.frames_sent += 1;
         }
@@ -295,6 +320,9 @@ impl DriveLink for RtDrive {
         if self.cells.link_down.load(Ordering::Acquire) {
             return Err(LinkError::Unavailable("CAN link"));
         }
+        if std::mem::take(&mut self.rpdo_lost) {
+            return Err(LinkError::Unavailable("CAN transmit queue"));
+        }
         self.cells
             .commanded_bits
             .store(nm.to_bits(), Ordering::Relaxed);
@@ -302,10 +330,11 @@ impl DriveLink for RtDrive {
             .cyclic
             .scale()
             .knee_nm_to_permille(nm, self.cyclic.max_permille());
-        self.cyclic
-            .send_rpdo(Command::EnableOperation.controlword(), p)
-            .map_err(|_| LinkError::Unavailable("CAN transmit queue"))?;
-        self.frames_sent += 1;
+        let f = self
+            .cyclic
+            .rpdo_frame(Command::EnableOperation.controlword(), p)
+            .map_err(|_| LinkError::Unavailable("RPDO mapping"))?;
+        self.held_rpdo = Some(f);
         Ok(())
     }
 
@@ -313,11 +342,17 @@ impl DriveLink for RtDrive {
         self.cells
             .commanded_bits
             .store(0f64.to_bits(), Ordering::Relaxed);
+        // The held torque-zero command first, then the quick stop, both at once.
+        let held = self.send_held();
         self.cyclic
             .send_rpdo(Command::QuickStop.controlword(), 0)
             .map_err(|_| LinkError::Unavailable("CAN transmit queue"))?;
         self.frames_sent += 1;
-        Ok(())
+        held
+    }
+
+    fn flush(&mut self) -> Result<(), LinkError> {
+        self.send_held()
     }
 }
 

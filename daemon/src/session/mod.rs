@@ -337,14 +337,10 @@ pub fn run_session(
     let cells = Arc::new(DriveCells::default());
     let devs = rt.block_on(devices::open(rig, &o.devices, cells.clone()))?;
     let cal = Calibration::from_config(rig);
-    let w = &rig.watchdogs;
-    let period_ns = u64::from(w.period_us) * 1000;
     let lockstep = o.devices.lockstep();
-    let stall_ms = o.stall_limit_ms.unwrap_or(if lockstep {
-        w.lockstep_stall_limit_ms
-    } else {
-        w.stall_limit_ms
-    });
+    let w = &devices::effective_watchdogs(rig, &o.devices);
+    let period_ns = u64::from(w.period_us) * 1000;
+    let stall_ms = o.stall_limit_ms.unwrap_or(w.stall_limit_ms);
     let mut safety_cfg = SafetyConfig::from_rig(
         rig,
         u64::from(w.heartbeat_timeout_ms) * 1_000_000,

@@ -73,6 +73,16 @@ impl CanError {
 pub trait CanTransport: Send + Sync {
     /// Queue one frame for transmission; resolves when it has been handed to the interface.
     fn send(&self, frame: CanFrame) -> BoxFuture<'_, Result<(), CanError>>;
+    /// Queue several frames in order. Transports that can hand them to the interface in one
+    /// operation (SLCAN: one write) override this; the default sends them one by one.
+    fn send_batch<'a>(&'a self, frames: &'a [CanFrame]) -> BoxFuture<'a, Result<(), CanError>> {
+        Box::pin(async move {
+            for &f in frames {
+                self.send(f).await?;
+            }
+            Ok(())
+        })
+    }
     /// The next received frame (cancel-safe: a cancelled call loses no frame).
     fn recv(&self) -> BoxFuture<'_, Result<ReceivedFrame, CanError>>;
     /// Human-readable description (the spec it was opened from).

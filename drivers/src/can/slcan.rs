@@ -225,17 +225,26 @@ impl<S: SlcanStream> SlcanTransport<S> {
     }
 
     async fn send_frame(&self, frame: CanFrame) -> Result<(), CanError> {
+        self.send_frames(std::slice::from_ref(&frame)).await
+    }
+
+    /// Encode `frames` into one buffer and write it at once (one system call for a batch).
+    async fn send_frames(&self, frames: &[CanFrame]) -> Result<(), CanError> {
         let mut tx = self.tx.lock().await;
         let (w, buf) = &mut *tx;
         buf.clear();
-        encode_frame(&frame, buf);
+        for f in frames {
+            encode_frame(f, buf);
+        }
         w.write_all(buf)
             .await
             .map_err(|e| CanError::io(format!("{}: sending frame", self.name), e))?;
         w.flush()
             .await
             .map_err(|e| CanError::io(format!("{}: flushing", self.name), e))?;
-        self.stats.frames_tx.fetch_add(1, Ordering::Relaxed);
+        self.stats
+            .frames_tx
+            .fetch_add(frames.len() as u64, Ordering::Relaxed);
         Ok(())
     }
 
@@ -272,6 +281,10 @@ async fn read_some<S: SlcanStream>(rx: &mut RxState<S>, name: &str) -> Result<us
 impl<S: SlcanStream> CanTransport for SlcanTransport<S> {
     fn send(&self, frame: CanFrame) -> BoxFuture<'_, Result<(), CanError>> {
         Box::pin(self.send_frame(frame))
+    }
+
+    fn send_batch<'a>(&'a self, frames: &'a [CanFrame]) -> BoxFuture<'a, Result<(), CanError>> {
+        Box::pin(self.send_frames(frames))
     }
 
     fn recv(&self) -> BoxFuture<'_, Result<ReceivedFrame, CanError>> {
@@ -360,6 +373,69 @@ mod tests {
             .err()
             .unwrap();
         assert!(e.to_string().contains("\"S8\""), "{e}");
+    }
+
+    /// A stream that counts the writes made to it.
+    struct CountingWrites {
+        inner: tokio::io::DuplexStream,
+        writes: Arc<AtomicU64>,
+    }
+
+    impl AsyncRead for CountingWrites {
+        fn poll_read(
+            mut self: std::pin::Pin<&mut Self>,
+            cx: &mut std::task::Context<'_>,
+            buf: &mut tokio::io::ReadBuf<'_>,
+        ) -> std::task::Poll<std::io::Result<()>> {
+            std::pin::Pin::new(&mut self.inner).poll_read(cx, buf)
+        }
+    }
+
+    impl AsyncWrite for CountingWrites {
+        fn poll_write(
+            mut self: std::pin::Pin<&mut Self>,
+            cx: &mut std::task::Context<'_>,
+            buf: &[u8],
+        ) -> std::task::Poll<std::io::Result<usize>> {
+            self.writes.fetch_add(1, Ordering::Relaxed);
+            std::pin::Pin::new(&mut self.inner).poll_write(cx, buf)
+        }
+        fn poll_flush(
+            mut self: std::pin::Pin<&mut Self>,
+            cx: &mut std::task::Context<'_>,
+        ) -> std::task::Poll<std::io::Result<()>> {
+            std::pin::Pin::new(&mut self.inner).poll_flush(cx)
+        }
+        fn poll_shutdown(
+            mut self: std::pin::Pin<&mut Self>,
+            cx: &mut std::task::Context<'_>,
+        ) -> std::task::Poll<std::io::Result<()>> {
+            std::pin::Pin::new(&mut self.inner).poll_shutdown(cx)
+        }
+    }
+
+    #[tokio::test]
+    async fn a_batch_is_one_write_with_the_frames_in_order() {
+        let (a, mut b) = duplex(1024);
+        let writes = Arc::new(AtomicU64::new(0));
+        let t = SlcanTransport::without_setup(
+            CountingWrites {
+                inner: a,
+                writes: writes.clone(),
+            },
+            "x".into(),
+        );
+        let frames = [
+            CanFrame::new(0x201, &[0x0F, 0x00, 0x34, 0x12]).unwrap(),
+            CanFrame::new(0x80, &[]).unwrap(),
+        ];
+        t.send_batch(&frames).await.unwrap();
+        assert_eq!(writes.load(Ordering::Relaxed), 1);
+        assert_eq!(t.stats().frames_tx.load(Ordering::Relaxed), 2);
+        let want = b"t20140F003412\rt0800\r";
+        let mut got = vec![0u8; want.len()];
+        b.read_exact(&mut got).await.unwrap();
+        assert_eq!(&got[..], &want[..]);
     }
 
     #[tokio::test]

@@ -454,9 +454,17 @@ async fn rx_task(inner: Arc<Inner>) {
     }
 }
 
+/// Frames the send task hands to the transport at most in one batch.
+const TX_BATCH: usize = 16;
+
 async fn tx_task(inner: Arc<Inner>, mut rx: mpsc::Receiver<CanFrame>) {
-    while let Some(f) = rx.recv().await {
-        if let Err(e) = inner.transport.send(f).await {
+    // Everything queued when the task wakes goes out in one batch (one write on SLCAN): the control
+    // cycle's RPDO and SYNC cost one wake-up and one system call, not two.
+    let mut batch = Vec::with_capacity(TX_BATCH);
+    while rx.recv_many(&mut batch, TX_BATCH).await > 0 {
+        let sent = inner.transport.send_batch(&batch).await;
+        batch.clear();
+        if let Err(e) = sent {
             let why = format!("{}: {e}", inner.transport.describe());
             *lock(&inner.down) = Some(why.clone());
             let _ = inner.events.send(MasterEvent::LinkDown(why));
@@ -478,5 +486,47 @@ async fn watchdog_task(inner: Arc<Inner>) {
         for l in lost {
             let _ = inner.events.send(MasterEvent::HeartbeatLost(l));
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::can::BoxFuture;
+
+    /// Records every batch the send task hands over; never receives anything.
+    #[derive(Default)]
+    struct Recording(Mutex<Vec<Vec<CanFrame>>>);
+
+    impl CanTransport for Recording {
+        fn send(&self, frame: CanFrame) -> BoxFuture<'_, Result<(), CanError>> {
+            lock(&self.0).push(vec![frame]);
+            Box::pin(async { Ok(()) })
+        }
+        fn send_batch<'a>(&'a self, frames: &'a [CanFrame]) -> BoxFuture<'a, Result<(), CanError>> {
+            lock(&self.0).push(frames.to_vec());
+            Box::pin(async { Ok(()) })
+        }
+        fn recv(&self) -> BoxFuture<'_, Result<ReceivedFrame, CanError>> {
+            Box::pin(std::future::pending())
+        }
+        fn describe(&self) -> String {
+            "recording".into()
+        }
+    }
+
+    #[tokio::test(flavor = "current_thread")]
+    async fn frames_queued_together_go_out_in_one_batch_in_order() {
+        let t = Arc::new(Recording::default());
+        let m = Master::new(t.clone(), Duration::from_millis(100));
+        let a = CanFrame::new(0x201, &[1, 2, 3, 4]).unwrap();
+        let b = CanFrame::new(0x080, &[]).unwrap();
+        // On a current-thread runtime the send task cannot run between these two calls.
+        m.try_send(a).unwrap();
+        m.try_send(b).unwrap();
+        tokio::time::sleep(Duration::from_millis(20)).await;
+        m.try_send(a).unwrap();
+        tokio::time::sleep(Duration::from_millis(20)).await;
+        assert_eq!(*lock(&t.0), vec![vec![a, b], vec![a]]);
     }
 }

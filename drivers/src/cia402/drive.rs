@@ -7,6 +7,7 @@ use std::time::{Duration, Instant};
 use super::objects as od;
 use super::scaling::TorqueScale;
 use super::state::{Command, State, next_towards_enabled};
+use crate::can::CanFrame;
 use crate::canopen::NodeId;
 use crate::canopen::master::{Master, MasterError};
 use crate::canopen::nmt::NmtCommand;
@@ -553,14 +554,23 @@ impl CyclicHandle {
 
     /// Queue RPDO1 with a controlword and a per-mille torque (clamped to the max torque).
     pub fn send_rpdo(&self, controlword: u16, torque_permille: i16) -> Result<(), MasterError> {
+        let f = self.rpdo_frame(controlword, torque_permille)?;
+        self.master.try_send(f)
+    }
+
+    /// The RPDO1 frame for `controlword` and a knee torque in per mille of rated (clamped to the
+    /// configured maximum), without sending it.
+    pub fn rpdo_frame(
+        &self,
+        controlword: u16,
+        torque_permille: i16,
+    ) -> Result<CanFrame, MasterError> {
         let lim = self.max_permille.min(i16::MAX as u16) as i16;
         let t = torque_permille.clamp(-lim, lim);
-        let f = self
-            .pdos
+        self.pdos
             .rpdo1
             .pack(&[u64::from(controlword), u64::from(t as u16)])
-            .map_err(|e| MasterError::Stopped(e.to_string()))?;
-        self.master.try_send(f)
+            .map_err(|e| MasterError::Stopped(e.to_string()))
     }
 
     /// One cycle: RPDO1 (enable operation, knee torque clamped) then SYNC. Returns the per-mille
