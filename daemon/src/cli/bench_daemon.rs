@@ -126,20 +126,8 @@ fn bare_loop(stop: Arc<AtomicBool>, period_ns: u64, prio: i32) -> (DurationHisto
     (h, late, skipped)
 }
 
-fn subscriber(
-    cfg: LiveConfig,
-    stop: Arc<AtomicBool>,
-    counters: Arc<crate::session::sink::SinkCounters>,
-) -> Vec<u64> {
-    // Attach once the experiment runs. (Eight clients retrying to open the service every few ms
-    // during the session's start-up coincided with SDO time-outs while enabling the drive in a
-    // second session of the same process; not understood yet, see docs/performance.md.)
-    while counters.cycles.load(Ordering::Relaxed) == 0 {
-        if stop.load(Ordering::Relaxed) {
-            return Vec::new();
-        }
-        std::thread::sleep(Duration::from_millis(2));
-    }
+fn subscriber(cfg: LiveConfig, stop: Arc<AtomicBool>) -> Vec<u64> {
+    // Clients start with the session and retry until the live service exists, as real ones do.
     let sub = loop {
         if stop.load(Ordering::Relaxed) {
             return Vec::new();
@@ -221,10 +209,10 @@ components = [
     let ctl = SessionControl::default();
     let subs_h: Vec<_> = (0..subs)
         .map(|_| {
-            let (c, s, k) = (live_cfg.clone(), stop.clone(), ctl.counters.clone());
+            let (c, s) = (live_cfg.clone(), stop.clone());
             std::thread::Builder::new()
                 .name("live-sub".into())
-                .spawn(move || subscriber(c, s, k))
+                .spawn(move || subscriber(c, s))
         })
         .collect::<std::io::Result<_>>()?;
     let cpu_stop = Arc::new(AtomicBool::new(false));

@@ -239,14 +239,17 @@ fn identify(recording: &Path, experiment: &Path) -> Result<()> {
     super::identify::run(&w.a)
 }
 
-/// The I/O runtime: two workers, at SCHED_FIFO 20 below the control thread when permitted (they
-/// deliver the cycle's data; behind ordinary processes they would starve it on a loaded machine).
-/// One worker would save wake-ups, but then start-up SDO transfers timed out now and then on this
-/// machine, so two it is.
+/// The I/O runtime: one worker, at SCHED_FIFO 20 below the control thread when permitted (it
+/// delivers the cycle's data; behind ordinary processes it would starve it on a loaded machine).
+/// One worker, not two: with two, tokio wakes the idle worker whenever the other starts a task, which
+/// nearly doubled the runtime's wake-ups (5.8 k/s → 3.1 k/s measured with one) for nothing — no
+/// task here blocks. (SDO time-outs once seen with one worker were client threads that had
+/// inherited SCHED_FIFO from the session thread and starved the simulated drive; see
+/// [`crate::rt::sched::with_normal_policy`].)
 pub fn io_runtime(control_priority: i32) -> Result<tokio::runtime::Runtime> {
     let prio = (control_priority - 20).max(1);
     tokio::runtime::Builder::new_multi_thread()
-        .worker_threads(2)
+        .worker_threads(1)
         .thread_name("leg-io")
         .on_thread_start(move || {
             let _ = crate::rt::sched::try_fifo(prio);

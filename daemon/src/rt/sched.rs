@@ -16,11 +16,64 @@ pub struct RtSetup {
 /// it worked. Used for the I/O runtime's worker threads, which deliver the control cycle's data and
 /// must not wait behind ordinary processes.
 pub fn try_fifo(priority: i32) -> bool {
+    set_policy(libc::SCHED_FIFO, priority)
+}
+
+/// The calling thread's scheduling policy and priority, put back when the guard is dropped.
+///
+/// Threads inherit their creator's policy. A thread that raises itself to SCHED_FIFO for a while
+/// (the session thread) keeps the guard so that it returns to what it was, and spawns helper threads
+/// inside [`with_normal_policy`] so that they do not inherit the real-time priority by accident.
+#[derive(Debug)]
+pub struct SchedGuard {
+    policy: libc::c_int,
+    priority: libc::c_int,
+}
+
+impl SchedGuard {
+    /// Save the calling thread's policy and priority.
+    pub fn save() -> Self {
+        let mut policy = libc::SCHED_OTHER;
+        let mut param = libc::sched_param { sched_priority: 0 };
+        // SAFETY: both out-pointers are valid for writes; pthread_self() is the calling thread.
+        let rc =
+            unsafe { libc::pthread_getschedparam(libc::pthread_self(), &mut policy, &mut param) };
+        if rc != 0 {
+            policy = libc::SCHED_OTHER;
+            param.sched_priority = 0;
+        }
+        Self {
+            policy,
+            priority: param.sched_priority,
+        }
+    }
+
+    /// Whether the saved policy is SCHED_FIFO.
+    pub fn was_fifo(&self) -> bool {
+        self.policy == libc::SCHED_FIFO
+    }
+}
+
+impl Drop for SchedGuard {
+    fn drop(&mut self) {
+        set_policy(self.policy, self.priority);
+    }
+}
+
+fn set_policy(policy: libc::c_int, priority: libc::c_int) -> bool {
     let param = libc::sched_param {
         sched_priority: priority,
     };
     // SAFETY: `param` is a valid sched_param; pthread_self() is the calling thread.
-    unsafe { libc::pthread_setschedparam(libc::pthread_self(), libc::SCHED_FIFO, &param) == 0 }
+    unsafe { libc::pthread_setschedparam(libc::pthread_self(), policy, &param) == 0 }
+}
+
+/// Run `f` with the calling thread at the default scheduler (SCHED_OTHER), then restore its policy:
+/// threads `f` spawns start as ordinary threads whatever the caller's priority.
+pub fn with_normal_policy<T>(f: impl FnOnce() -> T) -> T {
+    let _restore = SchedGuard::save();
+    set_policy(libc::SCHED_OTHER, 0);
+    f()
 }
 
 /// Try to make the *calling thread* SCHED_FIFO at `priority` and lock all memory. Failures are returned as
@@ -53,5 +106,38 @@ pub fn try_realtime(priority: i32) -> RtSetup {
         fifo_priority,
         memory_locked,
         warnings,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn policy_of_new_thread() -> libc::c_int {
+        std::thread::spawn(|| SchedGuard::save().policy)
+            .join()
+            .unwrap_or(-1)
+    }
+
+    #[test]
+    fn threads_spawned_under_with_normal_policy_do_not_inherit_fifo_and_the_guard_restores() {
+        std::thread::spawn(|| {
+            let before = SchedGuard::save();
+            assert!(!before.was_fifo());
+            {
+                let _restore = SchedGuard::save();
+                if !try_fifo(5) {
+                    // Not permitted here: nothing to inherit, and nothing to restore.
+                    assert_eq!(policy_of_new_thread(), libc::SCHED_OTHER);
+                    return;
+                }
+                assert_eq!(policy_of_new_thread(), libc::SCHED_FIFO, "inherited");
+                assert_eq!(with_normal_policy(policy_of_new_thread), libc::SCHED_OTHER);
+                assert!(SchedGuard::save().was_fifo(), "the caller is FIFO again");
+            }
+            assert!(!SchedGuard::save().was_fifo(), "restored on drop");
+        })
+        .join()
+        .expect("test thread");
     }
 }

@@ -321,6 +321,9 @@ pub fn run_session(
     let rig = &o.rig;
     // This thread orchestrates the motor (enable, hand-over, safe stop): it must not wait behind
     // ordinary processes either, so it runs at SCHED_FIFO below the I/O threads when permitted.
+    // Back to the caller's policy when the session ends; helper threads are spawned at the default
+    // policy (they would inherit this one).
+    let _restore = crate::rt::sched::SchedGuard::save();
     let _ = crate::rt::sched::try_fifo((o.rt_priority - 30).max(1));
     // 1. Pre-flight: the experiment on the model of the rig; refused before anything moves.
     let prediction = preflight::check(&o.spec, rig)?;
@@ -376,12 +379,14 @@ pub fn run_session(
 
     // 3. The recording, before the drive is enabled, so everything from here on is in it.
     let info = session_info(o);
-    let recorder = Arc::new(Recorder::start(
-        &o.output,
-        &info,
-        &WriterOptions::default(),
-        DEFAULT_QUEUE_CAPACITY,
-    )?);
+    let recorder = Arc::new(crate::rt::sched::with_normal_policy(|| {
+        Recorder::start(
+            &o.output,
+            &info,
+            &WriterOptions::default(),
+            DEFAULT_QUEUE_CAPACITY,
+        )
+    })?);
     recorder.try_record(event(
         now_ns(),
         0.0,
@@ -635,16 +640,18 @@ pub fn run_session(
         (Some(_), Some(e)) => e.kind.id(),
         _ => "none",
     };
-    let logger = spawn_logger(
-        rx,
-        drive_rec_rx,
-        recorder.clone(),
-        LoggerSettings {
-            estimator: estimator_name,
-            period_ns,
-            rated_knee_nm: rig.motor.rated_knee_torque_nm(),
-        },
-    )
+    let logger = crate::rt::sched::with_normal_policy(|| {
+        spawn_logger(
+            rx,
+            drive_rec_rx,
+            recorder.clone(),
+            LoggerSettings {
+                estimator: estimator_name,
+                period_ns,
+                rated_knee_nm: rig.motor.rated_knee_torque_nm(),
+            },
+        )
+    })
     .map_err(|e| SessionError::Thread(format!("starting the logger thread: {e}")))?;
     let inject_task = inject::spawn(rt, &o.injections, devs.sim.as_ref(), start_ns.clone());
 

@@ -950,10 +950,7 @@ impl MockDriveHandle {
     /// Inject a fault (EMCY + Fault state) and send the EMCY.
     pub async fn inject_fault(&self, code: u16) -> Result<(), CanError> {
         let frames = self.with(|d| d.inject_fault(code));
-        for f in frames {
-            self.transport.send(f).await?;
-        }
-        Ok(())
+        self.transport.send_batch(&frames).await
     }
 
     /// A handle for stepping the plant from another task (real-time mode).
@@ -992,10 +989,7 @@ impl MockPlant {
     /// Inject a fault (EMCY + Fault state) and send the EMCY.
     pub async fn inject_fault(&self, code: u16) -> Result<(), CanError> {
         let frames = lock(&self.drive).inject_fault(code);
-        for f in frames {
-            self.transport.send(f).await?;
-        }
-        Ok(())
+        self.transport.send_batch(&frames).await
     }
 
     /// Step the plant once; a failed step's EMCY is sent on the bus and `Ok(None)` returned.
@@ -1004,9 +998,7 @@ impl MockPlant {
         match r {
             Ok(s) => Ok(Some(s)),
             Err(frames) => {
-                for f in frames {
-                    self.transport.send(f).await?;
-                }
+                self.transport.send_batch(&frames).await?;
                 Ok(None)
             }
         }
@@ -1024,9 +1016,7 @@ pub fn spawn_mock_drive(transport: Arc<dyn CanTransport>, drive: MockDrive) -> M
     let (d, t) = (drive.clone(), transport.clone());
     let task = tokio::spawn(async move {
         let boot = lock(&d).boot(Instant::now());
-        for f in boot {
-            t.send(f).await?;
-        }
+        t.send_batch(&boot).await?;
         loop {
             let deadline = lock(&d).next_deadline();
             let sleep = async {
@@ -1042,8 +1032,9 @@ pub fn spawn_mock_drive(transport: Arc<dyn CanTransport>, drive: MockDrive) -> M
                 }
                 () = sleep => lock(&d).poll(Instant::now()),
             };
-            for f in out {
-                t.send(f).await?;
+            // A SYNC's TPDOs go out together (one write on SLCAN), as a drive sends them back to back.
+            if !out.is_empty() {
+                t.send_batch(&out).await?;
             }
         }
     });
