@@ -328,17 +328,16 @@ async fn run(
     let thread_ctl = ctl.clone();
     let d = daemon.clone();
     let duration_s = opts.spec.duration_s;
-    // Spawned from an I/O worker (SCHED_FIFO when permitted): the session thread starts at the
-    // default policy and raises itself for as long as it needs.
-    let spawned = crate::rt::sched::with_normal_policy(|| {
-        std::thread::Builder::new()
-            .name("leg-session".into())
-            .spawn(move || {
-                let r = run_session(&opts, &rt, &thread_ctl);
-                *d.lock() = None;
-                let _ = tx.send(r);
-            })
-    });
+    let spawned = std::thread::Builder::new()
+        .name("leg-session".into())
+        .spawn(move || {
+            // Spawned from an I/O worker (SCHED_FIFO when permitted): start as an ordinary thread;
+            // the session raises itself for as long as it needs.
+            crate::rt::sched::set_normal_policy();
+            let r = run_session(&opts, &rt, &thread_ctl);
+            *d.lock() = None;
+            let _ = tx.send(r);
+        });
     if let Err(e) = spawned {
         *daemon.lock() = None;
         return send(

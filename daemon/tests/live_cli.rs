@@ -1,4 +1,4 @@
-//! `leg watch` and `leg bench-live` end to end against `leg live-demo`.
+//! `leg watch` and `leg bench-live` end to end against `leg live-demo`, and `leg bench-daemon` (short).
 
 use std::io::{BufRead, BufReader};
 use std::process::{Child, Command, Stdio};
@@ -106,27 +106,28 @@ fn watch_once_prints_one_json_sample_and_count_stops_after_n() {
     assert!(cycles.windows(2).all(|w| w[1] > w[0]), "{cycles:?}");
 }
 
-#[test]
-fn bench_live_reports_latency_for_each_subscriber_count() {
-    let out = leg()
-        .args([
-            "bench-live",
-            "--seconds",
-            "1",
-            "--subscribers",
-            "1,3",
-            "--rate",
-            "500",
-            "--json",
-        ])
-        .output()
-        .unwrap();
+/// Run a benchmark command with `--json` and parse its list of reports (one per client count).
+fn json_reports(args: &[&str]) -> Vec<Value> {
+    let out = leg().args(args).arg("--json").output().unwrap();
     assert!(
         out.status.success(),
         "{}",
         String::from_utf8_lossy(&out.stderr)
     );
-    let reports: Vec<Value> = serde_json::from_slice(&out.stdout).unwrap();
+    serde_json::from_slice(&out.stdout).unwrap()
+}
+
+#[test]
+fn bench_live_reports_latency_for_each_subscriber_count() {
+    let reports = json_reports(&[
+        "bench-live",
+        "--seconds",
+        "1",
+        "--subscribers",
+        "1,3",
+        "--rate",
+        "500",
+    ]);
     assert_eq!(reports.len(), 2);
     for (r, n) in reports.iter().zip([1usize, 3]) {
         assert_eq!(r["subscribers"], n);
@@ -142,5 +143,51 @@ fn bench_live_reports_latency_for_each_subscriber_count() {
         assert!(lat["n"].as_u64().unwrap() > 0);
         assert!(lat["p50"].as_u64().unwrap() <= lat["p99"].as_u64().unwrap());
         assert!(r["publish_cost_ns"]["n"].as_u64().unwrap() >= published);
+    }
+}
+
+#[test]
+fn bench_daemon_reports_timing_cpu_wakeups_and_bus_load_per_client_count() {
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_leg"))
+        .args([
+            "bench-daemon",
+            "--seconds",
+            "2",
+            "--subscribers",
+            "0,2",
+            "--json",
+        ])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let reports: Vec<Value> = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(reports.len(), 2);
+    for (r, n) in reports.iter().zip([0u64, 2]) {
+        assert_eq!(r["subscribers"], n);
+        let cycles = r["cycles"].as_u64().unwrap();
+        assert!(cycles > 0, "{r}");
+        // The bare loop ran beside the session and was measured.
+        assert!(r["bare_cycles"].as_u64().unwrap() > 0, "{r}");
+        for key in ["control", "io", "bare_loop"] {
+            assert!(r["cpu_percent"][key].as_f64().unwrap() > 0.0, "{key}: {r}");
+            assert!(
+                r["wakeups_per_s"][key].as_f64().unwrap() > 0.0,
+                "{key}: {r}"
+            );
+        }
+        // About one wake-up of the control thread per period: it sleeps to each deadline.
+        let w = r["wakeups_per_s"]["control"].as_f64().unwrap();
+        assert!(w > 100.0 && w < 1500.0, "control wake-ups {w}/s: {r}");
+        if r["fault"].is_null() && cycles > 1500 {
+            // RPDO + SYNC per cycle from the host: 33.5 % of 1 Mbit/s with the drive's answers.
+            let tx = r["can_frames_per_cycle"]["host_tx"].as_f64().unwrap();
+            assert!((tx - 2.0).abs() < 0.05, "{tx} frames per cycle: {r}");
+            let load = r["bus_load_percent_1mbit"]["nominal"].as_f64().unwrap();
+            assert!((30.0..37.0).contains(&load), "bus load {load}: {r}");
+        }
     }
 }

@@ -47,8 +47,9 @@ pub fn can_frame_bits(n: u32) -> (u32, u32) {
     (nominal, nominal + (stuffable - 1) / 4)
 }
 
-/// Per-thread CPU ticks: tid → (group, utime + stime).
-fn thread_cpu_ticks() -> BTreeMap<u64, (String, u64)> {
+/// Per-thread counters: tid → (group, CPU ticks utime + stime, voluntary context switches — each is
+/// one sleep and wake-up).
+fn thread_cpu_ticks() -> BTreeMap<u64, (String, u64, u64)> {
     let mut out = BTreeMap::new();
     let Ok(dir) = std::fs::read_dir("/proc/self/task") else {
         return out;
@@ -82,29 +83,39 @@ fn thread_cpu_ticks() -> BTreeMap<u64, (String, u64)> {
             "live-sub" => "subscribers",
             _ => "other",
         };
-        out.insert(tid, (group.to_string(), t));
+        let wakes = std::fs::read_to_string(e.path().join("status"))
+            .ok()
+            .and_then(|st| {
+                st.lines()
+                    .find_map(|l| l.strip_prefix("voluntary_ctxt_switches:"))
+                    .and_then(|v| v.trim().parse::<u64>().ok())
+            })
+            .unwrap_or(0);
+        out.insert(tid, (group.to_string(), t, wakes));
     }
     out
 }
 
 /// Samples per-thread CPU while a run goes on (threads that end before the run does are still
-/// counted up to their last sample); returns CPU seconds per group.
-fn cpu_sampler(stop: Arc<AtomicBool>) -> BTreeMap<String, f64> {
-    let mut first: BTreeMap<u64, (String, u64)> = thread_cpu_ticks();
+/// counted up to their last sample); returns (CPU seconds, wake-ups) per group.
+fn cpu_sampler(stop: Arc<AtomicBool>) -> BTreeMap<String, (f64, f64)> {
+    let mut first: BTreeMap<u64, (String, u64, u64)> = thread_cpu_ticks();
     let mut last = first.clone();
     while !stop.load(Ordering::Relaxed) {
         std::thread::sleep(Duration::from_millis(100));
         for (tid, v) in thread_cpu_ticks() {
-            first.entry(tid).or_insert_with(|| (v.0.clone(), 0));
+            first.entry(tid).or_insert_with(|| (v.0.clone(), 0, 0));
             last.insert(tid, v);
         }
     }
     // SAFETY: sysconf has no preconditions.
     let hz = unsafe { libc::sysconf(libc::_SC_CLK_TCK) }.max(1) as f64;
     let mut out = BTreeMap::new();
-    for (tid, (group, t1)) in last {
-        let t0 = first.get(&tid).map_or(0, |x| x.1);
-        *out.entry(group).or_insert(0.0) += t1.saturating_sub(t0) as f64 / hz;
+    for (tid, (group, t1, w1)) in last {
+        let (t0, w0) = first.get(&tid).map_or((0, 0), |x| (x.1, x.2));
+        let e = out.entry(group).or_insert((0.0, 0.0));
+        e.0 += t1.saturating_sub(t0) as f64 / hz;
+        e.1 += w1.saturating_sub(w0) as f64;
     }
     out
 }
@@ -235,7 +246,8 @@ components = [
     for h in subs_h {
         lat.extend(h.join().map_err(|_| anyhow!("subscriber panicked"))?);
     }
-    let cpu = |g: &str| cpu_s.get(g).copied().unwrap_or(0.0) / wall * 100.0;
+    let cpu = |g: &str| cpu_s.get(g).map_or(0.0, |x| x.0) / wall * 100.0;
+    let wakes = |g: &str| cpu_s.get(g).map_or(0.0, |x| x.1) / wall;
     let daemon_cpu = cpu("leg-control") + cpu("leg-logger") + cpu("leg-recorder") + cpu("io");
     let o = &report.outcome;
     let cycles = o.cycles.max(1) as f64;
@@ -276,6 +288,9 @@ components = [
         "cpu_percent": {"daemon": daemon_cpu, "control": cpu("leg-control"),
             "logger": cpu("leg-logger"), "recorder": cpu("leg-recorder"), "io": cpu("io"), "sim": cpu("sim"),
             "bare_loop": cpu("bare-loop"), "subscribers": cpu("subscribers")},
+        "wakeups_per_s": {"control": wakes("leg-control"), "io": wakes("io"),
+            "logger": wakes("leg-logger"), "recorder": wakes("leg-recorder"), "sim": wakes("sim"),
+            "bare_loop": wakes("bare-loop")},
         "rss_mib": rss_kib as f64 / 1024.0,
         "can_frames_per_cycle": {"host_tx": tx_per_cycle, "drive_rx": rx_per_cycle},
         "bus_load_percent_1mbit": {"nominal": load(0), "worst_case_stuffing": load(1)},
@@ -359,14 +374,25 @@ pub fn run(a: &BenchDaemonArgs) -> Result<()> {
         }
         let c = &r["cpu_percent"];
         println!(
-            "  CPU % of one core: daemon {:.1} (control {:.1}, logger {:.1}, recorder {:.1}, I/O runtime {:.1}); simulated devices {:.1}; RSS {:.1} MiB",
+            "  CPU % of one core: daemon {:.1} (control {:.1}, logger {:.1}, recorder {:.1}, I/O runtime {:.1}); simulated devices {:.1}; bare loop {:.1}; RSS {:.1} MiB",
             f(&c["daemon"]),
             f(&c["control"]),
             f(&c["logger"]),
             f(&c["recorder"]),
             f(&c["io"]),
             f(&c["sim"]),
+            f(&c["bare_loop"]),
             f(&r["rss_mib"])
+        );
+        let wk = &r["wakeups_per_s"];
+        println!(
+            "  wake-ups per second: control {:.0}, I/O runtime {:.0}, logger {:.0}, recorder {:.0}; simulated devices {:.0}; bare loop {:.0}",
+            f(&wk["control"]),
+            f(&wk["io"]),
+            f(&wk["logger"]),
+            f(&wk["recorder"]),
+            f(&wk["sim"]),
+            f(&wk["bare_loop"])
         );
         let fr = &r["can_frames_per_cycle"];
         let bl = &r["bus_load_percent_1mbit"];

@@ -245,7 +245,7 @@ fn identify(recording: &Path, experiment: &Path) -> Result<()> {
 /// nearly doubled the runtime's wake-ups (5.8 k/s → 3.1 k/s measured with one) for nothing — no
 /// task here blocks. (SDO time-outs once seen with one worker were client threads that had
 /// inherited SCHED_FIFO from the session thread and starved the simulated drive; see
-/// [`crate::rt::sched::with_normal_policy`].)
+/// [`crate::rt::sched::set_normal_policy`].)
 pub fn io_runtime(control_priority: i32) -> Result<tokio::runtime::Runtime> {
     let prio = (control_priority - 20).max(1);
     tokio::runtime::Builder::new_multi_thread()

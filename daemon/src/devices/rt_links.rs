@@ -198,10 +198,19 @@ impl Drop for ClearHook {
     }
 }
 
-/// A 50 µs sleep while waiting for lock-step data: it leaves the core to the I/O threads that
-/// deliver the data (spinning at SCHED_FIFO priority would starve them on a 2-core machine).
-fn nap() {
-    crate::rt::clock::sleep_until_ns(now_ns() + 50_000);
+/// Wait for lock-step data until `ready()` or `until_ns`, in 50 µs sleeps that leave the core to the I/O
+/// threads delivering the data (spinning at SCHED_FIFO priority would starve them on a 2-core
+/// machine). Returns whether the data came.
+fn wait_until(until_ns: u64, mut ready: impl FnMut() -> bool) -> bool {
+    loop {
+        if ready() {
+            return true;
+        }
+        if now_ns() >= until_ns {
+            return false;
+        }
+        crate::rt::clock::sleep_until_ns(now_ns() + 50_000);
+    }
 }
 
 /// The knee drive for the control cycle.
@@ -288,13 +297,12 @@ impl DriveLink for RtDrive {
         if self.lockstep_wait_ns > 0 {
             // Exactly one TPDO set answers each SYNC: wait for the one of this SYNC.
             let want = self.expect_count.unwrap_or(before) + 1;
-            let until = sent + self.lockstep_wait_ns;
-            let mut have = self.cells.feedback_count.load(Ordering::Acquire);
-            while have < want && now_ns() < until {
-                nap();
-                have = self.cells.feedback_count.load(Ordering::Acquire);
-            }
-            if have < want {
+            let mut have = before;
+            let cells = &self.cells;
+            if !wait_until(sent + self.lockstep_wait_ns, || {
+                have = cells.feedback_count.load(Ordering::Acquire);
+                have >= want
+            }) {
                 self.lockstep_misses += 1;
             }
             self.expect_count = Some(have.max(want - 1));
@@ -427,11 +435,11 @@ impl SensorLink for RtSensor {
                 x.is_some_and(|x| (x.frame.seq.wrapping_sub(want) as i32) >= 0)
             };
             let sync = self.last_sync_ns.load(Ordering::Acquire);
-            let until = sync + self.lockstep_wait_ns;
-            while !fresh(&s) && now_ns() < until {
-                nap();
-                s = *self.latest.read();
-            }
+            let latest = &mut self.latest;
+            wait_until(sync + self.lockstep_wait_ns, || {
+                s = *latest.read();
+                fresh(&s)
+            });
             self.expect_seq = Some(match s {
                 Some(x) if fresh(&s) => x.frame.seq.wrapping_add(1),
                 _ => want,

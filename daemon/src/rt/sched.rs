@@ -22,8 +22,9 @@ pub fn try_fifo(priority: i32) -> bool {
 /// The calling thread's scheduling policy and priority, put back when the guard is dropped.
 ///
 /// Threads inherit their creator's policy. A thread that raises itself to SCHED_FIFO for a while
-/// (the session thread) keeps the guard so that it returns to what it was, and spawns helper threads
-/// inside [`with_normal_policy`] so that they do not inherit the real-time priority by accident.
+/// (the session thread) keeps the guard so that it returns to what it was; the ordinary threads it
+/// spawns call [`set_normal_policy`] first, or are spawned inside [`with_normal_policy`] when a
+/// library spawns them.
 #[derive(Debug)]
 pub struct SchedGuard {
     policy: libc::c_int,
@@ -68,11 +69,18 @@ fn set_policy(policy: libc::c_int, priority: libc::c_int) -> bool {
     unsafe { libc::pthread_setschedparam(libc::pthread_self(), policy, &param) == 0 }
 }
 
-/// Run `f` with the calling thread at the default scheduler (SCHED_OTHER), then restore its policy:
-/// threads `f` spawns start as ordinary threads whatever the caller's priority.
+/// Put the calling thread on the default scheduler (SCHED_OTHER). A thread spawned by a real-time
+/// thread calls this first if it is meant to be ordinary (threads inherit their creator's policy).
+pub fn set_normal_policy() -> bool {
+    set_policy(libc::SCHED_OTHER, 0)
+}
+
+/// Run `f` with the calling thread at the default scheduler, then restore its policy: threads that
+/// `f` spawns (e.g. inside a library) start as ordinary threads whatever the caller's priority. The
+/// caller itself runs ordinary meanwhile, so this is for set-up steps that are not time-critical.
 pub fn with_normal_policy<T>(f: impl FnOnce() -> T) -> T {
     let _restore = SchedGuard::save();
-    set_policy(libc::SCHED_OTHER, 0);
+    set_normal_policy();
     f()
 }
 

@@ -640,18 +640,16 @@ pub fn run_session(
         (Some(_), Some(e)) => e.kind.id(),
         _ => "none",
     };
-    let logger = crate::rt::sched::with_normal_policy(|| {
-        spawn_logger(
-            rx,
-            drive_rec_rx,
-            recorder.clone(),
-            LoggerSettings {
-                estimator: estimator_name,
-                period_ns,
-                rated_knee_nm: rig.motor.rated_knee_torque_nm(),
-            },
-        )
-    })
+    let logger = spawn_logger(
+        rx,
+        drive_rec_rx,
+        recorder.clone(),
+        LoggerSettings {
+            estimator: estimator_name,
+            period_ns,
+            rated_knee_nm: rig.motor.rated_knee_torque_nm(),
+        },
+    )
     .map_err(|e| SessionError::Thread(format!("starting the logger thread: {e}")))?;
     let inject_task = inject::spawn(rt, &o.injections, devs.sim.as_ref(), start_ns.clone());
 

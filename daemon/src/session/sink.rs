@@ -297,6 +297,8 @@ pub fn spawn_logger(
     std::thread::Builder::new()
         .name("leg-logger".into())
         .spawn(move || {
+            // An ordinary thread, whatever the priority of the session thread that spawned it.
+            crate::rt::sched::set_normal_policy();
             let mut rep = LoggerReport::default();
             let mut prev_wake = None::<u64>;
             let mut t_s = 0.0;
