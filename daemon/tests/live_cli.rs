@@ -148,23 +148,9 @@ fn bench_live_reports_latency_for_each_subscriber_count() {
 
 #[test]
 fn bench_daemon_reports_timing_cpu_wakeups_and_bus_load_per_client_count() {
-    let out = std::process::Command::new(env!("CARGO_BIN_EXE_leg"))
-        .args([
-            "bench-daemon",
-            "--seconds",
-            "2",
-            "--subscribers",
-            "0,2",
-            "--json",
-        ])
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let reports: Vec<Value> = serde_json::from_slice(&out.stdout).unwrap();
+    // A session per client count on the simulated bench in real time, beside a bare loop; the report
+    // holds what docs/performance.md quotes.
+    let reports = json_reports(&["bench-daemon", "--seconds", "2", "--subscribers", "0,2"]);
     assert_eq!(reports.len(), 2);
     for (r, n) in reports.iter().zip([0u64, 2]) {
         assert_eq!(r["subscribers"], n);
@@ -173,16 +159,22 @@ fn bench_daemon_reports_timing_cpu_wakeups_and_bus_load_per_client_count() {
         // The bare loop ran beside the session and was measured.
         assert!(r["bare_cycles"].as_u64().unwrap() > 0, "{r}");
         for key in ["control", "io", "bare_loop"] {
-            assert!(r["cpu_percent"][key].as_f64().unwrap() > 0.0, "{key}: {r}");
-            assert!(
-                r["wakeups_per_s"][key].as_f64().unwrap() > 0.0,
-                "{key}: {r}"
-            );
+            assert!(r["cpu_percent"][key].is_f64(), "{key}: {r}");
+            assert!(r["wakeups_per_s"][key].is_f64(), "{key}: {r}");
         }
-        // About one wake-up of the control thread per period: it sleeps to each deadline.
-        let w = r["wakeups_per_s"]["control"].as_f64().unwrap();
-        assert!(w > 100.0 && w < 1500.0, "control wake-ups {w}/s: {r}");
+        // A host stall beyond the watchdogs may end a session early (a fault in the report); the
+        // figures are checked on sessions that ran to the end.
         if r["fault"].is_null() && cycles > 1500 {
+            for key in ["control", "io", "bare_loop"] {
+                assert!(r["cpu_percent"][key].as_f64().unwrap() > 0.0, "{key}: {r}");
+                assert!(
+                    r["wakeups_per_s"][key].as_f64().unwrap() > 0.0,
+                    "{key}: {r}"
+                );
+            }
+            // About one wake-up of the control thread per period: it sleeps to each deadline.
+            let w = r["wakeups_per_s"]["control"].as_f64().unwrap();
+            assert!(w > 300.0 && w < 1500.0, "control wake-ups {w}/s: {r}");
             // RPDO + SYNC per cycle from the host: 33.5 % of 1 Mbit/s with the drive's answers.
             let tx = r["can_frames_per_cycle"]["host_tx"].as_f64().unwrap();
             assert!((tx - 2.0).abs() < 0.05, "{tx} frames per cycle: {r}");

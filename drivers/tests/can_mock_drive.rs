@@ -54,9 +54,11 @@ async fn rig() -> Rig {
             Bench::with_noise(&cfg, 1, false),
         ),
     );
-    let master = Master::new(master_port, Duration::from_millis(300));
+    // Master and mock share this test's thread, so a stall of the host delays the answer and the
+    // deadline alike; 1 s leaves room for the longest stalls seen on the CI machines.
+    let master = Master::new(master_port, Duration::from_secs(1));
     let mut dc = DriveConfig::new(node());
-    dc.step_timeout = Duration::from_millis(300);
+    dc.step_timeout = Duration::from_secs(1);
     dc.gear_ratio = cfg.motor.gear_ratio;
     dc.max_knee_torque_nm = cfg.limits.knee_torque_nm;
     let drive = Drive::new(master.clone(), dc);
