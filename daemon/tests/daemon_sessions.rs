@@ -141,6 +141,11 @@ fn lockstep_session_records_every_step_and_is_identifiable() {
     );
     // Priming SYNCs are sent every 5 ms until the first answers; a slow start adds a few more.
     assert!(s.sensors.len() as u64 <= cycles + 100);
+    // Every TPDO set reached the recording, numbered by SYNC (what lock-step pairing relies on).
+    assert!(
+        s.drive.windows(2).all(|w| w[1].seq == w[0].seq + 1),
+        "drive records numbered without gaps"
+    );
     // The board sample of the safe-stop SYNC may lose the race against the end of the recording.
     assert!(
         s.sensors.len().abs_diff(s.drive.len()) <= 1,

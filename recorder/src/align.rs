@@ -15,7 +15,7 @@ use leg_estimator::interchange::InterchangeRow;
 
 use crate::error::RecorderError;
 use crate::reader::Session;
-use crate::schema::Topic;
+use crate::schema::{Topic, pb};
 
 /// A stretch where a stream delivered nothing for more than 1.5 nominal periods.
 #[derive(Debug, Clone, PartialEq)]
@@ -177,14 +177,16 @@ pub fn align(session: &Session, rate_hz: f64) -> Result<AlignedDataset, Recorder
     let dg = stream_gaps(Topic::DriveFeedback.name(), &dt, Some(&dseq));
 
     // On the lock-step simulated bench every SYNC produces exactly one board sample and one TPDO set
-    // (the daemon records `pairing = one_to_one`): pair them by order. Receive times cannot tell which
+    // (the daemon records `pairing = one_to_one`): pair them by SYNC, counted from each stream's first
+    // message by its sequence number (the board's frame counter; the drive bridge's TPDO-set index),
+    // so a message lost in either stream leaves the rest paired. Receive times cannot tell which
     // answer belongs to which SYNC when one path is slower than half a period.
-    let one_to_one = sensors.len() == drive.len()
-        && session
-            .metadata
-            .get("session")
-            .and_then(|m| m.get("pairing"))
-            .is_some_and(|p| p == "one_to_one");
+    let one_to_one = session
+        .metadata
+        .get("session")
+        .and_then(|m| m.get("pairing"))
+        .is_some_and(|p| p == "one_to_one");
+    let by_sync = one_to_one.then(|| sync_pairs(&sensors, &drive));
     let s_tol = (sg.nominal_period_s * 0.25e9) as u64;
     let s_stale = (sg.nominal_period_s * 1.5e9) as u64;
     let d_stale = (dg.nominal_period_s * 0.75e9) as u64;
@@ -216,10 +218,9 @@ pub fn align(session: &Session, rate_hz: f64) -> Result<AlignedDataset, Recorder
         let s = sensors[i];
         // The drive feedback received nearest in host time to this sample (both answer the same
         // SYNC on a synchronous bench).
-        let j = if one_to_one {
-            Some(i)
-        } else {
-            nearest(&dt, s.host_time_ns)
+        let j = match &by_sync {
+            Some(pairs) => pairs[i],
+            None => nearest(&dt, s.host_time_ns),
         };
         let Some(j) = j else {
             continue;
@@ -249,6 +250,28 @@ pub fn align(session: &Session, rate_hz: f64) -> Result<AlignedDataset, Recorder
     })
 }
 
+/// For each board sample (sorted by board time), the drive message of the same SYNC: the one whose
+/// sequence number is as far from the drive stream's first as the sample's is from the board stream's
+/// first. `None` where that drive message is missing.
+fn sync_pairs(sensors: &[&pb::SensorSample], drive: &[&pb::DriveFeedback]) -> Vec<Option<usize>> {
+    let (Some(s0), Some(d0)) = (sensors.first(), drive.iter().map(|d| d.seq).min()) else {
+        return vec![None; sensors.len()];
+    };
+    let index: std::collections::HashMap<u64, usize> = drive
+        .iter()
+        .enumerate()
+        .map(|(j, d)| (d.seq - d0, j))
+        .collect();
+    sensors
+        .iter()
+        .map(|s| {
+            s.seq
+                .checked_sub(s0.seq)
+                .and_then(|k| index.get(&k).copied())
+        })
+        .collect()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -267,6 +290,39 @@ mod tests {
         assert_eq!(g.seq_missing, 50);
         assert!((g.nominal_period_s - 1e-3).abs() < 1e-12);
         assert!((g.gaps[0].start_s - 0.099).abs() < 1e-9);
+    }
+
+    #[test]
+    fn lockstep_pairing_follows_the_sync_across_a_message_lost_in_either_stream() {
+        // SYNC k answered by board frame 100 + k and TPDO set k; board frame of SYNC 30 and TPDO set
+        // of SYNC 50 lost. Pairing by order would shift every pair after the first loss.
+        let sensors: Vec<pb::SensorSample> = (0..100u64)
+            .filter(|&k| k != 30)
+            .map(|k| pb::SensorSample {
+                seq: 100 + k,
+                ..Default::default()
+            })
+            .collect();
+        let drive: Vec<pb::DriveFeedback> = (0..100u64)
+            .filter(|&k| k != 50)
+            .map(|k| pb::DriveFeedback {
+                seq: k,
+                q2_opt_rad: k as f64,
+                ..Default::default()
+            })
+            .collect();
+        let s: Vec<&pb::SensorSample> = sensors.iter().collect();
+        let d: Vec<&pb::DriveFeedback> = drive.iter().collect();
+        let pairs = sync_pairs(&s, &d);
+        assert_eq!(pairs.len(), s.len());
+        for (i, p) in pairs.iter().enumerate() {
+            let k = s[i].seq - 100;
+            match p {
+                Some(j) => assert_eq!(d[*j].q2_opt_rad, k as f64, "SYNC {k}"),
+                None => assert_eq!(k, 50, "only the lost TPDO set is unpaired"),
+            }
+        }
+        assert_eq!(pairs.iter().filter(|p| p.is_none()).count(), 1);
     }
 
     #[test]

@@ -104,7 +104,7 @@ pub struct BridgeConfig {
 }
 
 /// Keep `cells` and `feedback` up to date from the master: TPDO feedback (decoded by a hook on the
-/// master's receive task when the last TPDO of a SYNC arrives), and a task for the heartbeat age
+/// master's receive task when the last TPDO of a SYNC arrives; with its index to `record`), and a task for the heartbeat age
 /// (polled every 10 ms) and EMCY / link events. Aborting the returned task removes the hook.
 pub fn spawn_drive_bridge(
     master: Master,
@@ -112,7 +112,7 @@ pub fn spawn_drive_bridge(
     cfg: BridgeConfig,
     cells: Arc<DriveCells>,
     mut feedback: FeedbackInput,
-    record: Option<crossbeam_channel::Sender<DriveFeedback>>,
+    record: Option<crossbeam_channel::Sender<(u64, DriveFeedback)>>,
     clock: MonoClock,
 ) -> JoinHandle<()> {
     let BridgeConfig {
@@ -148,9 +148,11 @@ pub fn spawn_drive_bridge(
                 torque_permille: fb.torque_permille,
             };
             feedback.write(Some(d));
-            cells.feedback_count.fetch_add(1, Ordering::Release);
+            // The index of this TPDO set (one per SYNC): recorded with it, so a set lost on the
+            // way to the recorder shows as a gap and lock-step pairing stays exact.
+            let n = cells.feedback_count.fetch_add(1, Ordering::Release);
             if let Some(r) = &record {
-                let _ = r.try_send(d);
+                let _ = r.try_send((n, d));
             }
         }));
     }

@@ -290,7 +290,7 @@ pub struct LoggerReport {
 /// Start the logger thread: converts control-thread messages into recorder messages.
 pub fn spawn_logger(
     rx: Receiver<RtMsg>,
-    drive_rx: Receiver<DriveFeedback>,
+    drive_rx: Receiver<(u64, DriveFeedback)>,
     recorder: Arc<Recorder>,
     s: LoggerSettings,
 ) -> std::io::Result<JoinHandle<LoggerReport>> {
@@ -310,10 +310,10 @@ pub fn spawn_logger(
             while rt_open || drive_open {
                 loop {
                     match drive_rx.try_recv() {
-                        Ok(d) => {
+                        Ok((n, d)) => {
                             rep.drive_messages += 1;
                             recorder.try_record(Record::Drive(pb::DriveFeedback {
-                                seq: rep.drive_messages - 1,
+                                seq: n,
                                 host_time_ns: d.rx_ns,
                                 device_time_s: t_s,
                                 raw_valid: true,
