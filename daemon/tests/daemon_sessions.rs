@@ -281,6 +281,15 @@ fn drive_emergency() {
     assert!(code == "emcy" || code == "drive_fault", "{}", r.report);
     assert_fault_path(&r, &out, &code);
     assert_eq!(r.report["sim_drive"]["state"], "Fault");
+    // The EMCY itself is recorded, whichever cause the safety layer named.
+    let s = Session::load(&out).unwrap();
+    assert!(
+        s.events
+            .iter()
+            .any(|e| e.kind == "drive_emcy" && e.detail.contains("0x2310")),
+        "{:?}",
+        s.events.iter().map(|e| &e.kind).collect::<Vec<_>>()
+    );
 }
 
 #[test]

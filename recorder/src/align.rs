@@ -181,12 +181,24 @@ pub fn align(session: &Session, rate_hz: f64) -> Result<AlignedDataset, Recorder
     // message by its sequence number (the board's frame counter; the drive bridge's TPDO-set index),
     // so a message lost in either stream leaves the rest paired. Receive times cannot tell which
     // answer belongs to which SYNC when one path is slower than half a period.
-    let one_to_one = session
-        .metadata
-        .get("session")
-        .and_then(|m| m.get("pairing"))
-        .is_some_and(|p| p == "one_to_one");
-    let by_sync = one_to_one.then(|| sync_pairs(&sensors, &drive));
+    let meta = |key: &str| {
+        session
+            .metadata
+            .get("session")
+            .and_then(|m| m.get(key))
+            .map(String::as_str)
+    };
+    let one_to_one = meta("pairing") == Some("one_to_one");
+    let by_sync = if !one_to_one {
+        None
+    } else if meta("drive_seq") == Some("tpdo_set") {
+        Some(sync_pairs(&sensors, &drive))
+    } else if sensors.len() == drive.len() {
+        // Recorded before drive records were numbered by SYNC: pair by order when nothing is missing.
+        Some((0..sensors.len()).map(Some).collect())
+    } else {
+        None
+    };
     let s_tol = (sg.nominal_period_s * 0.25e9) as u64;
     let s_stale = (sg.nominal_period_s * 1.5e9) as u64;
     let d_stale = (dg.nominal_period_s * 0.75e9) as u64;
@@ -218,16 +230,15 @@ pub fn align(session: &Session, rate_hz: f64) -> Result<AlignedDataset, Recorder
         let s = sensors[i];
         // The drive feedback received nearest in host time to this sample (both answer the same
         // SYNC on a synchronous bench).
-        let j = match &by_sync {
-            Some(pairs) => pairs[i],
-            None => nearest(&dt, s.host_time_ns),
-        };
-        let Some(j) = j else {
+        // A sample whose TPDO set was lost takes the nearest one in time, and counts as in a gap.
+        let paired = by_sync.as_ref().and_then(|pairs| pairs[i]);
+        let Some(j) = paired.or_else(|| nearest(&dt, s.host_time_ns)) else {
             continue;
         };
         let d = drive[j];
         let stale = (s_stale > 0 && g.saturating_sub(sb[i]) > s_stale)
-            || (!one_to_one
+            || (by_sync.is_some() && paired.is_none())
+            || (by_sync.is_none()
                 && d_stale > 0
                 && d.host_time_ns.abs_diff(s.host_time_ns) > d_stale.max(s_stale));
         if stale {

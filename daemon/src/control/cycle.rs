@@ -193,7 +193,11 @@ pub fn run_experiment(
         };
         let verdict = safety.evaluate(requested, &obs);
         let commanded = verdict.torque_nm();
-        let send = drive.send_torque(commanded);
+        // At the end the final torque-zero command goes out now, not with a SYNC that will not come;
+        // a failure to queue it is a fault like any other failed command.
+        let send = drive
+            .send_torque(commanded)
+            .and_then(|()| if done { drive.flush() } else { Ok(()) });
         let verdict = match (verdict, send) {
             (Verdict::Torque { .. }, Err(_)) => safety.trip(FaultCause::NonFinite {
                 what: "drive link (command not sent)",
@@ -202,7 +206,8 @@ pub fn run_experiment(
         };
         let newly_faulted = matches!(verdict, Verdict::Fault { new: true, .. });
         if newly_faulted {
-            // Torque zero was sent above in this same cycle; now the drive's quick stop.
+            // Torque zero was handed to the link above in this same cycle; the quick stop sends it
+            // (a held command goes first) and then the quick-stop controlword.
             let _ = drive.quick_stop();
         }
         let work_ns = now_ns().saturating_sub(wake_ns);
@@ -236,10 +241,6 @@ pub fn run_experiment(
             break;
         }
         if done {
-            // The final torque-zero command goes out now, not with a SYNC that will not come.
-            if drive.flush().is_err() {
-                tracing::warn!("the final torque-zero command could not be queued");
-            }
             break;
         }
         hook.after_cycle(wake.cycle);

@@ -255,8 +255,11 @@ fn session_info(o: &SessionOptions) -> SessionInfo {
         .insert("devices".to_string(), o.devices.describe());
     info.session
         .insert("seed".to_string(), o.devices.seed.to_string());
+    // Drive records are numbered by TPDO set (one per SYNC), gaps meaning sets lost.
+    info.session
+        .insert("drive_seq".to_string(), "tpdo_set".to_string());
     if o.devices.lockstep() && o.devices.all_simulated() {
-        // One board sample and one TPDO set per SYNC: the aligner pairs them by order.
+        // One board sample and one TPDO set per SYNC: the aligner pairs them by SYNC.
         info.session
             .insert("pairing".to_string(), "one_to_one".to_string());
     }
@@ -681,6 +684,19 @@ pub fn run_session(
     let joined = control.join();
     // 10. Whatever happened: the drive's safe stop by SDO right away.
     let drive_state = rt.block_on(devs.drive.safe_stop());
+    // An EMCY that arrived after the last cycle (e.g. behind the Fault statusword that ended it).
+    let late_emcy = cells.emcy.swap(0, Ordering::AcqRel);
+    if late_emcy != 0 {
+        recorder.try_record(event(
+            now_ns(),
+            0.0,
+            "drive_emcy",
+            &format!(
+                "EMCY {:#06x} from the drive (after the last cycle)",
+                late_emcy & 0xFFFF
+            ),
+        ));
+    }
     let wall_s = t0.elapsed().as_secs_f64();
     let (outcome, frames_sent, rt_warnings, filter_cost) = match joined {
         Ok(Some(x)) => x,

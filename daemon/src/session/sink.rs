@@ -353,6 +353,16 @@ pub fn spawn_logger(
                 match m {
                     RtMsg::Cycle(c) => {
                         t_s = c.t_s;
+                        // Every EMCY the cycle took from the drive, whatever the fault it caused
+                        // (a stall is reported first when both come together).
+                        if let Some(code) = c.drive.emcy_code {
+                            recorder.try_record(leg_recorder::convert::event(
+                                c.wake_ns,
+                                c.t_s,
+                                "drive_emcy",
+                                &format!("EMCY {code:#06x} from the drive (cycle {})", c.cycle),
+                            ));
+                        }
                         if c.lateness_ns >= s.period_ns {
                             rep.late_cycles += 1;
                         }
