@@ -11,7 +11,7 @@ use leg_estimator::discrepancy::{EffectId, Traces};
 use leg_estimator::identify::latent::NR;
 
 use super::discrepancy::{main_parameter, model_text, value_sigma, verdict_detail};
-use super::identify_report::{Series, page_head, svg_plot};
+use super::identify_report::{Series, esc, page_head, svg_plot};
 
 /// Bins of the fallback binned means (when the report carries no diagnostics).
 const BINS: usize = 20;
@@ -496,14 +496,6 @@ fn num(x: f64, digits: usize) -> String {
     } else {
         "—".into()
     }
-}
-
-/// Escape text for HTML content and attributes.
-fn esc(s: &str) -> String {
-    s.replace('&', "&amp;")
-        .replace('<', "&lt;")
-        .replace('>', "&gt;")
-        .replace('"', "&quot;")
 }
 
 #[cfg(test)]

@@ -527,7 +527,7 @@ fn tick_label(v: f64) -> String {
 }
 
 /// Escape text for HTML/SVG content and attributes.
-fn esc(s: &str) -> String {
+pub fn esc(s: &str) -> String {
     s.replace('&', "&amp;")
         .replace('<', "&lt;")
         .replace('>', "&gt;")

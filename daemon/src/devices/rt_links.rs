@@ -84,6 +84,12 @@ pub struct DriveCells {
 }
 
 impl DriveCells {
+    /// Take the pending EMCY code, if any (the cell is cleared).
+    pub fn take_emcy(&self) -> Option<u16> {
+        let e = self.emcy.swap(0, Ordering::AcqRel);
+        (e != 0).then_some((e & 0xFFFF) as u16)
+    }
+
     /// The last commanded torque [N·m].
     pub fn commanded_nm(&self) -> f64 {
         f64::from_bits(self.commanded_bits.load(Ordering::Relaxed))
@@ -321,8 +327,7 @@ impl DriveLink for RtDrive {
         } else {
             now_ns_.saturating_sub(hb)
         };
-        let e = self.cells.emcy.swap(0, Ordering::AcqRel);
-        fb.emcy_code = (e != 0).then_some((e & 0xFFFF) as u16);
+        fb.emcy_code = self.cells.take_emcy();
         fb
     }
 

@@ -685,16 +685,12 @@ pub fn run_session(
     // 10. Whatever happened: the drive's safe stop by SDO right away.
     let drive_state = rt.block_on(devs.drive.safe_stop());
     // An EMCY that arrived after the last cycle (e.g. behind the Fault statusword that ended it).
-    let late_emcy = cells.emcy.swap(0, Ordering::AcqRel);
-    if late_emcy != 0 {
-        recorder.try_record(event(
+    if let Some(code) = cells.take_emcy() {
+        recorder.try_record(sink::emcy_event(
             now_ns(),
             0.0,
-            "drive_emcy",
-            &format!(
-                "EMCY {:#06x} from the drive (after the last cycle)",
-                late_emcy & 0xFFFF
-            ),
+            code,
+            "after the last cycle",
         ));
     }
     let wall_s = t0.elapsed().as_secs_f64();

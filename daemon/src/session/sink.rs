@@ -287,6 +287,16 @@ pub struct LoggerReport {
     pub late_cycles: u64,
 }
 
+/// The `drive_emcy` event recording an EMCY `code` from the drive, `when` saying where it was seen.
+pub fn emcy_event(host_time_ns: u64, t_s: f64, code: u16, when: &str) -> leg_recorder::Record {
+    leg_recorder::convert::event(
+        host_time_ns,
+        t_s,
+        "drive_emcy",
+        &format!("EMCY {code:#06x} from the drive ({when})"),
+    )
+}
+
 /// Start the logger thread: converts control-thread messages into recorder messages.
 pub fn spawn_logger(
     rx: Receiver<RtMsg>,
@@ -356,11 +366,11 @@ pub fn spawn_logger(
                         // Every EMCY the cycle took from the drive, whatever the fault it caused
                         // (a stall is reported first when both come together).
                         if let Some(code) = c.drive.emcy_code {
-                            recorder.try_record(leg_recorder::convert::event(
+                            recorder.try_record(emcy_event(
                                 c.wake_ns,
                                 c.t_s,
-                                "drive_emcy",
-                                &format!("EMCY {code:#06x} from the drive (cycle {})", c.cycle),
+                                code,
+                                &format!("cycle {}", c.cycle),
                             ));
                         }
                         if c.lateness_ns >= s.period_ns {
