@@ -84,6 +84,7 @@ pub fn report_json(r: &SessionReport) -> Value {
             "quick_stop_seen": d.quick_stop_seen,
             "steps": d.steps,
             "last_torques_nm": d.last_torques,
+            "torque_at_stop_nm": d.torque_at_stop,
         })),
         "rt_warnings": r.rt_warnings,
         "filter_cost_us": r.filter_cost.as_ref().map(|h| json!({

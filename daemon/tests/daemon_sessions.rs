@@ -95,8 +95,15 @@ fn assert_fault_path(r: &Run, out: &Path, code: &str) {
         "no quick stop and not in Fault: {sim}"
     );
     assert_ne!(state, "Operation enabled", "motor left enabled: {sim}");
-    for t in sim["last_torques_nm"].as_array().unwrap().iter().take(1) {
-        assert_eq!(t.as_f64().unwrap(), 0.0, "torque after the stop: {sim}");
+    // Torque zero reached the drive before the quick stop (or before its own fault, which removes
+    // torque by itself). The plant's last steps are no evidence: the session may end within a
+    // millisecond of the stop, before the simulated plant steps again.
+    if state != "Fault" {
+        assert_eq!(
+            sim["torque_at_stop_nm"].as_f64(),
+            Some(0.0),
+            "the set-point was not zero when the drive was stopped: {sim}"
+        );
     }
     let s = Session::load(out).expect("the recording is readable");
     assert_eq!(s.faults.len(), 1, "exactly one fault recorded");
@@ -208,24 +215,38 @@ fn lockstep_session_records_every_step_and_is_identifiable() {
     assert!(fit > 80.0, "q2 fit {fit} %");
 }
 
-#[test]
-fn experiment_beyond_the_limits_is_refused_before_any_torque() {
-    let _serial = serial();
+/// `leg run --sim` of a 2 s experiment (amplitudes × `scale`) with `extra` options, expected to be
+/// refused before any device is opened: it fails and leaves no recording. Returns its stderr.
+fn run_refused(name: &str, scale: f64, extra: &[&str]) -> String {
     let dir = tempfile::tempdir().unwrap();
-    let exp = experiment(dir.path(), "violent", 2.0, 30.0);
-    let out = dir.path().join("violent.mcap");
+    let exp = experiment(dir.path(), name, 2.0, scale);
+    let out = dir.path().join(format!("{name}.mcap"));
     let o = leg()
-        .args(["run", "--sim", "--quiet", "--no-live", "-o"])
+        .args(["run", "--sim", "--quiet", "--no-live"])
+        .args(extra)
+        .arg("-o")
         .arg(&out)
         .arg(&exp)
         .output()
         .unwrap();
     assert!(!o.status.success());
-    let err = String::from_utf8_lossy(&o.stderr);
-    assert!(err.contains("refused"), "{err}");
-    assert!(err.contains("nothing was sent to the drive"), "{err}");
     assert!(!out.exists(), "no recording, no device was opened");
     assert!(!leg_recorder::writer::temp_path(&out).exists());
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+#[test]
+fn experiment_beyond_the_limits_is_refused_before_any_torque() {
+    let _serial = serial();
+    let err = run_refused("violent", 30.0, &[]);
+    assert!(err.contains("refused"), "{err}");
+    assert!(err.contains("nothing was sent to the drive"), "{err}");
+}
+
+#[test]
+fn pinning_to_a_cpu_that_does_not_exist_is_refused_before_any_device_is_opened() {
+    let err = run_refused("pin", 1.0, &["--cpu", "1000"]);
+    assert!(err.contains("--cpu") && err.contains("1000"), "{err}");
 }
 
 #[test]

@@ -39,6 +39,7 @@ validation_s = [1.2, 2.0]
         rt_priority: 80,
         estimator: "ukf".into(),
         params: None,
+        cpu: Vec::new(),
     };
     let mut opts = bench.template(spec, text.into()).unwrap();
     opts.output = dir.path().join("live.mcap");

@@ -52,7 +52,7 @@ impl Default for WriterOptions {
             compression: ChunkCompression::Lz4,
             chunk_size: 1 << 20,
             flush_interval: Duration::from_millis(500),
-            batch_interval: Duration::from_millis(5),
+            batch_interval: Duration::from_millis(20),
         }
     }
 }

@@ -37,6 +37,14 @@ pub struct BenchDaemonArgs {
     /// Directory for the benchmark's recordings (default: a temporary directory).
     #[arg(long)]
     pub output_dir: Option<std::path::PathBuf>,
+    /// The simulated drive's bus: `sim` (SLCAN on a pseudo-terminal) or `sim-virtual` (the in-process
+    /// virtual CAN bus).
+    #[arg(long, default_value = "sim")]
+    pub drive: String,
+    /// Pin the daemon, the simulated bench and the bare loop to these CPUs (as `leg run --cpu`); the
+    /// live-state clients, which stand for other processes, stay unpinned. Default: no pinning.
+    #[arg(long, value_delimiter = ',')]
+    pub cpu: Vec<usize>,
 }
 
 /// Bits of a CAN 2.0A data frame with `n` data bytes, without and with worst-case bit stuffing
@@ -99,6 +107,7 @@ fn thread_cpu_ticks() -> BTreeMap<u64, (String, u64, u64)> {
 /// Samples per-thread CPU while a run goes on (threads that end before the run does are still
 /// counted up to their last sample); returns (CPU seconds, wake-ups) per group.
 fn cpu_sampler(stop: Arc<AtomicBool>) -> BTreeMap<String, (f64, f64)> {
+    let _ = crate::rt::sched::pin_to_cpus(&[]);
     let mut first: BTreeMap<u64, (String, u64, u64)> = thread_cpu_ticks();
     let mut last = first.clone();
     while !stop.load(Ordering::Relaxed) {
@@ -137,11 +146,14 @@ fn bare_loop(stop: Arc<AtomicBool>, period_ns: u64, prio: i32) -> (DurationHisto
     (h, late, skipped)
 }
 
-fn subscriber(cfg: LiveConfig, stop: Arc<AtomicBool>) -> Vec<u64> {
+/// Publish → receive and cycle wake-up → receive latencies [ns] of the samples a client received.
+fn subscriber(cfg: LiveConfig, stop: Arc<AtomicBool>) -> (Vec<u64>, Vec<u64>) {
+    // A client stands for another process: it is not bound by the daemon's `--cpu`.
+    let _ = crate::rt::sched::pin_to_cpus(&[]);
     // Clients start with the session and retry until the live service exists, as real ones do.
     let sub = loop {
         if stop.load(Ordering::Relaxed) {
-            return Vec::new();
+            return (Vec::new(), Vec::new());
         }
         match LiveSubscriber::new(&cfg) {
             Ok(s) => break s,
@@ -149,18 +161,21 @@ fn subscriber(cfg: LiveConfig, stop: Arc<AtomicBool>) -> Vec<u64> {
         }
     };
     let mut lat = Vec::with_capacity(200_000);
+    let mut age = Vec::with_capacity(200_000);
     while !stop.load(Ordering::Relaxed) {
         match sub.receive() {
             Ok(Some(s)) => {
                 if s.cycle > 200 {
-                    lat.push(monotonic_ns().saturating_sub(s.publish_time_ns));
+                    let now = monotonic_ns();
+                    lat.push(now.saturating_sub(s.publish_time_ns));
+                    age.push(now.saturating_sub(s.time_ns));
                 }
             }
             Ok(None) => std::thread::yield_now(),
             Err(_) => break,
         }
     }
-    lat
+    (lat, age)
 }
 
 fn pct(v: &mut [u64], p: f64) -> f64 {
@@ -193,7 +208,7 @@ components = [
     let bench = BenchArgs {
         rig: None,
         sim: true,
-        drive: None,
+        drive: Some(a.drive.clone()),
         board: None,
         sim_mode: Some("realtime".into()),
         seed: 1,
@@ -204,10 +219,12 @@ components = [
         rt_priority: 80,
         estimator: "ukf".into(),
         params: None,
+        cpu: a.cpu.clone(),
     };
     let mut opts = bench.template(spec, text)?;
     opts.output = dir.join(format!("bench-{subs}.mcap"));
     let period_ns = u64::from(opts.rig.watchdogs.period_us) * 1000;
+    bench.pin_cpus()?;
     let rt = io_runtime(80)?;
     let stop = Arc::new(AtomicBool::new(false));
     let bare = {
@@ -242,9 +259,11 @@ components = [
     stop.store(true, Ordering::Relaxed);
     let (bare_h, bare_late, bare_skipped) =
         bare.join().map_err(|_| anyhow!("bare loop panicked"))?;
-    let mut lat = Vec::new();
+    let (mut lat, mut age) = (Vec::new(), Vec::new());
     for h in subs_h {
-        lat.extend(h.join().map_err(|_| anyhow!("subscriber panicked"))?);
+        let (l, a) = h.join().map_err(|_| anyhow!("subscriber panicked"))?;
+        lat.extend(l);
+        age.extend(a);
     }
     let cpu = |g: &str| cpu_s.get(g).map_or(0.0, |x| x.0) / wall * 100.0;
     let wakes = |g: &str| cpu_s.get(g).map_or(0.0, |x| x.1) / wall;
@@ -269,6 +288,8 @@ components = [
     let q = |h: &DurationHistogram, p: f64| h.quantile_ns(p) as f64 * 1e-3;
     Ok(json!({
         "subscribers": subs,
+        "drive": a.drive,
+        "cpus": a.cpu,
         "seconds": wall,
         "cycles": o.cycles,
         "fault": o.fault.map(|f| f.to_string()),
@@ -285,6 +306,7 @@ components = [
             "p50": q(h, 0.5), "p99": q(h, 0.99), "p999": q(h, 0.999), "max": h.max_ns() as f64 * 1e-3,
         })),
         "live_latency_us": {"n": lat.len(), "p50": pct(&mut lat, 0.5), "p99": pct(&mut lat, 0.99)},
+        "live_age_us": {"p50": pct(&mut age, 0.5), "p99": pct(&mut age, 0.99)},
         "cpu_percent": {"daemon": daemon_cpu, "control": cpu("leg-control"),
             "logger": cpu("leg-logger"), "recorder": cpu("leg-recorder"), "io": cpu("io"), "sim": cpu("sim"),
             "bare_loop": cpu("bare-loop"), "subscribers": cpu("subscribers")},
@@ -322,11 +344,16 @@ pub fn run(a: &BenchDaemonArgs) -> Result<()> {
     }
     let f = |v: &serde_json::Value| v.as_f64().unwrap_or(f64::NAN);
     for r in &all {
+        let cpus = match r["cpus"].as_array() {
+            Some(c) if !c.is_empty() => format!("pinned to CPU {}", r["cpus"]),
+            _ => "unpinned".to_string(),
+        };
         println!(
-            "== {} subscriber(s), {:.1} s, {} cycles{}",
+            "== {} subscriber(s), {:.1} s, {} cycles (drive {}, {cpus}){}",
             r["subscribers"],
             f(&r["seconds"]),
             r["cycles"],
+            r["drive"].as_str().unwrap_or("?"),
             r["fault"]
                 .as_str()
                 .map_or(String::new(), |x| format!(", FAULT: {x}"))
@@ -365,10 +392,13 @@ pub fn run(a: &BenchDaemonArgs) -> Result<()> {
         }
         let l = &r["live_latency_us"];
         if r["subscribers"].as_u64() != Some(0) {
+            let g = &r["live_age_us"];
             println!(
-                "  live latency        p50 {:>8.1} µs  p99 {:>8.1} µs  ({} samples)",
+                "  live latency        p50 {:>8.1} µs  p99 {:>8.1} µs publish → receive; p50 {:.1} µs  p99 {:.1} µs cycle wake-up → receive ({} samples)",
                 f(&l["p50"]),
                 f(&l["p99"]),
+                f(&g["p50"]),
+                f(&g["p99"]),
                 l["n"]
             );
         }

@@ -5,22 +5,21 @@
 //! optionally writes the JSON report (`leg-discrepancy/1`) and an HTML report with plots
 //! (`discrepancy_report`).
 
-use std::path::PathBuf;
 use std::time::Duration;
 
 use anyhow::{Context, Result, bail};
 use clap::Args;
-use leg_estimator::RigConfig;
 use leg_estimator::config::EffectsConfig;
 use leg_estimator::discrepancy::evidence::{CandidateScore, Parameter};
 use leg_estimator::discrepancy::workflow::{DiscrepancyReport, SignalGap};
 use leg_estimator::discrepancy::{DiscrepancySettings, Verdict, run_with_traces};
-use leg_estimator::identify::{Dataset, PrepSettings, Prepared};
+use leg_estimator::identify::{PrepSettings, Prepared};
 use serde::Serialize;
 use serde_json::{Value, json};
 
 use super::discrepancy_report::{ReportInput, render};
-use super::identify::{coulomb_smoothing, load_session, window_s};
+use super::identify::{coulomb_smoothing, window_s};
+use super::session_input::{LoadedInput, SessionInput};
 
 /// Shortest identification or held-out part accepted, as recorded [s].
 pub const MIN_PART_SECONDS: f64 = 3.0;
@@ -49,27 +48,26 @@ const TOP_CANDIDATES: usize = 5;
 #[command(
     after_help = "The rig's `[effects]` section is ignored: those switches configure hidden effects \
                   of the simulated bench (and an MCAP of a simulated session embeds them), and the \
-                  workflow must find missing effects from the data alone."
+                  workflow must find missing effects from the data alone.",
+    mut_arg("session", |a| a.help(
+        "Session to analyse: an MCAP recording (`.mcap`) or an interchange CSV (`.csv`)"
+    )),
+    mut_arg("rig", |a| a.help(
+        "Rig configuration (TOML); default: the rig embedded in the session, else \
+         `configs/rig.toml`. Its `[effects]` section is always reset to \"all off\" before use"
+    )),
+    mut_arg("validate", |a| a.help(
+        "Judge the models on this other session instead of a split of SESSION"
+    )),
+    mut_arg("split", |a| a.help(
+        "Identify on the first FRACTION of SESSION and judge on the rest (default 0.7)"
+    )),
+    mut_arg("report", |a| a.help("Write a self-contained HTML report (tables and plots) here"))
 )]
 pub struct DiscrepancyArgs {
-    /// Session to analyse: an MCAP recording (`.mcap`) or an interchange CSV (`.csv`).
-    pub session: PathBuf,
-    /// Rig configuration (TOML); default: the rig embedded in the session, else `configs/rig.toml`.
-    /// Its `[effects]` section is always reset to "all off" before use.
-    #[arg(long)]
-    pub rig: Option<PathBuf>,
-    /// Judge the models on this other session instead of a split of SESSION.
-    #[arg(long, conflicts_with = "split")]
-    pub validate: Option<PathBuf>,
-    /// Identify on the first FRACTION of SESSION and judge on the rest (default 0.7).
-    #[arg(long)]
-    pub split: Option<f64>,
-    /// Write the JSON report here.
-    #[arg(long)]
-    pub json: Option<PathBuf>,
-    /// Write a self-contained HTML report (tables and plots) here.
-    #[arg(long)]
-    pub report: Option<PathBuf>,
+    /// Session, rig, validation data and report paths.
+    #[command(flatten)]
+    pub input: SessionInput,
     /// Most add-and-re-identify iterations.
     #[arg(long, default_value_t = 4)]
     pub max_iterations: usize,
@@ -99,11 +97,9 @@ pub struct DiscrepancyArgs {
 
 /// Run `leg discrepancy`.
 pub fn run(args: &DiscrepancyArgs) -> Result<()> {
-    if let Some(f) = args.split
-        && !(f > 0.0 && f < 1.0)
-    {
-        bail!("--split must be strictly between 0 and 1, got {f}");
-    }
+    let input = &args.input;
+    // Checked before any file is read.
+    input.split_fraction()?;
     if args.max_iterations == 0 {
         bail!("--max-iterations must be at least 1");
     }
@@ -112,37 +108,23 @@ pub fn run(args: &DiscrepancyArgs) -> Result<()> {
     }
     let spinner = indicatif::ProgressBar::new_spinner();
     spinner.enable_steady_tick(Duration::from_millis(120));
-    spinner.set_message(format!("reading {}", args.session.display()));
-    let (rows, session_rig) = load_session(&args.session)?;
-    let mut rig = match (&args.rig, session_rig) {
-        (Some(p), _) => RigConfig::load(p)?,
-        (None, Some(r)) => r,
-        (None, None) => RigConfig::load_or_default(None)?,
-    };
-    // The workflow must not know about hidden effects: `[effects]` switches the simulated bench's
-    // extra physics on, and the MCAP of a simulated session embeds its rig including them.
-    rig.effects = EffectsConfig::default();
-    let coulomb = coulomb_smoothing(&args.coulomb_smoothing, &rig)?;
-    let full = Dataset::from_rows(&rows, &rig)
-        .with_context(|| format!("session {}", args.session.display()))?;
-    let split = args.split.unwrap_or(0.7);
-    let (ident, valid, validation_source) = match &args.validate {
-        Some(p) => {
-            spinner.set_message(format!("reading {}", p.display()));
-            let (vrows, _) = load_session(p)?;
-            let v = Dataset::from_rows(&vrows, &rig)
-                .with_context(|| format!("validation session {}", p.display()))?;
-            (
-                full,
-                v,
-                json!({"kind": "file", "path": p.display().to_string()}),
-            )
-        }
-        None => {
-            let (a, b) = full.split(split);
-            (a, b, json!({"kind": "split", "fraction": split}))
-        }
-    };
+    let mut coulomb = 0.0;
+    let LoadedInput {
+        rig,
+        ident,
+        valid,
+        validation_source,
+    } = input.load(
+        |path| spinner.set_message(format!("reading {}", path.display())),
+        |rig| {
+            // The workflow must not know about hidden effects: `[effects]` switches the simulated
+            // bench's extra physics on, and the MCAP of a simulated session embeds its rig
+            // including them.
+            rig.effects = EffectsConfig::default();
+            coulomb = coulomb_smoothing(&args.coulomb_smoothing, rig)?;
+            Ok(())
+        },
+    )?;
     let prep = PrepSettings {
         cutoff_hz: args.cutoff,
         order: args.order,
@@ -184,15 +166,15 @@ pub fn run(args: &DiscrepancyArgs) -> Result<()> {
         p.len(),
         pv.len()
     ));
-    let (report, traces) = run_with_traces(&p, &pv, &settings, args.report.is_some())
+    let (report, traces) = run_with_traces(&p, &pv, &settings, input.report.is_some())
         .context("the discrepancy workflow failed")?;
     spinner.finish_and_clear();
 
     print_summary(&report);
-    if let Some(out) = &args.json {
+    if let Some(out) = &input.json {
         let doc = JsonReport {
             report: &report,
-            session: args.session.display().to_string(),
+            session: input.session.display().to_string(),
             validation_source,
             settings: json!({
                 "butterworth_order": prep.order,
@@ -211,13 +193,10 @@ pub fn run(args: &DiscrepancyArgs) -> Result<()> {
         std::fs::write(out, text + "\n").with_context(|| format!("writing {}", out.display()))?;
         eprintln!("wrote {}", out.display());
     }
-    if let Some(out) = &args.report {
-        let validation = match &args.validate {
-            Some(p) => format!("session {}", p.display()),
-            None => format!("the last {:.0} % of the session", 100.0 * (1.0 - split)),
-        };
+    if let Some(out) = &input.report {
+        let validation = input.validation_text();
         let html = render(&ReportInput {
-            session: &args.session.display().to_string(),
+            session: &input.session.display().to_string(),
             validation: &validation,
             report: &report,
             traces: traces.as_ref(),

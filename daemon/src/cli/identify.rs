@@ -10,40 +10,38 @@ use clap::Args;
 use leg_estimator::RigConfig;
 use leg_estimator::identify::physical::{KnownGeometry, physical_from_beta, physical_sigma};
 use leg_estimator::identify::validate::{ValidateSettings, Validation, validate};
-use leg_estimator::identify::{Dataset, Estimate, IdentifySettings, Method, Prepared, run_method};
+use leg_estimator::identify::{Estimate, IdentifySettings, Method, Prepared, run_method};
 use leg_estimator::interchange::{InterchangeRow, read_csv_file};
 use leg_estimator::model::leg::{BETA_NAMES, BETA_UNITS};
 use leg_estimator::model::urdf::leg_urdf_with;
 use serde_json::{Value, json};
 
 use super::identify_report::{PhysicalSummary, ReportInput, render};
+use super::session_input::{LoadedInput, SessionInput};
 
 /// Version tag of the JSON report (`schema` field); bump on incompatible changes.
 pub const JSON_SCHEMA: &str = "leg-identify/1";
 
 /// Arguments of `leg identify`.
 #[derive(Debug, Args)]
+#[command(
+    mut_arg("session", |a| a.help(
+        "Session to identify from: an MCAP recording (`.mcap`) or an interchange CSV (`.csv`)"
+    )),
+    mut_arg("rig", |a| a.help(
+        "Rig configuration (TOML) giving l_s and g; defaults to the embedded `configs/rig.toml`"
+    )),
+    mut_arg("report", |a| a.help(
+        "Write a self-contained HTML report (tables and plots on the validation data) here"
+    ))
+)]
 pub struct IdentifyArgs {
-    /// Session to identify from: an MCAP recording (`.mcap`) or an interchange CSV (`.csv`).
-    pub session: PathBuf,
-    /// Rig configuration (TOML) giving l_s and g; defaults to the embedded `configs/rig.toml`.
-    #[arg(long)]
-    pub rig: Option<PathBuf>,
-    /// Validate on this other session instead of a split of SESSION.
-    #[arg(long, conflicts_with = "split")]
-    pub validate: Option<PathBuf>,
-    /// Identify on the first FRACTION of SESSION and validate on the rest (default 0.7).
-    #[arg(long)]
-    pub split: Option<f64>,
+    /// Session, rig, validation data and report paths.
+    #[command(flatten)]
+    pub input: SessionInput,
     /// Comma-separated methods: wls_hall, wls_imu, mle_imu, ml_latent, rls, hekf (default: all).
     #[arg(long, value_delimiter = ',')]
     pub methods: Vec<String>,
-    /// Write the JSON report here.
-    #[arg(long)]
-    pub json: Option<PathBuf>,
-    /// Write a self-contained HTML report (tables and plots on the validation data) here.
-    #[arg(long)]
-    pub report: Option<PathBuf>,
     /// Write a URDF with the physical parameters implied by one method's β̂ here (l1, l2, m1, m2
     /// from the rig file; see `docs/identify.md`).
     #[arg(long)]
@@ -164,34 +162,13 @@ pub fn run(args: &IdentifyArgs) -> Result<()> {
             m.id()
         );
     }
-    let (rows, session_rig) = load_session(&args.session)?;
-    let rig = match (&args.rig, session_rig) {
-        (Some(p), _) => RigConfig::load(p)?,
-        (None, Some(r)) => r,
-        (None, None) => RigConfig::load_or_default(None)?,
-    };
-    let full = Dataset::from_rows(&rows, &rig)
-        .with_context(|| format!("session {}", args.session.display()))?;
-    let (ident, valid, validation_source) = match &args.validate {
-        Some(p) => {
-            let (vrows, _) = load_session(p)?;
-            let v = Dataset::from_rows(&vrows, &rig)
-                .with_context(|| format!("validation session {}", p.display()))?;
-            (
-                full,
-                v,
-                json!({"kind": "file", "path": p.display().to_string()}),
-            )
-        }
-        None => {
-            let f = args.split.unwrap_or(0.7);
-            if !(f > 0.0 && f < 1.0) {
-                bail!("--split must be strictly between 0 and 1, got {f}");
-            }
-            let (a, b) = full.split(f);
-            (a, b, json!({"kind": "split", "fraction": f}))
-        }
-    };
+    let input = &args.input;
+    let LoadedInput {
+        rig,
+        ident,
+        valid,
+        validation_source,
+    } = input.load(|_| {}, |_| Ok(()))?;
     let mut settings = IdentifySettings::default();
     settings.prep.cutoff_hz = args.cutoff;
     settings.prep.order = args.order;
@@ -239,7 +216,7 @@ pub fn run(args: &IdentifyArgs) -> Result<()> {
 
     print_table(&results, &vset, p_val.len(), p_val.ts);
     let best = best_method(&results);
-    let physical = if args.urdf.is_some() || args.report.is_some() {
+    let physical = if args.urdf.is_some() || input.report.is_some() {
         let pick = match urdf_method {
             Some(m) => results.iter().position(|(x, _)| *x == m),
             None => best,
@@ -266,10 +243,10 @@ pub fn run(args: &IdentifyArgs) -> Result<()> {
     } else {
         None
     };
-    if let Some(out) = &args.json {
+    if let Some(out) = &input.json {
         let report = json!({
             "schema": JSON_SCHEMA,
-            "session": args.session.display().to_string(),
+            "session": input.session.display().to_string(),
             "validation_source": validation_source,
             "sampling_period_s": p_id.ts,
             "samples_identification": p_id.len(),
@@ -296,16 +273,10 @@ pub fn run(args: &IdentifyArgs) -> Result<()> {
         std::fs::write(out, text + "\n").with_context(|| format!("writing {}", out.display()))?;
         eprintln!("wrote {}", out.display());
     }
-    if let Some(out) = &args.report {
-        let validation = match &args.validate {
-            Some(p) => format!("session {}", p.display()),
-            None => format!(
-                "the last {:.0} % of the session",
-                100.0 * (1.0 - args.split.unwrap_or(0.7))
-            ),
-        };
+    if let Some(out) = &input.report {
+        let validation = input.validation_text();
         let html = render(&ReportInput {
-            session: &args.session.display().to_string(),
+            session: &input.session.display().to_string(),
             validation: &validation,
             p_val: &p_val,
             vset: &vset,
@@ -323,7 +294,7 @@ pub fn run(args: &IdentifyArgs) -> Result<()> {
             Some(r) => r?,
             None => bail!("--urdf: no method succeeded"),
         };
-        let text = urdf_text(&ph, &rig, &args.session);
+        let text = urdf_text(&ph, &rig, &input.session);
         std::fs::write(out, text).with_context(|| format!("writing {}", out.display()))?;
         eprintln!(
             "wrote {} (physical parameters from {})",

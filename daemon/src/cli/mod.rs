@@ -16,6 +16,7 @@ pub mod inspect;
 pub mod live_demo;
 pub mod recover;
 pub mod run;
+pub mod session_input;
 pub mod sim;
 pub mod study;
 pub mod watch;

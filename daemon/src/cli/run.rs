@@ -65,9 +65,23 @@ pub struct BenchArgs {
     /// nominal values, with a warning.
     #[arg(long)]
     pub params: Option<PathBuf>,
+    /// Pin the daemon's threads (control, I/O, logger, recorder, and the simulated bench when it
+    /// runs in-process) to these CPUs, e.g. `--cpu 0` or `--cpu 2,3`. Default: no pinning.
+    #[arg(long, value_delimiter = ',')]
+    pub cpu: Vec<usize>,
 }
 
 impl BenchArgs {
+    /// Apply `--cpu` to the calling thread, before it starts the runtime and the session threads,
+    /// which inherit it. Without `--cpu` nothing changes.
+    pub fn pin_cpus(&self) -> Result<()> {
+        if self.cpu.is_empty() {
+            return Ok(());
+        }
+        crate::rt::sched::pin_to_cpus(&self.cpu)
+            .with_context(|| format!("pinning the daemon to CPU(s) {:?} (--cpu)", self.cpu))
+    }
+
     /// Whether any device option asks for an in-process session.
     pub fn in_process(&self) -> bool {
         self.sim || self.drive.is_some() || self.board.is_some()
@@ -280,6 +294,7 @@ fn run_in_process(a: &RunArgs, spec: ExperimentSpec, text: String) -> Result<Val
     {
         std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
     }
+    a.bench.pin_cpus()?;
     let rt = io_runtime(a.bench.rt_priority)?;
     let ctl = SessionControl::default();
     {
@@ -441,6 +456,7 @@ pub fn daemon(bench: &BenchArgs, socket: Option<PathBuf>, output_dir: PathBuf) -
         "<embedded experiment>",
     )?;
     let template = bench.template(placeholder, String::new())?;
+    bench.pin_cpus()?;
     let rt = io_runtime(bench.rt_priority)?;
     let path = socket.unwrap_or_else(default_socket_path);
     std::fs::create_dir_all(&output_dir)

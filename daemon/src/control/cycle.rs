@@ -138,6 +138,8 @@ pub fn run_experiment(
     let mut stats = CycleStats::default();
     let mut served = 0u64;
     let mut fault = None;
+    // Everything from here to the end of the loop must not allocate (checked by a test).
+    let _region = crate::rt::region::CycleRegion::enter();
     loop {
         sleep_until_ns(grid.next_deadline_ns());
         let wake_ns = now_ns();

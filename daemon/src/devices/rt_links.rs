@@ -9,7 +9,7 @@
 
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicU32, AtomicU64, Ordering};
-use std::time::{Duration, Instant};
+use std::time::Instant;
 
 use leg_drivers::can::CanFrame;
 use leg_drivers::canopen::NodeId;
@@ -162,21 +162,23 @@ pub fn spawn_drive_bridge(
             }
         }));
     }
+    {
+        // Each heartbeat's time goes to the cells as it arrives (no polling timer).
+        let cells = cells.clone();
+        master.set_heartbeat_hook(Box::new(move |n, at| {
+            if n == node {
+                cells
+                    .last_heartbeat_ns
+                    .store(clock.ns(at), Ordering::Release);
+            }
+        }));
+    }
     let hook_owner = master.clone();
     tokio::spawn(async move {
         let mut events = master.subscribe();
-        let mut hb_tick = tokio::time::interval(Duration::from_millis(10));
-        hb_tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
         let _clear = ClearHook(hook_owner);
         loop {
             tokio::select! {
-                _ = hb_tick.tick() => {
-                    if let Some(t) = master.last_heartbeat(node)
-                        && master.heartbeat_state(node).is_some()
-                    {
-                        cells.last_heartbeat_ns.store(clock.ns(t), Ordering::Release);
-                    }
-                }
                 ev = events.recv() => match ev {
                     Ok(MasterEvent::Emergency { node: n, emcy, .. }) if n == node && !emcy.is_reset() => {
                         cells.emcy.store(0x1_0000 | u32::from(emcy.code), Ordering::Release);
@@ -196,13 +198,14 @@ pub fn spawn_drive_bridge(
     })
 }
 
-/// Removes the feedback hook when the bridge task ends (aborted at the end of a session), so the
-/// hook's record channel closes too.
+/// Removes the feedback and heartbeat hooks when the bridge task ends (aborted at the end of a
+/// session), so the hook's record channel closes too.
 struct ClearHook(Master);
 
 impl Drop for ClearHook {
     fn drop(&mut self) {
         self.0.clear_pdo_hook();
+        self.0.clear_heartbeat_hook();
     }
 }
 

@@ -370,7 +370,8 @@ impl SimBench {
     }
 
     /// What the simulated drive saw after an experiment: its CiA 402 state, whether it passed
-    /// through Quick stop active, and the torque it applied in its last plant steps.
+    /// through Quick stop active, the torque it applied in its last plant steps and the set-point
+    /// it held when it was stopped.
     pub fn drive_report(&self) -> Option<SimDriveReport> {
         let d = self.drive.as_ref()?;
         Some(d.handle.with(|m| {
@@ -382,6 +383,7 @@ impl SimBench {
                     .any(|(_, to)| *to == State::QuickStopActive),
                 steps: m.torque_log().len() as u64,
                 last_torques: m.torque_log().iter().rev().take(5).copied().collect(),
+                torque_at_stop: m.torque_at_disable(),
             }
         }))
     }
@@ -398,4 +400,7 @@ pub struct SimDriveReport {
     pub steps: u64,
     /// Torque applied in the last (up to 5) plant steps, newest first [N·m].
     pub last_torques: Vec<f64>,
+    /// The set-point it held when it last left Operation enabled [N·m]: zero when the daemon's
+    /// torque-zero command reached it before the stop (`None`: never left it).
+    pub torque_at_stop: Option<f64>,
 }

@@ -164,9 +164,10 @@ fn validate(config: &LiveConfig) -> Result<(), LiveError> {
 ///
 /// Create it on the thread that publishes (it is not `Send`: iceoryx2's single-threaded `ipc` service
 /// has no locks). [`publish`](Self::publish) loans a sample from preallocated shared memory, writes
-/// it and sends it: no allocation, no lock, no system call, and no waiting on subscribers — a
-/// subscriber whose buffer is full loses its oldest sample (safe overflow; the unable-to-deliver
-/// strategy is `DiscardData`).
+/// it and sends it: no lock, no system call, and no waiting on subscribers — a subscriber whose
+/// buffer is full loses its oldest sample (safe overflow; the unable-to-deliver strategy is
+/// `DiscardData`). It does allocate: iceoryx2 0.10 boxes a small reference-counted state for every
+/// loaned sample, which is why the daemon publishes from its logger thread, not the control cycle.
 pub struct LivePublisher {
     publisher: Publisher<ipc::Service, LiveState, ()>,
     service: publish_subscribe::PortFactory<ipc::Service, LiveState, ()>,

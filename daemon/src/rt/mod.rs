@@ -1,8 +1,10 @@
 //! Real-time support for the control thread: the monotonic clock and absolute sleeps
 //! ([`clock`]), the deadline grid that never drifts and skips missed cycles ([`grid`]), process
-//! set-up for real-time scheduling ([`sched`]) and cycle-timing statistics ([`timing`]).
+//! set-up for real-time scheduling ([`sched`]), cycle-timing statistics ([`timing`]) and the
+//! marker of the cycle that the allocation test watches ([`region`]).
 
 pub mod clock;
 pub mod grid;
+pub mod region;
 pub mod sched;
 pub mod timing;

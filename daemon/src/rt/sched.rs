@@ -84,6 +84,58 @@ pub fn with_normal_policy<T>(f: impl FnOnce() -> T) -> T {
     f()
 }
 
+/// Restrict the calling thread, and every thread it spawns from now on, to the given CPUs
+/// (`sched_setaffinity`). The daemon calls this on its main thread before it starts any other
+/// thread, so that the control thread, the I/O runtime, logger, recorder and an in-process simulated
+/// bench all share the CPUs named: on a virtual machine a wake-up across CPUs costs an
+/// inter-processor interrupt, which is the largest part of the daemon's CPU time there (see
+/// docs/performance.md). An empty list allows every CPU again.
+pub fn pin_to_cpus(cpus: &[usize]) -> std::io::Result<()> {
+    // SAFETY: cpu_set_t is plain data; all-zero is the empty set.
+    let mut set: libc::cpu_set_t = unsafe { std::mem::zeroed() };
+    let limit = 8 * std::mem::size_of::<libc::cpu_set_t>();
+    // Bits of CPUs that are not online are ignored by the kernel, as long as one named CPU is.
+    let all: Vec<usize> = if cpus.is_empty() {
+        (0..limit).collect()
+    } else {
+        cpus.to_vec()
+    };
+    for &c in &all {
+        if c >= limit {
+            return Err(std::io::Error::new(
+                std::io::ErrorKind::InvalidInput,
+                format!("CPU {c} is beyond the {limit} a CPU set can name"),
+            ));
+        }
+        // SAFETY: `c` is below the set's capacity, checked above.
+        unsafe { libc::CPU_SET(c, &mut set) };
+    }
+    // SAFETY: `set` is a valid cpu_set_t of the size passed; pid 0 is the calling thread.
+    let rc = unsafe { libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &set) };
+    if rc == 0 {
+        Ok(())
+    } else {
+        Err(std::io::Error::last_os_error())
+    }
+}
+
+/// The CPUs the calling thread may run on.
+pub fn current_cpus() -> Vec<usize> {
+    // SAFETY: cpu_set_t is plain data; all-zero is the empty set.
+    let mut set: libc::cpu_set_t = unsafe { std::mem::zeroed() };
+    // SAFETY: `set` is valid for writes of the size passed; pid 0 is the calling thread.
+    let rc =
+        unsafe { libc::sched_getaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &mut set) };
+    if rc != 0 {
+        return Vec::new();
+    }
+    let limit = 8 * std::mem::size_of::<libc::cpu_set_t>();
+    // SAFETY: every index is below the set's capacity.
+    (0..limit)
+        .filter(|&c| unsafe { libc::CPU_ISSET(c, &set) })
+        .collect()
+}
+
 /// Try to make the *calling thread* SCHED_FIFO at `priority` and lock all memory. Failures are returned as
 /// warnings (to be logged), never as errors.
 pub fn try_realtime(priority: i32) -> RtSetup {
@@ -121,10 +173,49 @@ pub fn try_realtime(priority: i32) -> RtSetup {
 mod tests {
     use super::*;
 
+    /// CPUs online (not the calling thread's affinity, which `available_parallelism` reports).
+    fn online_cpus() -> usize {
+        // SAFETY: sysconf takes a name only.
+        let n = unsafe { libc::sysconf(libc::_SC_NPROCESSORS_ONLN) };
+        usize::try_from(n).unwrap_or(1).max(1)
+    }
+
     fn policy_of_new_thread() -> libc::c_int {
         std::thread::spawn(|| SchedGuard::save().policy)
             .join()
             .unwrap_or(-1)
+    }
+
+    #[test]
+    fn pinning_applies_to_the_thread_and_is_inherited_and_an_empty_list_unpins() {
+        std::thread::spawn(|| {
+            let before = current_cpus();
+            assert!(!before.is_empty());
+            let target = *before.last().unwrap_or(&0);
+            pin_to_cpus(&[target]).unwrap();
+            assert_eq!(current_cpus(), vec![target]);
+            let inherited = std::thread::spawn(current_cpus).join().unwrap();
+            assert_eq!(
+                inherited,
+                vec![target],
+                "a spawned thread inherits the pinning"
+            );
+            pin_to_cpus(&[]).unwrap();
+            assert_eq!(current_cpus().len(), online_cpus());
+        })
+        .join()
+        .unwrap();
+    }
+
+    #[test]
+    fn pinning_to_a_cpu_that_does_not_exist_is_an_error() {
+        std::thread::spawn(|| {
+            assert!(pin_to_cpus(&[100_000]).is_err());
+            // A CPU number inside the set's range but not online is refused by the kernel.
+            assert!(pin_to_cpus(&[1000]).is_err());
+        })
+        .join()
+        .unwrap();
     }
 
     #[test]

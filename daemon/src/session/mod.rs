@@ -41,7 +41,7 @@ use crate::devices::{self, DeviceOptions, SimBench};
 use crate::experiment::ExperimentSpec;
 use crate::experiment::control::KneeController;
 use crate::experiment::preflight;
-use crate::live::{EventPublisher, LiveConfig, LivePublisher};
+use crate::live::LiveConfig;
 use crate::rt::clock::now_ns;
 use crate::rt::sched::try_realtime;
 use crate::safety::{SafetyConfig, SafetyLayer};
@@ -215,6 +215,7 @@ struct Go {
     drive: RtDrive,
     sensor: RtSensor,
     tx: crossbeam_channel::Sender<sink::RtMsg>,
+    logger: std::thread::Thread,
     filter: Option<sink::OnlineFilter>,
 }
 
@@ -420,16 +421,63 @@ pub fn run_session(
         }
     };
 
-    // 4. The control thread: real-time set-up and live publishers first (both may take a while),
-    //    then it waits for the go, given once the drive is enabled and primed, so nothing delays
-    //    the first set-point beyond the drive's own deadline.
+    // 4. The online estimator and the logger thread, whose live publishers may take a while to
+    //    create.
+    let filter = o.estimator.as_ref().and_then(|e| {
+        use leg_estimator::online::{FilterParams, FilterSettings, OnlineFilter};
+        let (params, warning) = FilterParams::load_or_nominal(e.params.as_deref(), rig, None);
+        if let Some(w) = &warning {
+            tracing::warn!("online estimator: {w}");
+        }
+        let settings = FilterSettings::new(e.kind, e.sensors, rig);
+        recorder.try_record(event(
+            now_ns(),
+            0.0,
+            "estimator",
+            &format!(
+                "{} with {} on {}{}",
+                e.kind.id(),
+                e.sensors.id(),
+                e.params
+                    .as_ref()
+                    .map_or("the rig's nominal β".to_string(), |p| p
+                        .display()
+                        .to_string()),
+                warning.map_or(String::new(), |w| format!(" (warning: {w})"))
+            ),
+        ));
+        match OnlineFilter::new(&params, &settings) {
+            Ok(f) => Some(f),
+            Err(err) => {
+                tracing::warn!("online estimator off: {err}");
+                None
+            }
+        }
+    });
+    let estimator_name = match (&filter, &o.estimator) {
+        (Some(_), Some(e)) => e.kind.id(),
+        _ => "none",
+    };
+    let logger = spawn_logger(
+        o.live.clone(),
+        LoggerSettings {
+            estimator: estimator_name,
+            period_ns,
+            rated_knee_nm: rig.motor.rated_knee_torque_nm(),
+        },
+        ctl.counters.clone(),
+        Some((o.rt_priority - 35).max(1)),
+    )
+    .map_err(|e| SessionError::Thread(format!("starting the logger thread: {e}")))?;
+
+    // 5. The control thread: real-time set-up first, then it waits for the go, given once the
+    //    drive is enabled and primed, so nothing delays the first set-point beyond the drive's own
+    //    deadline.
     let controller = KneeController::new(&o.spec, rig.leg.params().beta(), rig.leg.gravity_m_s2);
-    let live_cfg = o.live.clone();
     let counters = ctl.counters.clone();
     let stop = ctl.stop.clone();
     let duration = o.spec.duration_s;
     let prio = o.rt_priority;
-    let experiment_name = o.spec.name.clone();
     let start_ns = Arc::new(AtomicU64::new(0));
     let stall = o.injections.iter().find_map(|i| match i.kind {
         InjectionKind::Stall { ms } => Some((i.at_s, ms)),
@@ -445,17 +493,6 @@ pub fn run_session(
             for w in &setup.warnings {
                 tracing::warn!("control thread: {w}");
             }
-            let (live, events) = match &live_cfg {
-                Some(c) => (
-                    LivePublisher::new(c)
-                        .map_err(|e| tracing::warn!("live state off: {e}"))
-                        .ok(),
-                    EventPublisher::new(c)
-                        .map_err(|e| tracing::warn!("live events off: {e}"))
-                        .ok(),
-                ),
-                None => (None, None),
-            };
             let _ = ready_tx.send(());
             let Ok(Some(go)) = go_rx.recv() else {
                 return None;
@@ -464,11 +501,11 @@ pub fn run_session(
                 drive: mut drive_link,
                 sensor: mut sensor_link,
                 tx,
+                logger,
                 filter,
             } = go;
             let with_filter = filter.is_some();
-            let mut sink = RtSink::new(tx, live, events, counters).with_filter(filter);
-            sink.started(now_ns(), &experiment_name);
+            let mut sink = RtSink::new(tx, logger, counters).with_filter(filter);
             let mut safety = SafetyLayer::new(safety_cfg);
             let mut hook = StallHook {
                 at_cycle: stall.map(|(t, _)| (t * 1e9 / period_ns as f64).round() as u64),
@@ -498,7 +535,7 @@ pub fn run_session(
     };
     let _ = ready_rx.recv_timeout(Duration::from_secs(10));
 
-    // 5. Enable the drive.
+    // 6. Enable the drive.
     if let Err(e) = rt.block_on(devs.drive.enable_operation()) {
         abort_control(&go_tx);
         let _ = control.join();
@@ -515,7 +552,7 @@ pub fn run_session(
         return Err(devices::DeviceError::Drive(e).into());
     }
 
-    // 6. First feedback: a few SYNCs until the drive's TPDOs and a board sample are in (in lock-step
+    // 7. First feedback: a few SYNCs until the drive's TPDOs and a board sample are in (in lock-step
     //    each steps the plant once at zero torque), so the first cycle does not see "no data".
     let mut board = devs.board;
     let Some(latest) = board.take_rt_latest() else {
@@ -575,85 +612,22 @@ pub fn run_session(
         return Err(SessionError::Thread(what));
     }
 
-    // 7. Sensor stream → recorder (every sample, not only the ones the cycle used).
-    let (stop_tx, mut stop_rx) = tokio::sync::oneshot::channel::<()>();
-    let sensor_task = {
-        let recorder = recorder.clone();
-        rt.spawn(async move {
-            // Drained in batches every 5 ms (the link buffers 4096 samples): one wake-up per batch
-            // instead of one per sample.
-            let mut n = 0u64;
-            let mut tick = tokio::time::interval(Duration::from_millis(5));
-            tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
-            loop {
-                tokio::select! {
-                    _ = tick.tick() => {
-                        while let Some(s) = board.try_recv() {
-                            recorder.try_record(sensor_record(&s, &cal, &clock));
-                            n += 1;
-                        }
-                    }
-                    _ = &mut stop_rx => {
-                        while let Some(s) = board.try_recv() {
-                            recorder.try_record(sensor_record(&s, &cal, &clock));
-                            n += 1;
-                        }
-                        break;
-                    }
-                }
-            }
-            (n, board.stats())
-        })
+    // 8. Logger: the recording of every stream from here on; and fault injection.
+    let board_tap = sink::BoardTap {
+        link: board,
+        convert: Box::new(move |x| sensor_record(x, &cal, &clock)),
     };
-
-    // 8. Logger thread and fault injection.
     let (tx, rx) = crossbeam_channel::bounded(16_384);
-    let filter = o.estimator.as_ref().and_then(|e| {
-        use leg_estimator::online::{FilterParams, FilterSettings, OnlineFilter};
-        let (params, warning) = FilterParams::load_or_nominal(e.params.as_deref(), rig, None);
-        if let Some(w) = &warning {
-            tracing::warn!("online estimator: {w}");
-        }
-        let settings = FilterSettings::new(e.kind, e.sensors, rig);
-        recorder.try_record(event(
-            now_ns(),
-            0.0,
-            "estimator",
-            &format!(
-                "{} with {} on {}{}",
-                e.kind.id(),
-                e.sensors.id(),
-                e.params
-                    .as_ref()
-                    .map_or("the rig's nominal β".to_string(), |p| p
-                        .display()
-                        .to_string()),
-                warning.map_or(String::new(), |w| format!(" (warning: {w})"))
-            ),
-        ));
-        match OnlineFilter::new(&params, &settings) {
-            Ok(f) => Some(f),
-            Err(err) => {
-                tracing::warn!("online estimator off: {err}");
-                None
-            }
-        }
-    });
-    let estimator_name = match (&filter, &o.estimator) {
-        (Some(_), Some(e)) => e.kind.id(),
-        _ => "none",
-    };
-    let logger = spawn_logger(
+    if !logger.start(sink::LoggerStart {
         rx,
-        drive_rec_rx,
-        recorder.clone(),
-        LoggerSettings {
-            estimator: estimator_name,
-            period_ns,
-            rated_knee_nm: rig.motor.rated_knee_torque_nm(),
-        },
-    )
-    .map_err(|e| SessionError::Thread(format!("starting the logger thread: {e}")))?;
+        drive_rx: drive_rec_rx,
+        board: board_tap,
+        recorder: recorder.clone(),
+        started: (now_ns(), o.spec.name.clone()),
+    }) {
+        abort_control(&go_tx);
+        return Err(SessionError::Thread("the logger thread ended early".into()));
+    }
     let inject_task = inject::spawn(rt, &o.injections, devs.sim.as_ref(), start_ns.clone());
 
     // 9. Hand over to the control thread.
@@ -679,6 +653,7 @@ pub fn run_session(
         drive: drive_link,
         sensor: sensor_link,
         tx,
+        logger: logger.thread(),
         filter,
     }));
     let joined = control.join();
@@ -694,6 +669,14 @@ pub fn run_session(
         ));
     }
     let wall_s = t0.elapsed().as_secs_f64();
+    if let Some(t) = inject_task {
+        t.abort();
+    }
+    // The bridge's end closes the drive-record queue; the logger then drains what is left of
+    // every stream and ends, releasing its handle on the recorder — also when the control thread
+    // panicked, so that the recording can be finished either way.
+    bridge.abort();
+    let log = logger.join();
     let (outcome, frames_sent, rt_warnings, filter_cost) = match joined {
         Ok(Some(x)) => x,
         Ok(None) | Err(_) => {
@@ -702,17 +685,13 @@ pub fn run_session(
             return Err(SessionError::Thread("the control thread panicked".into()));
         }
     };
-    if let Some(t) = inject_task {
-        t.abort();
-    }
-    let _ = stop_tx.send(());
-    let (sensor_samples, board_stats) = rt
-        .block_on(sensor_task)
-        .map_err(|e| SessionError::Thread(format!("sensor recording task: {e}")))?;
-    bridge.abort();
-    let log = logger
-        .join()
-        .map_err(|_| SessionError::Thread("the logger thread panicked".into()))?;
+    let Ok(log) = log else {
+        recorder.try_record(event(now_ns(), 0.0, "fault", "logger thread panicked"));
+        let _ = ended(recorder, "logger thread panicked");
+        return Err(SessionError::Thread("the logger thread panicked".into()));
+    };
+    let sensor_samples = log.sensor_samples;
+    let board_stats = log.board_stats.clone().unwrap_or_default();
     let sim_drive = devs.sim.as_ref().and_then(SimBench::drive_report);
     let state_text = drive_state.map_or("unknown".to_string(), |s| s.to_string());
     recorder.try_record(event(

@@ -1,36 +1,53 @@
-//! Where the control cycle's records go: [`RtSink`] (on the control thread) publishes live state and
-//! events over iceoryx2 and pushes each [`CycleRecord`] by value into a bounded lock-free queue; the
-//! logger thread ([`spawn_logger`]) turns them into recorder messages. Nothing on the control thread
-//! allocates or waits: a full queue drops the record and counts it.
+//! Where the control cycle's records go. [`RtSink`] (on the control thread) runs the online
+//! estimator, pushes each cycle by value into a bounded lock-free queue and wakes the logger; the
+//! logger thread ([`spawn_logger`]) publishes the live state and events over iceoryx2 and turns the
+//! records (and the drive's and the sensor board's streams) into recorder messages.
+//!
+//! Nothing on the control thread allocates or waits: a full queue drops the record and counts it,
+//! and the wake-up is a futex call only when the logger sleeps. Publishing lives on the logger
+//! because iceoryx2 (0.10) allocates a small shared-state object for every sample it loans.
 
-use std::fmt::Write as _;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicU64, Ordering};
-use std::thread::JoinHandle;
+use std::thread::{JoinHandle, Thread};
+use std::time::Duration;
 
 use crossbeam_channel::{Receiver, Sender, TrySendError};
+use leg_drivers::sensor_board::link::{LinkStats, ReceivedSample, SensorBoardLink};
 use leg_recorder::Recorder;
 use leg_recorder::record::Record;
 use leg_recorder::schema::pb;
 
 use crate::control::cycle::{CycleRecord, CycleSink, Phase};
 use crate::control::links::DriveFeedback;
-use crate::live::{EventKind, EventPublisher, LiveEvent, LivePublisher, LiveState};
+use crate::live::{EventKind, EventPublisher, LiveConfig, LiveEvent, LivePublisher, LiveState};
 use crate::rt::timing::DurationHistogram;
 use crate::safety::{FaultCause, Verdict};
 
 /// A message from the control thread to the logger.
 #[derive(Debug, Clone, Copy)]
 pub enum RtMsg {
-    /// One cycle.
-    Cycle(CycleRecord),
-    /// The online estimate of a cycle (cycle index, host time [ns], estimate).
-    Estimate(u64, u64, leg_estimator::online::Estimate),
+    /// One cycle, its online estimate and the fault bits latched so far.
+    Cycle {
+        /// The cycle.
+        rec: CycleRecord,
+        /// The online estimate of this cycle, if the estimator runs.
+        est: Option<leg_estimator::online::Estimate>,
+        /// Fault bits latched up to this cycle (see [`fault`](crate::live::fault)).
+        fault_flags: u32,
+    },
     /// The fault that ended the experiment (sent once, after the cycle's record).
-    Fault(CycleRecord, FaultCause),
+    Fault {
+        /// The faulting cycle.
+        rec: CycleRecord,
+        /// Why.
+        cause: FaultCause,
+        /// Fault bits including this one.
+        fault_flags: u32,
+    },
 }
 
-/// Counters shared between the control thread and the session.
+/// Counters shared between the control thread, the logger and the session.
 #[derive(Debug, Default)]
 pub struct SinkCounters {
     /// Cycles handed to the sink.
@@ -43,47 +60,11 @@ pub struct SinkCounters {
     pub t_us: AtomicU64,
 }
 
-/// A fixed-capacity text buffer for event texts (no allocation).
-struct FixedText {
-    buf: [u8; crate::live::EVENT_TEXT_LEN],
-    len: usize,
-}
-
-impl FixedText {
-    fn new() -> Self {
-        Self {
-            buf: [0; crate::live::EVENT_TEXT_LEN],
-            len: 0,
-        }
-    }
-
-    fn as_str(&self) -> &str {
-        std::str::from_utf8(&self.buf[..self.len]).unwrap_or("")
-    }
-}
-
-impl std::fmt::Write for FixedText {
-    fn write_str(&mut self, s: &str) -> std::fmt::Result {
-        for c in s.chars() {
-            let mut b = [0u8; 4];
-            let e = c.encode_utf8(&mut b);
-            if self.len + e.len() > self.buf.len() {
-                return Ok(()); // truncate silently
-            }
-            self.buf[self.len..self.len + e.len()].copy_from_slice(e.as_bytes());
-            self.len += e.len();
-        }
-        Ok(())
-    }
-}
-
 /// The control thread's sink.
 pub struct RtSink {
     tx: Sender<RtMsg>,
-    live: Option<LivePublisher>,
-    events: Option<EventPublisher>,
+    logger: Thread,
     counters: Arc<SinkCounters>,
-    phase: Phase,
     fault_flags: u32,
     filter: Option<OnlineFilter>,
     last_imu_seq: Option<u32>,
@@ -99,20 +80,12 @@ pub struct RtSink {
 pub use leg_estimator::online::OnlineFilter;
 
 impl RtSink {
-    /// A sink sending to `tx`, publishing on `live`/`events` if given (create them on the control
-    /// thread: they are not `Send`).
-    pub fn new(
-        tx: Sender<RtMsg>,
-        live: Option<LivePublisher>,
-        events: Option<EventPublisher>,
-        counters: Arc<SinkCounters>,
-    ) -> Self {
+    /// A sink sending to `tx` and waking `logger` (the thread of [`spawn_logger`]) after each push.
+    pub fn new(tx: Sender<RtMsg>, logger: Thread, counters: Arc<SinkCounters>) -> Self {
         Self {
             tx,
-            live,
-            events,
+            logger,
             counters,
-            phase: Phase::Preparing,
             fault_flags: 0,
             filter: None,
             last_imu_seq: None,
@@ -155,38 +128,20 @@ impl RtSink {
                 self.counters.dropped.fetch_add(1, Ordering::Relaxed);
             }
         }
-    }
-
-    fn emit(&self, kind: EventKind, rec: &CycleRecord, text: &str) {
-        if let Some(ev) = &self.events {
-            let e = LiveEvent::new(
-                kind,
-                rec.wake_ns,
-                rec.cycle,
-                rec.phase as u32,
-                self.fault_flags,
-                text,
-            );
-            let _ = ev.emit(e);
-        }
-    }
-
-    /// Publish an event outside a cycle (start of the experiment).
-    pub fn started(&self, cycle_time_ns: u64, text: &str) {
-        if let Some(ev) = &self.events {
-            let e = LiveEvent::new(
-                EventKind::ExperimentStarted,
-                cycle_time_ns,
-                0,
-                Phase::Preparing as u32,
-                0,
-                text,
-            );
-            let _ = ev.emit(e);
-        }
+        // An atomic swap; a futex wake only if the logger is parked.
+        self.logger.unpark();
     }
 }
 
+impl Drop for RtSink {
+    fn drop(&mut self) {
+        // The queue closes with the sender: let the logger see it now rather than at its next
+        // time-out.
+        self.logger.unpark();
+    }
+}
+
+/// The live state of one cycle.
 fn live_state(
     rec: &CycleRecord,
     fault_flags: u32,
@@ -225,29 +180,11 @@ fn live_state(
 impl CycleSink for RtSink {
     fn cycle(&mut self, rec: &CycleRecord) {
         let est = self.estimate(rec);
-        if let Some(p) = &mut self.live
-            && p.publish(&live_state(rec, self.fault_flags, est.as_ref()))
-                .is_err()
-        {
-            self.counters.live_failures.fetch_add(1, Ordering::Relaxed);
-        }
-        self.push(RtMsg::Cycle(*rec));
-        if let Some(e) = est {
-            self.push(RtMsg::Estimate(rec.cycle, rec.wake_ns, e));
-        }
-        if rec.phase != self.phase {
-            let mut t = FixedText::new();
-            let _ = write!(t, "{} at t = {:.3} s", rec.phase.name(), rec.t_s);
-            let kind = if rec.phase == Phase::Finished {
-                EventKind::ExperimentFinished
-            } else {
-                EventKind::PhaseChanged
-            };
-            self.phase = rec.phase;
-            if rec.phase != Phase::Aborted {
-                self.emit(kind, rec, t.as_str());
-            }
-        }
+        self.push(RtMsg::Cycle {
+            rec: *rec,
+            est,
+            fault_flags: self.fault_flags,
+        });
         self.counters.cycles.fetch_add(1, Ordering::Relaxed);
         self.counters
             .t_us
@@ -256,14 +193,11 @@ impl CycleSink for RtSink {
 
     fn fault(&mut self, rec: &CycleRecord, cause: &FaultCause) {
         self.fault_flags |= cause.flag();
-        self.push(RtMsg::Fault(*rec, *cause));
-        let mut t = FixedText::new();
-        let _ = write!(t, "{cause}");
-        self.emit(EventKind::Fault, rec, t.as_str());
-        // Republish so a live reader sees the fault flags of the final state.
-        if let Some(p) = &mut self.live {
-            let _ = p.publish(&live_state(rec, self.fault_flags, None));
-        }
+        self.push(RtMsg::Fault {
+            rec: *rec,
+            cause: *cause,
+            fault_flags: self.fault_flags,
+        });
     }
 }
 
@@ -279,12 +213,68 @@ pub struct LoggerSettings {
 }
 
 /// What the logger counted.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+#[derive(Debug, Clone, Default)]
 pub struct LoggerReport {
     /// Drive-feedback messages written (every TPDO set the bridge decoded).
     pub drive_messages: u64,
     /// Late cycles (lateness ≥ one period) seen.
     pub late_cycles: u64,
+    /// Sensor-board samples written (every sample decoded, not only those the cycle used).
+    pub sensor_samples: u64,
+    /// The sensor-board link's counters at the end (`None` if the experiment never started).
+    pub board_stats: Option<LinkStats>,
+    /// Live states published.
+    pub live_published: u64,
+}
+
+/// Sensor-board samples for the recording, drained by the logger at every wake-up.
+pub struct BoardTap {
+    /// The link, whose queue holds every decoded sample.
+    pub link: SensorBoardLink,
+    /// Turns a sample into its recorder message.
+    pub convert: Box<dyn Fn(&ReceivedSample) -> Record + Send>,
+}
+
+/// What the logger is handed when the experiment starts.
+pub struct LoggerStart {
+    /// The control thread's messages.
+    pub rx: Receiver<RtMsg>,
+    /// Every TPDO set the drive bridge decoded, numbered by SYNC.
+    pub drive_rx: Receiver<(u64, DriveFeedback)>,
+    /// The sensor board's samples.
+    pub board: BoardTap,
+    /// Where the records go.
+    pub recorder: Arc<Recorder>,
+    /// Time [ns] and text (the experiment's name) of the "experiment started" event.
+    pub started: (u64, String),
+}
+
+/// The running logger thread.
+pub struct Logger {
+    handle: JoinHandle<LoggerReport>,
+    start: std::sync::mpsc::Sender<LoggerStart>,
+}
+
+impl Logger {
+    /// The thread to wake ([`RtSink::new`]).
+    pub fn thread(&self) -> Thread {
+        self.handle.thread().clone()
+    }
+
+    /// Hand over the streams: the logger starts recording and publishing. Returns `false` if the
+    /// logger has already ended.
+    pub fn start(&self, s: LoggerStart) -> bool {
+        self.start.send(s).is_ok()
+    }
+
+    /// Wait for the logger to end (once the control thread and the drive bridge have closed their
+    /// queues; without [`start`](Self::start) as soon as this is called).
+    pub fn join(self) -> std::thread::Result<LoggerReport> {
+        let Self { handle, start } = self;
+        drop(start);
+        handle.thread().unpark();
+        handle.join()
+    }
 }
 
 /// The `drive_emcy` event recording an EMCY `code` from the drive, `when` saying where it was seen.
@@ -297,45 +287,84 @@ pub fn emcy_event(host_time_ns: u64, t_s: f64, code: u16, when: &str) -> leg_rec
     )
 }
 
-/// Start the logger thread: converts control-thread messages into recorder messages.
+/// Start the logger thread; returns once its live-state and event publishers exist (creating them
+/// may take a while, so it is done before the drive is enabled).
+///
+/// The logger runs at SCHED_FIFO `priority` when given and permitted (below the I/O threads, so
+/// live state is published promptly without delaying the data the cycle needs), otherwise as an
+/// ordinary thread. It sleeps until the control thread wakes it after a cycle (or 50 ms), then
+/// drains everything queued: drive feedback, the cycles (publishing each live state), the
+/// sensor-board samples.
 pub fn spawn_logger(
-    rx: Receiver<RtMsg>,
-    drive_rx: Receiver<(u64, DriveFeedback)>,
-    recorder: Arc<Recorder>,
+    live: Option<LiveConfig>,
     s: LoggerSettings,
-) -> std::io::Result<JoinHandle<LoggerReport>> {
-    std::thread::Builder::new()
+    counters: Arc<SinkCounters>,
+    priority: Option<i32>,
+) -> std::io::Result<Logger> {
+    let (start_tx, start_rx) = std::sync::mpsc::channel::<LoggerStart>();
+    let (ready_tx, ready_rx) = std::sync::mpsc::channel::<()>();
+    let handle = std::thread::Builder::new()
         .name("leg-logger".into())
         .spawn(move || {
-            // An ordinary thread, whatever the priority of the session thread that spawned it.
-            crate::rt::sched::set_normal_policy();
+            let fifo = priority.is_some_and(crate::rt::sched::try_fifo);
+            if !fifo {
+                // An ordinary thread, whatever the priority of the session thread that spawned it.
+                crate::rt::sched::set_normal_policy();
+            }
+            let (mut live, events) = match &live {
+                Some(c) => (
+                    LivePublisher::new(c)
+                        .map_err(|e| tracing::warn!("live state off: {e}"))
+                        .ok(),
+                    EventPublisher::new(c)
+                        .map_err(|e| tracing::warn!("live events off: {e}"))
+                        .ok(),
+                ),
+                None => (None, None),
+            };
+            let _ = ready_tx.send(());
             let mut rep = LoggerReport::default();
-            let mut prev_wake = None::<u64>;
-            let mut t_s = 0.0;
+            let Ok(start) = start_rx.recv() else {
+                return rep;
+            };
+            let LoggerStart {
+                rx,
+                drive_rx,
+                mut board,
+                recorder,
+                started,
+            } = start;
+            let emit = |e: LiveEvent| {
+                if let Some(ev) = &events {
+                    let _ = ev.emit(e);
+                }
+            };
+            emit(LiveEvent::new(
+                EventKind::ExperimentStarted,
+                started.0,
+                0,
+                Phase::Preparing as u32,
+                0,
+                &started.1,
+            ));
+            let publish = |live: &mut Option<LivePublisher>, st: &LiveState| {
+                if let Some(p) = live
+                    && p.publish(st).is_err()
+                {
+                    counters.live_failures.fetch_add(1, Ordering::Relaxed);
+                }
+            };
+            let mut conv = Converter::new(s);
+            let mut phase = Phase::Preparing;
             let (mut rt_open, mut drive_open) = (true, true);
-            // Poll in batches (every 5 ms) instead of blocking per message: the control thread's
-            // try_send then never has a sleeping receiver to wake (no futex call in the cycle), and
-            // this thread wakes 200 times a second instead of 2000.
-            let mut batch: Vec<RtMsg> = Vec::with_capacity(256);
-            while rt_open || drive_open {
+            loop {
+                let mut busy = false;
                 loop {
                     match drive_rx.try_recv() {
                         Ok((n, d)) => {
+                            busy = true;
                             rep.drive_messages += 1;
-                            recorder.try_record(Record::Drive(pb::DriveFeedback {
-                                seq: n,
-                                host_time_ns: d.rx_ns,
-                                device_time_s: t_s,
-                                raw_valid: true,
-                                position_counts: i64::from(d.position_counts),
-                                velocity_counts_s: d.velocity_raw,
-                                torque_actual_permille: i32::from(d.torque_permille),
-                                statusword: u32::from(d.statusword),
-                                q2_opt_rad: d.q2_rad,
-                                qd2_opt_rad_s: d.qd2_rad_s,
-                                torque_actual_nm: d.torque_actual_nm,
-                                negative_zero_mask: 0,
-                            }));
+                            recorder.try_record(conv.drive(n, &d));
                         }
                         Err(crossbeam_channel::TryRecvError::Empty) => break,
                         Err(crossbeam_channel::TryRecvError::Disconnected) => {
@@ -344,91 +373,201 @@ pub fn spawn_logger(
                         }
                     }
                 }
-                batch.clear();
                 loop {
-                    match rx.try_recv() {
-                        Ok(m) => batch.push(m),
+                    let m = match rx.try_recv() {
+                        Ok(m) => m,
                         Err(crossbeam_channel::TryRecvError::Empty) => break,
                         Err(crossbeam_channel::TryRecvError::Disconnected) => {
                             rt_open = false;
                             break;
                         }
-                    }
-                }
-                if batch.is_empty() && (rt_open || drive_open) {
-                    std::thread::sleep(std::time::Duration::from_millis(5));
-                    continue;
-                }
-                for &m in &batch {
-                match m {
-                    RtMsg::Cycle(c) => {
-                        t_s = c.t_s;
-                        // Every EMCY the cycle took from the drive, whatever the fault it caused
-                        // (a stall is reported first when both come together).
-                        if let Some(code) = c.drive.emcy_code {
-                            recorder.try_record(emcy_event(
-                                c.wake_ns,
-                                c.t_s,
-                                code,
-                                &format!("cycle {}", c.cycle),
+                    };
+                    busy = true;
+                    match m {
+                        RtMsg::Cycle {
+                            rec,
+                            est,
+                            fault_flags,
+                        } => {
+                            publish(&mut live, &live_state(&rec, fault_flags, est.as_ref()));
+                            if rec.phase != phase {
+                                phase = rec.phase;
+                                // An aborted experiment is announced by its fault event.
+                                if phase != Phase::Aborted {
+                                    let kind = if phase == Phase::Finished {
+                                        EventKind::ExperimentFinished
+                                    } else {
+                                        EventKind::PhaseChanged
+                                    };
+                                    let text = format!("{} at t = {:.3} s", phase.name(), rec.t_s);
+                                    emit(LiveEvent::new(
+                                        kind,
+                                        rec.wake_ns,
+                                        rec.cycle,
+                                        phase as u32,
+                                        fault_flags,
+                                        &text,
+                                    ));
+                                }
+                            }
+                            for r in conv.cycle(&rec, est.as_ref()) {
+                                recorder.try_record(r);
+                            }
+                        }
+                        RtMsg::Fault {
+                            rec,
+                            cause,
+                            fault_flags,
+                        } => {
+                            recorder.try_record(conv.fault(&rec, &cause));
+                            emit(LiveEvent::new(
+                                EventKind::Fault,
+                                rec.wake_ns,
+                                rec.cycle,
+                                rec.phase as u32,
+                                fault_flags,
+                                &cause.to_string(),
                             ));
+                            // Republish so a live reader sees the fault bits of the final state.
+                            publish(&mut live, &live_state(&rec, fault_flags, None));
                         }
-                        if c.lateness_ns >= s.period_ns {
-                            rep.late_cycles += 1;
-                        }
-                        let permille = (c.commanded_nm / s.rated_knee_nm * 1000.0)
-                            .round()
-                            .clamp(-32767.0, 32767.0) as i32;
-                        recorder.try_record(Record::Torque(pb::TorqueCommand {
-                            seq: c.cycle,
-                            host_time_ns: c.wake_ns + c.work_ns,
-                            device_time_s: c.t_s,
-                            raw_valid: true,
-                            target_torque_permille: permille,
-                            tau2_cmd_nm: c.commanded_nm,
-                            limited: c.commanded_nm != c.requested_nm,
-                        }));
-                        let period = prev_wake.map_or(s.period_ns, |p| c.wake_ns.saturating_sub(p));
-                        prev_wake = Some(c.wake_ns);
-                        recorder.try_record(Record::Timing(pb::LoopTiming {
-                            seq: c.cycle,
-                            host_time_ns: c.wake_ns,
-                            period_ns: period,
-                            nominal_period_ns: s.period_ns,
-                            compute_ns: c.work_ns,
-                            overruns: rep.late_cycles,
-                        }));
-                    }
-                    RtMsg::Estimate(cycle, host, e) => {
-                        recorder.try_record(Record::Estimate(pb::LiveEstimate {
-                            seq: cycle,
-                            host_time_ns: host,
-                            estimator: s.estimator.to_string(),
-                            q1_rad: e.q[0],
-                            qd1_rad_s: e.qd[0],
-                            q2_rad: e.q[1],
-                            qd2_rad_s: e.qd[1],
-                            q1_std_rad: e.sigma_q1_rad,
-                        }));
-                    }
-                    RtMsg::Fault(c, cause) => {
-                        recorder.try_record(Record::Fault(pb::Fault {
-                            host_time_ns: c.wake_ns,
-                            source: "safety".into(),
-                            code: cause.flag(),
-                            severity: "fatal".into(),
-                            message: format!(
-                                "{}: {cause} (cycle {}, t = {:.3} s; torque {:.3} N·m sent, quick stop commanded)",
-                                cause.code(),
-                                c.cycle,
-                                c.t_s,
-                                c.commanded_nm
-                            ),
-                        }));
                     }
                 }
+                while let Some(x) = board.link.try_recv() {
+                    busy = true;
+                    rep.sensor_samples += 1;
+                    recorder.try_record((board.convert)(&x));
+                }
+                if !rt_open && !drive_open {
+                    break;
+                }
+                if !busy {
+                    std::thread::park_timeout(Duration::from_millis(50));
                 }
             }
+            while let Some(x) = board.link.try_recv() {
+                rep.sensor_samples += 1;
+                recorder.try_record((board.convert)(&x));
+            }
+            rep.late_cycles = conv.late_cycles;
+            rep.board_stats = Some(board.link.stats());
+            rep.live_published = live.as_ref().map_or(0, LivePublisher::published);
             rep
+        })?;
+    // The logger's set-up is creating two iceoryx2 ports; a missing answer is not fatal (the
+    // session goes on, and the join reports a dead logger).
+    let _ = ready_rx.recv_timeout(Duration::from_secs(10));
+    Ok(Logger {
+        handle,
+        start: start_tx,
+    })
+}
+
+/// Turns control-thread messages into recorder messages.
+struct Converter {
+    s: LoggerSettings,
+    prev_wake: Option<u64>,
+    t_s: f64,
+    late_cycles: u64,
+}
+
+impl Converter {
+    fn new(s: LoggerSettings) -> Self {
+        Self {
+            s,
+            prev_wake: None,
+            t_s: 0.0,
+            late_cycles: 0,
+        }
+    }
+
+    fn drive(&self, n: u64, d: &DriveFeedback) -> Record {
+        Record::Drive(pb::DriveFeedback {
+            seq: n,
+            host_time_ns: d.rx_ns,
+            device_time_s: self.t_s,
+            raw_valid: true,
+            position_counts: i64::from(d.position_counts),
+            velocity_counts_s: d.velocity_raw,
+            torque_actual_permille: i32::from(d.torque_permille),
+            statusword: u32::from(d.statusword),
+            q2_opt_rad: d.q2_rad,
+            qd2_opt_rad_s: d.qd2_rad_s,
+            torque_actual_nm: d.torque_actual_nm,
+            negative_zero_mask: 0,
         })
+    }
+
+    /// The cycle's records: an EMCY event if it took one, the torque command, the loop timing and
+    /// the online estimate.
+    fn cycle(
+        &mut self,
+        c: &CycleRecord,
+        est: Option<&leg_estimator::online::Estimate>,
+    ) -> impl Iterator<Item = Record> {
+        let s = self.s;
+        self.t_s = c.t_s;
+        // Every EMCY the cycle took from the drive, whatever the fault it caused (a stall is
+        // reported first when both come together).
+        let emcy = c
+            .drive
+            .emcy_code
+            .map(|code| emcy_event(c.wake_ns, c.t_s, code, &format!("cycle {}", c.cycle)));
+        if c.lateness_ns >= s.period_ns {
+            self.late_cycles += 1;
+        }
+        let permille = (c.commanded_nm / s.rated_knee_nm * 1000.0)
+            .round()
+            .clamp(-32767.0, 32767.0) as i32;
+        let torque = Record::Torque(pb::TorqueCommand {
+            seq: c.cycle,
+            host_time_ns: c.wake_ns + c.work_ns,
+            device_time_s: c.t_s,
+            raw_valid: true,
+            target_torque_permille: permille,
+            tau2_cmd_nm: c.commanded_nm,
+            limited: c.commanded_nm != c.requested_nm,
+        });
+        let period = self
+            .prev_wake
+            .map_or(s.period_ns, |p| c.wake_ns.saturating_sub(p));
+        self.prev_wake = Some(c.wake_ns);
+        let timing = Record::Timing(pb::LoopTiming {
+            seq: c.cycle,
+            host_time_ns: c.wake_ns,
+            period_ns: period,
+            nominal_period_ns: s.period_ns,
+            compute_ns: c.work_ns,
+            overruns: self.late_cycles,
+        });
+        let estimate = est.map(|e| {
+            Record::Estimate(pb::LiveEstimate {
+                seq: c.cycle,
+                host_time_ns: c.wake_ns,
+                estimator: s.estimator.to_string(),
+                q1_rad: e.q[0],
+                qd1_rad_s: e.qd[0],
+                q2_rad: e.q[1],
+                qd2_rad_s: e.qd[1],
+                q1_std_rad: e.sigma_q1_rad,
+            })
+        });
+        emcy.into_iter().chain([torque, timing]).chain(estimate)
+    }
+
+    fn fault(&self, c: &CycleRecord, cause: &FaultCause) -> Record {
+        Record::Fault(pb::Fault {
+            host_time_ns: c.wake_ns,
+            source: "safety".into(),
+            code: cause.flag(),
+            severity: "fatal".into(),
+            message: format!(
+                "{}: {cause} (cycle {}, t = {:.3} s; torque {:.3} N·m sent, quick stop commanded)",
+                cause.code(),
+                c.cycle,
+                c.t_s,
+                c.commanded_nm
+            ),
+        })
+    }
 }

@@ -1,5 +1,7 @@
 //! An in-process virtual CAN bus: every port that joins the same name sees every frame the others send
-//! (not its own, as on a real bus).
+//! (not its own, as on a real bus). Frames sent together ([`CanTransport::send_batch`]) travel as
+//! one bus message, so a receiver is woken once for them, as a controller's receive FIFO would
+//! interrupt once for frames that arrived back to back.
 
 use std::collections::HashMap;
 use std::sync::atomic::{AtomicU64, Ordering};
@@ -13,7 +15,35 @@ use super::{BoxFuture, CanError, CanFrame, CanTransport, ReceivedFrame};
 /// Frames buffered per receiver before the slowest one starts losing frames.
 pub const BUS_CAPACITY: usize = 4096;
 
-type Packet = (u64, CanFrame, Instant);
+/// Frames one bus message carries at most (a longer batch goes as several).
+const BURST: usize = 4;
+
+/// Frames sent together.
+#[derive(Debug, Clone, Copy)]
+struct Burst {
+    frames: [CanFrame; BURST],
+    len: usize,
+}
+
+impl Burst {
+    /// The frames of `chunk` (1 to [`BURST`] of them).
+    fn of(chunk: &[CanFrame]) -> Option<Self> {
+        let first = *chunk.first()?;
+        let mut frames = [first; BURST];
+        let len = chunk.len().min(BURST);
+        frames[..len].copy_from_slice(&chunk[..len]);
+        Some(Self { frames, len })
+    }
+}
+
+type Packet = (u64, Burst, Instant);
+
+/// A port's receive side: the bus subscription and the rest of the burst being delivered.
+#[derive(Debug)]
+struct PortRx {
+    rx: broadcast::Receiver<Packet>,
+    pending: Option<(Burst, usize, Instant)>,
+}
 
 fn registry() -> &'static Mutex<HashMap<String, broadcast::Sender<Packet>>> {
     static BUSES: OnceLock<Mutex<HashMap<String, broadcast::Sender<Packet>>>> = OnceLock::new();
@@ -28,7 +58,7 @@ pub struct VirtualBus {
     name: String,
     port: u64,
     tx: broadcast::Sender<Packet>,
-    rx: tokio::sync::Mutex<broadcast::Receiver<Packet>>,
+    rx: tokio::sync::Mutex<PortRx>,
     lost: AtomicU64,
 }
 
@@ -45,28 +75,34 @@ impl VirtualBus {
             name: name.to_string(),
             port: NEXT_PORT.fetch_add(1, Ordering::Relaxed),
             tx,
-            rx: tokio::sync::Mutex::new(rx),
+            rx: tokio::sync::Mutex::new(PortRx { rx, pending: None }),
             lost: AtomicU64::new(0),
         }
     }
 
-    /// Frames this port missed because it fell more than [`BUS_CAPACITY`] frames behind.
+    /// Bus messages (single frames or bursts) this port missed because it fell more than
+    /// [`BUS_CAPACITY`] messages behind: a lower bound on the frames lost.
     pub fn lost_frames(&self) -> u64 {
         self.lost.load(Ordering::Relaxed)
     }
 
     async fn recv_frame(&self) -> Result<ReceivedFrame, CanError> {
-        let mut rx = self.rx.lock().await;
+        let mut port = self.rx.lock().await;
         loop {
-            match rx.recv().await {
+            // The rest of a burst first; the state outlives the call, so a cancelled call loses
+            // nothing.
+            if let Some((burst, next, sent)) = port.pending {
+                let frame = burst.frames[next];
+                port.pending = (next + 1 < burst.len).then_some((burst, next + 1, sent));
+                return Ok(ReceivedFrame {
+                    frame,
+                    host_time: sent.max(Instant::now()),
+                    device_time_ms: None,
+                });
+            }
+            match port.rx.recv().await {
                 Ok((from, _, _)) if from == self.port => continue,
-                Ok((_, frame, sent)) => {
-                    return Ok(ReceivedFrame {
-                        frame,
-                        host_time: sent.max(Instant::now()),
-                        device_time_ms: None,
-                    });
-                }
+                Ok((_, burst, sent)) => port.pending = Some((burst, 0, sent)),
                 Err(broadcast::error::RecvError::Lagged(n)) => {
                     self.lost.fetch_add(n, Ordering::Relaxed);
                     tracing::warn!(bus = %self.name, lost = n, "virtual CAN port fell behind");
@@ -77,12 +113,27 @@ impl VirtualBus {
             }
         }
     }
+
+    /// Put `frames` on the bus in order, [`BURST`] per message. No receiver is not an error: a
+    /// bus with nobody listening just drops the frames.
+    fn transmit(&self, frames: &[CanFrame]) {
+        let now = Instant::now();
+        for chunk in frames.chunks(BURST) {
+            if let Some(b) = Burst::of(chunk) {
+                let _ = self.tx.send((self.port, b, now));
+            }
+        }
+    }
 }
 
 impl CanTransport for VirtualBus {
     fn send(&self, frame: CanFrame) -> BoxFuture<'_, Result<(), CanError>> {
-        // No receiver is not an error: a bus with nobody listening just drops the frame.
-        let _ = self.tx.send((self.port, frame, Instant::now()));
+        self.transmit(std::slice::from_ref(&frame));
+        Box::pin(async { Ok(()) })
+    }
+
+    fn send_batch<'a>(&'a self, frames: &'a [CanFrame]) -> BoxFuture<'a, Result<(), CanError>> {
+        self.transmit(frames);
         Box::pin(async { Ok(()) })
     }
 
@@ -111,5 +162,32 @@ mod tests {
         assert_eq!(a.recv().await.unwrap().frame.id(), 0x182);
         let none = tokio::time::timeout(std::time::Duration::from_millis(20), c.recv()).await;
         assert!(none.is_err(), "another bus must not see the frame");
+    }
+
+    #[tokio::test]
+    async fn a_batch_arrives_whole_and_in_order_also_when_longer_than_a_burst() {
+        let a = VirtualBus::join("vb-test-batch");
+        let b = VirtualBus::join("vb-test-batch");
+        let frames: Vec<CanFrame> = (0..(2 * BURST as u16 + 1))
+            .map(|i| CanFrame::new(0x180 + i, &[i as u8]).unwrap())
+            .collect();
+        a.send_batch(&frames).await.unwrap();
+        a.send(CanFrame::new(0x700, &[5]).unwrap()).await.unwrap();
+        for f in &frames {
+            assert_eq!(b.recv().await.unwrap().frame, *f);
+        }
+        assert_eq!(b.recv().await.unwrap().frame.id(), 0x700);
+        // A cancelled receive in the middle of a burst loses nothing.
+        a.send_batch(&frames[..3]).await.unwrap();
+        assert_eq!(b.recv().await.unwrap().frame, frames[0]);
+        let raced = tokio::time::timeout(std::time::Duration::ZERO, b.recv()).await;
+        let expected = match raced {
+            Ok(got) => {
+                assert_eq!(got.unwrap().frame, frames[1]);
+                frames[2]
+            }
+            Err(_) => frames[1],
+        };
+        assert_eq!(b.recv().await.unwrap().frame, expected, "no frame skipped");
     }
 }

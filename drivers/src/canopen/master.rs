@@ -24,8 +24,9 @@ use crate::can::{CanError, CanFrame, CanTransport, ReceivedFrame};
 
 /// Frames the send queue holds before [`Master::try_send`] reports it full.
 pub const TX_QUEUE: usize = 512;
-/// Period of the heartbeat watchdog.
-pub const WATCHDOG_PERIOD: Duration = Duration::from_millis(5);
+/// How long the heartbeat watchdog sleeps when no node is monitored (it wakes at once when one
+/// is; otherwise it sleeps until the earliest deadline, so it costs no periodic wake-ups).
+pub const WATCHDOG_IDLE: Duration = Duration::from_secs(1);
 
 /// Errors of the master.
 #[derive(Debug, thiserror::Error)]
@@ -101,13 +102,19 @@ pub enum MasterEvent {
 /// A function the receive task calls with every TPDO, right after storing it.
 pub type PdoHook = Box<dyn FnMut(&ReceivedFrame) + Send>;
 
+/// A function the receive task calls with every heartbeat of a monitored node (node, time).
+pub type HeartbeatHook = Box<dyn FnMut(NodeId, Instant) + Send>;
+
 struct Inner {
     transport: Arc<dyn CanTransport>,
     sdo_routes: Mutex<HashMap<u8, mpsc::UnboundedSender<ReceivedFrame>>>,
     pdos: Mutex<HashMap<u16, ReceivedFrame>>,
     pdo_notify: Notify,
     pdo_hook: Mutex<Option<PdoHook>>,
+    heartbeat_hook: Mutex<Option<HeartbeatHook>>,
     heartbeats: Mutex<HashMap<u8, HeartbeatConsumer>>,
+    /// Wakes the watchdog when its earliest deadline may have moved earlier.
+    watchdog_wake: Notify,
     events: broadcast::Sender<MasterEvent>,
     down: Mutex<Option<String>>,
 }
@@ -152,7 +159,9 @@ impl Master {
             pdos: Mutex::new(HashMap::new()),
             pdo_notify: Notify::new(),
             pdo_hook: Mutex::new(None),
+            heartbeat_hook: Mutex::new(None),
             heartbeats: Mutex::new(HashMap::new()),
+            watchdog_wake: Notify::new(),
             events,
             down: Mutex::new(None),
         });
@@ -218,6 +227,7 @@ impl Master {
             node.get(),
             HeartbeatConsumer::new(node, timeout, Instant::now()),
         );
+        self.inner.watchdog_wake.notify_one();
     }
 
     /// Stop monitoring `node`'s heartbeat.
@@ -249,6 +259,17 @@ impl Master {
     /// Remove the PDO hook.
     pub fn clear_pdo_hook(&self) {
         *lock(&self.inner.pdo_hook) = None;
+    }
+
+    /// Have the receive task call `hook` with every heartbeat of a monitored node, as it arrives
+    /// (replacing an earlier hook; quick and non-blocking, like the PDO hook).
+    pub fn set_heartbeat_hook(&self, hook: HeartbeatHook) {
+        *lock(&self.inner.heartbeat_hook) = Some(hook);
+    }
+
+    /// Remove the heartbeat hook.
+    pub fn clear_heartbeat_hook(&self) {
+        *lock(&self.inner.heartbeat_hook) = None;
     }
 
     /// The newest frame received on PDO COB-ID `cob_id` (non-blocking).
@@ -442,10 +463,19 @@ async fn rx_task(inner: Arc<Inner>) {
                 }
             }
             CobKind::Heartbeat(node) => {
-                let ev = lock(&inner.heartbeats)
-                    .get_mut(&node.get())
-                    .and_then(|c| c.on_frame(&f.frame, f.host_time));
+                let (monitored, ev) = {
+                    let mut hb = lock(&inner.heartbeats);
+                    match hb.get_mut(&node.get()) {
+                        Some(c) => (true, c.on_frame(&f.frame, f.host_time)),
+                        None => (false, None),
+                    }
+                };
+                if monitored && let Some(h) = lock(&inner.heartbeat_hook).as_mut() {
+                    h(node, f.host_time);
+                }
                 if let Some(event) = ev {
+                    // A state change or a recovery: the node's deadline is back in play.
+                    inner.watchdog_wake.notify_one();
                     let _ = inner.events.send(MasterEvent::Heartbeat { node, event });
                 }
             }
@@ -474,10 +504,20 @@ async fn tx_task(inner: Arc<Inner>, mut rx: mpsc::Receiver<CanFrame>) {
 }
 
 async fn watchdog_task(inner: Arc<Inner>) {
-    let mut tick = tokio::time::interval(WATCHDOG_PERIOD);
-    tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
     loop {
-        tick.tick().await;
+        // Sleep until the earliest deadline of a node not yet lost. A heartbeat moves a deadline
+        // later (the watchdog then wakes, finds nothing due and sleeps again: about one wake-up
+        // per timeout, not one per tick); a new or recovered node wakes it at once.
+        let next = lock(&inner.heartbeats)
+            .values()
+            .filter(|c| !c.is_lost())
+            .map(HeartbeatConsumer::deadline)
+            .min();
+        let until = next.unwrap_or_else(|| Instant::now() + WATCHDOG_IDLE);
+        tokio::select! {
+            _ = tokio::time::sleep_until(until.into()) => {}
+            _ = inner.watchdog_wake.notified() => {}
+        }
         let now = Instant::now();
         let lost: Vec<HeartbeatLost> = lock(&inner.heartbeats)
             .values_mut()

@@ -135,6 +135,8 @@ pub struct MockDrive {
     last_rpdo_at: Option<Instant>,
     /// The RPDO deadline expired (EMCY 0x8250 sent); cleared by a new RPDO after a fault reset.
     rpdo_timed_out: bool,
+    /// The target torque it held when it last left Operation enabled [N·m].
+    torque_at_disable: Option<f64>,
 }
 
 /// EMCY code of an RPDO deadline (event timer 0x1400:05) expiry: "RPDO timeout" (CiA 301).
@@ -256,6 +258,7 @@ impl MockDrive {
             external_plant: false,
             last_rpdo_at: None,
             rpdo_timed_out: false,
+            torque_at_disable: None,
         }
     }
 
@@ -313,6 +316,14 @@ impl MockDrive {
     /// Knee torque applied to the bench at each SYNC [N·m].
     pub fn torque_log(&self) -> &[f64] {
         &self.torque_log
+    }
+
+    /// The target torque the drive held when it last left Operation enabled [N·m] (`None`: it
+    /// never did). The controlword of an RPDO is mapped before its torque, so a frame that both
+    /// stops and zeroes the drive counts with the torque it replaces: zero here means a zero set-point
+    /// reached the drive before the command (or its own fault) that stopped it.
+    pub fn torque_at_disable(&self) -> Option<f64> {
+        self.torque_at_disable
     }
 
     /// The bench sample of the last SYNC.
@@ -376,6 +387,9 @@ impl MockDrive {
         let register = 0x01 | class_bit;
         self.set(od::ERROR_REGISTER, 0, &[register]);
         self.set(od::ERROR_CODE, 0, &code.to_le_bytes());
+        if self.sm.state() == State::OperationEnabled {
+            self.torque_at_disable = Some(self.target_torque_nm());
+        }
         self.sm.fault();
         let e = Emergency {
             code,
@@ -562,8 +576,12 @@ impl MockDrive {
         self.set(index, sub, data);
         match index {
             od::CONTROLWORD if data.len() == 2 => {
-                let was_fault = self.sm.state() == State::Fault;
+                let before = self.sm.state();
+                let was_fault = before == State::Fault;
                 self.sm.apply(u16::from_le_bytes([data[0], data[1]]));
+                if before == State::OperationEnabled && self.sm.state() != before {
+                    self.torque_at_disable = Some(self.target_torque_nm());
+                }
                 if was_fault && self.sm.state() != State::Fault {
                     self.set(od::ERROR_REGISTER, 0, &[0]);
                     self.set(od::ERROR_CODE, 0, &[0, 0]);
@@ -583,6 +601,11 @@ impl MockDrive {
         if self.sm.state() != State::OperationEnabled || !mode_cst {
             return 0.0;
         }
+        self.target_torque_nm()
+    }
+
+    /// The target torque object (0x6071, clamped by 0x6072) in N·m at the knee, whatever the state.
+    fn target_torque_nm(&self) -> f64 {
         let target = self.u16_at(od::TARGET_TORQUE, 0) as i16;
         let max = i32::from(self.u16_at(od::MAX_TORQUE, 0).min(i16::MAX as u16));
         let permille = i32::from(target).clamp(-max, max);

@@ -729,24 +729,36 @@ pub fn ml_latent_extended(
             estimate.len()
         )));
     }
-    // The smallest compiled size that holds the globals: the work per sample grows with its square.
-    fn sized<const G: usize>(
-        p: &Prepared,
-        s: &LatentSettings,
-        extra: &ExtraColumns,
-        estimate: &[bool],
-        start: Option<&LatentStart>,
+    /// The arguments of [`ml_latent_extended`], handed to [`solve`] at a compiled size.
+    struct Call<'a> {
+        p: &'a Prepared,
+        s: &'a LatentSettings,
+        extra: &'a ExtraColumns,
+        estimate: &'a [bool],
+        start: Option<&'a LatentStart>,
         weights: Option<[f64; NR]>,
-    ) -> Result<LatentFit, IdentifyError> {
-        let mut active = [false; G];
-        active[..estimate.len()].copy_from_slice(estimate);
-        solve::<G>(p, s, extra, active, start, weights)
     }
+    impl Call<'_> {
+        fn sized<const G: usize>(&self) -> Result<LatentFit, IdentifyError> {
+            let mut active = [false; G];
+            active[..self.estimate.len()].copy_from_slice(self.estimate);
+            solve::<G>(self.p, self.s, self.extra, active, self.start, self.weights)
+        }
+    }
+    let call = Call {
+        p,
+        s,
+        extra,
+        estimate,
+        start,
+        weights,
+    };
+    // The smallest compiled size that holds the globals: the work per sample grows with its square.
     match ng {
-        0..=14 => sized::<14>(p, s, extra, estimate, start, weights),
-        15..=18 => sized::<18>(p, s, extra, estimate, start, weights),
-        19..=24 => sized::<24>(p, s, extra, estimate, start, weights),
-        _ => sized::<NG_EXT>(p, s, extra, estimate, start, weights),
+        0..=14 => call.sized::<14>(),
+        15..=18 => call.sized::<18>(),
+        19..=24 => call.sized::<24>(),
+        _ => call.sized::<NG_EXT>(),
     }
 }
 

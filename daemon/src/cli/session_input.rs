@@ -1,0 +1,127 @@
+//! The input arguments `leg identify` and `leg discrepancy` have in common (session, rig, where the
+//! validation data comes from, report paths) and the loading of them into an identification and a
+//! validation data set.
+//!
+//! The two commands word the help of these arguments differently, so each sets its own texts with
+//! `#[command(mut_arg(..))]` on its argument struct; the doc comments below are what remains for
+//! an argument a command does not re-word.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result, bail};
+use clap::Args;
+use leg_estimator::RigConfig;
+use leg_estimator::identify::Dataset;
+use serde_json::{Value, json};
+
+use super::identify::load_session;
+
+/// Fraction of the session identified on when neither `--split` nor `--validate` is given.
+pub const DEFAULT_SPLIT: f64 = 0.7;
+
+/// Session, rig, validation source and report paths of an identification-style command.
+#[derive(Debug, Args)]
+pub struct SessionInput {
+    /// Session: an MCAP recording (`.mcap`) or an interchange CSV (`.csv`).
+    pub session: PathBuf,
+    /// Rig configuration (TOML); without it the session's own rig (MCAP), else the embedded
+    /// `configs/rig.toml`.
+    #[arg(long)]
+    pub rig: Option<PathBuf>,
+    /// Validate on this other session instead of a split of SESSION.
+    #[arg(long, conflicts_with = "split")]
+    pub validate: Option<PathBuf>,
+    /// Identify on the first FRACTION of SESSION and validate on the rest (default 0.7).
+    #[arg(long)]
+    pub split: Option<f64>,
+    /// Write the JSON report here.
+    #[arg(long)]
+    pub json: Option<PathBuf>,
+    /// Write a self-contained HTML report here.
+    #[arg(long)]
+    pub report: Option<PathBuf>,
+}
+
+/// The rig and the two data sets [`SessionInput::load`] produces.
+#[derive(Debug)]
+pub struct LoadedInput {
+    /// The rig: `--rig`, else the session's, else the embedded default (after the caller's
+    /// adjustment).
+    pub rig: RigConfig,
+    /// Data to identify on: all of SESSION with `--validate`, else its first part.
+    pub ident: Dataset,
+    /// Data to validate on: the `--validate` session, else the rest of SESSION.
+    pub valid: Dataset,
+    /// `{"kind": "split", "fraction"}` or `{"kind": "file", "path"}`, for the JSON reports.
+    pub validation_source: Value,
+}
+
+impl SessionInput {
+    /// The split fraction (`--split`, default [`DEFAULT_SPLIT`]), checked to lie strictly
+    /// between 0 and 1.
+    pub fn split_fraction(&self) -> Result<f64> {
+        let f = self.split.unwrap_or(DEFAULT_SPLIT);
+        if !(f > 0.0 && f < 1.0) {
+            bail!("--split must be strictly between 0 and 1, got {f}");
+        }
+        Ok(f)
+    }
+
+    /// Where the validation data comes from, as a phrase for the HTML reports.
+    pub fn validation_text(&self) -> String {
+        match &self.validate {
+            Some(p) => format!("session {}", p.display()),
+            None => format!(
+                "the last {:.0} % of the session",
+                100.0 * (1.0 - self.split.unwrap_or(DEFAULT_SPLIT))
+            ),
+        }
+    }
+
+    /// Load SESSION, pick the rig, and build the identification and validation data sets (from
+    /// `--validate`, else by splitting SESSION).
+    ///
+    /// `reading` is told each session file before it is read (for a progress message);
+    /// `adjust_rig` may change the rig, or fail, once it is chosen and before any data set is
+    /// built from it.
+    pub fn load(
+        &self,
+        mut reading: impl FnMut(&Path),
+        adjust_rig: impl FnOnce(&mut RigConfig) -> Result<()>,
+    ) -> Result<LoadedInput> {
+        reading(&self.session);
+        let (rows, session_rig) = load_session(&self.session)?;
+        let mut rig = match (&self.rig, session_rig) {
+            (Some(p), _) => RigConfig::load(p)?,
+            (None, Some(r)) => r,
+            (None, None) => RigConfig::load_or_default(None)?,
+        };
+        adjust_rig(&mut rig)?;
+        let full = Dataset::from_rows(&rows, &rig)
+            .with_context(|| format!("session {}", self.session.display()))?;
+        let (ident, valid, validation_source) = match &self.validate {
+            Some(p) => {
+                reading(p);
+                let (vrows, _) = load_session(p)?;
+                let v = Dataset::from_rows(&vrows, &rig)
+                    .with_context(|| format!("validation session {}", p.display()))?;
+                (
+                    full,
+                    v,
+                    json!({"kind": "file", "path": p.display().to_string()}),
+                )
+            }
+            None => {
+                let f = self.split_fraction()?;
+                let (a, b) = full.split(f);
+                (a, b, json!({"kind": "split", "fraction": f}))
+            }
+        };
+        Ok(LoadedInput {
+            rig,
+            ident,
+            valid,
+            validation_source,
+        })
+    }
+}

@@ -1,0 +1,120 @@
+//! Nothing in the control cycle allocates: a counting global allocator watches the control
+//! thread while it is inside `run_experiment`'s loop (`rt::region`), during whole sessions on the
+//! simulated bench through the real drivers — live state on, the online UKF on — and through the
+//! fault path (an EMCY ends the second session: torque zero, quick stop, fault recorded).
+
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::sync::atomic::{AtomicUsize, Ordering};
+
+use leg_daemon::cli::run::{BenchArgs, io_runtime};
+use leg_daemon::experiment::ExperimentSpec;
+use leg_daemon::session::{SessionControl, run_session};
+
+struct Counting;
+
+static IN_CYCLE_ALLOCS: AtomicUsize = AtomicUsize::new(0);
+static FIRST_SIZES: [AtomicUsize; 8] = [const { AtomicUsize::new(0) }; 8];
+
+fn note(size: usize) {
+    if leg_daemon::rt::region::in_cycle() {
+        let n = IN_CYCLE_ALLOCS.fetch_add(1, Ordering::SeqCst);
+        if let Some(slot) = FIRST_SIZES.get(n) {
+            slot.store(size, Ordering::SeqCst);
+        }
+    }
+}
+
+unsafe impl GlobalAlloc for Counting {
+    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+        note(layout.size());
+        unsafe { System.alloc(layout) }
+    }
+    unsafe fn alloc_zeroed(&self, layout: Layout) -> *mut u8 {
+        note(layout.size());
+        unsafe { System.alloc_zeroed(layout) }
+    }
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        unsafe { System.dealloc(ptr, layout) }
+    }
+    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
+        note(new_size);
+        unsafe { System.realloc(ptr, layout, new_size) }
+    }
+}
+
+#[global_allocator]
+static GLOBAL: Counting = Counting;
+
+fn session(name: &str, inject: &[&str]) -> leg_daemon::session::SessionReport {
+    let dir = tempfile::tempdir().unwrap();
+    let text = format!(
+        r#"name = "{name}"
+duration_s = 2.0
+ramp_s = 0.4
+mode = "torque"
+[excitation]
+kind = "multisine"
+components = [{{ freq_hz = 1.0, amplitude = 0.2, phase_rad = 0.0 }}]
+"#
+    );
+    let spec = ExperimentSpec::from_toml_str(&text, "alloc.toml").unwrap();
+    let bench = BenchArgs {
+        rig: None,
+        sim: true,
+        drive: None,
+        board: None,
+        sim_mode: Some("lockstep".into()),
+        seed: 5,
+        no_noise: false,
+        stall_limit_ms: None,
+        no_live: false,
+        live_prefix: Some(format!("leg-test-{}-alloc-{name}", std::process::id())),
+        rt_priority: 80,
+        estimator: "ukf".into(),
+        params: None,
+        cpu: Vec::new(),
+    };
+    let mut opts = bench.template(spec, text).unwrap();
+    opts.output = dir.path().join(format!("{name}.mcap"));
+    opts.injections = inject.iter().map(|s| s.parse().unwrap()).collect();
+    let rt = io_runtime(80).unwrap();
+    let report = run_session(&opts, rt.handle(), &SessionControl::default()).unwrap();
+    // The recording is complete and readable, with every stream the logger writes.
+    let rec = leg_recorder::reader::Session::load(&opts.output).unwrap();
+    assert!(!rec.drive.is_empty() && !rec.sensors.is_empty() && !rec.torque.is_empty());
+    assert!(!rec.estimates.is_empty());
+    if report.outcome.fault.is_some() {
+        assert_eq!(rec.faults.len(), 1, "the fault is recorded once");
+    }
+    report
+}
+
+fn in_cycle_allocations() -> (usize, Vec<usize>) {
+    let n = IN_CYCLE_ALLOCS.load(Ordering::SeqCst);
+    let sizes = FIRST_SIZES
+        .iter()
+        .take(n)
+        .map(|s| s.load(Ordering::SeqCst))
+        .collect();
+    (n, sizes)
+}
+
+#[test]
+fn the_control_cycle_allocates_nothing_in_a_session_nor_on_its_fault_path() {
+    let ok = session("clean", &[]);
+    assert!(ok.outcome.fault.is_none(), "{:?}", ok.outcome.fault);
+    assert!(ok.outcome.cycles > 1500, "{} cycles", ok.outcome.cycles);
+    let (n, sizes) = in_cycle_allocations();
+    assert_eq!(n, 0, "{n} allocations in the cycle (first sizes {sizes:?})");
+
+    let faulted = session("emcy", &["emcy@1.0"]);
+    assert!(
+        faulted.outcome.fault.is_some(),
+        "the EMCY must end the session"
+    );
+    let (n, sizes) = in_cycle_allocations();
+    assert_eq!(
+        n, 0,
+        "{n} allocations in the cycle on the fault path (first sizes {sizes:?})"
+    );
+}
