@@ -101,6 +101,14 @@ fn in_cycle_allocations() -> (usize, Vec<usize>) {
 
 #[test]
 fn the_control_cycle_allocates_nothing_in_a_session_nor_on_its_fault_path() {
+    // The counter works: one allocation inside a region is seen, none outside.
+    {
+        let _region = leg_daemon::rt::region::CycleRegion::enter();
+        std::hint::black_box(Vec::<u8>::with_capacity(16));
+    }
+    std::hint::black_box(Vec::<u8>::with_capacity(16));
+    assert_eq!(IN_CYCLE_ALLOCS.swap(0, Ordering::SeqCst), 1);
+
     let ok = session("clean", &[]);
     assert!(ok.outcome.fault.is_none(), "{:?}", ok.outcome.fault);
     assert!(ok.outcome.cycles > 1500, "{} cycles", ok.outcome.cycles);

@@ -106,8 +106,8 @@ fn thread_cpu_ticks() -> BTreeMap<u64, (String, u64, u64)> {
 
 /// Samples per-thread CPU while a run goes on (threads that end before the run does are still
 /// counted up to their last sample); returns (CPU seconds, wake-ups) per group.
-fn cpu_sampler(stop: Arc<AtomicBool>) -> BTreeMap<String, (f64, f64)> {
-    let _ = crate::rt::sched::pin_to_cpus(&[]);
+fn cpu_sampler(stop: Arc<AtomicBool>, cpus: Vec<usize>) -> BTreeMap<String, (f64, f64)> {
+    let _ = crate::rt::sched::pin_to_cpus(&cpus);
     let mut first: BTreeMap<u64, (String, u64, u64)> = thread_cpu_ticks();
     let mut last = first.clone();
     while !stop.load(Ordering::Relaxed) {
@@ -147,9 +147,10 @@ fn bare_loop(stop: Arc<AtomicBool>, period_ns: u64, prio: i32) -> (DurationHisto
 }
 
 /// Publish → receive and cycle wake-up → receive latencies [ns] of the samples a client received.
-fn subscriber(cfg: LiveConfig, stop: Arc<AtomicBool>) -> (Vec<u64>, Vec<u64>) {
-    // A client stands for another process: it is not bound by the daemon's `--cpu`.
-    let _ = crate::rt::sched::pin_to_cpus(&[]);
+fn subscriber(cfg: LiveConfig, stop: Arc<AtomicBool>, cpus: Vec<usize>) -> (Vec<u64>, Vec<u64>) {
+    // A client stands for another process: it is not bound by the daemon's `--cpu`, only by the
+    // CPUs the benchmark was started on.
+    let _ = crate::rt::sched::pin_to_cpus(&cpus);
     // Clients start with the session and retry until the live service exists, as real ones do.
     let sub = loop {
         if stop.load(Ordering::Relaxed) {
@@ -187,7 +188,12 @@ fn pct(v: &mut [u64], p: f64) -> f64 {
     v[(((p * n as f64).ceil() as usize).max(1) - 1).min(n - 1)] as f64 * 1e-3
 }
 
-fn one(a: &BenchDaemonArgs, subs: usize, dir: &std::path::Path) -> Result<serde_json::Value> {
+fn one(
+    a: &BenchDaemonArgs,
+    subs: usize,
+    dir: &std::path::Path,
+    initial_cpus: &[usize],
+) -> Result<serde_json::Value> {
     let text = format!(
         r#"name = "bench"
 duration_s = {}
@@ -238,15 +244,17 @@ components = [
     let subs_h: Vec<_> = (0..subs)
         .map(|_| {
             let (c, s) = (live_cfg.clone(), stop.clone());
-            std::thread::Builder::new()
-                .name("live-sub".into())
-                .spawn(move || subscriber(c, s))
+            std::thread::Builder::new().name("live-sub".into()).spawn({
+                let cpus = initial_cpus.to_vec();
+                move || subscriber(c, s, cpus)
+            })
         })
         .collect::<std::io::Result<_>>()?;
     let cpu_stop = Arc::new(AtomicBool::new(false));
     let sampler = {
         let s = cpu_stop.clone();
-        std::thread::spawn(move || cpu_sampler(s))
+        let cpus = initial_cpus.to_vec();
+        std::thread::spawn(move || cpu_sampler(s, cpus))
     };
     let wall0 = std::time::Instant::now();
     let report: SessionReport = run_session(&opts, rt.handle(), &ctl)?;
@@ -330,13 +338,15 @@ pub fn run(a: &BenchDaemonArgs) -> Result<()> {
         .clone()
         .unwrap_or_else(|| tmp.path().to_owned());
     std::fs::create_dir_all(&dir)?;
+    // The CPUs this process may use before `--cpu` narrows them (the clients keep these).
+    let initial_cpus = crate::rt::sched::current_cpus();
     let mut all = Vec::new();
     for &n in &a.subscribers {
         eprintln!(
             "bench-daemon: {} s with {n} live subscriber(s) …",
             a.seconds
         );
-        all.push(one(a, n, &dir)?);
+        all.push(one(a, n, &dir, &initial_cpus)?);
     }
     if a.json {
         println!("{}", serde_json::to_string_pretty(&all)?);

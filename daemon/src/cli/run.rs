@@ -213,6 +213,11 @@ pub fn run(a: &RunArgs) -> Result<()> {
         if !a.inject.is_empty() {
             bail!("--inject needs the in-process simulated bench (--sim)");
         }
+        if !a.bench.cpu.is_empty() {
+            bail!(
+                "--cpu applies to a session in this process (--sim, --drive, --board) or to legd itself; start legd with --cpu"
+            );
+        }
         run_via_daemon(a, &text)?
     };
     if a.json {

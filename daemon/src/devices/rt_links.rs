@@ -110,8 +110,9 @@ pub struct BridgeConfig {
 }
 
 /// Keep `cells` and `feedback` up to date from the master: TPDO feedback (decoded by a hook on the
-/// master's receive task when the last TPDO of a SYNC arrives; with its index to `record`), and a task for the heartbeat age
-/// (polled every 10 ms) and EMCY / link events. Aborting the returned task removes the hook.
+/// master's receive task when the last TPDO of a SYNC arrives; with its index to `record`), the
+/// heartbeat time (a second hook, at every heartbeat), and a task for EMCY / link events. Aborting
+/// the returned task removes both hooks.
 pub fn spawn_drive_bridge(
     master: Master,
     cyclic: CyclicHandle,
@@ -173,10 +174,12 @@ pub fn spawn_drive_bridge(
             }
         }));
     }
-    let hook_owner = master.clone();
+    // Made before the task, so the hooks (and the record channel) go even if the task is aborted
+    // before it first runs.
+    let clear = ClearHook(master.clone());
     tokio::spawn(async move {
         let mut events = master.subscribe();
-        let _clear = ClearHook(hook_owner);
+        let _clear = clear;
         loop {
             tokio::select! {
                 ev = events.recv() => match ev {

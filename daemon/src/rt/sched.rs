@@ -173,13 +173,6 @@ pub fn try_realtime(priority: i32) -> RtSetup {
 mod tests {
     use super::*;
 
-    /// CPUs online (not the calling thread's affinity, which `available_parallelism` reports).
-    fn online_cpus() -> usize {
-        // SAFETY: sysconf takes a name only.
-        let n = unsafe { libc::sysconf(libc::_SC_NPROCESSORS_ONLN) };
-        usize::try_from(n).unwrap_or(1).max(1)
-    }
-
     fn policy_of_new_thread() -> libc::c_int {
         std::thread::spawn(|| SchedGuard::save().policy)
             .join()
@@ -201,7 +194,13 @@ mod tests {
                 "a spawned thread inherits the pinning"
             );
             pin_to_cpus(&[]).unwrap();
-            assert_eq!(current_cpus().len(), online_cpus());
+            // Every CPU the thread had before is allowed again (a cgroup may allow fewer than are
+            // online).
+            let after = current_cpus();
+            assert!(
+                before.iter().all(|c| after.contains(c)),
+                "{before:?} ⊄ {after:?}"
+            );
         })
         .join()
         .unwrap();

@@ -3,10 +3,10 @@
 //!
 //! Threads: the caller's (which waits), the **control thread** (`leg-control`: SCHED_FIFO and
 //! `mlockall` when permitted, absolute-deadline sleeps, no allocation or blocking), the **logger**
-//! (`leg-logger`: cycle records → recorder messages), the **recorder** (`leg-recorder`: MCAP writer),
-//! and the tokio runtime's workers (CAN and serial I/O, the drive bridge, the sensor-stream recorder
-//! task, fault injection, signals). Hand-offs: lock-free cells for the latest device data, bounded
-//! lock-free queues for records.
+//! (`leg-logger`, woken after each cycle: live state and events over iceoryx2; cycle records, TPDO
+//! sets and board samples → recorder messages), the **recorder** (`leg-recorder`: MCAP writer), and
+//! the tokio runtime's workers (CAN and serial I/O, the drive bridge, fault injection, signals).
+//! Hand-offs: lock-free cells for the latest device data, bounded lock-free queues for records.
 //!
 //! However the experiment ends (finished, fault, stop request, signal) the same path follows: torque
 //! zero and quick stop from the control thread in the faulting cycle, then the drive's safe stop by
@@ -215,6 +215,7 @@ struct Go {
     drive: RtDrive,
     sensor: RtSensor,
     tx: crossbeam_channel::Sender<sink::RtMsg>,
+    fault_tx: crossbeam_channel::Sender<sink::RtMsg>,
     logger: std::thread::Thread,
     filter: Option<sink::OnlineFilter>,
 }
@@ -501,11 +502,12 @@ pub fn run_session(
                 drive: mut drive_link,
                 sensor: mut sensor_link,
                 tx,
+                fault_tx,
                 logger,
                 filter,
             } = go;
             let with_filter = filter.is_some();
-            let mut sink = RtSink::new(tx, logger, counters).with_filter(filter);
+            let mut sink = RtSink::new(tx, fault_tx, logger, counters).with_filter(filter);
             let mut safety = SafetyLayer::new(safety_cfg);
             let mut hook = StallHook {
                 at_cycle: stall.map(|(t, _)| (t * 1e9 / period_ns as f64).round() as u64),
@@ -535,10 +537,24 @@ pub fn run_session(
     };
     let _ = ready_rx.recv_timeout(Duration::from_secs(10));
 
+    // The board link's real-time reader, before anything is enabled.
+    let mut board = devs.board;
+    let Some(latest) = board.take_rt_latest() else {
+        abort_control(&go_tx);
+        let _ = control.join();
+        let _ = logger.join();
+        bridge.abort();
+        let what = "sensor-board link already in use";
+        recorder.try_record(event(now_ns(), 0.0, "fault", what));
+        ended(recorder, what)?;
+        return Err(SessionError::Thread(what.into()));
+    };
+
     // 6. Enable the drive.
     if let Err(e) = rt.block_on(devs.drive.enable_operation()) {
         abort_control(&go_tx);
         let _ = control.join();
+        let _ = logger.join();
         let state = rt.block_on(devs.drive.safe_stop());
         bridge.abort();
         recorder.try_record(Record::Fault(pb::Fault {
@@ -554,13 +570,6 @@ pub fn run_session(
 
     // 7. First feedback: a few SYNCs until the drive's TPDOs and a board sample are in (in lock-step
     //    each steps the plant once at zero torque), so the first cycle does not see "no data".
-    let mut board = devs.board;
-    let Some(latest) = board.take_rt_latest() else {
-        abort_control(&go_tx);
-        return Err(SessionError::Thread(
-            "sensor-board link already in use".into(),
-        ));
-    };
     let board_latest = |b: &leg_drivers::sensor_board::link::SensorBoardLink| b.latest().is_some();
     let primed = rt.block_on(async {
         let until = tokio::time::Instant::now() + Duration::from_secs(2);
@@ -588,19 +597,41 @@ pub fn run_session(
         );
         std::thread::sleep(Duration::from_millis(5));
     }
-    if !primed {
-        abort_control(&go_tx);
-        let _ = control.join();
-        let state = rt.block_on(devs.drive.safe_stop());
-        bridge.abort();
-        let what = format!(
-            "no {} within 2 s of enabling the drive; drive left in {state:?}",
+    // 8. Logger: the recording of every stream from here on.
+    let (tx, rx) = crossbeam_channel::bounded(16_384);
+    let (fault_tx, fault_rx) = crossbeam_channel::bounded(4);
+    let not_ready = if !primed {
+        Some(format!(
+            "no {} within 2 s of enabling the drive",
             if cells.feedback_count.load(Ordering::Acquire) == 0 {
                 "drive feedback (TPDO)"
             } else {
                 "sensor-board sample"
             }
-        );
+        ))
+    } else if !logger.start(sink::LoggerStart {
+        rx,
+        fault_rx,
+        drive_rx: drive_rec_rx,
+        board: sink::BoardTap {
+            link: board,
+            convert: Box::new(move |x| sensor_record(x, &cal, &clock)),
+        },
+        recorder: recorder.clone(),
+        started: (now_ns(), o.spec.name.clone()),
+    }) {
+        Some("the logger thread ended before the experiment".to_string())
+    } else {
+        None
+    };
+    // The drive is enabled: a session that cannot go on stops it like any other fault.
+    if let Some(why) = not_ready {
+        abort_control(&go_tx);
+        let _ = control.join();
+        let state = rt.block_on(devs.drive.safe_stop());
+        bridge.abort();
+        let _ = logger.join();
+        let what = format!("{why}; drive left in {state:?}");
         recorder.try_record(Record::Fault(pb::Fault {
             host_time_ns: now_ns(),
             source: "session".into(),
@@ -610,23 +641,6 @@ pub fn run_session(
         }));
         ended(recorder, &what)?;
         return Err(SessionError::Thread(what));
-    }
-
-    // 8. Logger: the recording of every stream from here on; and fault injection.
-    let board_tap = sink::BoardTap {
-        link: board,
-        convert: Box::new(move |x| sensor_record(x, &cal, &clock)),
-    };
-    let (tx, rx) = crossbeam_channel::bounded(16_384);
-    if !logger.start(sink::LoggerStart {
-        rx,
-        drive_rx: drive_rec_rx,
-        board: board_tap,
-        recorder: recorder.clone(),
-        started: (now_ns(), o.spec.name.clone()),
-    }) {
-        abort_control(&go_tx);
-        return Err(SessionError::Thread("the logger thread ended early".into()));
     }
     let inject_task = inject::spawn(rt, &o.injections, devs.sim.as_ref(), start_ns.clone());
 
@@ -653,6 +667,7 @@ pub fn run_session(
         drive: drive_link,
         sensor: sensor_link,
         tx,
+        fault_tx,
         logger: logger.thread(),
         filter,
     }));
@@ -676,6 +691,9 @@ pub fn run_session(
     // every stream and ends, releasing its handle on the recorder — also when the control thread
     // panicked, so that the recording can be finished either way.
     bridge.abort();
+    // Wait for the cancelled task to be dropped: with it go the master's hooks and the sender of
+    // the drive-record queue.
+    let _ = rt.block_on(bridge);
     let log = logger.join();
     let (outcome, frames_sent, rt_warnings, filter_cost) = match joined {
         Ok(Some(x)) => x,

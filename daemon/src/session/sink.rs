@@ -63,6 +63,8 @@ pub struct SinkCounters {
 /// The control thread's sink.
 pub struct RtSink {
     tx: Sender<RtMsg>,
+    /// The fault that ends the experiment goes here, so that a full cycle queue cannot lose it.
+    fault_tx: Sender<RtMsg>,
     logger: Thread,
     counters: Arc<SinkCounters>,
     fault_flags: u32,
@@ -80,10 +82,17 @@ pub struct RtSink {
 pub use leg_estimator::online::OnlineFilter;
 
 impl RtSink {
-    /// A sink sending to `tx` and waking `logger` (the thread of [`spawn_logger`]) after each push.
-    pub fn new(tx: Sender<RtMsg>, logger: Thread, counters: Arc<SinkCounters>) -> Self {
+    /// A sink sending cycles to `tx` and the fault to `fault_tx`, waking `logger` (the thread of
+    /// [`spawn_logger`]) after each push.
+    pub fn new(
+        tx: Sender<RtMsg>,
+        fault_tx: Sender<RtMsg>,
+        logger: Thread,
+        counters: Arc<SinkCounters>,
+    ) -> Self {
         Self {
             tx,
+            fault_tx,
             logger,
             counters,
             fault_flags: 0,
@@ -122,21 +131,17 @@ impl RtSink {
     }
 
     fn push(&self, m: RtMsg) {
-        match self.tx.try_send(m) {
+        let queue = match m {
+            RtMsg::Fault { .. } => &self.fault_tx,
+            RtMsg::Cycle { .. } => &self.tx,
+        };
+        match queue.try_send(m) {
             Ok(()) => {}
             Err(TrySendError::Full(_)) | Err(TrySendError::Disconnected(_)) => {
                 self.counters.dropped.fetch_add(1, Ordering::Relaxed);
             }
         }
         // An atomic swap; a futex wake only if the logger is parked.
-        self.logger.unpark();
-    }
-}
-
-impl Drop for RtSink {
-    fn drop(&mut self) {
-        // The queue closes with the sender: let the logger see it now rather than at its next
-        // time-out.
         self.logger.unpark();
     }
 }
@@ -237,8 +242,10 @@ pub struct BoardTap {
 
 /// What the logger is handed when the experiment starts.
 pub struct LoggerStart {
-    /// The control thread's messages.
+    /// The control thread's cycles.
     pub rx: Receiver<RtMsg>,
+    /// The control thread's fault message (a queue of its own, so it is never dropped).
+    pub fault_rx: Receiver<RtMsg>,
     /// Every TPDO set the drive bridge decoded, numbered by SYNC.
     pub drive_rx: Receiver<(u64, DriveFeedback)>,
     /// The sensor board's samples.
@@ -329,6 +336,7 @@ pub fn spawn_logger(
             };
             let LoggerStart {
                 rx,
+                fault_rx,
                 drive_rx,
                 mut board,
                 recorder,
@@ -356,7 +364,7 @@ pub fn spawn_logger(
             };
             let mut conv = Converter::new(s);
             let mut phase = Phase::Preparing;
-            let (mut rt_open, mut drive_open) = (true, true);
+            let mut drive_open = true;
             loop {
                 let mut busy = false;
                 loop {
@@ -373,66 +381,73 @@ pub fn spawn_logger(
                         }
                     }
                 }
-                loop {
-                    let m = match rx.try_recv() {
-                        Ok(m) => m,
-                        Err(crossbeam_channel::TryRecvError::Empty) => break,
-                        Err(crossbeam_channel::TryRecvError::Disconnected) => {
-                            rt_open = false;
-                            break;
-                        }
-                    };
-                    busy = true;
-                    match m {
-                        RtMsg::Cycle {
-                            rec,
-                            est,
-                            fault_flags,
-                        } => {
-                            publish(&mut live, &live_state(&rec, fault_flags, est.as_ref()));
-                            if rec.phase != phase {
-                                phase = rec.phase;
-                                // An aborted experiment is announced by its fault event.
-                                if phase != Phase::Aborted {
-                                    let kind = if phase == Phase::Finished {
-                                        EventKind::ExperimentFinished
-                                    } else {
-                                        EventKind::PhaseChanged
-                                    };
-                                    let text = format!("{} at t = {:.3} s", phase.name(), rec.t_s);
-                                    emit(LiveEvent::new(
-                                        kind,
-                                        rec.wake_ns,
-                                        rec.cycle,
-                                        phase as u32,
-                                        fault_flags,
-                                        &text,
-                                    ));
+                // The cycles first, then the fault (which the control thread sends after the
+                // faulting cycle's record).
+                let mut open = [true, true];
+                for (q, still_open) in [&rx, &fault_rx].into_iter().zip(&mut open) {
+                    loop {
+                        let m = match q.try_recv() {
+                            Ok(m) => m,
+                            Err(crossbeam_channel::TryRecvError::Empty) => break,
+                            Err(crossbeam_channel::TryRecvError::Disconnected) => {
+                                *still_open = false;
+                                break;
+                            }
+                        };
+                        busy = true;
+                        match m {
+                            RtMsg::Cycle {
+                                rec,
+                                est,
+                                fault_flags,
+                            } => {
+                                publish(&mut live, &live_state(&rec, fault_flags, est.as_ref()));
+                                if rec.phase != phase {
+                                    phase = rec.phase;
+                                    // An aborted experiment is announced by its fault event.
+                                    if phase != Phase::Aborted {
+                                        let kind = if phase == Phase::Finished {
+                                            EventKind::ExperimentFinished
+                                        } else {
+                                            EventKind::PhaseChanged
+                                        };
+                                        let text =
+                                            format!("{} at t = {:.3} s", phase.name(), rec.t_s);
+                                        emit(LiveEvent::new(
+                                            kind,
+                                            rec.wake_ns,
+                                            rec.cycle,
+                                            phase as u32,
+                                            fault_flags,
+                                            &text,
+                                        ));
+                                    }
+                                }
+                                for r in conv.cycle(&rec, est.as_ref()) {
+                                    recorder.try_record(r);
                                 }
                             }
-                            for r in conv.cycle(&rec, est.as_ref()) {
-                                recorder.try_record(r);
-                            }
-                        }
-                        RtMsg::Fault {
-                            rec,
-                            cause,
-                            fault_flags,
-                        } => {
-                            recorder.try_record(conv.fault(&rec, &cause));
-                            emit(LiveEvent::new(
-                                EventKind::Fault,
-                                rec.wake_ns,
-                                rec.cycle,
-                                rec.phase as u32,
+                            RtMsg::Fault {
+                                rec,
+                                cause,
                                 fault_flags,
-                                &cause.to_string(),
-                            ));
-                            // Republish so a live reader sees the fault bits of the final state.
-                            publish(&mut live, &live_state(&rec, fault_flags, None));
+                            } => {
+                                recorder.try_record(conv.fault(&rec, &cause));
+                                emit(LiveEvent::new(
+                                    EventKind::Fault,
+                                    rec.wake_ns,
+                                    rec.cycle,
+                                    rec.phase as u32,
+                                    fault_flags,
+                                    &cause.to_string(),
+                                ));
+                                // Republish so a live reader sees the fault bits of the final state.
+                                publish(&mut live, &live_state(&rec, fault_flags, None));
+                            }
                         }
                     }
                 }
+                let rt_open = open[0] || open[1];
                 while let Some(x) = board.link.try_recv() {
                     busy = true;
                     rep.sensor_samples += 1;

@@ -40,9 +40,10 @@ pub enum MasterError {
     /// The send queue is full (the link does not keep up).
     #[error("CAN send queue full ({TX_QUEUE} frames): the link does not keep up")]
     TxQueueFull,
-    /// The background tasks stopped (link closed).
+    /// The background tasks stopped (link closed). The reason is shared, so the control cycle's
+    /// `try_send` can report a dead link without allocating.
     #[error("CANopen master stopped: {0}")]
-    Stopped(String),
+    Stopped(Arc<str>),
     /// An SDO read returned the wrong number of bytes for the expected type.
     #[error(
         "reading {index:#06x}:{subindex:02x} on node {node}: expected {expected} bytes, got {got}"
@@ -116,7 +117,7 @@ struct Inner {
     /// Wakes the watchdog when its earliest deadline may have moved earlier.
     watchdog_wake: Notify,
     events: broadcast::Sender<MasterEvent>,
-    down: Mutex<Option<String>>,
+    down: Mutex<Option<Arc<str>>>,
 }
 
 fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
@@ -432,7 +433,7 @@ async fn rx_task(inner: Arc<Inner>) {
             Ok(f) => f,
             Err(e) => {
                 let why = format!("{}: {e}", inner.transport.describe());
-                *lock(&inner.down) = Some(why.clone());
+                *lock(&inner.down) = Some(why.as_str().into());
                 let _ = inner.events.send(MasterEvent::LinkDown(why));
                 return;
             }
@@ -470,7 +471,12 @@ async fn rx_task(inner: Arc<Inner>) {
                         None => (false, None),
                     }
                 };
-                if monitored && let Some(h) = lock(&inner.heartbeat_hook).as_mut() {
+                // Only a frame the consumer takes as a heartbeat (one data byte) refreshes the
+                // hook's time, as `last_heartbeat` would.
+                if monitored
+                    && f.frame.data().len() == 1
+                    && let Some(h) = lock(&inner.heartbeat_hook).as_mut()
+                {
                     h(node, f.host_time);
                 }
                 if let Some(event) = ev {
@@ -496,7 +502,7 @@ async fn tx_task(inner: Arc<Inner>, mut rx: mpsc::Receiver<CanFrame>) {
         batch.clear();
         if let Err(e) = sent {
             let why = format!("{}: {e}", inner.transport.describe());
-            *lock(&inner.down) = Some(why.clone());
+            *lock(&inner.down) = Some(why.as_str().into());
             let _ = inner.events.send(MasterEvent::LinkDown(why));
             return;
         }

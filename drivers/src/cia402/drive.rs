@@ -570,7 +570,7 @@ impl CyclicHandle {
         self.pdos
             .rpdo1
             .pack(&[u64::from(controlword), u64::from(t as u16)])
-            .map_err(|e| MasterError::Stopped(e.to_string()))
+            .map_err(|e| MasterError::Stopped(e.to_string().into()))
     }
 
     /// One cycle: RPDO1 (enable operation, knee torque clamped) then SYNC. Returns the per-mille
