@@ -1,7 +1,8 @@
 //! Nothing in the control cycle allocates: a counting global allocator watches the control
 //! thread while it is inside `run_experiment`'s loop (`rt::region`), during whole sessions on the
 //! simulated bench through the real drivers — live state on, the online UKF on — and through the
-//! fault path (an EMCY ends the second session: torque zero, quick stop, fault recorded).
+//! fault path (an EMCY ends the second session: torque zero, quick stop, fault recorded), and in
+//! real-time mode through an injected stall.
 
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::sync::atomic::{AtomicUsize, Ordering};
@@ -45,7 +46,7 @@ unsafe impl GlobalAlloc for Counting {
 #[global_allocator]
 static GLOBAL: Counting = Counting;
 
-fn session(name: &str, inject: &[&str]) -> leg_daemon::session::SessionReport {
+fn session(name: &str, mode: &str, inject: &[&str]) -> leg_daemon::session::SessionReport {
     let dir = tempfile::tempdir().unwrap();
     let text = format!(
         r#"name = "{name}"
@@ -63,7 +64,7 @@ components = [{{ freq_hz = 1.0, amplitude = 0.2, phase_rad = 0.0 }}]
         sim: true,
         drive: None,
         board: None,
-        sim_mode: Some("lockstep".into()),
+        sim_mode: Some(mode.into()),
         seed: 5,
         no_noise: false,
         stall_limit_ms: None,
@@ -109,20 +110,23 @@ fn the_control_cycle_allocates_nothing_in_a_session_nor_on_its_fault_path() {
     std::hint::black_box(Vec::<u8>::with_capacity(16));
     assert_eq!(IN_CYCLE_ALLOCS.swap(0, Ordering::SeqCst), 1);
 
-    let ok = session("clean", &[]);
+    let ok = session("clean", "lockstep", &[]);
     assert!(ok.outcome.fault.is_none(), "{:?}", ok.outcome.fault);
     assert!(ok.outcome.cycles > 1500, "{} cycles", ok.outcome.cycles);
     let (n, sizes) = in_cycle_allocations();
     assert_eq!(n, 0, "{n} allocations in the cycle (first sizes {sizes:?})");
 
-    let faulted = session("emcy", &["emcy@1.0"]);
-    assert!(
-        faulted.outcome.fault.is_some(),
-        "the EMCY must end the session"
-    );
-    let (n, sizes) = in_cycle_allocations();
-    assert_eq!(
-        n, 0,
-        "{n} allocations in the cycle on the fault path (first sizes {sizes:?})"
-    );
+    // The fault path, in lock-step (an EMCY) and in real time (stream-skew compensation on; a stall).
+    for (name, mode, inject) in [
+        ("emcy", "lockstep", "emcy@1.0"),
+        ("stall", "realtime", "stall@1.0:60"),
+    ] {
+        let r = session(name, mode, &[inject]);
+        assert!(r.outcome.fault.is_some(), "{inject} must end the session");
+        let (n, sizes) = in_cycle_allocations();
+        assert_eq!(
+            n, 0,
+            "{n} allocations in the {mode} cycle ending by {inject} (first sizes {sizes:?})"
+        );
+    }
 }

@@ -95,15 +95,19 @@ fn assert_fault_path(r: &Run, out: &Path, code: &str) {
         "no quick stop and not in Fault: {sim}"
     );
     assert_ne!(state, "Operation enabled", "motor left enabled: {sim}");
-    // Torque zero reached the drive before the quick stop (or before its own fault, which removes
-    // torque by itself). The plant's last steps are no evidence: the session may end within a
-    // millisecond of the stop, before the simulated plant steps again.
-    if state != "Fault" {
-        assert_eq!(
-            sim["torque_at_stop_nm"].as_f64(),
-            Some(0.0),
+    // Torque zero reached the drive before the command that stopped it, whatever the final state;
+    // only a drive that faulted by itself (which removes torque on its own) was stopped by no
+    // command. The plant's last steps are no evidence: the session may end within a millisecond
+    // of the stop, before the simulated plant steps again.
+    match sim["torque_at_stop_nm"].as_f64() {
+        Some(t) => assert_eq!(
+            t, 0.0,
             "the set-point was not zero when the drive was stopped: {sim}"
-        );
+        ),
+        None => assert_eq!(
+            state, "Fault",
+            "stopped by no command and not in Fault: {sim}"
+        ),
     }
     let s = Session::load(out).expect("the recording is readable");
     assert_eq!(s.faults.len(), 1, "exactly one fault recorded");

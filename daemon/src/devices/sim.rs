@@ -400,7 +400,8 @@ pub struct SimDriveReport {
     pub steps: u64,
     /// Torque applied in the last (up to 5) plant steps, newest first [N·m].
     pub last_torques: Vec<f64>,
-    /// The set-point it held when it last left Operation enabled [N·m]: zero when the daemon's
-    /// torque-zero command reached it before the stop (`None`: never left it).
+    /// The set-point it held when a controlword last took it out of Operation enabled [N·m]: zero
+    /// when the daemon's torque-zero command reached it before the stop (`None`: no controlword
+    /// did — e.g. it faulted by itself).
     pub torque_at_stop: Option<f64>,
 }

@@ -135,7 +135,7 @@ pub struct MockDrive {
     last_rpdo_at: Option<Instant>,
     /// The RPDO deadline expired (EMCY 0x8250 sent); cleared by a new RPDO after a fault reset.
     rpdo_timed_out: bool,
-    /// The target torque it held when it last left Operation enabled [N·m].
+    /// The target torque it held when a controlword last took it out of Operation enabled [N·m].
     torque_at_disable: Option<f64>,
 }
 
@@ -318,10 +318,11 @@ impl MockDrive {
         &self.torque_log
     }
 
-    /// The target torque the drive held when it last left Operation enabled [N·m] (`None`: it
-    /// never did). The controlword of an RPDO is mapped before its torque, so a frame that both
-    /// stops and zeroes the drive counts with the torque it replaces: zero here means a zero set-point
-    /// reached the drive before the command (or its own fault) that stopped it.
+    /// The target torque the drive held when a controlword last took it out of Operation enabled
+    /// [N·m] (`None`: none did — never enabled, or it left by its own fault, which removes torque
+    /// by itself). The controlword of an RPDO is mapped before its torque, so a frame that both
+    /// stops and zeroes the drive counts with the torque it replaces: zero here means a zero
+    /// set-point reached the drive before the command that stopped it.
     pub fn torque_at_disable(&self) -> Option<f64> {
         self.torque_at_disable
     }
@@ -387,9 +388,6 @@ impl MockDrive {
         let register = 0x01 | class_bit;
         self.set(od::ERROR_REGISTER, 0, &[register]);
         self.set(od::ERROR_CODE, 0, &code.to_le_bytes());
-        if self.sm.state() == State::OperationEnabled {
-            self.torque_at_disable = Some(self.target_torque_nm());
-        }
         self.sm.fault();
         let e = Emergency {
             code,
