@@ -11,6 +11,7 @@
 //!   through the fault path (torque zero, quick stop, recorded, finalized).
 //! * `{"cmd":"status"}` → `{"type":"status","state":"idle"|"running",…}`.
 
+use crate::rt::timing::DurationHistogram;
 use std::os::unix::fs::PermissionsExt;
 use std::path::{Path, PathBuf};
 use std::sync::{Arc, Mutex};
@@ -56,7 +57,6 @@ pub fn default_socket_path() -> PathBuf {
 /// The report as JSON (what `leg run` prints and tests read).
 pub fn report_json(r: &SessionReport) -> Value {
     let o = &r.outcome;
-    let q = |h: &crate::rt::timing::DurationHistogram, p: f64| h.quantile_ns(p) as f64 * 1e-3;
     json!({
         "type": "done",
         "output": r.output,
@@ -68,10 +68,8 @@ pub fn report_json(r: &SessionReport) -> Value {
         "late_cycles": o.stats.late_cycles,
         "skipped_cycles": o.stats.skipped_cycles,
         "clamped_cycles": o.clamped_cycles,
-        "lateness_us": {"p50": q(&o.stats.lateness, 0.5), "p99": q(&o.stats.lateness, 0.99),
-                        "p999": q(&o.stats.lateness, 0.999), "max": o.stats.lateness.max_ns() as f64 * 1e-3},
-        "work_us": {"p50": q(&o.stats.work, 0.5), "p99": q(&o.stats.work, 0.99),
-                    "p999": q(&o.stats.work, 0.999), "max": o.stats.work.max_ns() as f64 * 1e-3},
+        "lateness_us": o.stats.lateness.summary_us(),
+        "work_us": o.stats.work.summary_us(),
         "messages": r.messages,
         "sensor_samples": r.sensor_samples,
         "sensor_errors": r.sensor_errors,
@@ -87,9 +85,7 @@ pub fn report_json(r: &SessionReport) -> Value {
             "torque_at_stop_nm": d.torque_at_stop,
         })),
         "rt_warnings": r.rt_warnings,
-        "filter_cost_us": r.filter_cost.as_ref().map(|h| json!({
-            "p50": q(h, 0.5), "p99": q(h, 0.99), "p999": q(h, 0.999), "max": h.max_ns() as f64 * 1e-3,
-        })),
+        "filter_cost_us": r.filter_cost.as_ref().map(DurationHistogram::summary_us),
         "wall_s": r.wall_s,
         "summary": r.summary(),
     })

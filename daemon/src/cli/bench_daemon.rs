@@ -293,7 +293,12 @@ components = [
             + hb_per_cycle * b(1)
     };
     let load = |i| per_cycle_bits(i) / (period_ns as f64 * 1e-9) / 1e6 * 100.0;
-    let q = |h: &DurationHistogram, p: f64| h.quantile_ns(p) as f64 * 1e-3;
+    // Lateness is compared at p90 too (the bar is on p50 and p90).
+    let lateness = |h: &DurationHistogram| {
+        let mut v = h.summary_us();
+        v["p90"] = json!(h.quantile_us(0.9));
+        v
+    };
     Ok(json!({
         "subscribers": subs,
         "drive": a.drive,
@@ -301,18 +306,12 @@ components = [
         "seconds": wall,
         "cycles": o.cycles,
         "fault": o.fault.map(|f| f.to_string()),
-        "daemon_lateness_us": {"p50": q(&o.stats.lateness, 0.5), "p90": q(&o.stats.lateness, 0.9),
-            "p99": q(&o.stats.lateness, 0.99), "p999": q(&o.stats.lateness, 0.999),
-            "max": o.stats.lateness.max_ns() as f64 * 1e-3},
+        "daemon_lateness_us": lateness(&o.stats.lateness),
         "daemon_missed": o.stats.late_cycles, "daemon_skipped": o.stats.skipped_cycles,
-        "bare_lateness_us": {"p50": q(&bare_h, 0.5), "p90": q(&bare_h, 0.9), "p99": q(&bare_h, 0.99),
-            "p999": q(&bare_h, 0.999), "max": bare_h.max_ns() as f64 * 1e-3},
+        "bare_lateness_us": lateness(&bare_h),
         "bare_missed": bare_late, "bare_skipped": bare_skipped, "bare_cycles": bare_h.count(),
-        "work_us": {"p50": q(&o.stats.work, 0.5), "p99": q(&o.stats.work, 0.99),
-            "p999": q(&o.stats.work, 0.999), "max": o.stats.work.max_ns() as f64 * 1e-3},
-        "filter_cost_us": report.filter_cost.as_ref().map(|h| json!({
-            "p50": q(h, 0.5), "p99": q(h, 0.99), "p999": q(h, 0.999), "max": h.max_ns() as f64 * 1e-3,
-        })),
+        "work_us": o.stats.work.summary_us(),
+        "filter_cost_us": report.filter_cost.as_ref().map(DurationHistogram::summary_us),
         "live_latency_us": {"n": lat.len(), "p50": pct(&mut lat, 0.5), "p99": pct(&mut lat, 0.99)},
         "live_age_us": {"p50": pct(&mut age, 0.5), "p99": pct(&mut age, 0.99)},
         "cpu_percent": {"daemon": daemon_cpu, "control": cpu("leg-control"),

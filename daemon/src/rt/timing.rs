@@ -62,6 +62,22 @@ impl DurationHistogram {
         self.max_ns
     }
 
+    /// Quantile `q` (0…1) in µs ([`quantile_ns`](Self::quantile_ns)).
+    pub fn quantile_us(&self, q: f64) -> f64 {
+        self.quantile_ns(q) as f64 * 1e-3
+    }
+
+    /// `{"p50", "p99", "p999", "max"}` in µs, as the daemon's and the benchmarks' JSON reports give
+    /// a distribution.
+    pub fn summary_us(&self) -> serde_json::Value {
+        serde_json::json!({
+            "p50": self.quantile_us(0.5),
+            "p99": self.quantile_us(0.99),
+            "p999": self.quantile_us(0.999),
+            "max": self.max_ns as f64 * 1e-3,
+        })
+    }
+
     /// Upper edge of the bin holding quantile `q` (0…1) [ns]; 0 when empty. Resolution: 1 µs below 128 µs,
     /// 1/16 octave above.
     pub fn quantile_ns(&self, q: f64) -> u64 {

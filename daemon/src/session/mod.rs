@@ -532,18 +532,26 @@ pub fn run_session(
             Some((out, drive_link.frames_sent(), setup.warnings, cost))
         })
         .map_err(|e| SessionError::Thread(format!("starting the control thread: {e}")))?;
-    let abort_control = |go_tx: &std::sync::mpsc::Sender<Option<Go>>| {
-        let _ = go_tx.send(None);
-    };
     let _ = ready_rx.recv_timeout(Duration::from_secs(10));
+    // A session that cannot reach the go: the control thread and the logger are told and joined,
+    // the drive (once enabled) gets its safe stop, the bridge ends. Returns the drive's state.
+    let abandon = |control: std::thread::JoinHandle<_>, logger: sink::Logger, enabled: bool| {
+        let _ = go_tx.send(None);
+        let _ = control.join();
+        let _ = logger.join();
+        let state = if enabled {
+            rt.block_on(devs.drive.safe_stop())
+        } else {
+            None
+        };
+        bridge.abort();
+        state
+    };
 
     // The board link's real-time reader, before anything is enabled.
     let mut board = devs.board;
     let Some(latest) = board.take_rt_latest() else {
-        abort_control(&go_tx);
-        let _ = control.join();
-        let _ = logger.join();
-        bridge.abort();
+        abandon(control, logger, false);
         let what = "sensor-board link already in use";
         recorder.try_record(event(now_ns(), 0.0, "fault", what));
         ended(recorder, what)?;
@@ -552,11 +560,7 @@ pub fn run_session(
 
     // 6. Enable the drive.
     if let Err(e) = rt.block_on(devs.drive.enable_operation()) {
-        abort_control(&go_tx);
-        let _ = control.join();
-        let _ = logger.join();
-        let state = rt.block_on(devs.drive.safe_stop());
-        bridge.abort();
+        let state = abandon(control, logger, true);
         recorder.try_record(Record::Fault(pb::Fault {
             host_time_ns: now_ns(),
             source: "drive".into(),
@@ -626,11 +630,7 @@ pub fn run_session(
     };
     // The drive is enabled: a session that cannot go on stops it like any other fault.
     if let Some(why) = not_ready {
-        abort_control(&go_tx);
-        let _ = control.join();
-        let state = rt.block_on(devs.drive.safe_stop());
-        bridge.abort();
-        let _ = logger.join();
+        let state = abandon(control, logger, true);
         let what = format!("{why}; drive left in {state:?}");
         recorder.try_record(Record::Fault(pb::Fault {
             host_time_ns: now_ns(),

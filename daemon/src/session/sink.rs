@@ -228,8 +228,6 @@ pub struct LoggerReport {
     pub sensor_samples: u64,
     /// The sensor-board link's counters at the end (`None` if the experiment never started).
     pub board_stats: Option<LinkStats>,
-    /// Live states published.
-    pub live_published: u64,
 }
 
 /// Sensor-board samples for the recording, drained by the logger at every wake-up.
@@ -238,6 +236,18 @@ pub struct BoardTap {
     pub link: SensorBoardLink,
     /// Turns a sample into its recorder message.
     pub convert: Box<dyn Fn(&ReceivedSample) -> Record + Send>,
+}
+
+impl BoardTap {
+    /// Record every sample queued; returns how many.
+    fn drain(&mut self, recorder: &Recorder) -> u64 {
+        let mut n = 0;
+        while let Some(x) = self.link.try_recv() {
+            recorder.try_record((self.convert)(&x));
+            n += 1;
+        }
+        n
+    }
 }
 
 /// What the logger is handed when the experiment starts.
@@ -318,17 +328,7 @@ pub fn spawn_logger(
                 // An ordinary thread, whatever the priority of the session thread that spawned it.
                 crate::rt::sched::set_normal_policy();
             }
-            let (mut live, events) = match &live {
-                Some(c) => (
-                    LivePublisher::new(c)
-                        .map_err(|e| tracing::warn!("live state off: {e}"))
-                        .ok(),
-                    EventPublisher::new(c)
-                        .map_err(|e| tracing::warn!("live events off: {e}"))
-                        .ok(),
-                ),
-                None => (None, None),
-            };
+            let mut out = Publishing::open(live.as_ref(), counters);
             let _ = ready_tx.send(());
             let mut rep = LoggerReport::default();
             let Ok(start) = start_rx.recv() else {
@@ -342,131 +342,38 @@ pub fn spawn_logger(
                 recorder,
                 started,
             } = start;
-            let emit = |e: LiveEvent| {
-                if let Some(ev) = &events {
-                    let _ = ev.emit(e);
-                }
-            };
-            emit(LiveEvent::new(
-                EventKind::ExperimentStarted,
-                started.0,
-                0,
-                Phase::Preparing as u32,
-                0,
-                &started.1,
-            ));
-            let publish = |live: &mut Option<LivePublisher>, st: &LiveState| {
-                if let Some(p) = live
-                    && p.publish(st).is_err()
-                {
-                    counters.live_failures.fetch_add(1, Ordering::Relaxed);
-                }
-            };
+            out.started(started.0, &started.1);
             let mut conv = Converter::new(s);
-            let mut phase = Phase::Preparing;
-            let mut drive_open = true;
             loop {
                 let mut busy = false;
-                loop {
-                    match drive_rx.try_recv() {
-                        Ok((n, d)) => {
-                            busy = true;
-                            rep.drive_messages += 1;
-                            recorder.try_record(conv.drive(n, &d));
-                        }
-                        Err(crossbeam_channel::TryRecvError::Empty) => break,
-                        Err(crossbeam_channel::TryRecvError::Disconnected) => {
-                            drive_open = false;
-                            break;
-                        }
-                    }
-                }
+                let drive_open = drain(&drive_rx, |(n, d)| {
+                    busy = true;
+                    rep.drive_messages += 1;
+                    recorder.try_record(conv.drive(n, &d));
+                });
                 // The cycles first, then the fault (which the control thread sends after the
                 // faulting cycle's record).
-                let mut open = [true, true];
-                for (q, still_open) in [&rx, &fault_rx].into_iter().zip(&mut open) {
-                    loop {
-                        let m = match q.try_recv() {
-                            Ok(m) => m,
-                            Err(crossbeam_channel::TryRecvError::Empty) => break,
-                            Err(crossbeam_channel::TryRecvError::Disconnected) => {
-                                *still_open = false;
-                                break;
-                            }
-                        };
-                        busy = true;
-                        match m {
-                            RtMsg::Cycle {
-                                rec,
-                                est,
-                                fault_flags,
-                            } => {
-                                publish(&mut live, &live_state(&rec, fault_flags, est.as_ref()));
-                                if rec.phase != phase {
-                                    phase = rec.phase;
-                                    // An aborted experiment is announced by its fault event.
-                                    if phase != Phase::Aborted {
-                                        let kind = if phase == Phase::Finished {
-                                            EventKind::ExperimentFinished
-                                        } else {
-                                            EventKind::PhaseChanged
-                                        };
-                                        let text =
-                                            format!("{} at t = {:.3} s", phase.name(), rec.t_s);
-                                        emit(LiveEvent::new(
-                                            kind,
-                                            rec.wake_ns,
-                                            rec.cycle,
-                                            phase as u32,
-                                            fault_flags,
-                                            &text,
-                                        ));
-                                    }
-                                }
-                                for r in conv.cycle(&rec, est.as_ref()) {
-                                    recorder.try_record(r);
-                                }
-                            }
-                            RtMsg::Fault {
-                                rec,
-                                cause,
-                                fault_flags,
-                            } => {
-                                recorder.try_record(conv.fault(&rec, &cause));
-                                emit(LiveEvent::new(
-                                    EventKind::Fault,
-                                    rec.wake_ns,
-                                    rec.cycle,
-                                    rec.phase as u32,
-                                    fault_flags,
-                                    &cause.to_string(),
-                                ));
-                                // Republish so a live reader sees the fault bits of the final state.
-                                publish(&mut live, &live_state(&rec, fault_flags, None));
-                            }
-                        }
-                    }
-                }
-                let rt_open = open[0] || open[1];
-                while let Some(x) = board.link.try_recv() {
+                let mut handle = |m: RtMsg| {
                     busy = true;
-                    rep.sensor_samples += 1;
-                    recorder.try_record((board.convert)(&x));
-                }
-                if !rt_open && !drive_open {
+                    out.message(&m);
+                    for r in conv.records(&m) {
+                        recorder.try_record(r);
+                    }
+                };
+                let cycles_open = drain(&rx, &mut handle);
+                let fault_open = drain(&fault_rx, &mut handle);
+                let samples = board.drain(&recorder);
+                rep.sensor_samples += samples;
+                if !cycles_open && !fault_open && !drive_open {
                     break;
                 }
-                if !busy {
+                if !busy && samples == 0 {
                     std::thread::park_timeout(Duration::from_millis(50));
                 }
             }
-            while let Some(x) = board.link.try_recv() {
-                rep.sensor_samples += 1;
-                recorder.try_record((board.convert)(&x));
-            }
+            rep.sensor_samples += board.drain(&recorder);
             rep.late_cycles = conv.late_cycles;
             rep.board_stats = Some(board.link.stats());
-            rep.live_published = live.as_ref().map_or(0, LivePublisher::published);
             rep
         })?;
     // The logger's set-up is creating two iceoryx2 ports; a missing answer is not fatal (the
@@ -476,6 +383,122 @@ pub fn spawn_logger(
         handle,
         start: start_tx,
     })
+}
+
+/// Hand every message queued in `q` to `f`; returns whether the queue is still open.
+fn drain<T>(q: &Receiver<T>, mut f: impl FnMut(T)) -> bool {
+    loop {
+        match q.try_recv() {
+            Ok(m) => f(m),
+            Err(crossbeam_channel::TryRecvError::Empty) => return true,
+            Err(crossbeam_channel::TryRecvError::Disconnected) => return false,
+        }
+    }
+}
+
+/// The logger's iceoryx2 side: the live state of every cycle and the experiment's events.
+struct Publishing {
+    live: Option<LivePublisher>,
+    events: Option<EventPublisher>,
+    counters: Arc<SinkCounters>,
+    phase: Phase,
+}
+
+impl Publishing {
+    /// Create the publishers (a failure turns that service off, with a warning).
+    fn open(config: Option<&LiveConfig>, counters: Arc<SinkCounters>) -> Self {
+        let (live, events) = match config {
+            Some(c) => (
+                LivePublisher::new(c)
+                    .map_err(|e| tracing::warn!("live state off: {e}"))
+                    .ok(),
+                EventPublisher::new(c)
+                    .map_err(|e| tracing::warn!("live events off: {e}"))
+                    .ok(),
+            ),
+            None => (None, None),
+        };
+        Self {
+            live,
+            events,
+            counters,
+            phase: Phase::Preparing,
+        }
+    }
+
+    fn emit(&self, e: LiveEvent) {
+        if let Some(ev) = &self.events {
+            let _ = ev.emit(e);
+        }
+    }
+
+    fn publish(&mut self, st: &LiveState) {
+        if let Some(p) = &mut self.live
+            && p.publish(st).is_err()
+        {
+            self.counters.live_failures.fetch_add(1, Ordering::Relaxed);
+        }
+    }
+
+    /// The "experiment started" event.
+    fn started(&self, time_ns: u64, name: &str) {
+        self.emit(LiveEvent::new(
+            EventKind::ExperimentStarted,
+            time_ns,
+            0,
+            Phase::Preparing as u32,
+            0,
+            name,
+        ));
+    }
+
+    /// A cycle: its live state, and an event when the phase changed. The fault: its event and the
+    /// final live state with the fault bits.
+    fn message(&mut self, m: &RtMsg) {
+        match *m {
+            RtMsg::Cycle {
+                rec,
+                est,
+                fault_flags,
+            } => {
+                self.publish(&live_state(&rec, fault_flags, est.as_ref()));
+                if rec.phase == self.phase {
+                    return;
+                }
+                self.phase = rec.phase;
+                let kind = match rec.phase {
+                    // An aborted experiment is announced by its fault event.
+                    Phase::Aborted => return,
+                    Phase::Finished => EventKind::ExperimentFinished,
+                    _ => EventKind::PhaseChanged,
+                };
+                let text = format!("{} at t = {:.3} s", rec.phase.name(), rec.t_s);
+                self.emit(LiveEvent::new(
+                    kind,
+                    rec.wake_ns,
+                    rec.cycle,
+                    rec.phase as u32,
+                    fault_flags,
+                    &text,
+                ));
+            }
+            RtMsg::Fault {
+                rec,
+                cause,
+                fault_flags,
+            } => {
+                self.emit(LiveEvent::new(
+                    EventKind::Fault,
+                    rec.wake_ns,
+                    rec.cycle,
+                    rec.phase as u32,
+                    fault_flags,
+                    &cause.to_string(),
+                ));
+                self.publish(&live_state(&rec, fault_flags, None));
+            }
+        }
+    }
 }
 
 /// Turns control-thread messages into recorder messages.
@@ -511,6 +534,14 @@ impl Converter {
             torque_actual_nm: d.torque_actual_nm,
             negative_zero_mask: 0,
         })
+    }
+
+    /// The records of a message from the control thread.
+    fn records(&mut self, m: &RtMsg) -> Vec<Record> {
+        match m {
+            RtMsg::Cycle { rec, est, .. } => self.cycle(rec, est.as_ref()).collect(),
+            RtMsg::Fault { rec, cause, .. } => vec![self.fault(rec, cause)],
+        }
     }
 
     /// The cycle's records: an EMCY event if it took one, the torque command, the loop timing and
