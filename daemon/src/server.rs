@@ -85,6 +85,7 @@ pub fn report_json(r: &SessionReport) -> Value {
             "torque_at_stop_nm": d.torque_at_stop,
         })),
         "rt_warnings": r.rt_warnings,
+        "cpu_latency_us": r.cpu_latency_us,
         "filter_cost_us": r.filter_cost.as_ref().map(DurationHistogram::summary_us),
         "wall_s": r.wall_s,
         "summary": r.summary(),

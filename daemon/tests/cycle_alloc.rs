@@ -1,8 +1,9 @@
 //! Nothing in the control cycle allocates: a counting global allocator watches the control
 //! thread while it is inside `run_experiment`'s loop (`rt::region`), during whole sessions on the
-//! simulated bench through the real drivers — live state on, the online UKF on — and through the
-//! fault path (an EMCY ends the second session: torque zero, quick stop, fault recorded), and in
-//! real-time mode through an injected stall.
+//! simulated bench through the real drivers — live state on, the online UKF or EKF on — and
+//! through the fault paths that can be injected: an EMCY and a closed sensor-board line in
+//! lock-step; a stall and a lost drive heartbeat in real time (each: torque zero, quick stop, fault
+//! recorded). Not covered: a CAN link that fails under the master (no injection for it).
 
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::sync::atomic::{AtomicUsize, Ordering};
@@ -46,7 +47,12 @@ unsafe impl GlobalAlloc for Counting {
 #[global_allocator]
 static GLOBAL: Counting = Counting;
 
-fn session(name: &str, mode: &str, inject: &[&str]) -> leg_daemon::session::SessionReport {
+fn session(
+    name: &str,
+    mode: &str,
+    estimator: &str,
+    inject: &[&str],
+) -> leg_daemon::session::SessionReport {
     let dir = tempfile::tempdir().unwrap();
     let text = format!(
         r#"name = "{name}"
@@ -71,9 +77,10 @@ components = [{{ freq_hz = 1.0, amplitude = 0.2, phase_rad = 0.0 }}]
         no_live: false,
         live_prefix: Some(format!("leg-test-{}-alloc-{name}", std::process::id())),
         rt_priority: 80,
-        estimator: "ukf".into(),
+        estimator: estimator.into(),
         params: None,
         cpu: Vec::new(),
+        cpu_latency_us: None,
     };
     let mut opts = bench.template(spec, text).unwrap();
     opts.output = dir.path().join(format!("{name}.mcap"));
@@ -110,18 +117,25 @@ fn the_control_cycle_allocates_nothing_in_a_session_nor_on_its_fault_path() {
     std::hint::black_box(Vec::<u8>::with_capacity(16));
     assert_eq!(IN_CYCLE_ALLOCS.swap(0, Ordering::SeqCst), 1);
 
-    let ok = session("clean", "lockstep", &[]);
-    assert!(ok.outcome.fault.is_none(), "{:?}", ok.outcome.fault);
-    assert!(ok.outcome.cycles > 1500, "{} cycles", ok.outcome.cycles);
-    let (n, sizes) = in_cycle_allocations();
-    assert_eq!(n, 0, "{n} allocations in the cycle (first sizes {sizes:?})");
+    for estimator in ["ukf", "ekf"] {
+        let ok = session(&format!("clean-{estimator}"), "lockstep", estimator, &[]);
+        assert!(ok.outcome.fault.is_none(), "{:?}", ok.outcome.fault);
+        assert!(ok.outcome.cycles > 1500, "{} cycles", ok.outcome.cycles);
+        let (n, sizes) = in_cycle_allocations();
+        assert_eq!(
+            n, 0,
+            "{n} allocations in the cycle with the {estimator} (first sizes {sizes:?})"
+        );
+    }
 
-    // The fault path, in lock-step (an EMCY) and in real time (stream-skew compensation on; a stall).
+    // The fault paths, in lock-step and in real time (stream-skew compensation on).
     for (name, mode, inject) in [
         ("emcy", "lockstep", "emcy@1.0"),
+        ("board", "lockstep", "board-close@1.0"),
         ("stall", "realtime", "stall@1.0:60"),
+        ("heartbeat", "realtime", "heartbeat-stop@1.0"),
     ] {
-        let r = session(name, mode, &[inject]);
+        let r = session(name, mode, "ukf", &[inject]);
         assert!(r.outcome.fault.is_some(), "{inject} must end the session");
         let (n, sizes) = in_cycle_allocations();
         assert_eq!(

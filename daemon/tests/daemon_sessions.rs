@@ -189,6 +189,21 @@ fn lockstep_session_records_every_step_and_is_identifiable() {
     let rmse = (se2 / n as f64).sqrt().to_degrees();
     assert!(rmse < 1.0, "recorded estimate vs Hall: {rmse:.3}° RMSE");
     assert!(s.faults.is_empty());
+    // The default CPU wake-up latency limit (0 µs) was held for the session when permitted (root),
+    // and the recording says which.
+    let latency = s
+        .events
+        .iter()
+        .find(|e| e.kind == "cpu_latency")
+        .expect("latency limit recorded");
+    // SAFETY: geteuid has no preconditions.
+    if unsafe { libc::geteuid() } == 0 {
+        assert_eq!(r.report["cpu_latency_us"], 0, "{}", r.report);
+        assert!(latency.detail.contains("0 µs held"), "{}", latency.detail);
+    } else {
+        assert!(r.report["cpu_latency_us"].is_null(), "{}", r.report);
+        assert!(latency.detail.starts_with("not held"), "{}", latency.detail);
+    }
     // The torque sent follows the experiment (ramped multisine, within the clamp).
     let peak = s
         .torque
@@ -251,6 +266,35 @@ fn experiment_beyond_the_limits_is_refused_before_any_torque() {
 fn pinning_to_a_cpu_that_does_not_exist_is_refused_before_any_device_is_opened() {
     let err = run_refused("pin", 1.0, &["--cpu", "1000"]);
     assert!(err.contains("--cpu") && err.contains("1000"), "{err}");
+}
+
+/// Options that set up a session in this process are refused, not ignored, for a session that legd
+/// would run with its own settings.
+#[test]
+fn realtime_options_for_a_session_through_legd_are_refused() {
+    let exp = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../configs/experiments/multisine-torque.toml"
+    );
+    for (opt, value) in [("--cpu", "0"), ("--cpu-latency-us", "off")] {
+        let o = leg()
+            .args(["run", "--quiet", opt, value, exp])
+            .output()
+            .unwrap();
+        assert!(!o.status.success());
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(
+            err.contains(opt) && err.contains("start legd with"),
+            "{opt}: {err}"
+        );
+    }
+    let o = leg()
+        .args(["run", "--sim", "--cpu-latency-us", "soon", exp])
+        .output()
+        .unwrap();
+    assert!(!o.status.success());
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("`off`") && err.contains("soon"), "{err}");
 }
 
 #[test]

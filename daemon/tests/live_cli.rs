@@ -162,6 +162,18 @@ fn bench_daemon_reports_timing_cpu_wakeups_and_bus_load_per_client_count() {
             assert!(r["cpu_percent"][key].is_f64(), "{key}: {r}");
             assert!(r["wakeups_per_s"][key].is_f64(), "{key}: {r}");
         }
+        // The default CPU wake-up latency limit (0 µs) was held when permitted, and what it cost is
+        // reported as the idle loop's polling share per CPU.
+        // SAFETY: geteuid has no preconditions.
+        if unsafe { libc::geteuid() } == 0 {
+            assert_eq!(r["cpu_latency_us_held"], 0, "{r}");
+        }
+        let poll = r["idle_poll_percent_per_cpu"].as_object().unwrap();
+        assert!(
+            poll.values()
+                .all(|v| (0.0..=101.0).contains(&v.as_f64().unwrap())),
+            "{r}"
+        );
         // A host stall beyond the watchdogs may end a session early (a fault in the report); the
         // figures are checked on sessions that ran to the end.
         if r["fault"].is_null() && cycles > 1500 {

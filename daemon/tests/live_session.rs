@@ -40,6 +40,7 @@ validation_s = [1.2, 2.0]
         estimator: "ukf".into(),
         params: None,
         cpu: Vec::new(),
+        cpu_latency_us: None,
     };
     let mut opts = bench.template(spec, text.into()).unwrap();
     opts.output = dir.path().join("live.mcap");

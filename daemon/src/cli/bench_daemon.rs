@@ -12,7 +12,7 @@ use anyhow::{Context, Result, anyhow};
 use clap::Args;
 use serde_json::json;
 
-use crate::cli::run::{BenchArgs, io_runtime};
+use crate::cli::run::{BenchArgs, CpuLatency, io_runtime};
 use crate::experiment::ExperimentSpec;
 use crate::live::{LiveConfig, LiveSubscriber, monotonic_ns};
 use crate::rt::grid::DeadlineGrid;
@@ -45,6 +45,10 @@ pub struct BenchDaemonArgs {
     /// live-state clients, which stand for other processes, stay unpinned. Default: no pinning.
     #[arg(long, value_delimiter = ',')]
     pub cpu: Vec<usize>,
+    /// CPU wake-up latency limit held during each session, in µs, or `off` (as `leg run
+    /// --cpu-latency-us`). The bare loop runs under the same limit: it applies to the machine.
+    #[arg(long, value_parser = crate::cli::run::parse_cpu_latency)]
+    pub cpu_latency_us: Option<CpuLatency>,
 }
 
 /// Bits of a CAN 2.0A data frame with `n` data bytes, without and with worst-case bit stuffing
@@ -226,6 +230,7 @@ components = [
         estimator: "ukf".into(),
         params: None,
         cpu: a.cpu.clone(),
+        cpu_latency_us: a.cpu_latency_us,
     };
     let mut opts = bench.template(spec, text)?;
     opts.output = dir.join(format!("bench-{subs}.mcap"));
@@ -256,9 +261,21 @@ components = [
         let cpus = initial_cpus.to_vec();
         std::thread::spawn(move || cpu_sampler(s, cpus))
     };
+    let poll0 = crate::rt::cpu_latency::idle_poll_time_us();
     let wall0 = std::time::Instant::now();
     let report: SessionReport = run_session(&opts, rt.handle(), &ctl)?;
     let wall = wall0.elapsed().as_secs_f64();
+    // Idle polling per CPU over the session: what a held latency limit costs the machine.
+    let idle_poll: BTreeMap<String, f64> = crate::rt::cpu_latency::idle_poll_time_us()
+        .into_iter()
+        .map(|(cpu, t1)| {
+            let t0 = poll0.iter().find(|p| p.0 == cpu).map_or(t1, |p| p.1);
+            (
+                cpu.to_string(),
+                t1.saturating_sub(t0) as f64 * 1e-6 / wall * 100.0,
+            )
+        })
+        .collect();
     cpu_stop.store(true, Ordering::Relaxed);
     let cpu_s = sampler
         .join()
@@ -321,6 +338,8 @@ components = [
             "logger": wakes("leg-logger"), "recorder": wakes("leg-recorder"), "sim": wakes("sim"),
             "bare_loop": wakes("bare-loop")},
         "rss_mib": rss_kib as f64 / 1024.0,
+        "cpu_latency_us_held": report.cpu_latency_us,
+        "idle_poll_percent_per_cpu": idle_poll,
         "can_frames_per_cycle": {"host_tx": tx_per_cycle, "drive_rx": rx_per_cycle},
         "bus_load_percent_1mbit": {"nominal": load(0), "worst_case_stuffing": load(1)},
         "recorder_dropped": report.recorder_dropped,
@@ -422,6 +441,25 @@ pub fn run(a: &BenchDaemonArgs) -> Result<()> {
             f(&c["sim"]),
             f(&c["bare_loop"]),
             f(&r["rss_mib"])
+        );
+        let held = r["cpu_latency_us_held"]
+            .as_u64()
+            .map_or("none held".to_string(), |us| format!("{us} µs held"));
+        let poll: Vec<String> = r["idle_poll_percent_per_cpu"]
+            .as_object()
+            .map(|m| {
+                m.iter()
+                    .map(|(cpu, v)| format!("CPU {cpu} {:.0} %", f(v)))
+                    .collect()
+            })
+            .unwrap_or_default();
+        println!(
+            "  CPU wake-up latency limit: {held}; idle loop polling (of wall time): {}",
+            if poll.is_empty() {
+                "not reported by this kernel".to_string()
+            } else {
+                poll.join(", ")
+            }
         );
         let wk = &r["wakeups_per_s"];
         println!(

@@ -69,6 +69,29 @@ pub struct BenchArgs {
     /// runs in-process) to these CPUs, e.g. `--cpu 0` or `--cpu 2,3`. Default: no pinning.
     #[arg(long, value_delimiter = ',')]
     pub cpu: Vec<usize>,
+    /// CPU wake-up latency limit held while a session runs, in µs, or `off`
+    /// (`/dev/cpu_dma_latency`, as cyclictest does; used when permitted). Default 0: idle CPUs poll
+    /// instead of halting, which makes every wake-up of the cycle's threads cheap, at the price of
+    /// every idle CPU spinning while the session runs.
+    #[arg(long, value_parser = parse_cpu_latency)]
+    pub cpu_latency_us: Option<CpuLatency>,
+}
+
+/// `--cpu-latency-us`: a limit in µs, or none.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct CpuLatency(pub Option<u32>);
+
+/// The limit held when `--cpu-latency-us` is not given [µs].
+pub const DEFAULT_CPU_LATENCY_US: u32 = 0;
+
+pub(crate) fn parse_cpu_latency(s: &str) -> Result<CpuLatency, String> {
+    match s {
+        "off" | "none" => Ok(CpuLatency(None)),
+        _ => s
+            .parse::<u32>()
+            .map(|v| CpuLatency(Some(v)))
+            .map_err(|_| format!("expected a latency in µs (e.g. 0) or `off`, got {s:?}")),
+    }
 }
 
 impl BenchArgs {
@@ -136,6 +159,9 @@ impl BenchArgs {
             injections: Vec::new(),
             stall_limit_ms: self.stall_limit_ms,
             rt_priority: self.rt_priority,
+            cpu_latency_us: self
+                .cpu_latency_us
+                .map_or(Some(DEFAULT_CPU_LATENCY_US), |c| c.0),
             estimator: match self.estimator.as_str() {
                 "off" | "none" => None,
                 id => Some(crate::session::EstimatorOptions {
@@ -216,6 +242,11 @@ pub fn run(a: &RunArgs) -> Result<()> {
         if !a.bench.cpu.is_empty() {
             bail!(
                 "--cpu applies to a session in this process (--sim, --drive, --board) or to legd itself; start legd with --cpu"
+            );
+        }
+        if a.bench.cpu_latency_us.is_some() {
+            bail!(
+                "--cpu-latency-us applies to a session in this process (--sim, --drive, --board) or to legd itself; start legd with --cpu-latency-us"
             );
         }
         run_via_daemon(a, &text)?
@@ -500,4 +531,21 @@ pub fn daemon(bench: &BenchArgs, socket: Option<PathBuf>, output_dir: PathBuf) -
         let _ = std::fs::remove_file(&path);
         Ok::<(), anyhow::Error>(())
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::{CpuLatency, parse_cpu_latency};
+
+    #[test]
+    fn a_cpu_latency_is_microseconds_or_off() {
+        assert_eq!(parse_cpu_latency("0"), Ok(CpuLatency(Some(0))));
+        assert_eq!(parse_cpu_latency("25"), Ok(CpuLatency(Some(25))));
+        assert_eq!(parse_cpu_latency("off"), Ok(CpuLatency(None)));
+        assert_eq!(parse_cpu_latency("none"), Ok(CpuLatency(None)));
+        for bad in ["", "-1", "1.5", "fast"] {
+            let e = parse_cpu_latency(bad).unwrap_err();
+            assert!(e.contains(&format!("{bad:?}")), "{e}");
+        }
+    }
 }

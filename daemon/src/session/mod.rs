@@ -101,6 +101,9 @@ pub struct SessionOptions {
     pub stall_limit_ms: Option<u32>,
     /// SCHED_FIFO priority to ask for on the control thread.
     pub rt_priority: i32,
+    /// CPU wake-up latency limit [µs] held for the session (`/dev/cpu_dma_latency`, see
+    /// [`crate::rt::cpu_latency`]); `None`: none asked for.
+    pub cpu_latency_us: Option<u32>,
     /// The online estimator of q1 run in the cycle (None: off).
     pub estimator: Option<EstimatorOptions>,
 }
@@ -155,8 +158,11 @@ pub struct SessionReport {
     pub drive_state: Option<State>,
     /// The simulated drive's account, if simulated.
     pub sim_drive: Option<devices::sim::SimDriveReport>,
-    /// SCHED_FIFO / mlockall warnings.
+    /// SCHED_FIFO / mlockall / CPU-latency warnings.
     pub rt_warnings: Vec<String>,
+    /// The CPU wake-up latency limit held during the session [µs] (None: none asked for, or not
+    /// permitted).
+    pub cpu_latency_us: Option<u32>,
     /// Wall time of the control loop [s].
     pub wall_s: f64,
     /// Cost of the online filter's steps on the control thread (None: no filter ran).
@@ -330,6 +336,26 @@ pub fn run_session(
     // policy (they would inherit this one).
     let _restore = crate::rt::sched::SchedGuard::save();
     let _ = crate::rt::sched::try_fifo((o.rt_priority - 30).max(1));
+    // The CPU wake-up latency limit, held until this function returns (the kernel drops it if the
+    // process dies).
+    let mut latency_warning = None;
+    let cpu_latency = o.cpu_latency_us.and_then(|us| {
+        crate::rt::cpu_latency::CpuLatencyRequest::hold(us)
+            .inspect_err(|e| {
+                tracing::warn!("{e} (idle CPUs may be slow to wake)");
+                latency_warning = Some(e.to_string());
+            })
+            .ok()
+    });
+    let cpu_latency_note = match (&cpu_latency, &latency_warning) {
+        (Some(r), _) => format!(
+            "CPU wake-up latency limit {} µs held ({})",
+            r.limit_us(),
+            crate::rt::cpu_latency::DEVICE
+        ),
+        (None, Some(w)) => format!("not held: {w}"),
+        (None, None) => "no CPU wake-up latency limit asked for".to_string(),
+    };
     // 1. Pre-flight: the experiment on the model of the rig; refused before anything moves.
     let prediction = preflight::check(&o.spec, rig)?;
     tracing::info!(
@@ -399,6 +425,7 @@ pub fn run_session(
         &format!("{} on {}", o.spec.name, o.devices.describe()),
     ));
 
+    recorder.try_record(event(now_ns(), 0.0, "cpu_latency", &cpu_latency_note));
     recorder.try_record(event(
         now_ns(),
         0.0,
@@ -695,7 +722,7 @@ pub fn run_session(
     // the drive-record queue.
     let _ = rt.block_on(bridge);
     let log = logger.join();
-    let (outcome, frames_sent, rt_warnings, filter_cost) = match joined {
+    let (outcome, frames_sent, mut rt_warnings, filter_cost) = match joined {
         Ok(Some(x)) => x,
         Ok(None) | Err(_) => {
             recorder.try_record(event(now_ns(), 0.0, "fault", "control thread panicked"));
@@ -741,6 +768,7 @@ pub fn run_session(
     };
     let messages = ended(recorder, &what)?;
     drop(devs.sim);
+    rt_warnings.extend(latency_warning);
     Ok(SessionReport {
         output: o.output.clone(),
         experiment: o.spec.name.clone(),
@@ -755,6 +783,7 @@ pub fn run_session(
         drive_state,
         sim_drive,
         rt_warnings,
+        cpu_latency_us: cpu_latency.as_ref().map(|r| r.limit_us()),
         wall_s,
         filter_cost,
         outcome,
