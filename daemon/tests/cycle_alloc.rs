@@ -2,13 +2,14 @@
 //! thread while it is inside `run_experiment`'s loop (`rt::region`), during whole sessions on the
 //! simulated bench through the real drivers — live state on, the online UKF or EKF on — and
 //! through the fault paths that can be injected: an EMCY and a closed sensor-board line in
-//! lock-step; a stall and a lost drive heartbeat in real time (each: torque zero, quick stop, fault
-//! recorded). Not covered: a CAN link that fails under the master (no injection for it).
+//! lock-step; a stall and a lost drive heartbeat in real time (each checked to end by its own fault,
+//! with the drive stopped and the fault recorded once; daemon_sessions.rs checks the torque). Not
+//! covered: a CAN link that fails under the master (no injection for it).
 
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::sync::atomic::{AtomicUsize, Ordering};
 
-use leg_daemon::cli::run::{BenchArgs, io_runtime};
+use leg_daemon::cli::run::{BenchArgs, CpuLatency, io_runtime};
 use leg_daemon::experiment::ExperimentSpec;
 use leg_daemon::session::{SessionControl, run_session};
 
@@ -80,7 +81,8 @@ components = [{{ freq_hz = 1.0, amplitude = 0.2, phase_rad = 0.0 }}]
         estimator: estimator.into(),
         params: None,
         cpu: Vec::new(),
-        cpu_latency_us: None,
+        // Not what this test is about: the machine is left to sleep when idle.
+        cpu_latency_us: Some(CpuLatency::Off),
     };
     let mut opts = bench.template(spec, text).unwrap();
     opts.output = dir.path().join(format!("{name}.mcap"));
@@ -129,14 +131,34 @@ fn the_control_cycle_allocates_nothing_in_a_session_nor_on_its_fault_path() {
     }
 
     // The fault paths, in lock-step and in real time (stream-skew compensation on).
-    for (name, mode, inject) in [
-        ("emcy", "lockstep", "emcy@1.0"),
-        ("board", "lockstep", "board-close@1.0"),
-        ("stall", "realtime", "stall@1.0:60"),
-        ("heartbeat", "realtime", "heartbeat-stop@1.0"),
+    for (name, mode, inject, codes) in [
+        ("emcy", "lockstep", "emcy@1.0", &["emcy", "drive_fault"][..]),
+        (
+            "board",
+            "lockstep",
+            "board-close@1.0",
+            &["sensor_stale"][..],
+        ),
+        ("stall", "realtime", "stall@1.0:60", &["stall"][..]),
+        (
+            "heartbeat",
+            "realtime",
+            "heartbeat-stop@1.0",
+            &["heartbeat_lost"][..],
+        ),
     ] {
         let r = session(name, mode, "ukf", &[inject]);
-        assert!(r.outcome.fault.is_some(), "{inject} must end the session");
+        let code = r.outcome.fault.map(|f| f.code());
+        assert!(
+            code.is_some_and(|c| codes.contains(&c)),
+            "{inject} must end the session with {codes:?}, got {code:?}"
+        );
+        // Through the fault path: the simulated drive was stopped (or faulted by itself).
+        let sim = r.sim_drive.as_ref().expect("simulated drive");
+        assert!(
+            sim.quick_stop_seen || sim.state == leg_drivers::cia402::State::Fault,
+            "{inject}: {sim:?}"
+        );
         let (n, sizes) = in_cycle_allocations();
         assert_eq!(
             n, 0,

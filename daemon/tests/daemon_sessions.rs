@@ -131,6 +131,24 @@ fn assert_fault_path(r: &Run, out: &Path, code: &str) {
     );
 }
 
+/// The zero set-point at the stop means something: the command of the cycle before the faulting one
+/// was not itself zero at the drive's resolution (1 ‰ of the rated torque). For faults injected at a
+/// fixed experiment time in lock-step, where that command is known to be far from a zero crossing.
+fn assert_the_stop_zeroed_a_real_set_point(out: &Path) {
+    let s = Session::load(out).expect("the recording is readable");
+    let n = s.torque.len();
+    assert!(n >= 2, "{n} torque commands");
+    let before = s.torque[n - 2].tau2_cmd_nm;
+    let resolution = leg_estimator::RigConfig::default()
+        .motor
+        .rated_knee_torque_nm()
+        * 1e-3;
+    assert!(
+        before.abs() > resolution,
+        "the cycle before the fault commanded {before} N·m, below the drive's resolution {resolution}: the zero at the stop proves nothing"
+    );
+}
+
 #[test]
 fn lockstep_session_records_every_step_and_is_identifiable() {
     let _serial = serial();
@@ -189,15 +207,18 @@ fn lockstep_session_records_every_step_and_is_identifiable() {
     let rmse = (se2 / n as f64).sqrt().to_degrees();
     assert!(rmse < 1.0, "recorded estimate vs Hall: {rmse:.3}° RMSE");
     assert!(s.faults.is_empty());
-    // The default CPU wake-up latency limit (0 µs) was held for the session when permitted (root),
-    // and the recording says which.
+    // The default CPU wake-up latency limit (0 µs) was held for the session when the device can be
+    // opened (root), and the recording says which.
     let latency = s
         .events
         .iter()
         .find(|e| e.kind == "cpu_latency")
         .expect("latency limit recorded");
-    // SAFETY: geteuid has no preconditions.
-    if unsafe { libc::geteuid() } == 0 {
+    if std::fs::File::options()
+        .write(true)
+        .open("/dev/cpu_dma_latency")
+        .is_ok()
+    {
         assert_eq!(r.report["cpu_latency_us"], 0, "{}", r.report);
         assert!(latency.detail.contains("0 µs held"), "{}", latency.detail);
     } else {
@@ -305,6 +326,7 @@ fn sensor_board_line_closed_mid_experiment() {
     let out = dir.path().join("close.mcap");
     let r = run_sim(&exp, &out, &["--inject", "board-close@1.0"]);
     assert_fault_path(&r, &out, "sensor_stale");
+    assert_the_stop_zeroed_a_real_set_point(&out);
 }
 
 #[test]
@@ -315,6 +337,7 @@ fn garbage_on_the_sensor_line() {
     let out = dir.path().join("garbage.mcap");
     let r = run_sim(&exp, &out, &["--inject", "board-garbage@1.0"]);
     assert_fault_path(&r, &out, "sensor_stale");
+    assert_the_stop_zeroed_a_real_set_point(&out);
     let s = Session::load(&out).unwrap();
     let link = s
         .events
@@ -336,6 +359,7 @@ fn drive_heartbeat_stops() {
     let out = dir.path().join("hb.mcap");
     let r = run_sim(&exp, &out, &["--inject", "heartbeat-stop@1.0"]);
     assert_fault_path(&r, &out, "heartbeat_lost");
+    assert_the_stop_zeroed_a_real_set_point(&out);
 }
 
 #[test]

@@ -162,13 +162,23 @@ fn bench_daemon_reports_timing_cpu_wakeups_and_bus_load_per_client_count() {
             assert!(r["cpu_percent"][key].is_f64(), "{key}: {r}");
             assert!(r["wakeups_per_s"][key].is_f64(), "{key}: {r}");
         }
-        // The default CPU wake-up latency limit (0 µs) was held when permitted, and what it cost is
-        // reported as the idle loop's polling share per CPU.
-        // SAFETY: geteuid has no preconditions.
-        if unsafe { libc::geteuid() } == 0 {
+        // The default CPU wake-up latency limit (0 µs) was held when the device can be opened, and
+        // the idle loop's polling share is reported for every CPU that has a polling state (whether
+        // a CPU was idle at all depends on what else the machine ran, so no share is required).
+        if std::fs::File::options()
+            .write(true)
+            .open("/dev/cpu_dma_latency")
+            .is_ok()
+        {
             assert_eq!(r["cpu_latency_us_held"], 0, "{r}");
+        } else {
+            assert!(r["cpu_latency_us_held"].is_null(), "{r}");
         }
         let poll = r["idle_poll_percent_per_cpu"].as_object().unwrap();
+        let has_poll_state =
+            std::fs::read_to_string("/sys/devices/system/cpu/cpu0/cpuidle/state0/name")
+                .is_ok_and(|n| n.trim() == "POLL");
+        assert_eq!(!poll.is_empty(), has_poll_state, "{r}");
         assert!(
             poll.values()
                 .all(|v| (0.0..=101.0).contains(&v.as_f64().unwrap())),

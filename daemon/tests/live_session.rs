@@ -4,7 +4,7 @@
 use std::sync::atomic::Ordering;
 use std::time::{Duration, Instant};
 
-use leg_daemon::cli::run::{BenchArgs, io_runtime};
+use leg_daemon::cli::run::{BenchArgs, CpuLatency, io_runtime};
 use leg_daemon::experiment::ExperimentSpec;
 use leg_daemon::live::{EventKind, EventSubscriber, ExperimentPhase, LiveConfig, LiveSubscriber};
 use leg_daemon::session::{SessionControl, run_session};
@@ -40,7 +40,8 @@ validation_s = [1.2, 2.0]
         estimator: "ukf".into(),
         params: None,
         cpu: Vec::new(),
-        cpu_latency_us: None,
+        // Not what this test is about: the machine is left to sleep when idle.
+        cpu_latency_us: Some(CpuLatency::Off),
     };
     let mut opts = bench.template(spec, text.into()).unwrap();
     opts.output = dir.path().join("live.mcap");

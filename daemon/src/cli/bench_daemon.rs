@@ -46,7 +46,8 @@ pub struct BenchDaemonArgs {
     #[arg(long, value_delimiter = ',')]
     pub cpu: Vec<usize>,
     /// CPU wake-up latency limit held during each session, in µs, or `off` (as `leg run
-    /// --cpu-latency-us`). The bare loop runs under the same limit: it applies to the machine.
+    /// --cpu-latency-us`; default 0). The benchmark holds it too while the bare loop runs: it
+    /// applies to the whole machine.
     #[arg(long, value_parser = crate::cli::run::parse_cpu_latency)]
     pub cpu_latency_us: Option<CpuLatency>,
 }
@@ -237,6 +238,11 @@ components = [
     let period_ns = u64::from(opts.rig.watchdogs.period_us) * 1000;
     bench.pin_cpus()?;
     let rt = io_runtime(80)?;
+    // The benchmark's own hold of the same limit, from before the bare loop starts until after it
+    // stops, so that the baseline runs under it throughout (the session holds its own).
+    let _limit = opts
+        .cpu_latency_us
+        .and_then(|us| crate::rt::cpu_latency::CpuLatencyRequest::hold(us).ok());
     let stop = Arc::new(AtomicBool::new(false));
     let bare = {
         let stop = stop.clone();

@@ -77,19 +77,34 @@ pub struct BenchArgs {
     pub cpu_latency_us: Option<CpuLatency>,
 }
 
-/// `--cpu-latency-us`: a limit in µs, or none.
+/// `--cpu-latency-us`: a CPU wake-up latency limit to hold for a session, or none.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub struct CpuLatency(pub Option<u32>);
+pub enum CpuLatency {
+    /// No limit is asked for.
+    Off,
+    /// A limit of this many µs.
+    Us(u32),
+}
 
-/// The limit held when `--cpu-latency-us` is not given [µs].
-pub const DEFAULT_CPU_LATENCY_US: u32 = 0;
+impl CpuLatency {
+    /// The limit to hold [µs], if any.
+    pub fn limit_us(self) -> Option<u32> {
+        match self {
+            Self::Off => None,
+            Self::Us(us) => Some(us),
+        }
+    }
+}
+
+/// The limit held when `--cpu-latency-us` is not given.
+pub const DEFAULT_CPU_LATENCY: CpuLatency = CpuLatency::Us(0);
 
 pub(crate) fn parse_cpu_latency(s: &str) -> Result<CpuLatency, String> {
     match s {
-        "off" | "none" => Ok(CpuLatency(None)),
+        "off" | "none" => Ok(CpuLatency::Off),
         _ => s
             .parse::<u32>()
-            .map(|v| CpuLatency(Some(v)))
+            .map(CpuLatency::Us)
             .map_err(|_| format!("expected a latency in µs (e.g. 0) or `off`, got {s:?}")),
     }
 }
@@ -161,7 +176,8 @@ impl BenchArgs {
             rt_priority: self.rt_priority,
             cpu_latency_us: self
                 .cpu_latency_us
-                .map_or(Some(DEFAULT_CPU_LATENCY_US), |c| c.0),
+                .unwrap_or(DEFAULT_CPU_LATENCY)
+                .limit_us(),
             estimator: match self.estimator.as_str() {
                 "off" | "none" => None,
                 id => Some(crate::session::EstimatorOptions {
@@ -539,10 +555,12 @@ mod tests {
 
     #[test]
     fn a_cpu_latency_is_microseconds_or_off() {
-        assert_eq!(parse_cpu_latency("0"), Ok(CpuLatency(Some(0))));
-        assert_eq!(parse_cpu_latency("25"), Ok(CpuLatency(Some(25))));
-        assert_eq!(parse_cpu_latency("off"), Ok(CpuLatency(None)));
-        assert_eq!(parse_cpu_latency("none"), Ok(CpuLatency(None)));
+        assert_eq!(parse_cpu_latency("0"), Ok(CpuLatency::Us(0)));
+        assert_eq!(parse_cpu_latency("25"), Ok(CpuLatency::Us(25)));
+        assert_eq!(parse_cpu_latency("off"), Ok(CpuLatency::Off));
+        assert_eq!(parse_cpu_latency("none"), Ok(CpuLatency::Off));
+        assert_eq!(CpuLatency::Off.limit_us(), None);
+        assert_eq!(CpuLatency::Us(7).limit_us(), Some(7));
         for bad in ["", "-1", "1.5", "fast"] {
             let e = parse_cpu_latency(bad).unwrap_err();
             assert!(e.contains(&format!("{bad:?}")), "{e}");

@@ -133,17 +133,17 @@ pub fn open_requests_of_this_process() -> usize {
 mod tests {
     use super::*;
 
-    fn is_root() -> bool {
-        // SAFETY: geteuid has no preconditions.
-        unsafe { libc::geteuid() == 0 }
+    /// Whether this process may open the device for writing, probed without this module.
+    fn device_writable() -> bool {
+        File::options().write(true).open(DEVICE).is_ok()
     }
 
     #[test]
     fn a_held_limit_is_in_force_and_dropping_it_closes_the_device() {
-        if !is_root() {
-            // Only root may open the device: the request must fail with a reason, not silently.
+        if !device_writable() {
+            // Not permitted (only root may open it) or no such device: the request fails with a
+            // reason naming the device, never silently.
             let e = CpuLatencyRequest::hold(0).unwrap_err();
-            assert_eq!(e.source.kind(), std::io::ErrorKind::PermissionDenied);
             assert!(e.to_string().contains(DEVICE), "{e}");
             return;
         }

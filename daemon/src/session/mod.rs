@@ -336,8 +336,18 @@ pub fn run_session(
     // policy (they would inherit this one).
     let _restore = crate::rt::sched::SchedGuard::save();
     let _ = crate::rt::sched::try_fifo((o.rt_priority - 30).max(1));
-    // The CPU wake-up latency limit, held until this function returns (the kernel drops it if the
-    // process dies).
+    // 1. Pre-flight: the experiment on the model of the rig; refused before anything moves.
+    let prediction = preflight::check(&o.spec, rig)?;
+    tracing::info!(
+        "pre-flight: peak torque {:.3} N·m, knee {:.3}…{:.3} rad, knee speed {:.2} rad/s",
+        prediction.max_torque_nm,
+        prediction.knee_range_rad[0],
+        prediction.knee_range_rad[1],
+        prediction.max_knee_speed_rad_s
+    );
+
+    // The CPU wake-up latency limit, held from here until this function returns (the kernel drops
+    // it if the process dies).
     let mut latency_warning = None;
     let cpu_latency = o.cpu_latency_us.and_then(|us| {
         crate::rt::cpu_latency::CpuLatencyRequest::hold(us)
@@ -356,16 +366,6 @@ pub fn run_session(
         (None, Some(w)) => format!("not held: {w}"),
         (None, None) => "no CPU wake-up latency limit asked for".to_string(),
     };
-    // 1. Pre-flight: the experiment on the model of the rig; refused before anything moves.
-    let prediction = preflight::check(&o.spec, rig)?;
-    tracing::info!(
-        "pre-flight: peak torque {:.3} N·m, knee {:.3}…{:.3} rad, knee speed {:.2} rad/s",
-        prediction.max_torque_nm,
-        prediction.knee_range_rad[0],
-        prediction.knee_range_rad[1],
-        prediction.max_knee_speed_rad_s
-    );
-
     // 2. Devices, through the real driver stack.
     let clock = MonoClock::new();
     let cells = Arc::new(DriveCells::default());
