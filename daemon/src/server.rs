@@ -86,6 +86,7 @@ pub fn report_json(r: &SessionReport) -> Value {
         })),
         "rt_warnings": r.rt_warnings,
         "cpu_latency_us": r.cpu_latency_us,
+        "cpus": r.cpus,
         "filter_cost_us": r.filter_cost.as_ref().map(DurationHistogram::summary_us),
         "wall_s": r.wall_s,
         "summary": r.summary(),

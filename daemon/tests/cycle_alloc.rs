@@ -80,7 +80,7 @@ components = [{{ freq_hz = 1.0, amplitude = 0.2, phase_rad = 0.0 }}]
         rt_priority: 80,
         estimator: estimator.into(),
         params: None,
-        cpu: Vec::new(),
+        cpu: None,
         // Not what this test is about: the machine is left to sleep when idle.
         cpu_latency_us: Some(CpuLatency::Off),
     };

@@ -225,6 +225,14 @@ fn lockstep_session_records_every_step_and_is_identifiable() {
         assert!(r.report["cpu_latency_us"].is_null(), "{}", r.report);
         assert!(latency.detail.starts_with("not held"), "{}", latency.detail);
     }
+    // By default every thread of the session shares the one CPU the process started on.
+    assert_eq!(
+        r.report["cpus"].as_array().map(Vec::len),
+        Some(1),
+        "{}",
+        r.report
+    );
+    assert!(s.events.iter().any(|e| e.kind == "cpus"));
     // The torque sent follows the experiment (ramped multisine, within the clamp).
     let peak = s
         .torque

@@ -39,7 +39,7 @@ validation_s = [1.2, 2.0]
         rt_priority: 80,
         estimator: "ukf".into(),
         params: None,
-        cpu: Vec::new(),
+        cpu: None,
         // Not what this test is about: the machine is left to sleep when idle.
         cpu_latency_us: Some(CpuLatency::Off),
     };

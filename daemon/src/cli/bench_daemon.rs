@@ -41,10 +41,11 @@ pub struct BenchDaemonArgs {
     /// virtual CAN bus).
     #[arg(long, default_value = "sim")]
     pub drive: String,
-    /// Pin the daemon, the simulated bench and the bare loop to these CPUs (as `leg run --cpu`); the
-    /// live-state clients, which stand for other processes, stay unpinned. Default: no pinning.
-    #[arg(long, value_delimiter = ',')]
-    pub cpu: Vec<usize>,
+    /// Pin the daemon, the simulated bench and the bare loop to these CPUs, `auto` (the default: the
+    /// CPU the benchmark starts on) or `all` (no pinning), as `leg run --cpu`; the live-state
+    /// clients, which stand for other processes, keep the CPUs the benchmark started with.
+    #[arg(long, value_parser = crate::cli::run::parse_cpu_pin)]
+    pub cpu: Option<crate::cli::run::CpuPin>,
     /// CPU wake-up latency limit held during each session, in µs, or `off` (as `leg run
     /// --cpu-latency-us`; default 0). The benchmark holds it too while the bare loop runs: it
     /// applies to the whole machine.
@@ -237,6 +238,8 @@ components = [
     opts.output = dir.join(format!("bench-{subs}.mcap"));
     let period_ns = u64::from(opts.rig.watchdogs.period_us) * 1000;
     bench.pin_cpus()?;
+    let pinned = crate::rt::sched::current_cpus();
+    let pinned = (pinned != initial_cpus).then_some(pinned);
     let rt = io_runtime(80)?;
     // The benchmark's own hold of the same limit, from before the bare loop starts until after it
     // stops, so that the baseline runs under it throughout (the session holds its own).
@@ -325,7 +328,7 @@ components = [
     Ok(json!({
         "subscribers": subs,
         "drive": a.drive,
-        "cpus": a.cpu,
+        "cpus": pinned,
         "seconds": wall,
         "cycles": o.cycles,
         "fault": o.fault.map(|f| f.to_string()),

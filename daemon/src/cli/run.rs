@@ -66,15 +66,43 @@ pub struct BenchArgs {
     #[arg(long)]
     pub params: Option<PathBuf>,
     /// Pin the daemon's threads (control, I/O, logger, recorder, and the simulated bench when it
-    /// runs in-process) to these CPUs, e.g. `--cpu 0` or `--cpu 2,3`. Default: no pinning.
-    #[arg(long, value_delimiter = ',')]
-    pub cpu: Vec<usize>,
+    /// runs in-process) to these CPUs, e.g. `--cpu 0` or `--cpu 2,3`; `auto` (the default): to the
+    /// one CPU the process starts on; `all`: no pinning.
+    #[arg(long, value_parser = parse_cpu_pin)]
+    pub cpu: Option<CpuPin>,
     /// CPU wake-up latency limit held while a session runs, in µs, or `off`
     /// (`/dev/cpu_dma_latency`, as cyclictest does; used when permitted). Default 0: idle CPUs poll
     /// instead of halting, which makes every wake-up of the cycle's threads cheap, at the price of
     /// every idle CPU spinning while the session runs.
     #[arg(long, value_parser = parse_cpu_latency)]
     pub cpu_latency_us: Option<CpuLatency>,
+}
+
+/// `--cpu`: which CPUs the daemon's threads may use.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum CpuPin {
+    /// The one CPU the process runs on when it pins itself (the default).
+    Auto,
+    /// No pinning.
+    All,
+    /// These CPUs.
+    List(Vec<usize>),
+}
+
+/// Parse `--cpu`: `auto`, `all`, or a comma-separated list of CPU numbers.
+pub(crate) fn parse_cpu_pin(s: &str) -> Result<CpuPin, String> {
+    match s {
+        "auto" => Ok(CpuPin::Auto),
+        "all" => Ok(CpuPin::All),
+        _ => s
+            .split(',')
+            .map(|c| c.trim().parse::<usize>())
+            .collect::<Result<Vec<_>, _>>()
+            .map(CpuPin::List)
+            .map_err(|_| {
+                format!("expected CPU numbers (e.g. 0 or 2,3), `auto` or `all`, got {s:?}")
+            }),
+    }
 }
 
 /// `--cpu-latency-us`: a CPU wake-up latency limit to hold for a session, or none.
@@ -113,11 +141,13 @@ impl BenchArgs {
     /// Apply `--cpu` to the calling thread, before it starts the runtime and the session threads,
     /// which inherit it. Without `--cpu` nothing changes.
     pub fn pin_cpus(&self) -> Result<()> {
-        if self.cpu.is_empty() {
-            return Ok(());
-        }
-        crate::rt::sched::pin_to_cpus(&self.cpu)
-            .with_context(|| format!("pinning the daemon to CPU(s) {:?} (--cpu)", self.cpu))
+        let cpus = match self.cpu.as_ref().unwrap_or(&CpuPin::Auto) {
+            CpuPin::All => return Ok(()),
+            CpuPin::Auto => vec![crate::rt::sched::current_cpu()?],
+            CpuPin::List(l) => l.clone(),
+        };
+        crate::rt::sched::pin_to_cpus(&cpus)
+            .with_context(|| format!("pinning the daemon to CPU(s) {cpus:?} (--cpu)"))
     }
 
     /// Whether any device option asks for an in-process session.
@@ -255,7 +285,7 @@ pub fn run(a: &RunArgs) -> Result<()> {
         if !a.inject.is_empty() {
             bail!("--inject needs the in-process simulated bench (--sim)");
         }
-        if !a.bench.cpu.is_empty() {
+        if a.bench.cpu.is_some() {
             bail!(
                 "--cpu applies to a session in this process (--sim, --drive, --board) or to legd itself; start legd with --cpu"
             );
@@ -551,7 +581,19 @@ pub fn daemon(bench: &BenchArgs, socket: Option<PathBuf>, output_dir: PathBuf) -
 
 #[cfg(test)]
 mod tests {
-    use super::{CpuLatency, parse_cpu_latency};
+    use super::{CpuLatency, CpuPin, parse_cpu_latency, parse_cpu_pin};
+
+    #[test]
+    fn a_cpu_choice_is_auto_all_or_a_list() {
+        assert_eq!(parse_cpu_pin("auto"), Ok(CpuPin::Auto));
+        assert_eq!(parse_cpu_pin("all"), Ok(CpuPin::All));
+        assert_eq!(parse_cpu_pin("0"), Ok(CpuPin::List(vec![0])));
+        assert_eq!(parse_cpu_pin("2,3"), Ok(CpuPin::List(vec![2, 3])));
+        for bad in ["", "x", "1,", "-1", "0;1"] {
+            let e = parse_cpu_pin(bad).unwrap_err();
+            assert!(e.contains(&format!("{bad:?}")), "{e}");
+        }
+    }
 
     #[test]
     fn a_cpu_latency_is_microseconds_or_off() {

@@ -119,6 +119,13 @@ pub fn pin_to_cpus(cpus: &[usize]) -> std::io::Result<()> {
     }
 }
 
+/// The CPU the calling thread is running on now (`sched_getcpu`).
+pub fn current_cpu() -> std::io::Result<usize> {
+    // SAFETY: sched_getcpu has no preconditions.
+    let c = unsafe { libc::sched_getcpu() };
+    usize::try_from(c).map_err(|_| std::io::Error::last_os_error())
+}
+
 /// The CPUs the calling thread may run on.
 pub fn current_cpus() -> Vec<usize> {
     // SAFETY: cpu_set_t is plain data; all-zero is the empty set.
@@ -187,6 +194,11 @@ mod tests {
             let target = *before.last().unwrap_or(&0);
             pin_to_cpus(&[target]).unwrap();
             assert_eq!(current_cpus(), vec![target]);
+            assert_eq!(
+                current_cpu().unwrap(),
+                target,
+                "runs on the CPU it is pinned to"
+            );
             let inherited = std::thread::spawn(current_cpus).join().unwrap();
             assert_eq!(
                 inherited,

@@ -163,6 +163,8 @@ pub struct SessionReport {
     /// The CPU wake-up latency limit held during the session [µs] (None: none asked for, or not
     /// permitted).
     pub cpu_latency_us: Option<u32>,
+    /// The CPUs the session's threads could run on (`--cpu`).
+    pub cpus: Vec<usize>,
     /// Wall time of the control loop [s].
     pub wall_s: f64,
     /// Cost of the online filter's steps on the control thread (None: no filter ran).
@@ -426,6 +428,15 @@ pub fn run_session(
     ));
 
     recorder.try_record(event(now_ns(), 0.0, "cpu_latency", &cpu_latency_note));
+    recorder.try_record(event(
+        now_ns(),
+        0.0,
+        "cpus",
+        &format!(
+            "session threads on CPU(s) {:?}",
+            crate::rt::sched::current_cpus()
+        ),
+    ));
     recorder.try_record(event(
         now_ns(),
         0.0,
@@ -784,6 +795,7 @@ pub fn run_session(
         sim_drive,
         rt_warnings,
         cpu_latency_us: cpu_latency.as_ref().map(|r| r.limit_us()),
+        cpus: crate::rt::sched::current_cpus(),
         wall_s,
         filter_cost,
         outcome,
