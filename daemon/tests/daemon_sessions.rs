@@ -225,14 +225,23 @@ fn lockstep_session_records_every_step_and_is_identifiable() {
         assert!(r.report["cpu_latency_us"].is_null(), "{}", r.report);
         assert!(latency.detail.starts_with("not held"), "{}", latency.detail);
     }
-    // By default every thread of the session shares the one CPU the process started on.
-    assert_eq!(
-        r.report["cpus"].as_array().map(Vec::len),
-        Some(1),
-        "{}",
-        r.report
+    // By default every thread of the session shares one of the CPUs the process was allowed.
+    let allowed = leg_daemon::rt::sched::current_cpus();
+    let cpus: Vec<usize> = serde_json::from_value(r.report["cpus"].clone()).unwrap();
+    assert!(
+        cpus.len() == 1 && allowed.contains(&cpus[0]),
+        "session on {cpus:?}, test allowed {allowed:?}"
     );
-    assert!(s.events.iter().any(|e| e.kind == "cpus"));
+    let noted = s
+        .events
+        .iter()
+        .find(|e| e.kind == "cpus")
+        .expect("CPUs recorded");
+    assert!(
+        noted.detail.contains(&format!("{cpus:?}")),
+        "{}",
+        noted.detail
+    );
     // The torque sent follows the experiment (ramped multisine, within the clamp).
     let peak = s
         .torque

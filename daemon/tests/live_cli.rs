@@ -154,6 +154,9 @@ fn bench_daemon_reports_timing_cpu_wakeups_and_bus_load_per_client_count() {
     assert_eq!(reports.len(), 2);
     for (r, n) in reports.iter().zip([0u64, 2]) {
         assert_eq!(r["subscribers"], n);
+        // The default `--cpu auto`: the benchmark's daemon side is on one CPU.
+        assert_eq!(r["pinned"], true, "{r}");
+        assert_eq!(r["cpus"].as_array().map(Vec::len), Some(1), "{r}");
         let cycles = r["cycles"].as_u64().unwrap();
         assert!(cycles > 0, "{r}");
         // The bare loop ran beside the session and was measured.

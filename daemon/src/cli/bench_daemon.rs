@@ -237,9 +237,8 @@ components = [
     let mut opts = bench.template(spec, text)?;
     opts.output = dir.join(format!("bench-{subs}.mcap"));
     let period_ns = u64::from(opts.rig.watchdogs.period_us) * 1000;
-    bench.pin_cpus()?;
-    let pinned = crate::rt::sched::current_cpus();
-    let pinned = (pinned != initial_cpus).then_some(pinned);
+    let pinned = bench.pin_cpus()?;
+    let cpus = crate::rt::sched::current_cpus();
     let rt = io_runtime(80)?;
     // The benchmark's own hold of the same limit, from before the bare loop starts until after it
     // stops, so that the baseline runs under it throughout (the session holds its own).
@@ -328,7 +327,8 @@ components = [
     Ok(json!({
         "subscribers": subs,
         "drive": a.drive,
-        "cpus": pinned,
+        "pinned": pinned,
+        "cpus": cpus,
         "seconds": wall,
         "cycles": o.cycles,
         "fault": o.fault.map(|f| f.to_string()),
@@ -381,9 +381,10 @@ pub fn run(a: &BenchDaemonArgs) -> Result<()> {
     }
     let f = |v: &serde_json::Value| v.as_f64().unwrap_or(f64::NAN);
     for r in &all {
-        let cpus = match r["cpus"].as_array() {
-            Some(c) if !c.is_empty() => format!("pinned to CPU {}", r["cpus"]),
-            _ => "unpinned".to_string(),
+        let cpus = if r["pinned"].as_bool() == Some(true) {
+            format!("pinned to CPU {}", r["cpus"])
+        } else {
+            format!("unpinned, on CPUs {}", r["cpus"])
         };
         println!(
             "== {} subscriber(s), {:.1} s, {} cycles (drive {}, {cpus}){}",

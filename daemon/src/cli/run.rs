@@ -138,16 +138,28 @@ pub(crate) fn parse_cpu_latency(s: &str) -> Result<CpuLatency, String> {
 }
 
 impl BenchArgs {
-    /// Apply `--cpu` to the calling thread, before it starts the runtime and the session threads,
-    /// which inherit it. Without `--cpu` nothing changes.
-    pub fn pin_cpus(&self) -> Result<()> {
-        let cpus = match self.cpu.as_ref().unwrap_or(&CpuPin::Auto) {
-            CpuPin::All => return Ok(()),
-            CpuPin::Auto => vec![crate::rt::sched::current_cpu()?],
-            CpuPin::List(l) => l.clone(),
-        };
-        crate::rt::sched::pin_to_cpus(&cpus)
-            .with_context(|| format!("pinning the daemon to CPU(s) {cpus:?} (--cpu)"))
+    /// Apply `--cpu` to the calling thread. Call it before the runtime and the session threads are
+    /// started: they inherit it, and `sched_setaffinity` changes only the calling thread. Without
+    /// `--cpu` (`auto`) the process goes onto the CPU it is running on; if that cannot be done it
+    /// stays unpinned with a warning, as for SCHED_FIFO. CPUs named explicitly that cannot be used
+    /// are an error. Returns whether the process is pinned.
+    pub fn pin_cpus(&self) -> Result<bool> {
+        match self.cpu.as_ref().unwrap_or(&CpuPin::Auto) {
+            CpuPin::All => Ok(false),
+            CpuPin::Auto => {
+                let pinned = crate::rt::sched::current_cpu()
+                    .and_then(|c| crate::rt::sched::pin_to_cpus(&[c]).map(|()| c));
+                if let Err(e) = &pinned {
+                    tracing::warn!(
+                        "--cpu auto: could not pin to the current CPU ({e}); running unpinned"
+                    );
+                }
+                Ok(pinned.is_ok())
+            }
+            CpuPin::List(cpus) => crate::rt::sched::pin_to_cpus(cpus)
+                .map(|()| true)
+                .with_context(|| format!("pinning the daemon to CPU(s) {cpus:?} (--cpu)")),
+        }
     }
 
     /// Whether any device option asks for an in-process session.
