@@ -119,11 +119,7 @@ fn assert_fault_path(r: &Run, out: &Path, code: &str) {
     // Torque zero from the faulting cycle on: the last command is the fault cycle's.
     let last = s.torque.last().expect("torque commands recorded");
     assert_eq!(last.tau2_cmd_nm, 0.0, "the faulting cycle commands zero");
-    let stop = s
-        .events
-        .iter()
-        .find(|e| e.kind == "stop")
-        .expect("stop event");
+    let stop = s.event("stop").expect("stop event");
     assert!(
         stop.detail.starts_with(code),
         "stop event {:?}",
@@ -209,11 +205,7 @@ fn lockstep_session_records_every_step_and_is_identifiable() {
     assert!(s.faults.is_empty());
     // The default CPU wake-up latency limit (0 µs) was held for the session when the device can be
     // opened (root), and the recording says which.
-    let latency = s
-        .events
-        .iter()
-        .find(|e| e.kind == "cpu_latency")
-        .expect("latency limit recorded");
+    let latency = s.event("cpu_latency").expect("latency limit recorded");
     if std::fs::File::options()
         .write(true)
         .open("/dev/cpu_dma_latency")
@@ -232,11 +224,7 @@ fn lockstep_session_records_every_step_and_is_identifiable() {
         cpus.len() == 1 && allowed.contains(&cpus[0]),
         "session on {cpus:?}, test allowed {allowed:?}"
     );
-    let noted = s
-        .events
-        .iter()
-        .find(|e| e.kind == "cpus")
-        .expect("CPUs recorded");
+    let noted = s.event("cpus").expect("CPUs recorded");
     assert!(
         noted.detail.contains(&format!("{cpus:?}")),
         "{}",
@@ -356,11 +344,7 @@ fn garbage_on_the_sensor_line() {
     assert_fault_path(&r, &out, "sensor_stale");
     assert_the_stop_zeroed_a_real_set_point(&out);
     let s = Session::load(&out).unwrap();
-    let link = s
-        .events
-        .iter()
-        .find(|e| e.kind == "sensor_link")
-        .expect("link statistics recorded");
+    let link = s.event("sensor_link").expect("link statistics recorded");
     assert!(
         !link.detail.contains("discarded_bytes: 0,"),
         "garbage must be seen and discarded: {}",

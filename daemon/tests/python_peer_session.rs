@@ -112,11 +112,7 @@ components = [{ freq_hz = 0.7, amplitude = 0.05, phase_rad = 0.0 }]
         "{} feedback sets from the peer",
         s.drive.len()
     );
-    let startup = s
-        .events
-        .iter()
-        .find(|e| e.kind == "drive_startup")
-        .expect("start-up recorded");
+    let startup = s.event("drive_startup").expect("start-up recorded");
     assert!(
         startup.detail.contains("not supported by the drive"),
         "{}",

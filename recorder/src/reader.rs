@@ -159,6 +159,11 @@ impl Session {
             })
     }
 
+    /// The first experiment event of this kind (`start`, `stop`, `cpu_latency`, …), if any.
+    pub fn event(&self, kind: &str) -> Option<&pb::ExperimentEvent> {
+        self.events.iter().find(|e| e.kind == kind)
+    }
+
     /// Messages the recorder reported as dropped: from the `recorder` metadata of a clean finish,
     /// otherwise the last `/recorder/stats` message; `None` if neither exists.
     pub fn recorder_dropped(&self) -> Option<u64> {
