@@ -14,7 +14,7 @@
 //! daemon cannot leave the machine spinning.
 
 use std::fs::File;
-use std::io::{Read, Write};
+use std::io::Write;
 use std::path::Path;
 
 /// The kernel's CPU-latency QoS device.
@@ -75,12 +75,57 @@ impl CpuLatencyRequest {
     }
 }
 
-/// The limit in force on the machine now (the smallest of all held requests) [µs], read from
-/// [`DEVICE`].
-pub fn current_limit_us() -> std::io::Result<i32> {
-    let mut b = [0u8; 4];
-    File::open(DEVICE)?.read_exact(&mut b)?;
-    Ok(i32::from_ne_bytes(b))
+/// What became of a session's limit: not asked for, held, or refused by the kernel.
+#[derive(Debug)]
+pub enum SessionLatency {
+    /// No limit was asked for.
+    NotAsked,
+    /// The limit is held until this value is dropped.
+    Held(CpuLatencyRequest),
+    /// The limit could not be held (the error, for the session's warnings).
+    Refused(String),
+}
+
+impl SessionLatency {
+    /// Hold `limit_us` if given; a refusal is logged and kept, never an error.
+    pub fn hold(limit_us: Option<u32>) -> Self {
+        match limit_us.map(CpuLatencyRequest::hold) {
+            None => Self::NotAsked,
+            Some(Ok(r)) => Self::Held(r),
+            Some(Err(e)) => {
+                tracing::warn!("{e} (idle CPUs may be slow to wake)");
+                Self::Refused(e.to_string())
+            }
+        }
+    }
+
+    /// The limit held [µs], if any.
+    pub fn limit_us(&self) -> Option<u32> {
+        match self {
+            Self::Held(r) => Some(r.limit_us()),
+            _ => None,
+        }
+    }
+
+    /// Why the limit asked for is not held, if it is not.
+    pub fn warning(&self) -> Option<&str> {
+        match self {
+            Self::Refused(w) => Some(w),
+            _ => None,
+        }
+    }
+
+    /// One line for the recording.
+    pub fn note(&self) -> String {
+        match self {
+            Self::NotAsked => "no CPU wake-up latency limit asked for".to_string(),
+            Self::Held(r) => format!(
+                "CPU wake-up latency limit {} µs held ({DEVICE})",
+                r.limit_us()
+            ),
+            Self::Refused(w) => format!("not held: {w}"),
+        }
+    }
 }
 
 /// CPU time spent polling in the idle loop so far, per CPU [µs] (cpuidle state `POLL`; CPUs without
@@ -115,23 +160,27 @@ pub fn idle_poll_time_us() -> Vec<(usize, u64)> {
     out
 }
 
-/// The process's open files that are [`DEVICE`] (for tests of the release).
-pub fn open_requests_of_this_process() -> usize {
-    let Ok(dir) = std::fs::read_dir("/proc/self/fd") else {
-        return 0;
-    };
-    dir.flatten()
-        .filter(|e| {
-            std::fs::read_link(e.path())
-                .map(|t| t == Path::new(DEVICE))
-                .unwrap_or(false)
-        })
-        .count()
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
+    use std::io::Read;
+
+    /// The limit in force on the machine now (the smallest of all held requests) [µs].
+    fn current_limit_us() -> std::io::Result<i32> {
+        let mut b = [0u8; 4];
+        File::open(DEVICE)?.read_exact(&mut b)?;
+        Ok(i32::from_ne_bytes(b))
+    }
+
+    /// This process's open files that are [`DEVICE`].
+    fn open_requests_of_this_process() -> usize {
+        let Ok(dir) = std::fs::read_dir("/proc/self/fd") else {
+            return 0;
+        };
+        dir.flatten()
+            .filter(|e| std::fs::read_link(e.path()).is_ok_and(|t| t == Path::new(DEVICE)))
+            .count()
+    }
 
     /// Whether this process may open the device for writing, probed without this module.
     fn device_writable() -> bool {

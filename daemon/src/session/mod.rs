@@ -350,24 +350,8 @@ pub fn run_session(
 
     // The CPU wake-up latency limit, held from here until this function returns (the kernel drops
     // it if the process dies).
-    let mut latency_warning = None;
-    let cpu_latency = o.cpu_latency_us.and_then(|us| {
-        crate::rt::cpu_latency::CpuLatencyRequest::hold(us)
-            .inspect_err(|e| {
-                tracing::warn!("{e} (idle CPUs may be slow to wake)");
-                latency_warning = Some(e.to_string());
-            })
-            .ok()
-    });
-    let cpu_latency_note = match (&cpu_latency, &latency_warning) {
-        (Some(r), _) => format!(
-            "CPU wake-up latency limit {} µs held ({})",
-            r.limit_us(),
-            crate::rt::cpu_latency::DEVICE
-        ),
-        (None, Some(w)) => format!("not held: {w}"),
-        (None, None) => "no CPU wake-up latency limit asked for".to_string(),
-    };
+    let cpu_latency = crate::rt::cpu_latency::SessionLatency::hold(o.cpu_latency_us);
+    let cpus = crate::rt::sched::current_cpus();
     // 2. Devices, through the real driver stack.
     let clock = MonoClock::new();
     let cells = Arc::new(DriveCells::default());
@@ -427,15 +411,12 @@ pub fn run_session(
         &format!("{} on {}", o.spec.name, o.devices.describe()),
     ));
 
-    recorder.try_record(event(now_ns(), 0.0, "cpu_latency", &cpu_latency_note));
+    recorder.try_record(event(now_ns(), 0.0, "cpu_latency", &cpu_latency.note()));
     recorder.try_record(event(
         now_ns(),
         0.0,
         "cpus",
-        &format!(
-            "session threads on CPU(s) {:?}",
-            crate::rt::sched::current_cpus()
-        ),
+        &format!("session threads on CPU(s) {cpus:?}"),
     ));
     recorder.try_record(event(
         now_ns(),
@@ -779,7 +760,7 @@ pub fn run_session(
     };
     let messages = ended(recorder, &what)?;
     drop(devs.sim);
-    rt_warnings.extend(latency_warning);
+    rt_warnings.extend(cpu_latency.warning().map(str::to_string));
     Ok(SessionReport {
         output: o.output.clone(),
         experiment: o.spec.name.clone(),
@@ -794,8 +775,8 @@ pub fn run_session(
         drive_state,
         sim_drive,
         rt_warnings,
-        cpu_latency_us: cpu_latency.as_ref().map(|r| r.limit_us()),
-        cpus: crate::rt::sched::current_cpus(),
+        cpu_latency_us: cpu_latency.limit_us(),
+        cpus,
         wall_s,
         filter_cost,
         outcome,
