@@ -1,5 +1,5 @@
 //! Pseudo-terminal pairs, used to put mocked serial devices (sensor board, SLCAN adapter) behind a real
-//! tty so that the tokio-serial code paths are exercised.
+//! tty so that the serial-port code paths are exercised.
 
 use std::os::fd::OwnedFd;
 use std::path::PathBuf;

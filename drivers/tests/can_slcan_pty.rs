@@ -89,7 +89,7 @@ async fn acknowledging_adapter_on_a_tty() {
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn master_brings_up_the_mock_drive_through_tokio_serial() {
+async fn master_brings_up_the_mock_drive_through_the_serial_port_path() {
     let pty = open_raw_pty().unwrap();
     let rig = RigConfig::default();
     let node = NodeId::new(4).unwrap();

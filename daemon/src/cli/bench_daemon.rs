@@ -51,6 +51,33 @@ pub struct BenchDaemonArgs {
     /// applies to the whole machine.
     #[arg(long, value_parser = crate::cli::run::parse_cpu_latency)]
     pub cpu_latency_us: Option<CpuLatency>,
+    /// Where the live-state clients run: `all` (the CPUs the benchmark started with, the daemon's
+    /// included) or `others` (those minus the daemon's, as on a lab PC whose daemon core is
+    /// isolated; `all` if that leaves none).
+    #[arg(long, value_enum, default_value_t = ClientCpus::All)]
+    pub client_cpus: ClientCpus,
+}
+
+/// Where `leg bench-daemon` runs its live-state clients.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum ClientCpus {
+    /// The CPUs the benchmark started with, the daemon's included.
+    All,
+    /// The CPUs the benchmark started with, minus the daemon's.
+    Others,
+}
+
+/// The clients' CPUs: `initial`, without `daemon`'s when `which` is `Others` and some are left.
+pub fn client_cpu_set(which: ClientCpus, initial: &[usize], daemon: &[usize]) -> Vec<usize> {
+    let others: Vec<usize> = initial
+        .iter()
+        .copied()
+        .filter(|c| !daemon.contains(c))
+        .collect();
+    match which {
+        ClientCpus::Others if !others.is_empty() => others,
+        _ => initial.to_vec(),
+    }
 }
 
 /// Bits of a CAN 2.0A data frame with `n` data bytes, without and with worst-case bit stuffing
@@ -239,6 +266,7 @@ components = [
     let period_ns = u64::from(opts.rig.watchdogs.period_us) * 1000;
     let pinned = bench.pin_cpus()?;
     let cpus = crate::rt::sched::current_cpus();
+    let client_cpus = client_cpu_set(a.client_cpus, initial_cpus, &cpus);
     let rt = io_runtime(80)?;
     // The benchmark's own hold of the same limit, from before the bare loop starts until after it
     // stops, so that the baseline runs under it throughout (the session holds its own).
@@ -258,7 +286,7 @@ components = [
         .map(|_| {
             let (c, s) = (live_cfg.clone(), stop.clone());
             std::thread::Builder::new().name("live-sub".into()).spawn({
-                let cpus = initial_cpus.to_vec();
+                let cpus = client_cpus.clone();
                 move || subscriber(c, s, cpus)
             })
         })
@@ -329,6 +357,7 @@ components = [
         "drive": a.drive,
         "pinned": pinned,
         "cpus": cpus,
+        "client_cpus": client_cpus,
         "seconds": wall,
         "cycles": o.cycles,
         "fault": o.fault.map(|f| f.to_string()),
@@ -381,11 +410,14 @@ pub fn run(a: &BenchDaemonArgs) -> Result<()> {
     }
     let f = |v: &serde_json::Value| v.as_f64().unwrap_or(f64::NAN);
     for r in &all {
-        let cpus = if r["pinned"].as_bool() == Some(true) {
+        let mut cpus = if r["pinned"].as_bool() == Some(true) {
             format!("pinned to CPU {}", r["cpus"])
         } else {
             format!("unpinned, on CPUs {}", r["cpus"])
         };
+        if r["subscribers"].as_u64().unwrap_or(0) > 0 {
+            cpus.push_str(&format!("; clients on CPUs {}", r["client_cpus"]));
+        }
         println!(
             "== {} subscriber(s), {:.1} s, {} cycles (drive {}, {cpus}){}",
             r["subscribers"],
@@ -496,7 +528,23 @@ pub fn run(a: &BenchDaemonArgs) -> Result<()> {
 
 #[cfg(test)]
 mod tests {
-    use super::can_frame_bits;
+    use super::{ClientCpus, can_frame_bits, client_cpu_set};
+
+    #[test]
+    fn clients_leave_the_daemons_cpu_only_when_asked_and_possible() {
+        assert_eq!(client_cpu_set(ClientCpus::All, &[0, 1], &[1]), vec![0, 1]);
+        assert_eq!(client_cpu_set(ClientCpus::Others, &[0, 1], &[1]), vec![0]);
+        assert_eq!(
+            client_cpu_set(ClientCpus::Others, &[0, 1, 2, 3], &[0, 2]),
+            vec![1, 3]
+        );
+        // Nothing left (one CPU, or the daemon unpinned on all of them): all.
+        assert_eq!(client_cpu_set(ClientCpus::Others, &[0], &[0]), vec![0]);
+        assert_eq!(
+            client_cpu_set(ClientCpus::Others, &[0, 1], &[0, 1]),
+            vec![0, 1]
+        );
+    }
 
     #[test]
     fn frame_bits_match_the_can_2_0a_format() {

@@ -3,9 +3,10 @@
 //! sample).
 //!
 //! Nothing here blocks or allocates per cycle. The I/O side ([`spawn_drive_bridge`], a tokio task)
-//! decodes TPDOs, polls the heartbeat consumer and listens for EMCY, and publishes the results into
-//! [`AtomicCell`]s and atomics that the control thread only reads. Frames go out through the master's
-//! bounded queue with `try_send` (a full queue is an error, never a wait).
+//! decodes TPDOs, takes heartbeat times and listens for EMCY, and publishes the results into
+//! triple buffers and atomics that the control thread only reads. Frames go out through the
+//! master's lock-free cyclic lane ([`Master::try_send_all`]: a full queue is an error, never a
+//! wait).
 
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicU32, AtomicU64, Ordering};
@@ -281,16 +282,22 @@ impl RtDrive {
         self.lockstep_misses
     }
 
-    /// Queue the held RPDO, if any.
-    fn send_held(&mut self) -> Result<(), LinkError> {
-        let Some(f) = self.held_rpdo.take() else {
-            return Ok(());
+    /// Queue the held RPDO, if any, then `next`, with one wake-up of the send task. Returns
+    /// whether the held RPDO (if there was one) and `next` were queued.
+    fn send_held_then(&mut self, next: CanFrame) -> (bool, bool) {
+        let held = self.held_rpdo.take();
+        let pair = [held.unwrap_or(next), next];
+        let frames = if held.is_some() {
+            &pair[..]
+        } else {
+            &pair[..1]
         };
-        self.master
-            .try_send(f)
-            .map_err(|_| LinkError::Unavailable("CAN transmit queue"))?;
-        self.frames_sent += 1;
-        Ok(())
+        let queued = self.master.try_send_all(frames).unwrap_or(0);
+        self.frames_sent += queued as u64;
+        match held {
+            Some(_) => (queued >= 1, queued >= 2),
+            None => (true, queued >= 1),
+        }
     }
 }
 
@@ -300,11 +307,9 @@ impl DriveLink for RtDrive {
         // The previous cycle's RPDO and this SYNC are queued back to back: the I/O task wakes once
         // and writes both at once, and the drive applies the RPDO at this SYNC as it would have
         // had it come a period earlier (synchronous RPDO, transmission type 1).
-        if self.send_held().is_err() {
+        let (held_queued, _) = self.send_held_then(SyncProducer::frame());
+        if !held_queued {
             self.rpdo_lost = true;
-        }
-        if self.master.try_send(SyncProducer::frame()).is_ok() {
-            self.frames_sent += 1;
         }
         let sent = now_ns();
         self.last_sync_ns.store(sent, Ordering::Release);
@@ -364,16 +369,25 @@ impl DriveLink for RtDrive {
             .commanded_bits
             .store(0f64.to_bits(), Ordering::Relaxed);
         // The held torque-zero command first, then the quick stop, both at once.
-        let held = self.send_held();
-        self.cyclic
-            .send_rpdo(Command::QuickStop.controlword(), 0)
-            .map_err(|_| LinkError::Unavailable("CAN transmit queue"))?;
-        self.frames_sent += 1;
-        held
+        let stop = self
+            .cyclic
+            .rpdo_frame(Command::QuickStop.controlword(), 0)
+            .map_err(|_| LinkError::Unavailable("RPDO mapping"))?;
+        match self.send_held_then(stop) {
+            (true, true) => Ok(()),
+            _ => Err(LinkError::Unavailable("CAN transmit queue")),
+        }
     }
 
     fn flush(&mut self) -> Result<(), LinkError> {
-        self.send_held()
+        let Some(f) = self.held_rpdo.take() else {
+            return Ok(());
+        };
+        self.master
+            .try_send(f)
+            .map_err(|_| LinkError::Unavailable("CAN transmit queue"))?;
+        self.frames_sent += 1;
+        Ok(())
     }
 }
 

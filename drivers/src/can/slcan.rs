@@ -1,4 +1,4 @@
-//! SLCAN transport: the Lawicel ASCII protocol over a serial port (tokio-serial) or any byte stream.
+//! SLCAN transport: the Lawicel ASCII protocol over a serial port (`fd_stream::open_serial`) or any byte stream.
 //!
 //! Opening sends `C` (close), `S<n>` (bit rate) and `O` (open) and waits briefly for each reply.
 //! Acknowledging adapters answer CR (BEL on error); peers such as python-can's `slcan` interface
@@ -14,6 +14,7 @@ use std::time::{Duration, Instant};
 use tokio::io::{AsyncRead, AsyncReadExt, AsyncWrite, AsyncWriteExt, ReadHalf, WriteHalf};
 use tokio::sync::Mutex;
 
+use super::fd_stream::FdStream;
 use super::slcan_codec::{SlcanDecoder, SlcanEvent, bitrate_code, encode_frame};
 use super::{BoxFuture, CanError, CanFrame, CanTransport, ReceivedFrame};
 
@@ -68,18 +69,15 @@ pub struct SlcanTransport<S: SlcanStream> {
     peer: PeerKind,
 }
 
-impl SlcanTransport<tokio_serial::SerialStream> {
+impl SlcanTransport<FdStream> {
     /// Open a serial port at `baud` and bring the channel up at CAN `bitrate`.
     pub async fn open_serial(port: &str, baud: u32, bitrate: u32) -> Result<Self, CanError> {
-        use tokio_serial::SerialPortBuilderExt;
-        let stream = tokio_serial::new(port, baud)
-            .open_native_async()
-            .map_err(|e| {
-                CanError::io(
-                    format!("opening serial port {port}"),
-                    std::io::Error::other(e),
-                )
-            })?;
+        let stream = super::fd_stream::open_serial(tokio_serial::new(port, baud)).map_err(|e| {
+            CanError::io(
+                format!("opening serial port {port}"),
+                std::io::Error::other(e),
+            )
+        })?;
         Self::open_stream(stream, format!("slcan:{port}@{baud}"), bitrate).await
     }
 }
@@ -144,9 +142,6 @@ impl<S: SlcanStream> SlcanTransport<S> {
             w.write_all(b"\r")
                 .await
                 .map_err(|e| CanError::io(format!("{}: writing {cmd:?}", self.name), e))?;
-            w.flush()
-                .await
-                .map_err(|e| CanError::io(format!("{}: flushing", self.name), e))?;
         }
         let deadline = Instant::now() + SETUP_REPLY_WAIT;
         let mut rx = self.rx.lock().await;
@@ -236,12 +231,11 @@ impl<S: SlcanStream> SlcanTransport<S> {
         for f in frames {
             encode_frame(f, buf);
         }
+        // No flush: the streams used here buffer nothing in user space, and a serial port's
+        // flush (`tcdrain`) would block the runtime until the UART is empty.
         w.write_all(buf)
             .await
             .map_err(|e| CanError::io(format!("{}: sending frame", self.name), e))?;
-        w.flush()
-            .await
-            .map_err(|e| CanError::io(format!("{}: flushing", self.name), e))?;
         self.stats
             .frames_tx
             .fetch_add(frames.len() as u64, Ordering::Relaxed);
@@ -375,10 +369,11 @@ mod tests {
         assert!(e.to_string().contains("\"S8\""), "{e}");
     }
 
-    /// A stream that counts the writes made to it.
+    /// A stream that counts the writes and the flushes made to it.
     struct CountingWrites {
         inner: tokio::io::DuplexStream,
         writes: Arc<AtomicU64>,
+        flushes: Arc<AtomicU64>,
     }
 
     impl AsyncRead for CountingWrites {
@@ -404,6 +399,7 @@ mod tests {
             mut self: std::pin::Pin<&mut Self>,
             cx: &mut std::task::Context<'_>,
         ) -> std::task::Poll<std::io::Result<()>> {
+            self.flushes.fetch_add(1, Ordering::Relaxed);
             std::pin::Pin::new(&mut self.inner).poll_flush(cx)
         }
         fn poll_shutdown(
@@ -418,10 +414,12 @@ mod tests {
     async fn a_batch_is_one_write_with_the_frames_in_order() {
         let (a, mut b) = duplex(1024);
         let writes = Arc::new(AtomicU64::new(0));
+        let flushes = Arc::new(AtomicU64::new(0));
         let t = SlcanTransport::without_setup(
             CountingWrites {
                 inner: a,
                 writes: writes.clone(),
+                flushes: flushes.clone(),
             },
             "x".into(),
         );
@@ -431,6 +429,8 @@ mod tests {
         ];
         t.send_batch(&frames).await.unwrap();
         assert_eq!(writes.load(Ordering::Relaxed), 1);
+        // A serial port's flush is tcdrain, which would block the I/O runtime.
+        assert_eq!(flushes.load(Ordering::Relaxed), 0, "the batch was flushed");
         assert_eq!(t.stats().frames_tx.load(Ordering::Relaxed), 2);
         let want = b"t20140F003412\rt0800\r";
         let mut got = vec![0u8; want.len()];

@@ -2,13 +2,18 @@
 //!
 //! Three background tasks: a receiver that routes frames (SDO responses to the waiting transfer,
 //! TPDOs into a latest-value store, heartbeats and EMCYs into [`MasterEvent`]s), a sender draining a
-//! bounded queue, and a heartbeat watchdog. The cyclic path is non-blocking and usable from a
-//! real-time thread: [`Master::try_send`] queues a frame without waiting and [`Master::latest_pdo`]
-//! reads the newest TPDO under a short lock.
+//! bounded queue, and a heartbeat watchdog. The cyclic path is usable from a real-time thread:
+//! [`Master::try_send`] and [`Master::try_send_all`] queue frames without waiting, without a lock
+//! and without allocating (a lock-free queue, and an eventfd that wakes the send task through the
+//! reactor: tokio's own wake-up of a task from a foreign thread takes its scheduler's mutex).
+//! [`Master::latest_pdo`] reads the newest TPDO under a short lock (it is meant for the I/O side).
 
 use std::collections::HashMap;
-use std::sync::{Arc, Mutex};
+use std::os::fd::{AsRawFd, FromRawFd, OwnedFd};
+use std::sync::{Arc, Mutex, OnceLock};
 use std::time::{Duration, Instant};
+
+use tokio::io::unix::AsyncFd;
 
 use tokio::sync::{Notify, broadcast, mpsc};
 use tokio::task::JoinHandle;
@@ -117,7 +122,52 @@ struct Inner {
     /// Wakes the watchdog when its earliest deadline may have moved earlier.
     watchdog_wake: Notify,
     events: broadcast::Sender<MasterEvent>,
-    down: Mutex<Option<Arc<str>>>,
+    /// Why the link went down; set once (a master does not come back up). Read without a lock.
+    down: OnceLock<Arc<str>>,
+    /// The reason [`Master::try_send`] gives once the send task has ended (made up front, so the
+    /// failure does not allocate).
+    send_ended: Arc<str>,
+}
+
+/// The non-blocking lane of [`Master::try_send`] to the send task.
+struct CyclicLane {
+    /// Frames in order; lock-free as long as nobody blocks receiving (the send task only polls).
+    tx: crossbeam_channel::Sender<CanFrame>,
+    /// Counts the kicks; the send task waits for it to become readable. Written with `write(2)`,
+    /// which takes no user-space lock. Never read: epoll (edge-triggered in tokio) reports every
+    /// write, and the counter cannot overflow in practice (2⁶⁴ − 2 kicks).
+    kick: Arc<AsyncFd<OwnedFd>>,
+}
+
+impl CyclicLane {
+    /// Wake the send task.
+    fn kick(&self) {
+        let one: u64 = 1;
+        // SAFETY: writes 8 bytes from a valid u64 to an open eventfd. A failure (EAGAIN at the
+        // counter's maximum) leaves the fd readable, which is all the kick is for.
+        unsafe {
+            libc::write(
+                self.kick.as_raw_fd(),
+                std::ptr::from_ref(&one).cast(),
+                std::mem::size_of::<u64>(),
+            )
+        };
+    }
+}
+
+/// A non-blocking, close-on-exec eventfd registered with the reactor.
+fn kick_fd() -> std::io::Result<AsyncFd<OwnedFd>> {
+    // SAFETY: plain system call; the result is checked before use.
+    let fd = unsafe { libc::eventfd(0, libc::EFD_NONBLOCK | libc::EFD_CLOEXEC) };
+    if fd < 0 {
+        return Err(std::io::Error::last_os_error());
+    }
+    // SAFETY: `fd` was just created and is owned by nothing else.
+    let fd = unsafe { OwnedFd::from_raw_fd(fd) };
+    // SAFETY: the `AsyncFd` owns the descriptor, which stays open and refers to the same eventfd
+    // for as long as it is registered; `as_raw_fd` always returns it.
+    unsafe { AsyncFd::register_with_interest(fd, tokio::io::Interest::READABLE) }
+        .map_err(std::io::Error::from)
 }
 
 fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
@@ -145,14 +195,28 @@ impl Drop for Tasks {
 pub struct Master {
     inner: Arc<Inner>,
     tx: mpsc::Sender<CanFrame>,
+    cyclic: Arc<CyclicLane>,
     sdo: Arc<tokio::sync::Mutex<HashMap<u8, Arc<tokio::sync::Mutex<SdoChannel>>>>>,
     sdo_timeout: Duration,
     _tasks: Arc<Tasks>,
 }
 
 impl Master {
-    /// Start a master on `transport` (must be called within a tokio runtime).
+    /// Start a master on `transport` (must be called within a tokio runtime). Panics if the
+    /// system has no eventfd left to give (see [`Master::try_new`]).
     pub fn new(transport: Arc<dyn CanTransport>, sdo_timeout: Duration) -> Self {
+        match Self::try_new(transport, sdo_timeout) {
+            Ok(m) => m,
+            Err(e) => panic!("starting the CANopen master: {e}"),
+        }
+    }
+
+    /// Start a master on `transport` (must be called within a tokio runtime); fails only if the
+    /// eventfd of the cyclic lane cannot be created.
+    pub fn try_new(
+        transport: Arc<dyn CanTransport>,
+        sdo_timeout: Duration,
+    ) -> Result<Self, MasterError> {
         let (events, _) = broadcast::channel(1024);
         let inner = Arc::new(Inner {
             transport,
@@ -164,21 +228,32 @@ impl Master {
             heartbeats: Mutex::new(HashMap::new()),
             watchdog_wake: Notify::new(),
             events,
-            down: Mutex::new(None),
+            down: OnceLock::new(),
+            send_ended: "send task ended".into(),
+        });
+        let kick =
+            Arc::new(kick_fd().map_err(|e| {
+                MasterError::Can(CanError::io("creating the send task's eventfd", e))
+            })?);
+        let (lane_tx, lane_rx) = crossbeam_channel::bounded(TX_QUEUE);
+        let cyclic = Arc::new(CyclicLane {
+            tx: lane_tx,
+            kick: kick.clone(),
         });
         let (tx, rx) = mpsc::channel(TX_QUEUE);
         let tasks = vec![
             tokio::spawn(rx_task(inner.clone())),
-            tokio::spawn(tx_task(inner.clone(), rx)),
+            tokio::spawn(tx_task(inner.clone(), rx, lane_rx, kick)),
             tokio::spawn(watchdog_task(inner.clone())),
         ];
-        Self {
+        Ok(Self {
             inner,
             tx,
+            cyclic,
             sdo: Arc::default(),
             sdo_timeout,
             _tasks: Arc::new(Tasks(tasks)),
-        }
+        })
     }
 
     /// Description of the link.
@@ -192,20 +267,45 @@ impl Master {
     }
 
     fn check_up(&self) -> Result<(), MasterError> {
-        match lock(&self.inner.down).clone() {
-            Some(why) => Err(MasterError::Stopped(why)),
+        match self.inner.down.get() {
+            Some(why) => Err(MasterError::Stopped(why.clone())),
             None => Ok(()),
         }
     }
 
     /// Queue a frame without waiting (for the control cycle). Fails if the queue is full or the
-    /// link is down.
+    /// link is down. No lock, no allocation; one `write(2)` to wake the send task.
     pub fn try_send(&self, frame: CanFrame) -> Result<(), MasterError> {
+        self.try_send_all(std::slice::from_ref(&frame)).map(|_| ())
+    }
+
+    /// Queue `frames` in order without waiting, with one wake-up of the send task for all of them
+    /// (they go out in one batch when the task finds them together). Returns how many were
+    /// queued before an error; the error is returned only if none was.
+    pub fn try_send_all(&self, frames: &[CanFrame]) -> Result<usize, MasterError> {
         self.check_up()?;
-        self.tx.try_send(frame).map_err(|e| match e {
-            mpsc::error::TrySendError::Full(_) => MasterError::TxQueueFull,
-            mpsc::error::TrySendError::Closed(_) => MasterError::Stopped("send task ended".into()),
-        })
+        let mut queued = 0;
+        let mut failure = None;
+        for f in frames {
+            match self.cyclic.tx.try_send(*f) {
+                Ok(()) => queued += 1,
+                Err(crossbeam_channel::TrySendError::Full(_)) => {
+                    failure = Some(MasterError::TxQueueFull);
+                    break;
+                }
+                Err(crossbeam_channel::TrySendError::Disconnected(_)) => {
+                    failure = Some(MasterError::Stopped(self.inner.send_ended.clone()));
+                    break;
+                }
+            }
+        }
+        if queued > 0 {
+            self.cyclic.kick();
+        }
+        match failure {
+            Some(e) if queued == 0 => Err(e),
+            _ => Ok(queued),
+        }
     }
 
     /// Queue a frame, waiting for queue space.
@@ -214,7 +314,7 @@ impl Master {
         self.tx
             .send(frame)
             .await
-            .map_err(|_| MasterError::Stopped("send task ended".into()))
+            .map_err(|_| MasterError::Stopped(self.inner.send_ended.clone()))
     }
 
     /// Send an NMT command to `node` (`None`: all nodes).
@@ -433,7 +533,7 @@ async fn rx_task(inner: Arc<Inner>) {
             Ok(f) => f,
             Err(e) => {
                 let why = format!("{}: {e}", inner.transport.describe());
-                *lock(&inner.down) = Some(why.as_str().into());
+                let _ = inner.down.set(why.as_str().into());
                 let _ = inner.events.send(MasterEvent::LinkDown(why));
                 return;
             }
@@ -493,16 +593,49 @@ async fn rx_task(inner: Arc<Inner>) {
 /// Frames the send task hands to the transport at most in one batch.
 const TX_BATCH: usize = 16;
 
-async fn tx_task(inner: Arc<Inner>, mut rx: mpsc::Receiver<CanFrame>) {
+async fn tx_task(
+    inner: Arc<Inner>,
+    mut rx: mpsc::Receiver<CanFrame>,
+    lane: crossbeam_channel::Receiver<CanFrame>,
+    kick: Arc<AsyncFd<OwnedFd>>,
+) {
     // Everything queued when the task wakes goes out in one batch (one write on SLCAN): the control
     // cycle's RPDO and SYNC cost one wake-up and one system call, not two.
     let mut batch = Vec::with_capacity(TX_BATCH);
-    while rx.recv_many(&mut batch, TX_BATCH).await > 0 {
+    loop {
+        tokio::select! {
+            // The cyclic lane first: the control cycle's frames do not wait behind SDO traffic.
+            biased;
+            ready = kick.readable() => {
+                let Ok(mut guard) = ready else {
+                    return;
+                };
+                while batch.len() < TX_BATCH {
+                    match lane.try_recv() {
+                        Ok(f) => batch.push(f),
+                        Err(_) => break,
+                    }
+                }
+                // Drained (or a full batch, then the lane is looked at again right away). A kick
+                // that lands after the drain is a new edge for the reactor, so it is not lost.
+                if batch.len() < TX_BATCH {
+                    guard.clear_ready();
+                }
+            }
+            n = rx.recv_many(&mut batch, TX_BATCH) => {
+                if n == 0 {
+                    return;
+                }
+            }
+        }
+        if batch.is_empty() {
+            continue;
+        }
         let sent = inner.transport.send_batch(&batch).await;
         batch.clear();
         if let Err(e) = sent {
             let why = format!("{}: {e}", inner.transport.describe());
-            *lock(&inner.down) = Some(why.as_str().into());
+            let _ = inner.down.set(why.as_str().into());
             let _ = inner.events.send(MasterEvent::LinkDown(why));
             return;
         }

@@ -1,6 +1,6 @@
 //! A simulated sensor board: turns [`BenchSample`]s of the simulated bench into protocol frames
 //! stamped by a board clock with an offset and a drift, and writes them into a pseudo-terminal so
-//! that the real tokio-serial path reads them. It can damage the stream on purpose: garbage,
+//! that the real serial-port path reads them. It can damage the stream on purpose: garbage,
 //! truncated frames, flipped bits, and closing the line.
 
 use std::os::fd::OwnedFd;
@@ -9,8 +9,9 @@ use std::time::Duration;
 
 use leg_estimator::bench::{Bench, BenchError, BenchSample};
 use leg_estimator::sensors::calibration::Calibration;
-use tokio::io::unix::AsyncFd;
+use tokio::io::AsyncWriteExt;
 
+use crate::can::fd_stream::FdStream;
 use crate::pty::{PtyError, open_raw_pty};
 use crate::sensor_board::frame::{self, SensorFrame, SensorPayload, StatusFlags};
 
@@ -101,14 +102,6 @@ impl SimSensorBoard {
     }
 }
 
-fn set_nonblocking(fd: &OwnedFd) -> Result<(), MockBoardError> {
-    use nix::fcntl::{FcntlArg, OFlag, fcntl};
-    let flags =
-        OFlag::from_bits_truncate(fcntl(fd, FcntlArg::F_GETFL).map_err(std::io::Error::from)?);
-    fcntl(fd, FcntlArg::F_SETFL(flags | OFlag::O_NONBLOCK)).map_err(std::io::Error::from)?;
-    Ok(())
-}
-
 /// Errors of the mocked board.
 #[derive(Debug, thiserror::Error)]
 pub enum MockBoardError {
@@ -127,7 +120,8 @@ pub enum MockBoardError {
 /// real link (e.g. [`crate::sensor_board::SensorBoardLink::open`]).
 #[derive(Debug)]
 pub struct MockSensorBoard {
-    out: Option<AsyncFd<OwnedFd>>,
+    /// The controller side of the pty (registered for reading only: see [`FdStream`]).
+    out: Option<FdStream>,
     device: Option<OwnedFd>,
     path: PathBuf,
     board: SimSensorBoard,
@@ -137,11 +131,8 @@ impl MockSensorBoard {
     /// Create a pty and a board writing into it. Must be called within a tokio runtime.
     pub fn on_pty(cal: &Calibration, clock: BoardClock) -> Result<Self, MockBoardError> {
         let p = open_raw_pty()?;
-        set_nonblocking(&p.controller)?;
         Ok(Self {
-            // SAFETY: an `OwnedFd` is a valid, open descriptor and keeps returning the same one
-            // until the `AsyncFd` owning it is dropped.
-            out: Some(unsafe { AsyncFd::register(p.controller) }.map_err(std::io::Error::from)?),
+            out: Some(FdStream::new(p.controller)?),
             device: Some(p.device),
             path: p.path,
             board: SimSensorBoard::new(cal, clock),
@@ -162,17 +153,7 @@ impl MockSensorBoard {
         let out = self.out.as_mut().ok_or_else(|| {
             std::io::Error::new(std::io::ErrorKind::BrokenPipe, "line closed by the mock")
         })?;
-        let mut rest = bytes;
-        while !rest.is_empty() {
-            let mut ready = out.writable().await?;
-            match ready
-                .try_io(|fd| nix::unistd::write(fd.get_ref(), rest).map_err(std::io::Error::from))
-            {
-                Ok(Ok(n)) => rest = &rest[n..],
-                Ok(Err(e)) => return Err(e.into()),
-                Err(_would_block) => continue,
-            }
-        }
+        out.write_all(bytes).await?;
         Ok(())
     }
 

@@ -1,5 +1,5 @@
 //! Thin async layer: a reader that runs the sans-IO [`Decoder`] and [`TimeMapper`] over any
-//! `AsyncRead` (a tokio-serial port in practice), and [`SensorBoardLink`], the handle the daemon
+//! `AsyncRead` (a serial port opened by `can::fd_stream::open_serial` in practice), and [`SensorBoardLink`], the handle the daemon
 //! uses: open from a path and baud rate, take the latest sample without blocking, stream every
 //! sample, read statistics for a watchdog.
 
@@ -211,15 +211,14 @@ impl SensorBoardLink {
     /// Open the serial port at `path` (8N1, no flow control) and start reading. Must be called
     /// within a tokio runtime.
     pub fn open(path: impl AsRef<Path>, baud: u32) -> Result<Self, LinkError> {
-        use tokio_serial::SerialPortBuilderExt;
         let path = path.as_ref();
-        let port = tokio_serial::new(path.to_string_lossy(), baud)
+        let builder = tokio_serial::new(path.to_string_lossy(), baud)
             .data_bits(tokio_serial::DataBits::Eight)
             .parity(tokio_serial::Parity::None)
             .stop_bits(tokio_serial::StopBits::One)
-            .flow_control(tokio_serial::FlowControl::None)
-            .open_native_async()
-            .map_err(|source| LinkError::Open {
+            .flow_control(tokio_serial::FlowControl::None);
+        let port =
+            crate::can::fd_stream::open_serial(builder).map_err(|source| LinkError::Open {
                 path: path.to_owned(),
                 baud,
                 source,
