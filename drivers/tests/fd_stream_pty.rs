@@ -1,6 +1,6 @@
-//! `FdStream` on a real pseudo-terminal: a short read clears the readiness without losing what
-//! arrives afterwards, a write into a full buffer waits and completes once the other side reads,
-//! and the serial-port opener configures a tty the same stream then drives.
+//! `FdStream` on a real pseudo-terminal: short reads (which clear the readiness) lose nothing that
+//! arrives around them, a write into a full buffer waits and completes once the other side reads,
+//! and the serial-port opener configures a tty that the same stream then drives.
 
 use std::os::fd::OwnedFd;
 use std::time::Duration;
@@ -18,28 +18,58 @@ fn write_all_blocking(fd: &OwnedFd, mut bytes: &[u8]) {
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 1)]
-async fn data_arriving_after_a_short_read_is_not_lost() {
+async fn bytes_arriving_around_short_reads_are_all_received() {
+    // A writer thread sends small chunks at irregular, short intervals, so chunks land while the
+    // reader is between a short read (which clears the readiness) and its next wait.
     let pty = open_raw_pty().unwrap();
     let mut s = FdStream::new(pty.controller).unwrap();
-    let mut buf = [0u8; 256];
-    for round in 0..20u8 {
-        // Fewer bytes than the buffer holds: the read is short and clears the readiness.
-        let msg = [round; 10];
-        write_all_blocking(&pty.device, &msg);
-        let mut got = Vec::new();
-        while got.len() < msg.len() {
-            let n = timeout(Duration::from_secs(2), s.read(&mut buf))
-                .await
-                .unwrap_or_else(|_| {
-                    panic!("round {round}: data after a short read never woke the reader")
-                })
-                .unwrap();
-            got.extend_from_slice(&buf[..n]);
+    const CHUNKS: usize = 2_000;
+    let device = pty.device;
+    let writer = std::thread::spawn(move || {
+        let mut sent = Vec::new();
+        for i in 0..CHUNKS {
+            let len = 1 + i % 7;
+            let chunk: Vec<u8> = (0..len).map(|k| (i * 7 + k) as u8).collect();
+            write_all_blocking(&device, &chunk);
+            sent.extend_from_slice(&chunk);
+            // 0–60 µs between chunks.
+            let until = std::time::Instant::now() + Duration::from_micros((i % 4 * 20) as u64);
+            while std::time::Instant::now() < until {
+                std::hint::spin_loop();
+            }
         }
-        assert_eq!(got, msg);
-        // The next round's bytes come later, after the reader has gone back to waiting.
-        tokio::time::sleep(Duration::from_millis(2)).await;
+        (sent, device)
+    });
+    let total: usize = (0..CHUNKS).map(|i| 1 + i % 7).sum();
+    let mut got = Vec::new();
+    // Smaller than most chunks: many reads fill the buffer (and must not clear the readiness,
+    // bytes are left), many do not (and do).
+    let mut buf = [0u8; 5];
+    let mut full_reads = 0;
+    let mut short_reads = 0;
+    while got.len() < total {
+        let n = timeout(Duration::from_secs(2), s.read(&mut buf))
+            .await
+            .unwrap_or_else(|_| {
+                panic!(
+                    "{} of {total} bytes received: data after a short read never woke the reader",
+                    got.len()
+                )
+            })
+            .unwrap();
+        if n < buf.len() {
+            short_reads += 1;
+        } else {
+            full_reads += 1;
+        }
+        got.extend_from_slice(&buf[..n]);
     }
+    let (sent, _device) = writer.join().unwrap();
+    assert_eq!(got, sent);
+    assert!(
+        short_reads > 100 && full_reads > 100,
+        "{short_reads} short and {full_reads} full reads: the test did not exercise both"
+    );
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 1)]
@@ -88,23 +118,32 @@ async fn a_write_into_a_full_buffer_completes_once_the_other_side_reads() {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 1)]
 async fn a_serial_port_opens_as_a_configured_stream() {
+    use std::os::fd::AsRawFd;
     let pty = open_raw_pty().unwrap();
     let path = pty.path.display().to_string();
-    let mut port = open_serial(tokio_serial::new(&path, 1_000_000)).unwrap();
+    let mut port = open_serial(tokio_serial::new(&path, 115_200)).unwrap();
+    // The terminal attributes were set on the tty itself (seen through the other descriptor).
+    // (`serialport` sets the rate with termios2, so it is read back the same way.)
+    // SAFETY: TCGETS2 fills a `termios2` on an open tty descriptor.
+    let mut t2: libc::termios2 = unsafe { std::mem::zeroed() };
+    let r = unsafe { libc::ioctl(pty.device.as_raw_fd(), libc::TCGETS2, &mut t2) };
+    assert_eq!(r, 0, "TCGETS2: {}", std::io::Error::last_os_error());
+    assert_eq!(t2.c_ospeed, 115_200);
+    assert_eq!(t2.c_cflag & libc::CSIZE, libc::CS8, "not 8 data bits");
     let mut controller = FdStream::new(pty.controller).unwrap();
     controller.write_all(b"t0800\r").await.unwrap();
-    let mut buf = [0u8; 16];
-    let n = timeout(Duration::from_secs(2), port.read(&mut buf))
+    let mut buf = [0u8; 6];
+    timeout(Duration::from_secs(2), port.read_exact(&mut buf))
         .await
         .expect("nothing read from the serial port")
         .unwrap();
-    assert_eq!(&buf[..n], b"t0800\r");
+    assert_eq!(&buf, b"t0800\r");
     port.write_all(b"O\r").await.unwrap();
-    let n = timeout(Duration::from_secs(2), controller.read(&mut buf))
+    let mut buf = [0u8; 2];
+    timeout(Duration::from_secs(2), controller.read_exact(&mut buf))
         .await
         .expect("nothing written through the serial port")
         .unwrap();
-    assert_eq!(&buf[..n], b"O\r");
-    // A port that does not exist is an error naming nothing worse than the open.
+    assert_eq!(&buf, b"O\r");
     assert!(open_serial(tokio_serial::new("/dev/leg-no-such-port", 115_200)).is_err());
 }

@@ -164,7 +164,7 @@ fn frames_from_a_foreign_thread_go_out_together_in_order_without_allocating() {
 
 #[test]
 fn a_full_queue_is_reported_and_nothing_is_lost_before_it() {
-    // A current-thread runtime that is not running: the send task cannot drain the lane.
+    // A current-thread runtime that is not running: the send task cannot drain the queue.
     let rt = tokio::runtime::Builder::new_current_thread()
         .enable_all()
         .build()
@@ -172,19 +172,90 @@ fn a_full_queue_is_reported_and_nothing_is_lost_before_it() {
     let t = Arc::new(Recording::default());
     let m = rt.block_on(async { Master::new(t.clone(), Duration::from_millis(100)) });
     let (rpdo, sync) = frames();
-    let fill: Vec<CanFrame> = (0..TX_QUEUE - 1).map(|_| rpdo).collect();
-    assert_eq!(m.try_send_all(&fill).unwrap(), TX_QUEUE - 1);
+    // The queue takes TX_QUEUE - 1 frames: its last slot is never filled (a push into a full
+    // crossbeam array can spin).
+    let fill: Vec<CanFrame> = (0..TX_QUEUE - 3).map(|_| rpdo).collect();
+    assert_eq!(m.try_send_all(&fill).unwrap(), TX_QUEUE - 3);
+    m.try_send(rpdo).unwrap();
     // One place left: the first frame of the pair goes in, the second does not.
     assert_eq!(m.try_send_all(&[sync, sync]).unwrap(), 1);
     let (allocs, full) = allocations(|| m.try_send(sync));
     assert!(matches!(full, Err(MasterError::TxQueueFull)), "{full:?}");
     assert_eq!(allocs, 0, "the full-queue error allocated");
     // Now let the runtime run: everything queued goes out, in order.
-    rt.block_on(async { tokio::time::sleep(Duration::from_millis(50)).await });
+    rt.block_on(async {
+        let until = tokio::time::Instant::now() + Duration::from_secs(2);
+        while t.batches().concat().len() < TX_QUEUE - 1 && tokio::time::Instant::now() < until {
+            tokio::time::sleep(Duration::from_millis(5)).await;
+        }
+    });
     let sent: Vec<CanFrame> = t.batches().concat();
-    assert_eq!(sent.len(), TX_QUEUE);
-    assert!(sent[..TX_QUEUE - 1].iter().all(|f| *f == rpdo));
-    assert_eq!(sent[TX_QUEUE - 1], sync);
+    assert_eq!(sent.len(), TX_QUEUE - 1);
+    assert!(sent[..TX_QUEUE - 2].iter().all(|f| *f == rpdo));
+    assert_eq!(sent[TX_QUEUE - 2], sync);
+}
+
+#[test]
+fn frames_pushed_back_to_back_from_another_thread_all_arrive_in_order() {
+    let (rt, t, m) = master_on_one_worker();
+    const N: u32 = 20_000;
+    let producer = {
+        let m = m.clone();
+        std::thread::spawn(move || {
+            let mut full = 0u64;
+            for i in 0..N {
+                let f = CanFrame::new(0x201, &i.to_le_bytes()).unwrap();
+                loop {
+                    match m.try_send(f) {
+                        Ok(()) => break,
+                        Err(MasterError::TxQueueFull) => {
+                            full += 1;
+                            std::thread::yield_now();
+                        }
+                        Err(e) => panic!("frame {i}: {e}"),
+                    }
+                }
+            }
+            full
+        })
+    };
+    producer.join().unwrap();
+    assert!(
+        wait_for(|| t.batches().concat().len() == N as usize),
+        "{} of {N} frames arrived",
+        t.batches().concat().len()
+    );
+    let got: Vec<u32> = t
+        .batches()
+        .concat()
+        .iter()
+        .map(|f| u32::from_le_bytes(f.data().try_into().unwrap()))
+        .collect();
+    assert!(
+        got.iter().copied().eq(0..N),
+        "frames lost, repeated or reordered"
+    );
+    drop(m);
+    drop(rt);
+}
+
+#[test]
+fn async_and_cyclic_sends_keep_their_order() {
+    let (rt, t, m) = master_on_one_worker();
+    let (rpdo, sync) = frames();
+    let nmt = CanFrame::new(0x000, &[0x01, 0x04]).unwrap();
+    rt.block_on(async {
+        for _ in 0..20 {
+            m.send(nmt).await.unwrap();
+            m.try_send_all(&[rpdo, sync]).unwrap();
+        }
+    });
+    assert!(wait_for(|| t.batches().concat().len() == 60));
+    let sent = t.batches().concat();
+    assert!(
+        sent.chunks(3).all(|c| c == [nmt, rpdo, sync]),
+        "an async frame and the cyclic frames queued after it went out of order"
+    );
 }
 
 #[test]

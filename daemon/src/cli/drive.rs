@@ -112,7 +112,8 @@ async fn check(a: &CheckArgs) -> Result<()> {
     let transport = can::open(&spec)
         .await
         .with_context(|| format!("opening {spec}"))?;
-    let master = Master::new(transport, Duration::from_millis(500));
+    let master = Master::try_new(transport, Duration::from_millis(500))
+        .with_context(|| format!("starting the CANopen master on {spec}"))?;
     let mut events = master.subscribe();
     let mut cfg = DriveConfig::new(node);
     cfg.gear_ratio = rig.motor.gear_ratio;

@@ -245,7 +245,12 @@ pub async fn open(
         spec: spec.to_string(),
         cause,
     })?;
-    let master = Master::new(transport, Duration::from_millis(500));
+    let master = Master::try_new(transport, Duration::from_millis(500)).map_err(|cause| {
+        DeviceError::Can {
+            spec: spec.to_string(),
+            cause,
+        }
+    })?;
     let w = &effective_watchdogs(rig, opts);
     let mut cfg = DriveConfig::new(opts.node);
     cfg.gear_ratio = rig.motor.gear_ratio;

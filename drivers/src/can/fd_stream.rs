@@ -32,8 +32,13 @@ pub const WRITE_RETRY: Duration = Duration::from_millis(1);
 #[derive(Debug)]
 pub struct FdStream {
     fd: AsyncFd<OwnedFd>,
-    /// Set while a write waits for room in a full output buffer.
+    /// The wait of a write for room in a full output buffer (made on the first full buffer,
+    /// reset for each retry).
     retry: Option<Pin<Box<tokio::time::Sleep>>>,
+    /// Whether a retry is due (the sleep is running).
+    waiting: bool,
+    /// A serial port opened with exclusive access: released when the stream is dropped.
+    exclusive: bool,
 }
 
 impl FdStream {
@@ -47,7 +52,12 @@ impl FdStream {
         // for as long as the `AsyncFd` owns it, and `as_raw_fd` always returns that descriptor.
         let fd = unsafe { AsyncFd::register_with_interest(fd, Interest::READABLE) }
             .map_err(io::Error::from)?;
-        Ok(Self { fd, retry: None })
+        Ok(Self {
+            fd,
+            retry: None,
+            waiting: false,
+            exclusive: false,
+        })
     }
 }
 
@@ -62,7 +72,19 @@ pub fn open_serial(
     // SAFETY: `into_raw_fd` hands over the open descriptor of the port without closing it; nothing
     // else owns it afterwards.
     let fd = unsafe { OwnedFd::from_raw_fd(tty.into_raw_fd()) };
-    Ok(FdStream::new(fd)?)
+    let mut s = FdStream::new(fd)?;
+    // `serialport` took exclusive access (TIOCEXCL); its own close would release it, ours must.
+    s.exclusive = true;
+    Ok(s)
+}
+
+impl Drop for FdStream {
+    fn drop(&mut self) {
+        if self.exclusive {
+            // SAFETY: an ioctl without arguments on the open descriptor the stream owns.
+            unsafe { libc::ioctl(self.fd.as_raw_fd(), libc::TIOCNXCL) };
+        }
+    }
 }
 
 fn sys_read(fd: &OwnedFd, buf: &mut [u8]) -> io::Result<usize> {
@@ -122,13 +144,20 @@ impl AsyncWrite for FdStream {
     ) -> Poll<io::Result<usize>> {
         let this = self.get_mut();
         loop {
-            if let Some(wait) = this.retry.as_mut() {
+            if this.waiting
+                && let Some(wait) = this.retry.as_mut()
+            {
                 ready!(wait.as_mut().poll(cx));
-                this.retry = None;
+                this.waiting = false;
             }
             match sys_write(this.fd.get_ref(), buf) {
                 Err(e) if e.kind() == io::ErrorKind::WouldBlock => {
-                    this.retry = Some(Box::pin(tokio::time::sleep(WRITE_RETRY)));
+                    let until = tokio::time::Instant::now() + WRITE_RETRY;
+                    match this.retry.as_mut() {
+                        Some(wait) => wait.as_mut().reset(until),
+                        None => this.retry = Some(Box::pin(tokio::time::sleep_until(until))),
+                    }
+                    this.waiting = true;
                 }
                 r => return Poll::Ready(r),
             }

@@ -142,6 +142,9 @@ impl<S: SlcanStream> SlcanTransport<S> {
             w.write_all(b"\r")
                 .await
                 .map_err(|e| CanError::io(format!("{}: writing {cmd:?}", self.name), e))?;
+            w.flush()
+                .await
+                .map_err(|e| CanError::io(format!("{}: flushing", self.name), e))?;
         }
         let deadline = Instant::now() + SETUP_REPLY_WAIT;
         let mut rx = self.rx.lock().await;
@@ -231,11 +234,14 @@ impl<S: SlcanStream> SlcanTransport<S> {
         for f in frames {
             encode_frame(f, buf);
         }
-        // No flush: the streams used here buffer nothing in user space, and a serial port's
-        // flush (`tcdrain`) would block the runtime until the UART is empty.
         w.write_all(buf)
             .await
             .map_err(|e| CanError::io(format!("{}: sending frame", self.name), e))?;
+        // For a stream that buffers. The serial ports are `FdStream`s, whose flush does nothing
+        // (tokio-serial's was `tcdrain`, which blocked the runtime until the UART was empty).
+        w.flush()
+            .await
+            .map_err(|e| CanError::io(format!("{}: flushing", self.name), e))?;
         self.stats
             .frames_tx
             .fetch_add(frames.len() as u64, Ordering::Relaxed);
@@ -429,8 +435,8 @@ mod tests {
         ];
         t.send_batch(&frames).await.unwrap();
         assert_eq!(writes.load(Ordering::Relaxed), 1);
-        // A serial port's flush is tcdrain, which would block the I/O runtime.
-        assert_eq!(flushes.load(Ordering::Relaxed), 0, "the batch was flushed");
+        // Flushed once, for streams that buffer (a serial port's `FdStream` flush does nothing).
+        assert_eq!(flushes.load(Ordering::Relaxed), 1);
         assert_eq!(t.stats().frames_tx.load(Ordering::Relaxed), 2);
         let want = b"t20140F003412\rt0800\r";
         let mut got = vec![0u8; want.len()];

@@ -1,12 +1,14 @@
 //! The async CANopen master: runs the sans-IO state machines on a [`CanTransport`].
 //!
 //! Three background tasks: a receiver that routes frames (SDO responses to the waiting transfer,
-//! TPDOs into a latest-value store, heartbeats and EMCYs into [`MasterEvent`]s), a sender draining a
-//! bounded queue, and a heartbeat watchdog. The cyclic path is usable from a real-time thread:
-//! [`Master::try_send`] and [`Master::try_send_all`] queue frames without waiting, without a lock
-//! and without allocating (a lock-free queue, and an eventfd that wakes the send task through the
-//! reactor: tokio's own wake-up of a task from a foreign thread takes its scheduler's mutex).
-//! [`Master::latest_pdo`] reads the newest TPDO under a short lock (it is meant for the I/O side).
+//! TPDOs into a latest-value store, heartbeats and EMCYs into [`MasterEvent`]s), a sender draining
+//! one bounded queue in order, and a heartbeat watchdog. The cyclic path is usable from a real-time
+//! thread: [`Master::try_send`] and [`Master::try_send_all`] queue frames without waiting, without a
+//! lock and without allocating (a lock-free queue, and an eventfd that wakes the send task through
+//! the reactor: tokio's own wake-up of a task from a foreign thread takes its scheduler's mutex).
+//! The async [`Master::send`] (SDO, NMT) uses the same queue, so every frame goes out in the order
+//! it was queued. [`Master::latest_pdo`] reads the newest TPDO under a short lock (it is meant for
+//! the I/O side).
 
 use std::collections::HashMap;
 use std::os::fd::{AsRawFd, FromRawFd, OwnedFd};
@@ -129,13 +131,19 @@ struct Inner {
     send_ended: Arc<str>,
 }
 
-/// The non-blocking lane of [`Master::try_send`] to the send task.
+/// The queue of every frame to the send task.
+///
+/// A crossbeam array queue: lock-free, and with the capacity guard of [`Master::try_send_all`]
+/// wait-free for a single producer — a push into a *full* array spins while the send task is
+/// between claiming and releasing the slot the push wants, which a real-time thread that preempted
+/// the send task on its CPU would do for ever; the guard never lets the queue get that full.
 struct CyclicLane {
-    /// Frames in order; lock-free as long as nobody blocks receiving (the send task only polls).
+    /// Frames in order; the send task only polls it, so no sender ever takes its waker lock.
     tx: crossbeam_channel::Sender<CanFrame>,
     /// Counts the kicks; the send task waits for it to become readable. Written with `write(2)`,
     /// which takes no user-space lock. Never read: epoll (edge-triggered in tokio) reports every
-    /// write, and the counter cannot overflow in practice (2⁶⁴ − 2 kicks).
+    /// write. At the counter's maximum (2⁶⁴ − 2 kicks) a write would fail and its kick be lost; the
+    /// send task also drains the queue after every batch, before it waits again.
     kick: Arc<AsyncFd<OwnedFd>>,
 }
 
@@ -144,7 +152,7 @@ impl CyclicLane {
     fn kick(&self) {
         let one: u64 = 1;
         // SAFETY: writes 8 bytes from a valid u64 to an open eventfd. A failure (EAGAIN at the
-        // counter's maximum) leaves the fd readable, which is all the kick is for.
+        // counter's maximum) is covered by the send task's drain after each batch.
         unsafe {
             libc::write(
                 self.kick.as_raw_fd(),
@@ -194,7 +202,6 @@ impl Drop for Tasks {
 #[derive(Clone)]
 pub struct Master {
     inner: Arc<Inner>,
-    tx: mpsc::Sender<CanFrame>,
     cyclic: Arc<CyclicLane>,
     sdo: Arc<tokio::sync::Mutex<HashMap<u8, Arc<tokio::sync::Mutex<SdoChannel>>>>>,
     sdo_timeout: Duration,
@@ -216,7 +223,7 @@ impl Master {
     pub fn try_new(
         transport: Arc<dyn CanTransport>,
         sdo_timeout: Duration,
-    ) -> Result<Self, MasterError> {
+    ) -> Result<Self, CanError> {
         let (events, _) = broadcast::channel(1024);
         let inner = Arc::new(Inner {
             transport,
@@ -232,23 +239,19 @@ impl Master {
             send_ended: "send task ended".into(),
         });
         let kick =
-            Arc::new(kick_fd().map_err(|e| {
-                MasterError::Can(CanError::io("creating the send task's eventfd", e))
-            })?);
+            Arc::new(kick_fd().map_err(|e| CanError::io("creating the send task's eventfd", e))?);
         let (lane_tx, lane_rx) = crossbeam_channel::bounded(TX_QUEUE);
         let cyclic = Arc::new(CyclicLane {
             tx: lane_tx,
             kick: kick.clone(),
         });
-        let (tx, rx) = mpsc::channel(TX_QUEUE);
         let tasks = vec![
             tokio::spawn(rx_task(inner.clone())),
-            tokio::spawn(tx_task(inner.clone(), rx, lane_rx, kick)),
+            tokio::spawn(tx_task(inner.clone(), lane_rx, kick)),
             tokio::spawn(watchdog_task(inner.clone())),
         ];
         Ok(Self {
             inner,
-            tx,
             cyclic,
             sdo: Arc::default(),
             sdo_timeout,
@@ -281,12 +284,14 @@ impl Master {
 
     /// Queue `frames` in order without waiting, with one wake-up of the send task for all of them
     /// (they go out in one batch when the task finds them together). Returns how many were
-    /// queued before an error; the error is returned only if none was.
+    /// queued before an error; the error is returned only if none was. The queue is never filled
+    /// to its last slot (see [`CyclicLane`]), so at most [`TX_QUEUE`] − 1 frames wait at once.
     pub fn try_send_all(&self, frames: &[CanFrame]) -> Result<usize, MasterError> {
         self.check_up()?;
+        let room = (TX_QUEUE - 1).saturating_sub(self.cyclic.tx.len());
         let mut queued = 0;
-        let mut failure = None;
-        for f in frames {
+        let mut failure = (frames.len() > room).then_some(MasterError::TxQueueFull);
+        for f in &frames[..frames.len().min(room)] {
             match self.cyclic.tx.try_send(*f) {
                 Ok(()) => queued += 1,
                 Err(crossbeam_channel::TrySendError::Full(_)) => {
@@ -308,13 +313,16 @@ impl Master {
         }
     }
 
-    /// Queue a frame, waiting for queue space.
+    /// Queue a frame, waiting for queue space (polled every millisecond while the queue is full).
     pub async fn send(&self, frame: CanFrame) -> Result<(), MasterError> {
-        self.check_up()?;
-        self.tx
-            .send(frame)
-            .await
-            .map_err(|_| MasterError::Stopped(self.inner.send_ended.clone()))
+        loop {
+            match self.try_send(frame) {
+                Err(MasterError::TxQueueFull) => {
+                    tokio::time::sleep(Duration::from_millis(1)).await;
+                }
+                r => return r,
+            }
+        }
     }
 
     /// Send an NMT command to `node` (`None`: all nodes).
@@ -595,7 +603,6 @@ const TX_BATCH: usize = 16;
 
 async fn tx_task(
     inner: Arc<Inner>,
-    mut rx: mpsc::Receiver<CanFrame>,
     lane: crossbeam_channel::Receiver<CanFrame>,
     kick: Arc<AsyncFd<OwnedFd>>,
 ) {
@@ -603,32 +610,20 @@ async fn tx_task(
     // cycle's RPDO and SYNC cost one wake-up and one system call, not two.
     let mut batch = Vec::with_capacity(TX_BATCH);
     loop {
-        tokio::select! {
-            // The cyclic lane first: the control cycle's frames do not wait behind SDO traffic.
-            biased;
-            ready = kick.readable() => {
-                let Ok(mut guard) = ready else {
-                    return;
-                };
-                while batch.len() < TX_BATCH {
-                    match lane.try_recv() {
-                        Ok(f) => batch.push(f),
-                        Err(_) => break,
-                    }
-                }
-                // Drained (or a full batch, then the lane is looked at again right away). A kick
-                // that lands after the drain is a new edge for the reactor, so it is not lost.
-                if batch.len() < TX_BATCH {
-                    guard.clear_ready();
-                }
-            }
-            n = rx.recv_many(&mut batch, TX_BATCH) => {
-                if n == 0 {
-                    return;
-                }
+        while batch.len() < TX_BATCH {
+            match lane.try_recv() {
+                Ok(f) => batch.push(f),
+                Err(crossbeam_channel::TryRecvError::Empty) => break,
+                Err(crossbeam_channel::TryRecvError::Disconnected) if batch.is_empty() => return,
+                Err(crossbeam_channel::TryRecvError::Disconnected) => break,
             }
         }
         if batch.is_empty() {
+            // Clear, then look again: a kick after the clear is a new edge, so none is lost.
+            match kick.readable().await {
+                Ok(mut guard) => guard.clear_ready(),
+                Err(_) => return,
+            }
             continue;
         }
         let sent = inner.transport.send_batch(&batch).await;
