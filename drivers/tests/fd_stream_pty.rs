@@ -10,6 +10,17 @@ use leg_drivers::pty::open_raw_pty;
 use tokio::io::{AsyncReadExt, AsyncWriteExt};
 use tokio::time::timeout;
 
+/// Write `bytes` on `from` and check that `to` reads exactly them within 2 s.
+async fn send_and_receive(from: &mut FdStream, to: &mut FdStream, bytes: &[u8], what: &str) {
+    from.write_all(bytes).await.unwrap();
+    let mut buf = vec![0u8; bytes.len()];
+    timeout(Duration::from_secs(2), to.read_exact(&mut buf))
+        .await
+        .unwrap_or_else(|_| panic!("{what}: nothing arrived"))
+        .unwrap();
+    assert_eq!(buf, bytes, "{what}");
+}
+
 fn write_all_blocking(fd: &OwnedFd, mut bytes: &[u8]) {
     while !bytes.is_empty() {
         let n = nix::unistd::write(fd, bytes).expect("writing the device side");
@@ -131,19 +142,7 @@ async fn a_serial_port_opens_as_a_configured_stream() {
     assert_eq!(t2.c_ospeed, 115_200);
     assert_eq!(t2.c_cflag & libc::CSIZE, libc::CS8, "not 8 data bits");
     let mut controller = FdStream::new(pty.controller).unwrap();
-    controller.write_all(b"t0800\r").await.unwrap();
-    let mut buf = [0u8; 6];
-    timeout(Duration::from_secs(2), port.read_exact(&mut buf))
-        .await
-        .expect("nothing read from the serial port")
-        .unwrap();
-    assert_eq!(&buf, b"t0800\r");
-    port.write_all(b"O\r").await.unwrap();
-    let mut buf = [0u8; 2];
-    timeout(Duration::from_secs(2), controller.read_exact(&mut buf))
-        .await
-        .expect("nothing written through the serial port")
-        .unwrap();
-    assert_eq!(&buf, b"O\r");
+    send_and_receive(&mut controller, &mut port, b"t0800\r", "device → port").await;
+    send_and_receive(&mut port, &mut controller, b"O\r", "port → device").await;
     assert!(open_serial(tokio_serial::new("/dev/leg-no-such-port", 115_200)).is_err());
 }

@@ -5,7 +5,7 @@
 //! Nothing here blocks or allocates per cycle. The I/O side ([`spawn_drive_bridge`], a tokio task)
 //! decodes TPDOs, takes heartbeat times and listens for EMCY, and publishes the results into
 //! triple buffers and atomics that the control thread only reads. Frames go out through the
-//! master's lock-free cyclic lane ([`Master::try_send_all`]: a full queue is an error, never a
+//! master's lock-free send queue ([`Master::try_send_all`]: a full queue is an error, never a
 //! wait).
 
 use std::sync::Arc;

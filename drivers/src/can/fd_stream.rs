@@ -32,11 +32,9 @@ pub const WRITE_RETRY: Duration = Duration::from_millis(1);
 #[derive(Debug)]
 pub struct FdStream {
     fd: AsyncFd<OwnedFd>,
-    /// The wait of a write for room in a full output buffer (made on the first full buffer,
-    /// reset for each retry).
+    /// Set while a write waits for room in a full output buffer (rare: the device stopped
+    /// reading), so allocated per wait rather than kept.
     retry: Option<Pin<Box<tokio::time::Sleep>>>,
-    /// Whether a retry is due (the sleep is running).
-    waiting: bool,
     /// A serial port opened with exclusive access: released when the stream is dropped.
     exclusive: bool,
 }
@@ -55,7 +53,6 @@ impl FdStream {
         Ok(Self {
             fd,
             retry: None,
-            waiting: false,
             exclusive: false,
         })
     }
@@ -87,26 +84,6 @@ impl Drop for FdStream {
     }
 }
 
-fn sys_read(fd: &OwnedFd, buf: &mut [u8]) -> io::Result<usize> {
-    // SAFETY: `buf` is a valid writable region of `buf.len()` bytes and `fd` is an open descriptor.
-    let n = unsafe { libc::read(fd.as_raw_fd(), buf.as_mut_ptr().cast(), buf.len()) };
-    if n < 0 {
-        Err(io::Error::last_os_error())
-    } else {
-        Ok(n as usize)
-    }
-}
-
-fn sys_write(fd: &OwnedFd, buf: &[u8]) -> io::Result<usize> {
-    // SAFETY: `buf` is a valid readable region of `buf.len()` bytes and `fd` is an open descriptor.
-    let n = unsafe { libc::write(fd.as_raw_fd(), buf.as_ptr().cast(), buf.len()) };
-    if n < 0 {
-        Err(io::Error::last_os_error())
-    } else {
-        Ok(n as usize)
-    }
-}
-
 impl AsyncRead for FdStream {
     fn poll_read(
         self: Pin<&mut Self>,
@@ -116,7 +93,9 @@ impl AsyncRead for FdStream {
         loop {
             let mut guard = ready!(self.fd.poll_read_ready(cx))?;
             let unfilled = buf.initialize_unfilled();
-            match guard.try_io(|inner| sys_read(inner.get_ref(), unfilled)) {
+            match guard.try_io(|inner| {
+                nix::unistd::read(inner.get_ref(), unfilled).map_err(io::Error::from)
+            }) {
                 Ok(Ok(n)) => {
                     // Fewer bytes than asked for: the kernel's buffer is empty now. Clear the
                     // readiness instead of finding that out with a read that fails with EAGAIN
@@ -144,20 +123,13 @@ impl AsyncWrite for FdStream {
     ) -> Poll<io::Result<usize>> {
         let this = self.get_mut();
         loop {
-            if this.waiting
-                && let Some(wait) = this.retry.as_mut()
-            {
+            if let Some(wait) = this.retry.as_mut() {
                 ready!(wait.as_mut().poll(cx));
-                this.waiting = false;
+                this.retry = None;
             }
-            match sys_write(this.fd.get_ref(), buf) {
+            match nix::unistd::write(this.fd.get_ref(), buf).map_err(io::Error::from) {
                 Err(e) if e.kind() == io::ErrorKind::WouldBlock => {
-                    let until = tokio::time::Instant::now() + WRITE_RETRY;
-                    match this.retry.as_mut() {
-                        Some(wait) => wait.as_mut().reset(until),
-                        None => this.retry = Some(Box::pin(tokio::time::sleep_until(until))),
-                    }
-                    this.waiting = true;
+                    this.retry = Some(Box::pin(tokio::time::sleep(WRITE_RETRY)));
                 }
                 r => return Poll::Ready(r),
             }

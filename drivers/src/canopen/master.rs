@@ -137,7 +137,7 @@ struct Inner {
 /// wait-free for a single producer — a push into a *full* array spins while the send task is
 /// between claiming and releasing the slot the push wants, which a real-time thread that preempted
 /// the send task on its CPU would do for ever; the guard never lets the queue get that full.
-struct CyclicLane {
+struct SendQueue {
     /// Frames in order; the send task only polls it, so no sender ever takes its waker lock.
     tx: crossbeam_channel::Sender<CanFrame>,
     /// Counts the kicks; the send task waits for it to become readable. Written with `write(2)`,
@@ -147,7 +147,7 @@ struct CyclicLane {
     kick: Arc<AsyncFd<OwnedFd>>,
 }
 
-impl CyclicLane {
+impl SendQueue {
     /// Wake the send task.
     fn kick(&self) {
         let one: u64 = 1;
@@ -202,7 +202,7 @@ impl Drop for Tasks {
 #[derive(Clone)]
 pub struct Master {
     inner: Arc<Inner>,
-    cyclic: Arc<CyclicLane>,
+    queue: Arc<SendQueue>,
     sdo: Arc<tokio::sync::Mutex<HashMap<u8, Arc<tokio::sync::Mutex<SdoChannel>>>>>,
     sdo_timeout: Duration,
     _tasks: Arc<Tasks>,
@@ -219,7 +219,7 @@ impl Master {
     }
 
     /// Start a master on `transport` (must be called within a tokio runtime); fails only if the
-    /// eventfd of the cyclic lane cannot be created.
+    /// eventfd of the send queue cannot be created.
     pub fn try_new(
         transport: Arc<dyn CanTransport>,
         sdo_timeout: Duration,
@@ -240,19 +240,19 @@ impl Master {
         });
         let kick =
             Arc::new(kick_fd().map_err(|e| CanError::io("creating the send task's eventfd", e))?);
-        let (lane_tx, lane_rx) = crossbeam_channel::bounded(TX_QUEUE);
-        let cyclic = Arc::new(CyclicLane {
-            tx: lane_tx,
+        let (queue_tx, queue_rx) = crossbeam_channel::bounded(TX_QUEUE);
+        let queue = Arc::new(SendQueue {
+            tx: queue_tx,
             kick: kick.clone(),
         });
         let tasks = vec![
             tokio::spawn(rx_task(inner.clone())),
-            tokio::spawn(tx_task(inner.clone(), lane_rx, kick)),
+            tokio::spawn(tx_task(inner.clone(), queue_rx, kick)),
             tokio::spawn(watchdog_task(inner.clone())),
         ];
         Ok(Self {
             inner,
-            cyclic,
+            queue,
             sdo: Arc::default(),
             sdo_timeout,
             _tasks: Arc::new(Tasks(tasks)),
@@ -285,14 +285,14 @@ impl Master {
     /// Queue `frames` in order without waiting, with one wake-up of the send task for all of them
     /// (they go out in one batch when the task finds them together). Returns how many were
     /// queued before an error; the error is returned only if none was. The queue is never filled
-    /// to its last slot (see [`CyclicLane`]), so at most [`TX_QUEUE`] − 1 frames wait at once.
+    /// to its last slot (see [`SendQueue`]), so at most [`TX_QUEUE`] − 1 frames wait at once.
     pub fn try_send_all(&self, frames: &[CanFrame]) -> Result<usize, MasterError> {
         self.check_up()?;
-        let room = (TX_QUEUE - 1).saturating_sub(self.cyclic.tx.len());
+        let room = (TX_QUEUE - 1).saturating_sub(self.queue.tx.len());
         let mut queued = 0;
         let mut failure = (frames.len() > room).then_some(MasterError::TxQueueFull);
         for f in &frames[..frames.len().min(room)] {
-            match self.cyclic.tx.try_send(*f) {
+            match self.queue.tx.try_send(*f) {
                 Ok(()) => queued += 1,
                 Err(crossbeam_channel::TrySendError::Full(_)) => {
                     failure = Some(MasterError::TxQueueFull);
@@ -305,7 +305,7 @@ impl Master {
             }
         }
         if queued > 0 {
-            self.cyclic.kick();
+            self.queue.kick();
         }
         match failure {
             Some(e) if queued == 0 => Err(e),
@@ -535,16 +535,18 @@ impl Master {
     }
 }
 
+/// The link failed: remember why (for every later send) and tell the subscribers.
+fn link_down(inner: &Inner, e: &CanError) {
+    let why = format!("{}: {e}", inner.transport.describe());
+    let _ = inner.down.set(why.as_str().into());
+    let _ = inner.events.send(MasterEvent::LinkDown(why));
+}
+
 async fn rx_task(inner: Arc<Inner>) {
     loop {
         let f = match inner.transport.recv().await {
             Ok(f) => f,
-            Err(e) => {
-                let why = format!("{}: {e}", inner.transport.describe());
-                let _ = inner.down.set(why.as_str().into());
-                let _ = inner.events.send(MasterEvent::LinkDown(why));
-                return;
-            }
+            Err(e) => return link_down(&inner, &e),
         };
         if f.frame.is_extended() {
             continue;
@@ -603,7 +605,7 @@ const TX_BATCH: usize = 16;
 
 async fn tx_task(
     inner: Arc<Inner>,
-    lane: crossbeam_channel::Receiver<CanFrame>,
+    queue: crossbeam_channel::Receiver<CanFrame>,
     kick: Arc<AsyncFd<OwnedFd>>,
 ) {
     // Everything queued when the task wakes goes out in one batch (one write on SLCAN): the control
@@ -611,7 +613,7 @@ async fn tx_task(
     let mut batch = Vec::with_capacity(TX_BATCH);
     loop {
         while batch.len() < TX_BATCH {
-            match lane.try_recv() {
+            match queue.try_recv() {
                 Ok(f) => batch.push(f),
                 Err(crossbeam_channel::TryRecvError::Empty) => break,
                 Err(crossbeam_channel::TryRecvError::Disconnected) if batch.is_empty() => return,
@@ -629,10 +631,7 @@ async fn tx_task(
         let sent = inner.transport.send_batch(&batch).await;
         batch.clear();
         if let Err(e) = sent {
-            let why = format!("{}: {e}", inner.transport.describe());
-            let _ = inner.down.set(why.as_str().into());
-            let _ = inner.events.send(MasterEvent::LinkDown(why));
-            return;
+            return link_down(&inner, &e);
         }
     }
 }

@@ -1,4 +1,4 @@
-//! The master's cyclic lane, the path the 1 kHz control thread sends on: frames queued from a
+//! The master's send queue, the path the 1 kHz control thread sends on: frames queued from a
 //! thread outside the runtime reach the transport in order and together, a full queue and a dead
 //! link are reported, and neither the normal path nor the failures allocate (a counting global
 //! allocator watches the calling thread).
