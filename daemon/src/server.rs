@@ -86,6 +86,7 @@ pub fn report_json(r: &SessionReport) -> Value {
         })),
         "rt_warnings": r.rt_warnings,
         "cpu_latency_us": r.cpu_latency_us,
+        "cpu_latency_cpus": r.cpu_latency_cpus,
         "cpus": r.cpus,
         "filter_cost_us": r.filter_cost.as_ref().map(DurationHistogram::summary_us),
         "wall_s": r.wall_s,
@@ -181,6 +182,8 @@ pub async fn bind(path: &Path) -> Result<UnixListener, ServerError> {
         // A stale socket of a crashed daemon.
         std::fs::remove_file(path).map_err(err)?;
     }
+    // CPUs a crashed daemon left polling (its per-CPU wake-up latency limit outlives it).
+    crate::rt::resume_latency::restore_leftovers_logged();
     let l = UnixListener::bind(path).map_err(err)?;
     std::fs::set_permissions(path, std::fs::Permissions::from_mode(0o600)).map_err(err)?;
     Ok(l)

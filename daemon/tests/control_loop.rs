@@ -23,6 +23,7 @@ struct Plant {
     bench: Bench,
     torques: Vec<f64>,
     quick_stops: u32,
+    quick_stop_fails: bool,
     heartbeat_dies_at: Option<u64>,
     emcy_at: Option<u64>,
     syncs: u64,
@@ -58,7 +59,11 @@ impl DriveLink for FakeDrive {
         Ok(())
     }
     fn quick_stop(&mut self) -> Result<(), LinkError> {
-        self.0.borrow_mut().quick_stops += 1;
+        let mut p = self.0.borrow_mut();
+        p.quick_stops += 1;
+        if p.quick_stop_fails {
+            return Err(LinkError::Unavailable("fake transmit queue"));
+        }
         Ok(())
     }
 }
@@ -131,6 +136,7 @@ fn run(
         bench: Bench::with_noise(&rig, 1, false),
         torques: vec![],
         quick_stops: 0,
+        quick_stop_fails: false,
         heartbeat_dies_at: None,
         emcy_at: None,
         syncs: 0,
@@ -181,6 +187,15 @@ fn assert_fault_path(r: &Run, code: &str) {
         "the last command sent was zero"
     );
     assert_eq!(p.quick_stops, 1, "exactly one quick stop");
+    assert_eq!(
+        r.outcome.quick_stop,
+        Some(if p.quick_stop_fails {
+            Err(LinkError::Unavailable("fake transmit queue"))
+        } else {
+            Ok(())
+        }),
+        "the outcome says whether the link took the quick stop"
+    );
 }
 
 #[test]
@@ -219,6 +234,7 @@ fn experiment_runs_to_completion_and_follows_the_grid() {
     // Commands equal the controller's requests (within the limit).
     assert!(recs.iter().all(|x| x.commanded_nm == x.requested_nm));
     assert_eq!(r.plant.borrow().quick_stops, 0);
+    assert_eq!(r.outcome.quick_stop, None);
 }
 
 #[test]
@@ -269,6 +285,26 @@ fn heartbeat_loss_faults() {
         &StopFlag::default(),
     );
     assert_fault_path(&r, "heartbeat_lost");
+}
+
+#[test]
+fn a_quick_stop_the_link_refuses_is_reported_in_the_outcome() {
+    // The link's transmit queue refuses the quick stop (e.g. full behind a dead link): the cycle
+    // still ends with torque zero, and the outcome carries the refusal for the session to record.
+    let r = run(
+        0.3,
+        2.0,
+        1000 * MS,
+        3.0,
+        |p| {
+            p.emcy_at = Some(150);
+            p.quick_stop_fails = true;
+        },
+        &mut NoHook,
+        &StopFlag::default(),
+    );
+    assert_fault_path(&r, "emcy");
+    assert!(matches!(r.outcome.quick_stop, Some(Err(_))));
 }
 
 #[test]

@@ -203,23 +203,47 @@ fn lockstep_session_records_every_step_and_is_identifiable() {
     let rmse = (se2 / n as f64).sqrt().to_degrees();
     assert!(rmse < 1.0, "recorded estimate vs Hall: {rmse:.3}° RMSE");
     assert!(s.faults.is_empty());
-    // The default CPU wake-up latency limit (0 µs) was held for the session when the device can be
-    // opened (root), and the recording says which.
+    // By default every thread of the session shares one of the CPUs the process was allowed.
+    let allowed = leg_daemon::rt::sched::current_cpus();
+    let cpus: Vec<usize> = serde_json::from_value(r.report["cpus"].clone()).unwrap();
+    // The default CPU wake-up latency limit (0 µs) was held for the session: on the session's own
+    // CPU when its per-CPU QoS file can be written (root, and the machine has another CPU), else on
+    // every CPU when the device can be opened, else not at all; the recording says which.
     let latency = s.event("cpu_latency").expect("latency limit recorded");
-    if std::fs::File::options()
-        .write(true)
-        .open("/dev/cpu_dma_latency")
-        .is_ok()
-    {
+    let writable = |p: &str| std::fs::File::options().write(true).open(p).is_ok();
+    let per_cpu = cpus.len() == 1
+        && allowed.len() > 1
+        && writable(&format!(
+            "/sys/devices/system/cpu/cpu{}/power/pm_qos_resume_latency_us",
+            cpus[0]
+        ));
+    if per_cpu {
         assert_eq!(r.report["cpu_latency_us"], 0, "{}", r.report);
-        assert!(latency.detail.contains("0 µs held"), "{}", latency.detail);
+        assert_eq!(
+            r.report["cpu_latency_cpus"],
+            serde_json::json!(cpus),
+            "{}",
+            r.report
+        );
+        assert!(
+            latency
+                .detail
+                .contains(&format!("0 µs held on CPUs {cpus:?}")),
+            "{}",
+            latency.detail
+        );
+    } else if writable("/dev/cpu_dma_latency") {
+        assert_eq!(r.report["cpu_latency_us"], 0, "{}", r.report);
+        assert!(r.report["cpu_latency_cpus"].is_null(), "{}", r.report);
+        assert!(
+            latency.detail.contains("0 µs held on every CPU"),
+            "{}",
+            latency.detail
+        );
     } else {
         assert!(r.report["cpu_latency_us"].is_null(), "{}", r.report);
         assert!(latency.detail.starts_with("not held"), "{}", latency.detail);
     }
-    // By default every thread of the session shares one of the CPUs the process was allowed.
-    let allowed = leg_daemon::rt::sched::current_cpus();
-    let cpus: Vec<usize> = serde_json::from_value(r.report["cpus"].clone()).unwrap();
     assert!(
         cpus.len() == 1 && allowed.contains(&cpus[0]),
         "session on {cpus:?}, test allowed {allowed:?}"
@@ -465,9 +489,48 @@ fn sigkill_leaves_a_recoverable_recording() {
     let tmp = leg_recorder::writer::temp_path(&out);
     wait_for(&tmp, "the recording", Duration::from_secs(30));
     std::thread::sleep(Duration::from_millis(2500));
+    let pid = child.id() as i32;
     child.kill().unwrap();
     child.wait().unwrap();
     assert!(!out.exists(), "a killed run cannot finish the file");
+    // The killed session's per-CPU wake-up latency limit outlives it (a sysfs value, unlike the
+    // device's request): its marker says what to restore, and the next session or legd restores it.
+    use leg_daemon::rt::resume_latency::{QosPaths, read_marker, restore_leftovers};
+    let paths = QosPaths::default();
+    let ncpu = leg_daemon::rt::sched::current_cpus().len();
+    let left: Vec<(usize, String)> = (0..ncpu)
+        .filter_map(|cpu| match read_marker(&paths.marker(cpu)) {
+            Some((original, p)) if p == pid => Some((cpu, original)),
+            _ => None,
+        })
+        .collect();
+    let per_cpu_writable = ncpu > 1
+        && (0..ncpu).all(|cpu| {
+            std::fs::File::options()
+                .write(true)
+                .open(paths.qos_file(cpu))
+                .is_ok()
+        });
+    assert_eq!(
+        !left.is_empty(),
+        per_cpu_writable,
+        "markers of the killed session: {left:?}"
+    );
+    for (cpu, _) in &left {
+        let v = std::fs::read_to_string(paths.qos_file(*cpu)).unwrap();
+        assert_eq!(
+            v.trim(),
+            "n/a",
+            "CPU {cpu} left polling by the killed session"
+        );
+    }
+    let restored = restore_leftovers(&paths);
+    for (cpu, original) in &left {
+        assert!(restored.contains(cpu), "{restored:?}");
+        let v = std::fs::read_to_string(paths.qos_file(*cpu)).unwrap();
+        assert_eq!(v.trim(), original, "CPU {cpu} restored");
+        assert!(!paths.marker(*cpu).exists());
+    }
     let fixed = dir.path().join("kill-recovered.mcap");
     let o = leg()
         .args(["recover", "-o"])

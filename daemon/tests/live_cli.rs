@@ -157,6 +157,12 @@ fn bench_daemon_reports_timing_cpu_wakeups_and_bus_load_per_client_count() {
         // The default `--cpu auto`: the benchmark's daemon side is on one CPU.
         assert_eq!(r["pinned"], true, "{r}");
         assert_eq!(r["cpus"].as_array().map(Vec::len), Some(1), "{r}");
+        // The default `--client-cpus others`: the clients stay off the daemon's CPU when there is
+        // another one to run on.
+        let clients = r["client_cpus"].as_array().unwrap();
+        if leg_daemon::rt::sched::current_cpus().len() > 1 {
+            assert!(!clients.contains(&r["cpus"][0]), "{r}");
+        }
         let cycles = r["cycles"].as_u64().unwrap();
         assert!(cycles > 0, "{r}");
         // The bare loop ran beside the session and was measured.
@@ -174,6 +180,10 @@ fn bench_daemon_reports_timing_cpu_wakeups_and_bus_load_per_client_count() {
             .is_ok()
         {
             assert_eq!(r["cpu_latency_us_held"], 0, "{r}");
+            // On the daemon's one CPU when the machine has others and its QoS file is writable.
+            if let Some(on) = r["cpu_latency_cpus"].as_array() {
+                assert_eq!(on, r["cpus"].as_array().unwrap(), "{r}");
+            }
         } else {
             assert!(r["cpu_latency_us_held"].is_null(), "{r}");
         }
@@ -197,6 +207,23 @@ fn bench_daemon_reports_timing_cpu_wakeups_and_bus_load_per_client_count() {
                     "{key}: {r}"
                 );
             }
+            // CPU per wake-up is the same group's CPU over its wake-ups, and the daemon's CPU in
+            // bare loops is the daemon's over the bare loop's.
+            for key in ["control", "io", "bare_loop"] {
+                let per = r["cpu_us_per_wakeup"][key].as_f64().unwrap();
+                let from_parts = per * r["wakeups_per_s"][key].as_f64().unwrap() / 1e4;
+                let cpu = r["cpu_percent"][key].as_f64().unwrap();
+                assert!(
+                    (from_parts - cpu).abs() <= 1e-6 * cpu.max(1.0),
+                    "{key}: {r}"
+                );
+            }
+            let ratio = r["daemon_cpu_over_bare_loop"].as_f64().unwrap();
+            let (d, b) = (
+                r["cpu_percent"]["daemon"].as_f64().unwrap(),
+                r["cpu_percent"]["bare_loop"].as_f64().unwrap(),
+            );
+            assert!((ratio * b - d).abs() <= 1e-6 * d.max(1.0), "{r}");
             // About one wake-up of the control thread per period: it sleeps to each deadline.
             let w = r["wakeups_per_s"]["control"].as_f64().unwrap();
             assert!(w > 300.0 && w < 1500.0, "control wake-ups {w}/s: {r}");

@@ -1,7 +1,8 @@
 //! `leg bench-daemon`: the daemon's cycle against a bare absolute-deadline loop run alongside, on the
 //! simulated bench in real-time mode, with 0, 1 and 8 live-state subscribers. Prints what it measured:
 //! lateness percentiles and missed deadlines of both loops, the daemon's work per cycle, the live
-//! latency, CPU per thread group, RSS, CAN frames per cycle and the bus load they make at 1 Mbit/s.
+//! latency, CPU per thread group and per wake-up (against the bare loop's, the machine's floor), RSS,
+//! CAN frames per cycle and the bus load they make at 1 Mbit/s.
 
 use std::collections::BTreeMap;
 use std::sync::Arc;
@@ -47,14 +48,14 @@ pub struct BenchDaemonArgs {
     #[arg(long, value_parser = crate::cli::run::parse_cpu_pin)]
     pub cpu: Option<crate::cli::run::CpuPin>,
     /// CPU wake-up latency limit held during each session, in µs, or `off` (as `leg run
-    /// --cpu-latency-us`; default 0). The benchmark holds it too while the bare loop runs: it
-    /// applies to the whole machine.
+    /// --cpu-latency-us`; default 0). The benchmark holds it too, on the same CPUs, while the bare
+    /// loop runs.
     #[arg(long, value_parser = crate::cli::run::parse_cpu_latency)]
     pub cpu_latency_us: Option<CpuLatency>,
     /// Where the live-state clients run: `all` (the CPUs the benchmark started with, the daemon's
-    /// included) or `others` (those minus the daemon's, as on a lab PC whose daemon core is
-    /// isolated; `all` if that leaves none).
-    #[arg(long, value_enum, default_value_t = ClientCpus::All)]
+    /// included) or `others` (the default: those minus the daemon's, as on a lab PC whose daemon
+    /// core is isolated, the layout docs/daemon.md recommends; `all` if that leaves none).
+    #[arg(long, value_enum, default_value_t = ClientCpus::Others)]
     pub client_cpus: ClientCpus,
 }
 
@@ -88,13 +89,17 @@ pub fn can_frame_bits(n: u32) -> (u32, u32) {
     (nominal, nominal + (stuffable - 1) / 4)
 }
 
-/// Per-thread counters: tid → (group, CPU ticks utime + stime, voluntary context switches — each is
-/// one sleep and wake-up).
-fn thread_cpu_ticks() -> BTreeMap<u64, (String, u64, u64)> {
+/// Per thread of this process: tid → (group, CPU time in ns, voluntary context switches — each is
+/// one sleep and wake-up). The CPU time is
+/// the scheduler's own run-time sum (`/proc/self/task/*/schedstat`, first field, in ns), not the
+/// clock ticks of `stat` (10 ms units); `stat`'s utime + stime is the fallback on kernels without it.
+fn thread_cpu_ns() -> BTreeMap<u64, (String, u64, u64)> {
     let mut out = BTreeMap::new();
     let Ok(dir) = std::fs::read_dir("/proc/self/task") else {
         return out;
     };
+    // SAFETY: sysconf has no preconditions.
+    let hz = unsafe { libc::sysconf(libc::_SC_CLK_TCK) }.max(1) as u64;
     for e in dir.flatten() {
         let Some(tid) = e.file_name().to_str().and_then(|t| t.parse::<u64>().ok()) else {
             continue;
@@ -107,15 +112,14 @@ fn thread_cpu_ticks() -> BTreeMap<u64, (String, u64, u64)> {
             continue;
         };
         let comm = stat[open + 1..close].to_string();
-        let rest: Vec<&str> = stat[close + 2..].split_whitespace().collect();
-        let t = rest
-            .get(11)
-            .and_then(|v| v.parse::<u64>().ok())
-            .unwrap_or(0)
-            + rest
-                .get(12)
-                .and_then(|v| v.parse::<u64>().ok())
-                .unwrap_or(0);
+        let schedstat_ns = std::fs::read_to_string(e.path().join("schedstat"))
+            .ok()
+            .and_then(|s| s.split_whitespace().next()?.parse::<u64>().ok());
+        let ns = schedstat_ns.unwrap_or_else(|| {
+            let rest: Vec<&str> = stat[close + 2..].split_whitespace().collect();
+            let field = |i: usize| rest.get(i).and_then(|v| v.parse::<u64>().ok()).unwrap_or(0);
+            (field(11) + field(12)) * 1_000_000_000 / hz
+        });
         let group = match comm.as_str() {
             "leg-control" | "leg-logger" | "leg-recorder" => comm.as_str(),
             c if c.starts_with("leg-io") => "io",
@@ -132,7 +136,7 @@ fn thread_cpu_ticks() -> BTreeMap<u64, (String, u64, u64)> {
                     .and_then(|v| v.trim().parse::<u64>().ok())
             })
             .unwrap_or(0);
-        out.insert(tid, (group.to_string(), t, wakes));
+        out.insert(tid, (group.to_string(), ns, wakes));
     }
     out
 }
@@ -141,22 +145,20 @@ fn thread_cpu_ticks() -> BTreeMap<u64, (String, u64, u64)> {
 /// counted up to their last sample); returns (CPU seconds, wake-ups) per group.
 fn cpu_sampler(stop: Arc<AtomicBool>, cpus: Vec<usize>) -> BTreeMap<String, (f64, f64)> {
     let _ = crate::rt::sched::pin_to_cpus(&cpus);
-    let mut first: BTreeMap<u64, (String, u64, u64)> = thread_cpu_ticks();
+    let mut first: BTreeMap<u64, (String, u64, u64)> = thread_cpu_ns();
     let mut last = first.clone();
     while !stop.load(Ordering::Relaxed) {
         std::thread::sleep(Duration::from_millis(100));
-        for (tid, v) in thread_cpu_ticks() {
+        for (tid, v) in thread_cpu_ns() {
             first.entry(tid).or_insert_with(|| (v.0.clone(), 0, 0));
             last.insert(tid, v);
         }
     }
-    // SAFETY: sysconf has no preconditions.
-    let hz = unsafe { libc::sysconf(libc::_SC_CLK_TCK) }.max(1) as f64;
     let mut out = BTreeMap::new();
     for (tid, (group, t1, w1)) in last {
         let (t0, w0) = first.get(&tid).map_or((0, 0), |x| (x.1, x.2));
         let e = out.entry(group).or_insert((0.0, 0.0));
-        e.0 += t1.saturating_sub(t0) as f64 / hz;
+        e.0 += t1.saturating_sub(t0) as f64 * 1e-9;
         e.1 += w1.saturating_sub(w0) as f64;
     }
     out
@@ -164,7 +166,10 @@ fn cpu_sampler(stop: Arc<AtomicBool>, cpus: Vec<usize>) -> BTreeMap<String, (f64
 
 fn bare_loop(stop: Arc<AtomicBool>, period_ns: u64, prio: i32) -> (DurationHistogram, u64, u64) {
     let _ = crate::rt::sched::try_fifo(prio);
-    let mut grid = DeadlineGrid::new(crate::rt::clock::now_ns() + period_ns, period_ns);
+    // Half a period away from the daemon's cycle (phase 0, `DeadlineGrid::aligned`): the baseline
+    // shares the daemon's CPU and priority, and waking at the same instants one of the two would
+    // wait for the other.
+    let mut grid = DeadlineGrid::aligned(crate::rt::clock::now_ns(), period_ns, period_ns / 2);
     let mut h = DurationHistogram::default();
     let (mut late, mut skipped) = (0u64, 0u64);
     while !stop.load(Ordering::Relaxed) {
@@ -270,9 +275,7 @@ components = [
     let rt = io_runtime(80)?;
     // The benchmark's own hold of the same limit, from before the bare loop starts until after it
     // stops, so that the baseline runs under it throughout (the session holds its own).
-    let _limit = opts
-        .cpu_latency_us
-        .and_then(|us| crate::rt::cpu_latency::CpuLatencyRequest::hold(us).ok());
+    let _limit = crate::rt::cpu_latency::SessionLatency::hold(opts.cpu_latency_us, &cpus);
     let stop = Arc::new(AtomicBool::new(false));
     let bare = {
         let stop = stop.clone();
@@ -328,6 +331,9 @@ components = [
     }
     let cpu = |g: &str| cpu_s.get(g).map_or(0.0, |x| x.0) / wall * 100.0;
     let wakes = |g: &str| cpu_s.get(g).map_or(0.0, |x| x.1) / wall;
+    // CPU per wake-up: what one wake-up of each thread costs here, against the bare loop's, which
+    // does nothing but wake (the machine's floor for a 1 kHz thread).
+    let per_wake = |g: &str| cpu_s.get(g).filter(|x| x.1 > 0.0).map(|x| x.0 / x.1 * 1e6);
     let daemon_cpu = cpu("leg-control") + cpu("leg-logger") + cpu("leg-recorder") + cpu("io");
     let o = &report.outcome;
     let cycles = o.cycles.max(1) as f64;
@@ -375,8 +381,13 @@ components = [
         "wakeups_per_s": {"control": wakes("leg-control"), "io": wakes("io"),
             "logger": wakes("leg-logger"), "recorder": wakes("leg-recorder"), "sim": wakes("sim"),
             "bare_loop": wakes("bare-loop")},
+        "cpu_us_per_wakeup": {"control": per_wake("leg-control"), "io": per_wake("io"),
+            "logger": per_wake("leg-logger"), "recorder": per_wake("leg-recorder"), "sim": per_wake("sim"),
+            "bare_loop": per_wake("bare-loop")},
+        "daemon_cpu_over_bare_loop": (cpu("bare-loop") > 0.0).then(|| daemon_cpu / cpu("bare-loop")),
         "rss_mib": rss_kib as f64 / 1024.0,
         "cpu_latency_us_held": report.cpu_latency_us,
+        "cpu_latency_cpus": report.cpu_latency_cpus,
         "idle_poll_percent_per_cpu": idle_poll,
         "can_frames_per_cycle": {"host_tx": tx_per_cycle, "drive_rx": rx_per_cycle},
         "bus_load_percent_1mbit": {"nominal": load(0), "worst_case_stuffing": load(1)},
@@ -486,7 +497,14 @@ pub fn run(a: &BenchDaemonArgs) -> Result<()> {
         );
         let held = r["cpu_latency_us_held"]
             .as_u64()
-            .map_or("none held".to_string(), |us| format!("{us} µs held"));
+            .map_or("none held".to_string(), |us| {
+                let on = r["cpu_latency_cpus"]
+                    .as_array()
+                    .map_or("every CPU".to_string(), |_| {
+                        format!("CPUs {}", r["cpu_latency_cpus"])
+                    });
+                format!("{us} µs held on {on}")
+            });
         let poll: Vec<String> = r["idle_poll_percent_per_cpu"]
             .as_object()
             .map(|m| {
@@ -512,6 +530,16 @@ pub fn run(a: &BenchDaemonArgs) -> Result<()> {
             f(&wk["recorder"]),
             f(&wk["sim"]),
             f(&wk["bare_loop"])
+        );
+        let pw = &r["cpu_us_per_wakeup"];
+        println!(
+            "  CPU per wake-up: control {:.1} µs, I/O runtime {:.1}, logger {:.1}; simulated devices {:.1}; bare loop {:.1} µs (a wake-up that does nothing); daemon CPU = {:.1} × the bare loop's",
+            f(&pw["control"]),
+            f(&pw["io"]),
+            f(&pw["logger"]),
+            f(&pw["sim"]),
+            f(&pw["bare_loop"]),
+            f(&r["daemon_cpu_over_bare_loop"])
         );
         let fr = &r["can_frames_per_cycle"];
         let bl = &r["bus_load_percent_1mbit"];

@@ -70,10 +70,11 @@ pub struct BenchArgs {
     /// one CPU the process starts on; `all`: no pinning.
     #[arg(long, value_parser = parse_cpu_pin)]
     pub cpu: Option<CpuPin>,
-    /// CPU wake-up latency limit held while a session runs, in µs, or `off`
-    /// (`/dev/cpu_dma_latency`, as cyclictest does; used when permitted). Default 0: idle CPUs poll
-    /// instead of halting, which makes every wake-up of the cycle's threads cheap, at the price of
-    /// every idle CPU spinning while the session runs.
+    /// CPU wake-up latency limit held while a session runs, in µs, or `off` (used when
+    /// permitted). Default 0: the session's CPUs poll instead of halting when idle, which makes every
+    /// wake-up of the cycle's threads cheap, at the price of those CPUs spinning while the session
+    /// runs. Held on the session's own CPUs when it is pinned (per-CPU resume-latency QoS), else on
+    /// every CPU (`/dev/cpu_dma_latency`, as cyclictest does).
     #[arg(long, value_parser = parse_cpu_latency)]
     pub cpu_latency_us: Option<CpuLatency>,
 }

@@ -13,7 +13,7 @@ use crate::rt::grid::DeadlineGrid;
 use crate::rt::timing::CycleStats;
 use crate::safety::{FaultCause, Observation, SafetyLayer, StopReason, Verdict};
 
-use super::links::{DriveFeedback, DriveLink, SensorLink, SensorReading};
+use super::links::{DriveFeedback, DriveLink, LinkError, SensorLink, SensorReading};
 
 pub use crate::live::ExperimentPhase as Phase;
 
@@ -102,6 +102,10 @@ pub struct Outcome {
     pub stats: CycleStats,
     /// Cycles whose torque was clamped by the safety layer.
     pub clamped_cycles: u64,
+    /// Whether the drive link took the quick stop when the fault latched (`None` without a fault).
+    /// An error means the cyclic quick stop did not go out, only the torque zero before it at most;
+    /// the session's stop by SDO that follows every experiment is then the one that stops the drive.
+    pub quick_stop: Option<Result<(), LinkError>>,
 }
 
 /// Hook for tests: called at the end of each cycle's work, before sleeping (e.g. to inject a stall).
@@ -133,11 +137,13 @@ pub fn run_experiment(
 ) -> Outcome {
     let period_s = cfg.period_ns as f64 * 1e-9;
     let total_cycles = (duration_s / period_s).round() as u64;
-    let start = now_ns() + cfg.period_ns;
-    let mut grid = DeadlineGrid::new(start, cfg.period_ns);
+    // Cycle 0 a period or a little more ahead, on a whole multiple of the period (phase 0).
+    let mut grid = DeadlineGrid::aligned(now_ns(), cfg.period_ns, 0);
+    let start = grid.next_deadline_ns();
     let mut stats = CycleStats::default();
     let mut served = 0u64;
     let mut fault = None;
+    let mut quick_stop = None;
     // Everything from here to the end of the loop must not allocate (checked by a test).
     let _region = crate::rt::region::CycleRegion::enter();
     loop {
@@ -210,7 +216,7 @@ pub fn run_experiment(
         if newly_faulted {
             // Torque zero was handed to the link above in this same cycle; the quick stop sends it
             // (a held command goes first) and then the quick-stop controlword.
-            let _ = drive.quick_stop();
+            quick_stop = Some(drive.quick_stop());
         }
         let work_ns = now_ns().saturating_sub(wake_ns);
         stats.work.record(work_ns);
@@ -252,5 +258,6 @@ pub fn run_experiment(
         fault,
         stats,
         clamped_cycles: safety.clamped_cycles(),
+        quick_stop,
     }
 }

@@ -12,10 +12,16 @@
 //!
 //! The kernel drops the request when the file is closed, also when the process dies, so a crashed
 //! daemon cannot leave the machine spinning.
+//!
+//! A session pinned to some of the CPUs holds the limit on those only
+//! ([`crate::rt::resume_latency`], through [`SessionLatency::hold`]), so that the other CPUs idle
+//! as usual; the device here is the fallback, and the way for an unpinned session.
 
 use std::fs::File;
 use std::io::Write;
 use std::path::Path;
+
+use crate::rt::resume_latency::ResumeLatencyRequest;
 
 /// The kernel's CPU-latency QoS device.
 pub const DEVICE: &str = "/dev/cpu_dma_latency";
@@ -75,24 +81,46 @@ impl CpuLatencyRequest {
     }
 }
 
-/// What became of a session's limit: not asked for, held, or refused by the kernel.
+/// What became of a session's limit: not asked for, held (on the session's CPUs or on all), or
+/// refused by the kernel.
 #[derive(Debug)]
 pub enum SessionLatency {
     /// No limit was asked for.
     NotAsked,
-    /// The limit is held until this value is dropped.
+    /// The limit is held on the session's own CPUs until this value is dropped.
+    HeldOnCpus(ResumeLatencyRequest),
+    /// The limit is held on every CPU until this value is dropped.
     Held(CpuLatencyRequest),
     /// The limit could not be held (the error, for the session's warnings).
     Refused(String),
 }
 
+/// CPUs the kernel has online.
+fn online_cpus() -> usize {
+    // SAFETY: sysconf has no preconditions.
+    usize::try_from(unsafe { libc::sysconf(libc::_SC_NPROCESSORS_ONLN) }).unwrap_or(0)
+}
+
 impl SessionLatency {
-    /// Hold `limit_us` if given; a refusal is logged and kept, never an error.
-    pub fn hold(limit_us: Option<u32>) -> Self {
-        match limit_us.map(CpuLatencyRequest::hold) {
-            None => Self::NotAsked,
-            Some(Ok(r)) => Self::Held(r),
-            Some(Err(e)) => {
+    /// Hold `limit_us` if given, for a session running on `cpus`: on those CPUs only when they are
+    /// fewer than the machine's (per-CPU QoS, [`crate::rt::resume_latency`]), else — or when the
+    /// per-CPU files cannot be written — on every CPU through [`DEVICE`]. A refusal is logged and
+    /// kept, never an error.
+    pub fn hold(limit_us: Option<u32>, cpus: &[usize]) -> Self {
+        // CPUs a crashed daemon left polling are given back first (cheap: one directory read).
+        crate::rt::resume_latency::restore_leftovers_logged();
+        let Some(us) = limit_us else {
+            return Self::NotAsked;
+        };
+        if !cpus.is_empty() && cpus.len() < online_cpus() {
+            match ResumeLatencyRequest::hold(cpus, us) {
+                Ok(r) => return Self::HeldOnCpus(r),
+                Err(e) => tracing::debug!("{e}; holding the limit on every CPU instead"),
+            }
+        }
+        match CpuLatencyRequest::hold(us) {
+            Ok(r) => Self::Held(r),
+            Err(e) => {
                 tracing::warn!("{e} (idle CPUs may be slow to wake)");
                 Self::Refused(e.to_string())
             }
@@ -103,6 +131,15 @@ impl SessionLatency {
     pub fn limit_us(&self) -> Option<u32> {
         match self {
             Self::Held(r) => Some(r.limit_us()),
+            Self::HeldOnCpus(r) => Some(r.limit_us()),
+            _ => None,
+        }
+    }
+
+    /// The CPUs the limit is held on; `None` when it is held on every CPU or not at all.
+    pub fn cpus(&self) -> Option<Vec<usize>> {
+        match self {
+            Self::HeldOnCpus(r) => Some(r.cpus()),
             _ => None,
         }
     }
@@ -120,8 +157,13 @@ impl SessionLatency {
         match self {
             Self::NotAsked => "no CPU wake-up latency limit asked for".to_string(),
             Self::Held(r) => format!(
-                "CPU wake-up latency limit {} µs held ({DEVICE})",
+                "CPU wake-up latency limit {} µs held on every CPU ({DEVICE})",
                 r.limit_us()
+            ),
+            Self::HeldOnCpus(r) => format!(
+                "CPU wake-up latency limit {} µs held on CPUs {:?} (pm_qos_resume_latency_us; the other CPUs idle as usual)",
+                r.limit_us(),
+                r.cpus()
             ),
             Self::Refused(w) => format!("not held: {w}"),
         }

@@ -32,6 +32,19 @@ impl DeadlineGrid {
         }
     }
 
+    /// A grid whose cycle 0 is the first instant at least one period after `now_ns` that falls
+    /// `phase_ns` after a whole multiple of the period (on the same clock). Loops started this way
+    /// keep a fixed phase to each other: the daemon's cycle sits at phase 0, and `leg bench-daemon`
+    /// runs its bare baseline loop half a period away, so that the two never wake together and
+    /// neither's lateness includes the other's work (with a random phase they sometimes did).
+    pub fn aligned(now_ns: u64, period_ns: u64, phase_ns: u64) -> Self {
+        let period_ns = period_ns.max(1);
+        let phase_ns = phase_ns % period_ns;
+        let earliest = now_ns.saturating_add(period_ns);
+        let offset = (phase_ns + period_ns - earliest % period_ns) % period_ns;
+        Self::new(earliest + offset, period_ns)
+    }
+
     /// Period [ns].
     pub fn period_ns(&self) -> u64 {
         self.period_ns
@@ -63,6 +76,19 @@ mod tests {
     use super::*;
 
     const P: u64 = 1_000_000;
+
+    #[test]
+    fn an_aligned_grid_starts_on_its_phase_at_least_one_period_ahead() {
+        for now in [0, 1, P - 1, P, P + 1, 7 * P + 123, u64::from(u32::MAX) * 3] {
+            for phase in [0, 1, P / 2, P - 1, P, 3 * P / 2] {
+                let g = DeadlineGrid::aligned(now, P, phase);
+                let start = g.next_deadline_ns();
+                assert_eq!(start % P, phase % P, "now {now} phase {phase}");
+                assert!(start >= now + P, "now {now} phase {phase}: {start}");
+                assert!(start < now + 2 * P, "now {now} phase {phase}: {start}");
+            }
+        }
+    }
 
     #[test]
     fn on_time_wakes_serve_consecutive_cycles() {

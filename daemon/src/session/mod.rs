@@ -101,8 +101,8 @@ pub struct SessionOptions {
     pub stall_limit_ms: Option<u32>,
     /// SCHED_FIFO priority to ask for on the control thread.
     pub rt_priority: i32,
-    /// CPU wake-up latency limit [µs] held for the session (`/dev/cpu_dma_latency`, see
-    /// [`crate::rt::cpu_latency`]); `None`: none asked for.
+    /// CPU wake-up latency limit [µs] held for the session (on its CPUs when it is pinned, else on
+    /// every CPU; see [`crate::rt::cpu_latency`]); `None`: none asked for.
     pub cpu_latency_us: Option<u32>,
     /// The online estimator of q1 run in the cycle (None: off).
     pub estimator: Option<EstimatorOptions>,
@@ -163,6 +163,8 @@ pub struct SessionReport {
     /// The CPU wake-up latency limit held during the session [µs] (None: none asked for, or not
     /// permitted).
     pub cpu_latency_us: Option<u32>,
+    /// The CPUs that limit was held on; `None`: every CPU (or no limit held).
+    pub cpu_latency_cpus: Option<Vec<usize>>,
     /// The CPUs the session's threads could run on (`--cpu`).
     pub cpus: Vec<usize>,
     /// Wall time of the control loop [s].
@@ -348,10 +350,11 @@ pub fn run_session(
         prediction.max_knee_speed_rad_s
     );
 
-    // The CPU wake-up latency limit, held from here until this function returns (the kernel drops
-    // it if the process dies).
-    let cpu_latency = crate::rt::cpu_latency::SessionLatency::hold(o.cpu_latency_us);
+    // The CPU wake-up latency limit, held from here until this function returns (on the session's
+    // CPUs when it is pinned, restored by the next session if this process dies; else on every CPU,
+    // dropped by the kernel if the process dies).
     let cpus = crate::rt::sched::current_cpus();
+    let cpu_latency = crate::rt::cpu_latency::SessionLatency::hold(o.cpu_latency_us, &cpus);
     // 2. Devices, through the real driver stack.
     let clock = MonoClock::new();
     let cells = Arc::new(DriveCells::default());
@@ -743,6 +746,20 @@ pub fn run_session(
             ))
         ),
     ));
+    // A fault whose cyclic quick stop could not be queued (a send queue the link no longer drains):
+    // the stop by SDO above is what stopped the drive, and the recording says so.
+    if let Some(Err(e)) = &outcome.quick_stop {
+        let what = format!(
+            "the quick stop by PDO was not sent ({e}); the drive was stopped by SDO: {state_text}"
+        );
+        recorder.try_record(event(
+            now_ns(),
+            outcome.cycles as f64 * period_ns as f64 * 1e-9,
+            "quick_stop_not_sent",
+            &what,
+        ));
+        rt_warnings.push(what);
+    }
     let sensor_errors = board_stats.decoder.crc_errors + board_stats.decoder.framing_errors;
     recorder.try_record(event(
         now_ns(),
@@ -776,6 +793,7 @@ pub fn run_session(
         sim_drive,
         rt_warnings,
         cpu_latency_us: cpu_latency.limit_us(),
+        cpu_latency_cpus: cpu_latency.cpus(),
         cpus,
         wall_s,
         filter_cost,
