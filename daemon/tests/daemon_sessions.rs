@@ -212,7 +212,7 @@ fn lockstep_session_records_every_step_and_is_identifiable() {
     let latency = s.event("cpu_latency").expect("latency limit recorded");
     let writable = |p: &str| std::fs::File::options().write(true).open(p).is_ok();
     let per_cpu = cpus.len() == 1
-        && allowed.len() > 1
+        && leg_daemon::rt::cpu_latency::online_cpus() > 1
         && writable(&format!(
             "/sys/devices/system/cpu/cpu{}/power/pm_qos_resume_latency_us",
             cpus[0]
@@ -495,41 +495,42 @@ fn sigkill_leaves_a_recoverable_recording() {
     assert!(!out.exists(), "a killed run cannot finish the file");
     // The killed session's per-CPU wake-up latency limit outlives it (a sysfs value, unlike the
     // device's request): its marker says what to restore, and the next session or legd restores it.
-    use leg_daemon::rt::resume_latency::{QosPaths, read_marker, restore_leftovers};
+    use leg_daemon::rt::resume_latency::{QosPaths, restore_leftovers};
     let paths = QosPaths::default();
-    let ncpu = leg_daemon::rt::sched::current_cpus().len();
-    let left: Vec<(usize, String)> = (0..ncpu)
-        .filter_map(|cpu| match read_marker(&paths.marker(cpu)) {
-            Some((original, p)) if p == pid => Some((cpu, original)),
-            _ => None,
-        })
+    let left: Vec<_> = paths
+        .all_markers()
+        .into_iter()
+        .filter(|m| m.pid == pid)
         .collect();
-    let per_cpu_writable = ncpu > 1
-        && (0..ncpu).all(|cpu| {
+    // The child ran pinned to one CPU (`--cpu auto`), so it held that CPU's file when it could.
+    let per_cpu_writable = leg_daemon::rt::cpu_latency::online_cpus() > 1
+        && leg_daemon::rt::sched::current_cpus().iter().all(|&cpu| {
             std::fs::File::options()
                 .write(true)
                 .open(paths.qos_file(cpu))
                 .is_ok()
         });
     assert_eq!(
-        !left.is_empty(),
-        per_cpu_writable,
+        left.len(),
+        usize::from(per_cpu_writable),
         "markers of the killed session: {left:?}"
     );
-    for (cpu, _) in &left {
-        let v = std::fs::read_to_string(paths.qos_file(*cpu)).unwrap();
+    for m in &left {
+        assert!(!m.holder_alive());
+        let v = std::fs::read_to_string(paths.qos_file(m.cpu)).unwrap();
         assert_eq!(
             v.trim(),
             "n/a",
-            "CPU {cpu} left polling by the killed session"
+            "CPU {} left polling by the killed session",
+            m.cpu
         );
     }
     let restored = restore_leftovers(&paths);
-    for (cpu, original) in &left {
-        assert!(restored.contains(cpu), "{restored:?}");
-        let v = std::fs::read_to_string(paths.qos_file(*cpu)).unwrap();
-        assert_eq!(v.trim(), original, "CPU {cpu} restored");
-        assert!(!paths.marker(*cpu).exists());
+    for m in &left {
+        assert!(restored.contains(&m.cpu), "{restored:?}");
+        let v = std::fs::read_to_string(paths.qos_file(m.cpu)).unwrap();
+        assert_eq!(v.trim(), m.original, "CPU {} restored", m.cpu);
+        assert!(!m.path.exists());
     }
     let fixed = dir.path().join("kill-recovered.mcap");
     let o = leg()

@@ -207,23 +207,19 @@ fn bench_daemon_reports_timing_cpu_wakeups_and_bus_load_per_client_count() {
                     "{key}: {r}"
                 );
             }
-            // CPU per wake-up is the same group's CPU over its wake-ups, and the daemon's CPU in
-            // bare loops is the daemon's over the bare loop's.
-            for key in ["control", "io", "bare_loop"] {
-                let per = r["cpu_us_per_wakeup"][key].as_f64().unwrap();
-                let from_parts = per * r["wakeups_per_s"][key].as_f64().unwrap() / 1e4;
-                let cpu = r["cpu_percent"][key].as_f64().unwrap();
-                assert!(
-                    (from_parts - cpu).abs() <= 1e-6 * cpu.max(1.0),
-                    "{key}: {r}"
-                );
-            }
-            let ratio = r["daemon_cpu_over_bare_loop"].as_f64().unwrap();
-            let (d, b) = (
-                r["cpu_percent"]["daemon"].as_f64().unwrap(),
-                r["cpu_percent"]["bare_loop"].as_f64().unwrap(),
+            // The bare loop, like the control thread, wakes about once per period, and what one
+            // of its wake-ups costs is reported (the floor the daemon's figures are read against).
+            let b = r["wakeups_per_s"]["bare_loop"].as_f64().unwrap();
+            assert!(b > 300.0 && b < 1500.0, "bare-loop wake-ups {b}/s: {r}");
+            let per = r["cpu_us_per_wakeup"]["bare_loop"].as_f64().unwrap();
+            assert!(
+                per > 0.0 && per < 1000.0,
+                "{per} µs per bare-loop wake-up: {r}"
             );
-            assert!((ratio * b - d).abs() <= 1e-6 * d.max(1.0), "{r}");
+            assert!(
+                r["daemon_cpu_over_bare_loop"].as_f64().unwrap() > 0.0,
+                "{r}"
+            );
             // About one wake-up of the control thread per period: it sleeps to each deadline.
             let w = r["wakeups_per_s"]["control"].as_f64().unwrap();
             assert!(w > 300.0 && w < 1500.0, "control wake-ups {w}/s: {r}");

@@ -96,7 +96,7 @@ pub enum SessionLatency {
 }
 
 /// CPUs the kernel has online.
-fn online_cpus() -> usize {
+pub fn online_cpus() -> usize {
     // SAFETY: sysconf has no preconditions.
     usize::try_from(unsafe { libc::sysconf(libc::_SC_NPROCESSORS_ONLN) }).unwrap_or(0)
 }
@@ -115,7 +115,7 @@ impl SessionLatency {
         if !cpus.is_empty() && cpus.len() < online_cpus() {
             match ResumeLatencyRequest::hold(cpus, us) {
                 Ok(r) => return Self::HeldOnCpus(r),
-                Err(e) => tracing::debug!("{e}; holding the limit on every CPU instead"),
+                Err(e) => tracing::info!("{e}; holding the limit on every CPU instead"),
             }
         }
         match CpuLatencyRequest::hold(us) {

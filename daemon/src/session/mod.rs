@@ -750,7 +750,7 @@ pub fn run_session(
     // the stop by SDO above is what stopped the drive, and the recording says so.
     if let Some(Err(e)) = &outcome.quick_stop {
         let what = format!(
-            "the quick stop by PDO was not sent ({e}); the drive was stopped by SDO: {state_text}"
+            "the quick stop by PDO was not sent ({e}); the stop by SDO followed, drive after it: {state_text}"
         );
         recorder.try_record(event(
             now_ns(),
