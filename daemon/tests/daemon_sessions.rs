@@ -212,7 +212,7 @@ fn lockstep_session_records_every_step_and_is_identifiable() {
     let latency = s.event("cpu_latency").expect("latency limit recorded");
     let writable = |p: &str| std::fs::File::options().write(true).open(p).is_ok();
     let per_cpu = cpus.len() == 1
-        && leg_daemon::rt::cpu_latency::online_cpus() > 1
+        && leg_daemon::rt::sched::online_cpus() > 1
         && writable(&format!(
             "/sys/devices/system/cpu/cpu{}/power/pm_qos_resume_latency_us",
             cpus[0]
@@ -503,7 +503,7 @@ fn sigkill_leaves_a_recoverable_recording() {
         .filter(|m| m.pid == pid)
         .collect();
     // The child ran pinned to one CPU (`--cpu auto`), so it held that CPU's file when it could.
-    let per_cpu_writable = leg_daemon::rt::cpu_latency::online_cpus() > 1
+    let per_cpu_writable = leg_daemon::rt::sched::online_cpus() > 1
         && leg_daemon::rt::sched::current_cpus().iter().all(|&cpu| {
             std::fs::File::options()
                 .write(true)

@@ -495,16 +495,13 @@ pub fn run(a: &BenchDaemonArgs) -> Result<()> {
             f(&c["bare_loop"]),
             f(&r["rss_mib"])
         );
-        let held = r["cpu_latency_us_held"]
-            .as_u64()
-            .map_or("none held".to_string(), |us| {
-                let on = r["cpu_latency_cpus"]
-                    .as_array()
-                    .map_or("every CPU".to_string(), |_| {
-                        format!("CPUs {}", r["cpu_latency_cpus"])
-                    });
-                format!("{us} µs held on {on}")
-            });
+        let held =
+            r["cpu_latency_us_held"]
+                .as_u64()
+                .map_or("none held".to_string(), |us| match &r["cpu_latency_cpus"] {
+                    serde_json::Value::Null => format!("{us} µs held on every CPU"),
+                    cpus => format!("{us} µs held on CPUs {cpus}"),
+                });
         let poll: Vec<String> = r["idle_poll_percent_per_cpu"]
             .as_object()
             .map(|m| {

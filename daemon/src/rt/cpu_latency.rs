@@ -95,12 +95,6 @@ pub enum SessionLatency {
     Refused(String),
 }
 
-/// CPUs the kernel has online.
-pub fn online_cpus() -> usize {
-    // SAFETY: sysconf has no preconditions.
-    usize::try_from(unsafe { libc::sysconf(libc::_SC_NPROCESSORS_ONLN) }).unwrap_or(0)
-}
-
 impl SessionLatency {
     /// Hold `limit_us` if given, for a session running on `cpus`: on those CPUs only when they are
     /// fewer than the machine's (per-CPU QoS, [`crate::rt::resume_latency`]), else — or when the
@@ -112,7 +106,7 @@ impl SessionLatency {
         let Some(us) = limit_us else {
             return Self::NotAsked;
         };
-        if !cpus.is_empty() && cpus.len() < online_cpus() {
+        if !cpus.is_empty() && cpus.len() < crate::rt::sched::online_cpus() {
             match ResumeLatencyRequest::hold(cpus, us) {
                 Ok(r) => return Self::HeldOnCpus(r),
                 Err(e) => tracing::info!("{e}; holding the limit on every CPU instead"),

@@ -311,9 +311,10 @@ pub fn restore_leftovers(paths: &QosPaths) -> Vec<usize> {
     cpus.sort_unstable();
     cpus.dedup();
     for cpu in cpus {
-        let of_cpu: Vec<&Marker> = markers.iter().filter(|m| m.cpu == cpu).collect();
-        let (live, gone): (Vec<&Marker>, Vec<&Marker>) =
-            of_cpu.iter().partition(|m| m.holder_alive());
+        let (live, gone): (Vec<&Marker>, Vec<&Marker>) = markers
+            .iter()
+            .filter(|m| m.cpu == cpu)
+            .partition(|m| m.holder_alive());
         if live.is_empty() {
             if std::fs::write(paths.qos_file(cpu), &gone[0].original).is_err() {
                 continue;

@@ -126,6 +126,12 @@ pub fn current_cpu() -> std::io::Result<usize> {
     usize::try_from(c).map_err(|_| std::io::Error::last_os_error())
 }
 
+/// How many CPUs the kernel has online (0 if it cannot say).
+pub fn online_cpus() -> usize {
+    // SAFETY: sysconf has no preconditions.
+    usize::try_from(unsafe { libc::sysconf(libc::_SC_NPROCESSORS_ONLN) }).unwrap_or(0)
+}
+
 /// The CPUs the calling thread may run on.
 pub fn current_cpus() -> Vec<usize> {
     // SAFETY: cpu_set_t is plain data; all-zero is the empty set.

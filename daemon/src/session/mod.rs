@@ -734,9 +734,11 @@ pub fn run_session(
     let board_stats = log.board_stats.clone().unwrap_or_default();
     let sim_drive = devs.sim.as_ref().and_then(SimBench::drive_report);
     let state_text = drive_state.map_or("unknown".to_string(), |s| s.to_string());
+    // Experiment time at the end, for the events about the stop.
+    let end_s = outcome.cycles as f64 * period_ns as f64 * 1e-9;
     recorder.try_record(event(
         now_ns(),
-        outcome.cycles as f64 * period_ns as f64 * 1e-9,
+        end_s,
         "drive_state",
         &format!(
             "drive after stop: {state_text}{}",
@@ -752,12 +754,7 @@ pub fn run_session(
         let what = format!(
             "the quick stop by PDO was not sent ({e}); the stop by SDO followed, drive after it: {state_text}"
         );
-        recorder.try_record(event(
-            now_ns(),
-            outcome.cycles as f64 * period_ns as f64 * 1e-9,
-            "quick_stop_not_sent",
-            &what,
-        ));
+        recorder.try_record(event(now_ns(), end_s, "quick_stop_not_sent", &what));
         rt_warnings.push(what);
     }
     let sensor_errors = board_stats.decoder.crc_errors + board_stats.decoder.framing_errors;
