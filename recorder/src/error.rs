@@ -53,6 +53,15 @@ pub enum RecorderError {
         /// What is wrong.
         message: String,
     },
+    /// An interchange CSV could not be read.
+    #[error(transparent)]
+    Csv(#[from] leg_estimator::interchange::InterchangeError),
+    /// A session file that is neither `.mcap` nor `.csv`.
+    #[error("{path}: unsupported session format (expected .mcap or .csv)")]
+    UnsupportedFormat {
+        /// The file.
+        path: PathBuf,
+    },
     /// The writer thread of a [`crate::Recorder`] stopped (its error, or a panic).
     #[error("recorder writer thread: {0}")]
     WriterThread(String),

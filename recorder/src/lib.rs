@@ -13,6 +13,7 @@
 //! * [`recover`] — rewrites a truncated recording into a valid file.
 //! * [`reader`] — [`reader::Session`], a whole recording decoded channel by channel.
 //! * [`align`] — the aligned dataset for identification (uniform grid on host time, gap report).
+//! * [`load`] — the one session loader of the analysis commands: MCAP or interchange CSV → rows.
 //! * [`convert`] — simulated bench samples and interchange CSV rows to records, and back.
 //! * [`inspect`] — the summary printed by `leg inspect`.
 //! * [`bench`] — the recorder throughput benchmark and a paced synthetic recording.
@@ -23,6 +24,7 @@ pub mod convert;
 pub mod error;
 pub mod info;
 pub mod inspect;
+pub mod load;
 pub mod reader;
 pub mod record;
 pub mod recorder;

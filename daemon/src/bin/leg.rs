@@ -21,12 +21,12 @@ enum Command {
     /// Check an experiment against the rig's limits, or design a Fourier excitation.
     Excite(cli::excite::ExciteArgs),
     /// Identify β1…β9 from a session and validate the models against the Hall benchmark.
-    Identify(cli::identify::IdentifyArgs),
+    Identify(leg_analysis::identify::IdentifyArgs),
     /// Search a session for physical effects the model lacks, add them, and show the gap shrink
     /// (the rig's `[effects]` are ignored).
-    Discrepancy(cli::discrepancy::DiscrepancyArgs),
+    Discrepancy(leg_analysis::discrepancy::DiscrepancyArgs),
     /// Run the online filters (UKF, EKF) over a session and score q1, q̇1 against the Hall benchmark.
-    Estimate(cli::estimate::EstimateArgs),
+    Estimate(leg_analysis::estimate::EstimateArgs),
     /// Import an interchange CSV into a session recording (MCAP).
     Import(cli::import::ImportArgs),
     /// Export a session recording (MCAP) as an interchange CSV.
@@ -46,7 +46,7 @@ enum Command {
     /// Run an experiment: through the daemon, or with `--sim` on the simulated bench in this process.
     Run(cli::run::RunArgs),
     /// Known-truth studies: `identify` (Monte Carlo, every method) and `walker` (Table 3.3).
-    Study(cli::study::StudyArgs),
+    Study(leg_analysis::study::StudyArgs),
     /// Stop the experiment the daemon is running (torque zero, quick stop, recording finalized).
     Stop(cli::run::ClientArgs),
     /// Show what the daemon is doing.
@@ -78,9 +78,9 @@ fn dispatch(cli: &Cli) -> Result<()> {
     match &cli.command {
         Command::Sim(a) => cli::sim::run(a),
         Command::Excite(a) => cli::excite::run(a),
-        Command::Identify(a) => cli::identify::run(a),
-        Command::Discrepancy(a) => cli::discrepancy::run(a),
-        Command::Estimate(a) => cli::estimate::run(a),
+        Command::Identify(a) => leg_analysis::identify::run(a),
+        Command::Discrepancy(a) => leg_analysis::discrepancy::run(a),
+        Command::Estimate(a) => leg_analysis::estimate::run(a),
         Command::Import(a) => cli::import::run(a),
         Command::Export(a) => cli::export::run(a),
         Command::Inspect(a) => cli::inspect::run(a),
@@ -92,7 +92,7 @@ fn dispatch(cli: &Cli) -> Result<()> {
         Command::LiveDemo(a) => cli::live_demo::run(a),
         Command::Drive(a) => cli::drive::run(a),
         Command::Run(a) => cli::run::run(a),
-        Command::Study(a) => cli::study::run(a),
+        Command::Study(a) => leg_analysis::study::run(a),
         Command::Stop(a) => cli::run::stop(a),
         Command::Status(a) => cli::run::status(a),
     }

@@ -354,7 +354,7 @@ components = [
     let load = |i| per_cycle_bits(i) / (period_ns as f64 * 1e-9) / 1e6 * 100.0;
     // Lateness is compared at p90 too (the bar is on p50 and p90).
     let lateness = |h: &DurationHistogram| {
-        let mut v = h.summary_us();
+        let mut v = json!(h.summary_us());
         v["p90"] = json!(h.quantile_us(0.9));
         v
     };

@@ -1,8 +1,6 @@
 //! `leg run`, `leg stop`, `leg status`: run an experiment on the bench, through the daemon or (with
 //! `--sim` or a device option) in this process on the simulated bench, through the same session code.
 
-use std::io::{BufRead, BufReader, Write};
-use std::os::unix::net::UnixStream;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::time::Duration;
@@ -10,13 +8,14 @@ use std::time::Duration;
 use anyhow::{Context, Result, anyhow, bail};
 use clap::{Args, Parser};
 use leg_estimator::RigConfig;
-use serde_json::{Value, json};
 
 use crate::devices::{DeviceOptions, SimMode};
 use crate::experiment::ExperimentSpec;
 use crate::live::LiveConfig;
 use crate::safety::StopReason;
-use crate::server::{default_socket_path, report_json, timestamp};
+use crate::server::client::Client;
+use crate::server::protocol::{DaemonState, Request, Response, SessionSummary};
+use crate::server::{default_socket_path, timestamp};
 use crate::session::inject::Injection;
 use crate::session::{SessionControl, SessionOptions, run_session};
 
@@ -311,21 +310,20 @@ pub fn run(a: &RunArgs) -> Result<()> {
         run_via_daemon(a, &text)?
     };
     if a.json {
-        println!("{report}");
-    } else if let Some(s) = report.get("summary").and_then(Value::as_str) {
-        println!("{s}");
+        println!(
+            "{}",
+            Response::Done(Box::new(report.clone()))
+                .to_line()
+                .trim_end()
+        );
+    } else {
+        println!("{}", report.summary);
     }
-    let output = report
-        .get("output")
-        .and_then(Value::as_str)
-        .map(PathBuf::from);
-    if let Some(f) = report.get("fault").and_then(Value::as_str) {
+    if let Some(f) = &report.fault {
         bail!("experiment ended by a fault: {f} (recording finalized)");
     }
-    if a.identify
-        && let Some(out) = output
-    {
-        identify(&out, &a.experiment)?;
+    if a.identify {
+        identify(&report.output, &a.experiment)?;
     }
     Ok(())
 }
@@ -334,7 +332,7 @@ fn identify(recording: &Path, experiment: &Path) -> Result<()> {
     #[derive(Parser)]
     struct W {
         #[command(flatten)]
-        a: super::identify::IdentifyArgs,
+        a: leg_analysis::identify::IdentifyArgs,
     }
     let spec = ExperimentSpec::load(experiment)?;
     let mut argv = vec!["identify".to_string(), recording.display().to_string()];
@@ -345,7 +343,7 @@ fn identify(recording: &Path, experiment: &Path) -> Result<()> {
     let w = W::try_parse_from(argv).map_err(|e| anyhow!("identification arguments: {e}"))?;
     println!();
     println!("identification of {}:", recording.display());
-    super::identify::run(&w.a)
+    leg_analysis::identify::run(&w.a)
 }
 
 /// The I/O runtime: one worker, at SCHED_FIFO 20 below the control thread when permitted (it
@@ -373,7 +371,7 @@ fn quiet_iceoryx2() {
     iceoryx2::prelude::set_log_level_from_env_or(iceoryx2::prelude::LogLevel::Error);
 }
 
-fn run_in_process(a: &RunArgs, spec: ExperimentSpec, text: String) -> Result<Value> {
+fn run_in_process(a: &RunArgs, spec: ExperimentSpec, text: String) -> Result<SessionSummary> {
     quiet_iceoryx2();
     let mut opts = a.bench.template(spec, text)?;
     opts.injections = a
@@ -432,115 +430,82 @@ fn run_in_process(a: &RunArgs, spec: ExperimentSpec, text: String) -> Result<Val
     let report = session
         .join()
         .map_err(|_| anyhow!("the session thread panicked"))??;
-    Ok(report_json(&report))
+    Ok(SessionSummary::from(&report))
 }
 
-fn connect(socket: &Option<PathBuf>) -> Result<(UnixStream, PathBuf)> {
-    let path = socket.clone().unwrap_or_else(default_socket_path);
-    let s = UnixStream::connect(&path).with_context(|| {
-        format!(
-            "connecting to legd at {} (is it running? start it with `legd`, or use `leg run --sim` for the simulated bench in this process)",
-            path.display()
-        )
+fn socket_path(socket: &Option<PathBuf>) -> PathBuf {
+    socket.clone().unwrap_or_else(default_socket_path)
+}
+
+fn run_via_daemon(a: &RunArgs, text: &str) -> Result<SessionSummary> {
+    let mut c = Client::connect(&socket_path(&a.socket))?;
+    c.send(&Request::Run {
+        experiment: text.to_string(),
+        file: a.experiment.display().to_string(),
+        output: a
+            .output
+            .as_ref()
+            .map(|o| std::path::absolute(o).unwrap_or_else(|_| o.clone())),
     })?;
-    Ok((s, path))
-}
-
-fn request(s: &mut UnixStream, v: &Value) -> Result<()> {
-    let mut line = v.to_string();
-    line.push('\n');
-    s.write_all(line.as_bytes())
-        .context("sending the command to legd")
-}
-
-fn run_via_daemon(a: &RunArgs, text: &str) -> Result<Value> {
-    let (mut s, path) = connect(&a.socket)?;
-    let mut req = json!({"cmd":"run","experiment":text,"file":a.experiment.display().to_string()});
-    if let Some(o) = &a.output {
-        let abs = std::path::absolute(o).unwrap_or_else(|_| o.clone());
-        req["output"] = json!(abs);
-    }
-    request(&mut s, &req)?;
-    let reader = BufReader::new(s.try_clone().context("socket")?);
     let mut pb = None;
-    for line in reader.lines() {
-        let line = line.with_context(|| format!("reading from legd at {}", path.display()))?;
-        let v: Value = serde_json::from_str(&line).context("legd sent invalid JSON")?;
-        match v.get("type").and_then(Value::as_str) {
-            Some("accepted") => {
-                let d = v.get("duration_s").and_then(Value::as_f64).unwrap_or(0.0);
-                if let Some(o) = v.get("output").and_then(Value::as_str) {
-                    eprintln!("legd accepted the experiment; recording to {o}");
-                }
-                pb = Some(progress_bar(a.quiet, d));
+    loop {
+        match c.receive()? {
+            Response::Accepted { output, duration_s } => {
+                eprintln!(
+                    "legd accepted the experiment; recording to {}",
+                    output.display()
+                );
+                pb = Some(progress_bar(a.quiet, duration_s));
             }
-            Some("progress") => {
-                if let (Some(pb), Some(t)) = (&pb, v.get("t_s").and_then(Value::as_f64)) {
-                    pb.set_position((t * 10.0) as u64);
-                    pb.set_message(format!("t = {t:.1} s"));
+            Response::Progress { t_s } => {
+                if let Some(pb) = &pb {
+                    pb.set_position((t_s * 10.0) as u64);
+                    pb.set_message(format!("t = {t_s:.1} s"));
                 }
             }
-            Some("done") => {
+            Response::Done(report) => {
                 if let Some(pb) = &pb {
                     pb.finish_and_clear();
                 }
-                return Ok(v);
+                return Ok(*report);
             }
-            Some("error") => {
-                let m = v.get("message").and_then(Value::as_str).unwrap_or("?");
-                bail!("legd: {m}");
-            }
-            _ => {}
+            Response::Error { message } => bail!("legd: {message}"),
+            Response::Stopping | Response::Status(_) => {}
         }
     }
-    bail!("legd closed the connection before the experiment ended")
 }
 
 /// Run `leg stop`.
 pub fn stop(a: &ClientArgs) -> Result<()> {
-    let v = one_shot(a, &json!({"cmd":"stop"}))?;
-    match v.get("type").and_then(Value::as_str) {
-        Some("stopping") => {
+    match Client::one_shot(&socket_path(&a.socket), &Request::Stop)? {
+        Response::Stopping => {
             println!(
                 "stopping the running experiment (torque zero, quick stop, recording finalized)"
             );
             Ok(())
         }
-        _ => bail!(
-            "legd: {}",
-            v.get("message").and_then(Value::as_str).unwrap_or("?")
-        ),
+        Response::Error { message } => bail!("legd: {message}"),
+        other => bail!("legd: unexpected answer {other:?}"),
     }
 }
 
 /// Run `leg status`.
 pub fn status(a: &ClientArgs) -> Result<()> {
-    let v = one_shot(a, &json!({"cmd":"status"}))?;
-    match v.get("state").and_then(Value::as_str) {
-        Some("idle") => println!("legd: idle"),
-        Some("running") => println!(
-            "legd: running {} (t = {:.1} of {:.1} s), recording to {}",
-            v["experiment"],
-            v["t_s"].as_f64().unwrap_or(0.0),
-            v["duration_s"].as_f64().unwrap_or(0.0),
-            v["output"].as_str().unwrap_or("?")
+    match Client::one_shot(&socket_path(&a.socket), &Request::Status)? {
+        Response::Status(DaemonState::Idle) => println!("legd: idle"),
+        Response::Status(DaemonState::Running {
+            experiment,
+            output,
+            duration_s,
+            t_s,
+        }) => println!(
+            "legd: running {experiment:?} (t = {t_s:.1} of {duration_s:.1} s), recording to {}",
+            output.display()
         ),
-        _ => bail!(
-            "legd: {}",
-            v.get("message").and_then(Value::as_str).unwrap_or("?")
-        ),
+        Response::Error { message } => bail!("legd: {message}"),
+        other => bail!("legd: unexpected answer {other:?}"),
     }
     Ok(())
-}
-
-fn one_shot(a: &ClientArgs, req: &Value) -> Result<Value> {
-    let (mut s, _) = connect(&a.socket)?;
-    request(&mut s, req)?;
-    let mut line = String::new();
-    BufReader::new(s)
-        .read_line(&mut line)
-        .context("reading legd's answer")?;
-    serde_json::from_str(&line).context("legd sent invalid JSON")
 }
 
 /// Run `legd` with these arguments (blocks until SIGINT/SIGTERM).
@@ -571,24 +536,8 @@ pub fn daemon(bench: &BenchArgs, socket: Option<PathBuf>, output_dir: PathBuf) -
                     l.prefix
                 ))
         );
-        let server = tokio::spawn(crate::server::serve(listener, daemon.clone()));
-        use tokio::signal::unix::{SignalKind, signal};
-        let mut term = signal(SignalKind::terminate()).context("SIGTERM handler")?;
-        let mut int = signal(SignalKind::interrupt()).context("SIGINT handler")?;
-        let reason = tokio::select! {
-            _ = term.recv() => StopReason::Terminate,
-            _ = int.recv() => StopReason::Interrupt,
-        };
-        eprintln!("legd: {reason:?}: stopping");
-        if daemon.stop(reason) {
-            // The session ends through the fault path and finalizes its recording.
-            while daemon.busy() {
-                tokio::time::sleep(Duration::from_millis(20)).await;
-            }
-        }
-        server.abort();
-        let _ = std::fs::remove_file(&path);
-        Ok::<(), anyhow::Error>(())
+        crate::server::run_daemon(listener, &path, daemon).await?;
+        Ok(())
     })
 }
 

@@ -4,6 +4,19 @@
 /// Number of histogram bins: 1 µs resolution up to 1 ms, then coarser up to ~1 s.
 const BINS: usize = 256;
 
+/// Quantiles and maximum of a [`DurationHistogram`] [µs].
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct HistogramSummary {
+    /// Median.
+    pub p50: f64,
+    /// 99th percentile.
+    pub p99: f64,
+    /// 99.9th percentile.
+    pub p999: f64,
+    /// Largest value.
+    pub max: f64,
+}
+
 /// A fixed-size histogram of durations in nanoseconds (allocation-free `record`).
 #[derive(Debug, Clone)]
 pub struct DurationHistogram {
@@ -67,15 +80,14 @@ impl DurationHistogram {
         self.quantile_ns(q) as f64 * 1e-3
     }
 
-    /// `{"p50", "p99", "p999", "max"}` in µs, as the daemon's and the benchmarks' JSON reports give
-    /// a distribution.
-    pub fn summary_us(&self) -> serde_json::Value {
-        serde_json::json!({
-            "p50": self.quantile_us(0.5),
-            "p99": self.quantile_us(0.99),
-            "p999": self.quantile_us(0.999),
-            "max": self.max_ns as f64 * 1e-3,
-        })
+    /// The distribution as the daemon's and the benchmarks' JSON reports give it.
+    pub fn summary_us(&self) -> HistogramSummary {
+        HistogramSummary {
+            p50: self.quantile_us(0.5),
+            p99: self.quantile_us(0.99),
+            p999: self.quantile_us(0.999),
+            max: self.max_ns as f64 * 1e-3,
+        }
     }
 
     /// Upper edge of the bin holding quantile `q` (0…1) [ns]; 0 when empty. Resolution: 1 µs below 128 µs,

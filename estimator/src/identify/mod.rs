@@ -27,6 +27,7 @@ pub mod mle_imu;
 pub mod physical;
 pub mod prepare;
 pub mod regressor;
+pub mod report;
 pub mod rls;
 pub mod study;
 pub mod validate;

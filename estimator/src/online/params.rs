@@ -10,9 +10,9 @@ use std::path::Path;
 
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use serde_json::Value;
 
 use crate::config::RigConfig;
+use crate::identify::report::IdentifyReport;
 use crate::model::leg::{Beta, N_BETA};
 
 use super::OnlineError;
@@ -82,30 +82,17 @@ impl FilterParams {
         method: Option<&str>,
     ) -> Result<Self, OnlineError> {
         let bad = |m: String| OnlineError::Params(format!("{path}: {m}"));
-        let v: Value = serde_json::from_str(text).map_err(|e| bad(format!("not JSON: {e}")))?;
-        match v.get("schema").and_then(Value::as_str) {
-            Some(s) if s.starts_with("leg-identify/") => {}
-            other => {
-                return Err(bad(format!(
-                    "schema {other:?} is not a `leg identify` report (leg-identify/1)"
-                )));
-            }
-        }
-        let methods = v
-            .get("methods")
-            .and_then(Value::as_array)
-            .ok_or_else(|| bad("no `methods` array".into()))?;
+        let report = IdentifyReport::from_json(text).map_err(bad)?;
         let find = |id: &str| -> Result<Beta, String> {
-            let m = methods
-                .iter()
-                .find(|m| m.get("id").and_then(Value::as_str) == Some(id))
+            let m = report
+                .method(id)
                 .ok_or_else(|| format!("method `{id}` not in the report"))?;
-            if let Some(e) = m.get("error").and_then(Value::as_str) {
+            if let Some(e) = &m.error {
                 return Err(format!("method `{id}` failed: {e}"));
             }
             let arr = m
-                .get("beta")
-                .and_then(Value::as_array)
+                .beta
+                .as_ref()
                 .ok_or_else(|| format!("method `{id}` has no `beta`"))?;
             if arr.len() != N_BETA {
                 return Err(format!(
@@ -116,7 +103,6 @@ impl FilterParams {
             let mut beta = Beta::zeros();
             for (i, x) in arr.iter().enumerate() {
                 beta[i] = x
-                    .as_f64()
                     .filter(|x| x.is_finite())
                     .ok_or_else(|| format!("method `{id}`: β{} is not a finite number", i + 1))?;
             }

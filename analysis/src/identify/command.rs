@@ -1,7 +1,5 @@
-//! `leg identify`: identify β1…β9 from a session with every selected method, validate each model by
-//! windowed open-loop simulation against the Hall benchmark, print a Table-3.5-style comparison and
-//! optionally write the JSON report described in `docs/identify.md`, an HTML report with plots
-//! (`identify_report`) and a URDF of the physical parameters one method implies.
+//! The arguments and the run of `leg identify`: load, preprocess, run every selected method, validate
+//! it, print the table, and write the JSON, HTML and URDF outputs asked for.
 
 use std::path::{Path, PathBuf};
 
@@ -9,18 +7,17 @@ use anyhow::{Context, Result, bail};
 use clap::Args;
 use leg_estimator::RigConfig;
 use leg_estimator::identify::physical::{KnownGeometry, physical_from_beta, physical_sigma};
-use leg_estimator::identify::validate::{ValidateSettings, Validation, validate};
-use leg_estimator::identify::{Estimate, IdentifySettings, Method, Prepared, run_method};
-use leg_estimator::interchange::{InterchangeRow, read_csv_file};
-use leg_estimator::model::leg::{BETA_NAMES, BETA_UNITS};
+use leg_estimator::identify::report::{IdentifyReport, MethodReport, ReportSettings};
+use leg_estimator::identify::validate::{ValidateSettings, validate};
+use leg_estimator::identify::{IdentifySettings, Method, Prepared, run_method};
 use leg_estimator::model::urdf::leg_urdf_with;
-use serde_json::{Value, json};
 
-use super::identify_report::{PhysicalSummary, ReportInput, render};
-use super::session_input::{LoadedInput, SessionInput};
+use super::report::{ReportInput, render};
+use super::results::{MethodResult, PhysicalSummary, best_method};
+use crate::input::{LoadedInput, SessionInput, coulomb_smoothing, window_s};
 
-/// Version tag of the JSON report (`schema` field); bump on incompatible changes.
-pub const JSON_SCHEMA: &str = "leg-identify/1";
+/// Version tag of the JSON report (`schema` field).
+pub use leg_estimator::identify::report::SCHEMA as JSON_SCHEMA;
 
 /// Arguments of `leg identify`.
 #[derive(Debug, Args)]
@@ -77,73 +74,6 @@ pub struct IdentifyArgs {
     /// unconstrained one as `beta_unconstrained`.
     #[arg(long)]
     pub constrain: bool,
-}
-
-/// One method's outcome: its estimate and validation, or why it failed.
-pub type MethodResult = (Method, Result<(Estimate, Validation), String>);
-
-/// Index of the successful method with the smallest validation Σe²(q1), if any.
-pub fn best_method(results: &[MethodResult]) -> Option<usize> {
-    results
-        .iter()
-        .enumerate()
-        .filter_map(|(i, (_, r))| r.as_ref().ok().map(|(_, v)| (i, v.q1.sse)))
-        .filter(|(_, sse)| sse.is_finite())
-        .min_by(|a, b| a.1.total_cmp(&b.1))
-        .map(|(i, _)| i)
-}
-
-/// Grid rate for MCAP sessions [Hz].
-pub const MCAP_GRID_HZ: f64 = 1000.0;
-
-/// Load a session (MCAP or interchange CSV) as rows on a uniform grid, with the rig from its metadata.
-pub fn load_session(path: &Path) -> Result<(Vec<InterchangeRow>, Option<RigConfig>)> {
-    let ext = path
-        .extension()
-        .map(|e| e.to_string_lossy().to_ascii_lowercase())
-        .unwrap_or_default();
-    match ext.as_str() {
-        "csv" => Ok((
-            read_csv_file(path).with_context(|| format!("reading {}", path.display()))?,
-            None,
-        )),
-        "mcap" => {
-            // MCAP sessions are aligned onto a uniform grid at the bench rate (1 kHz); gaps are reported.
-            let session = leg_recorder::Session::load(path)
-                .with_context(|| format!("reading {}", path.display()))?;
-            let aligned = leg_recorder::align::align(&session, MCAP_GRID_HZ)
-                .with_context(|| format!("aligning {}", path.display()))?;
-            if !aligned.gaps.is_clean() {
-                eprintln!(
-                    "warning: {}: {} of {} grid points fall in stream gaps (see `leg inspect`)",
-                    path.display(),
-                    aligned.gaps.grid_points_in_gaps,
-                    aligned.gaps.grid_points
-                );
-            }
-            Ok((aligned.rows, Some(aligned.rig)))
-        }
-        _ => bail!(
-            "{}: unsupported session format (expected .mcap or .csv)",
-            path.display()
-        ),
-    }
-}
-
-/// The model's Coulomb smoothing v_s from a `--coulomb-smoothing` value: a number [rad/s], or `rig`
-/// for the rig's `simulation.coulomb_smoothing_rad_s`.
-pub fn coulomb_smoothing(spec: &str, rig: &RigConfig) -> Result<f64> {
-    if spec == "rig" {
-        Ok(rig.simulation.coulomb_smoothing_rad_s)
-    } else {
-        spec.parse()
-            .with_context(|| format!("--coulomb-smoothing `{spec}`: a number or `rig`"))
-    }
-}
-
-/// The validation window from a `--window` value (0 = one open-loop run).
-pub fn window_s(window: f64) -> f64 {
-    if window > 0.0 { window } else { f64::INFINITY }
 }
 
 /// Run `leg identify`.
@@ -244,31 +174,26 @@ pub fn run(args: &IdentifyArgs) -> Result<()> {
         None
     };
     if let Some(out) = &input.json {
-        let report = json!({
-            "schema": JSON_SCHEMA,
-            "session": input.session.display().to_string(),
-            "validation_source": validation_source,
-            "sampling_period_s": p_id.ts,
-            "samples_identification": p_id.len(),
-            "samples_validation": p_val.len(),
-            "settings": {
-                "butterworth_order": settings.prep.order,
-                "cutoff_hz": settings.prep.cutoff_hz,
-                "n_cd": settings.prep.n_cd,
-                "decimate": settings.prep.decimate,
-                "coulomb_smoothing_rad_s": settings.prep.coulomb_smoothing_rad_s,
-                "gyro_bias": settings.latent.gyro_bias,
-                "window_s": vset.window_s.is_finite().then_some(vset.window_s),
-            },
-            "beta_names": BETA_NAMES,
-            "beta_units": BETA_UNITS,
-            "constrained": args.constrain,
-            "methods": results
-                .iter()
-                .zip(&unconstrained)
-                .map(|((m, r), u)| method_json(*m, r, u.as_ref()))
-                .collect::<Vec<_>>(),
+        let mut report = IdentifyReport::new(input.session.display().to_string());
+        report.validation_source = Some(validation_source);
+        report.sampling_period_s = Some(p_id.ts);
+        report.samples_identification = Some(p_id.len());
+        report.samples_validation = Some(p_val.len());
+        report.settings = Some(ReportSettings {
+            butterworth_order: settings.prep.order,
+            cutoff_hz: settings.prep.cutoff_hz,
+            n_cd: settings.prep.n_cd,
+            decimate: settings.prep.decimate,
+            coulomb_smoothing_rad_s: settings.prep.coulomb_smoothing_rad_s,
+            gyro_bias: settings.latent.gyro_bias,
+            window_s: vset.window_s.is_finite().then_some(vset.window_s),
         });
+        report.constrained = args.constrain;
+        report.methods = results
+            .iter()
+            .zip(&unconstrained)
+            .map(|((m, r), u)| MethodReport::new(*m, r, u.as_ref()))
+            .collect();
         let text = serde_json::to_string_pretty(&report)?;
         std::fs::write(out, text + "\n").with_context(|| format!("writing {}", out.display()))?;
         eprintln!("wrote {}", out.display());
@@ -379,54 +304,6 @@ fn parse_methods(list: &[String]) -> Result<Vec<Method>> {
             })
         })
         .collect()
-}
-
-fn finite(x: f64) -> Value {
-    if x.is_finite() { json!(x) } else { Value::Null }
-}
-
-fn method_json(
-    m: Method,
-    r: &Result<(Estimate, Validation), String>,
-    unconstrained: Option<&leg_estimator::model::leg::Beta>,
-) -> Value {
-    match r {
-        Err(e) => json!({"id": m.id(), "label": m.label(), "error": e}),
-        Ok((e, v)) => json!({
-            "beta_unconstrained": unconstrained
-                .map(|b| b.iter().map(|&x| finite(x)).collect::<Vec<_>>()),
-            "id": m.id(),
-            "label": m.label(),
-            "error": null,
-            "beta": e.beta.iter().map(|&x| finite(x)).collect::<Vec<_>>(),
-            "sigma": e.sigma.iter().map(|&x| finite(x)).collect::<Vec<_>>(),
-            "runtime_s": e.runtime_s,
-            "iterations": e.iterations,
-            "cost": finite(e.cost),
-            "gyro_bias_rad_s": e.gyro_bias_rad_s,
-            "consistency": {
-                "consistent": e.consistency.consistent,
-                "d_positive_definite": e.consistency.d_positive_definite,
-                "min_det_d": finite(e.consistency.min_det_d),
-                "inertias_positive": e.consistency.inertias_positive,
-                "mass_moments_nonnegative": e.consistency.mass_moments_nonnegative,
-                "friction_nonnegative": e.consistency.friction_nonnegative,
-                "implied_l1_m": finite(e.consistency.implied_l1_m),
-            },
-            "validation": {
-                "windows": v.windows,
-                "failed_windows": v.failed_windows,
-                "sse": {"q1": v.q1.sse, "q2": v.q2.sse, "qd1": v.qd1.sse, "qd2": v.qd2.sse},
-                "nrmse": {"q1": finite(v.q1.nrmse), "q2": finite(v.q2.nrmse),
-                          "qd1": finite(v.qd1.nrmse), "qd2": finite(v.qd2.nrmse)},
-                "fit_percent": {"q1": finite(v.q1.fit_percent), "q2": finite(v.q2.fit_percent),
-                                "qd1": finite(v.qd1.fit_percent), "qd2": finite(v.qd2.fit_percent)},
-                "tau1_rms_nm": finite(v.tau1_rms_nm),
-                "tau2_rms_error_nm": finite(v.tau2_rms_error_nm),
-                "tau2_fit_percent": finite(v.tau2_fit_percent),
-            },
-        }),
-    }
 }
 
 fn print_table(results: &[MethodResult], vset: &ValidateSettings, n_val: usize, ts: f64) {

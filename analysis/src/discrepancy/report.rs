@@ -5,13 +5,14 @@
 
 use std::fmt::Write as _;
 
+use leg_estimator::discrepancy::diagnostics::{BinnedView, binned_view, periodic_view};
 use leg_estimator::discrepancy::library::{G_GYRO, G_KNEE};
 use leg_estimator::discrepancy::workflow::{DiscrepancyReport, SignalGap};
 use leg_estimator::discrepancy::{EffectId, Traces};
 use leg_estimator::identify::latent::NR;
 
-use super::discrepancy::{main_parameter, model_text, value_sigma, verdict_detail};
-use super::identify_report::{Series, esc, page_head, svg_plot};
+use super::describe::{main_parameter, model_text, value_sigma, verdict_detail};
+use crate::html::{Series, esc, page_head, svg_plot};
 
 /// Bins of the fallback binned means (when the report carries no diagnostics).
 const BINS: usize = 20;
@@ -417,59 +418,32 @@ fn from_diagnostics(
     d: &leg_estimator::discrepancy::locate::Diagnostics,
     var: &str,
 ) -> Option<Binned> {
-    let v = d.binned.iter().find(|b| b.variable == var)?;
+    d.binned.iter().find(|b| b.variable == var).map(finite_bins)
+}
+
+/// The bins of a view that have a finite centre and mean.
+fn finite_bins(v: &BinnedView) -> Binned {
     let keep: Vec<usize> = (0..v.centers.len().min(v.mean.len()))
         .filter(|&i| v.centers[i].is_finite() && v.mean[i].is_finite())
         .collect();
-    Some((
+    (
         keep.iter().map(|&i| v.centers[i]).collect(),
         keep.iter().map(|&i| v.mean[i]).collect(),
         keep.iter()
             .map(|&i| v.stderr.get(i).copied().unwrap_or(f64::NAN))
             .collect(),
-    ))
+    )
 }
 
-/// Means of `r` in [`BINS`] equal-count bins of `x` (no standard errors).
+/// Means of `r` in [`BINS`] equal-count bins of `x`, with their standard errors.
 fn binned_mean(x: &[f64], r: &[f64]) -> Binned {
-    let mut idx: Vec<usize> = (0..x.len().min(r.len()))
-        .filter(|&i| x[i].is_finite() && r[i].is_finite())
-        .collect();
-    idx.sort_by(|a, b| x[*a].total_cmp(&x[*b]));
-    let per = idx.len().div_ceil(BINS).max(1);
-    let mut out: Binned = (Vec::new(), Vec::new(), Vec::new());
-    for chunk in idx.chunks(per) {
-        let n = chunk.len() as f64;
-        out.0.push(chunk.iter().map(|&i| x[i]).sum::<f64>() / n);
-        out.1.push(chunk.iter().map(|&i| r[i]).sum::<f64>() / n);
-        out.2.push(f64::NAN);
-    }
-    out
+    finite_bins(&binned_view("", x, r, BINS))
 }
 
 /// Mean of `r` in [`PHASE_BINS`] bins of the phase of `q2` within `period`, at the bin middles.
 fn folded_mean(q2: &[f64], r: &[f64], period: f64) -> (Vec<f64>, Vec<f64>) {
-    let mut sum = [0.0; PHASE_BINS];
-    let mut count = [0usize; PHASE_BINS];
-    if period > 0.0 && period.is_finite() {
-        for (x, v) in q2.iter().zip(r) {
-            let phase = (x / period).rem_euclid(1.0);
-            if phase.is_finite() && v.is_finite() {
-                let b = ((phase * PHASE_BINS as f64) as usize).min(PHASE_BINS - 1);
-                sum[b] += v;
-                count[b] += 1;
-            }
-        }
-    }
-    (0..PHASE_BINS)
-        .filter(|&b| count[b] > 0)
-        .map(|b| {
-            (
-                (b as f64 + 0.5) / PHASE_BINS as f64,
-                sum[b] / count[b] as f64,
-            )
-        })
-        .unzip()
+    let (phase, mean, _) = finite_bins(&periodic_view("", q2, r, period, PHASE_BINS));
+    (phase, mean)
 }
 
 /// mean + k·stderr, or empty when there are no standard errors.

@@ -12,9 +12,8 @@ use anyhow::{Context, Result, bail};
 use clap::Args;
 use leg_estimator::RigConfig;
 use leg_estimator::identify::Dataset;
-use serde_json::{Value, json};
-
-use super::identify::load_session;
+use leg_estimator::identify::report::ValidationSource;
+use leg_recorder::load::{LoadedSession, load_session};
 
 /// Fraction of the session identified on when neither `--split` nor `--validate` is given.
 pub const DEFAULT_SPLIT: f64 = 0.7;
@@ -52,8 +51,8 @@ pub struct LoadedInput {
     pub ident: Dataset,
     /// Data to validate on: the `--validate` session, else the rest of SESSION.
     pub valid: Dataset,
-    /// `{"kind": "split", "fraction"}` or `{"kind": "file", "path"}`, for the JSON reports.
-    pub validation_source: Value,
+    /// Where `valid` came from, for the JSON reports.
+    pub validation_source: ValidationSource,
 }
 
 impl SessionInput {
@@ -90,7 +89,11 @@ impl SessionInput {
         adjust_rig: impl FnOnce(&mut RigConfig) -> Result<()>,
     ) -> Result<LoadedInput> {
         reading(&self.session);
-        let (rows, session_rig) = load_session(&self.session)?;
+        let LoadedSession {
+            rows,
+            rig: session_rig,
+            ..
+        } = load(&self.session)?;
         let mut rig = match (&self.rig, session_rig) {
             (Some(p), _) => RigConfig::load(p)?,
             (None, Some(r)) => r,
@@ -102,19 +105,21 @@ impl SessionInput {
         let (ident, valid, validation_source) = match &self.validate {
             Some(p) => {
                 reading(p);
-                let (vrows, _) = load_session(p)?;
+                let vrows = load(p)?.rows;
                 let v = Dataset::from_rows(&vrows, &rig)
                     .with_context(|| format!("validation session {}", p.display()))?;
                 (
                     full,
                     v,
-                    json!({"kind": "file", "path": p.display().to_string()}),
+                    ValidationSource::File {
+                        path: p.display().to_string(),
+                    },
                 )
             }
             None => {
                 let f = self.split_fraction()?;
                 let (a, b) = full.split(f);
-                (a, b, json!({"kind": "split", "fraction": f}))
+                (a, b, ValidationSource::Split { fraction: f })
             }
         };
         Ok(LoadedInput {
@@ -124,4 +129,30 @@ impl SessionInput {
             validation_source,
         })
     }
+}
+
+/// Load a session through [`leg_recorder::load`], warning on stderr when grid points fall in stream
+/// gaps.
+pub fn load(path: &Path) -> Result<LoadedSession> {
+    let s = load_session(path).with_context(|| format!("reading {}", path.display()))?;
+    if let Some(w) = s.gap_warning(path) {
+        eprintln!("warning: {w}");
+    }
+    Ok(s)
+}
+
+/// The model's Coulomb smoothing v_s from a `--coulomb-smoothing` value: a number [rad/s], or `rig`
+/// for the rig's `simulation.coulomb_smoothing_rad_s`.
+pub fn coulomb_smoothing(spec: &str, rig: &RigConfig) -> Result<f64> {
+    if spec == "rig" {
+        Ok(rig.simulation.coulomb_smoothing_rad_s)
+    } else {
+        spec.parse()
+            .with_context(|| format!("--coulomb-smoothing `{spec}`: a number or `rig`"))
+    }
+}
+
+/// The validation window from a `--window` value (0 = one open-loop run).
+pub fn window_s(window: f64) -> f64 {
+    if window > 0.0 { window } else { f64::INFINITY }
 }

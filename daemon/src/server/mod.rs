@@ -3,26 +3,23 @@
 //! local processes of the same user can command the daemon. Live state is separate and read-only
 //! (iceoryx2).
 //!
-//! Protocol: one JSON object per line each way.
-//! * `{"cmd":"run","experiment":"<TOML text>","file":"name.toml","output":"/path.mcap"?}` →
-//!   `{"type":"accepted","output":…,"duration_s":…}`, then `{"type":"progress","t_s":…}` about five
-//!   times a second, then `{"type":"done",…report…}` or `{"type":"error","message":…}`.
-//! * `{"cmd":"stop"}` → `{"type":"stopping"}` (or an error when idle): the running experiment ends
-//!   through the fault path (torque zero, quick stop, recorded, finalized).
-//! * `{"cmd":"status"}` → `{"type":"status","state":"idle"|"running",…}`.
+//! Protocol: [`protocol`] (one JSON object per line each way). [`client`] is its blocking client;
+//! [`run_daemon`] is `legd`'s serve loop.
 
-use crate::rt::timing::DurationHistogram;
+pub mod client;
+pub mod protocol;
+
 use std::os::unix::fs::PermissionsExt;
 use std::path::{Path, PathBuf};
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
-use serde_json::{Value, json};
 use tokio::io::{AsyncBufReadExt, AsyncWriteExt, BufReader};
 use tokio::net::{UnixListener, UnixStream};
 
 use crate::safety::StopReason;
-use crate::session::{SessionControl, SessionOptions, SessionReport, run_session};
+use crate::session::{SessionControl, SessionOptions, run_session};
+use protocol::{DaemonState, Request, Response, SessionSummary};
 
 /// Errors of the command interface.
 #[derive(Debug, thiserror::Error)]
@@ -38,6 +35,14 @@ pub enum ServerError {
     /// Another daemon answers on the socket.
     #[error("another legd is running on {0}")]
     InUse(PathBuf),
+    /// A signal handler could not be installed.
+    #[error("installing the {signal} handler: {source}")]
+    Signal {
+        /// The signal.
+        signal: &'static str,
+        /// Cause.
+        source: std::io::Error,
+    },
 }
 
 /// The socket path: `$LEG_SOCKET`, else `$XDG_RUNTIME_DIR/leg/legd.sock`, else
@@ -52,46 +57,6 @@ pub fn default_socket_path() -> PathBuf {
     // SAFETY: geteuid has no preconditions and cannot fail.
     let uid = unsafe { libc::geteuid() };
     PathBuf::from(format!("/tmp/leg-{uid}/legd.sock"))
-}
-
-/// The report as JSON (what `leg run` prints and tests read).
-pub fn report_json(r: &SessionReport) -> Value {
-    let o = &r.outcome;
-    json!({
-        "type": "done",
-        "output": r.output,
-        "experiment": r.experiment,
-        "devices": r.devices,
-        "cycles": o.cycles,
-        "fault": o.fault.map(|f| f.to_string()),
-        "fault_code": o.fault.map(|f| f.code()),
-        "late_cycles": o.stats.late_cycles,
-        "skipped_cycles": o.stats.skipped_cycles,
-        "clamped_cycles": o.clamped_cycles,
-        "lateness_us": o.stats.lateness.summary_us(),
-        "work_us": o.stats.work.summary_us(),
-        "messages": r.messages,
-        "sensor_samples": r.sensor_samples,
-        "sensor_errors": r.sensor_errors,
-        "dropped_cycle_records": r.dropped_cycle_records,
-        "recorder_dropped": r.recorder_dropped,
-        "frames_sent": r.frames_sent,
-        "drive_state": r.drive_state.map(|s| s.to_string()),
-        "sim_drive": r.sim_drive.as_ref().map(|d| json!({
-            "state": d.state.to_string(),
-            "quick_stop_seen": d.quick_stop_seen,
-            "steps": d.steps,
-            "last_torques_nm": d.last_torques,
-            "torque_at_stop_nm": d.torque_at_stop,
-        })),
-        "rt_warnings": r.rt_warnings,
-        "cpu_latency_us": r.cpu_latency_us,
-        "cpu_latency_cpus": r.cpu_latency_cpus,
-        "cpus": r.cpus,
-        "filter_cost_us": r.filter_cost.as_ref().map(DurationHistogram::summary_us),
-        "wall_s": r.wall_s,
-        "summary": r.summary(),
-    })
 }
 
 struct Running {
@@ -198,10 +163,42 @@ pub fn same_user(s: &UnixStream) -> bool {
     }
 }
 
-async fn send(w: &mut (impl AsyncWriteExt + Unpin), v: &Value) -> std::io::Result<()> {
-    let mut line = v.to_string();
-    line.push('\n');
-    w.write_all(line.as_bytes()).await
+async fn send(w: &mut (impl AsyncWriteExt + Unpin), r: &Response) -> std::io::Result<()> {
+    w.write_all(r.to_line().as_bytes()).await
+}
+
+/// `legd`'s serve loop on the current runtime: serve clients on `listener` until SIGTERM or SIGINT,
+/// then stop a running experiment through the fault path, wait until it has finalized its
+/// recording, and remove the socket at `path`.
+pub async fn run_daemon(
+    listener: UnixListener,
+    path: &Path,
+    daemon: Arc<Daemon>,
+) -> Result<(), ServerError> {
+    use tokio::signal::unix::{SignalKind, signal};
+    let handler = |kind, signal_name| {
+        signal(kind).map_err(|source| ServerError::Signal {
+            signal: signal_name,
+            source,
+        })
+    };
+    let mut term = handler(SignalKind::terminate(), "SIGTERM")?;
+    let mut int = handler(SignalKind::interrupt(), "SIGINT")?;
+    let server = tokio::spawn(serve(listener, daemon.clone()));
+    let reason = tokio::select! {
+        _ = term.recv() => StopReason::Terminate,
+        _ = int.recv() => StopReason::Interrupt,
+    };
+    eprintln!("legd: {reason:?}: stopping");
+    if daemon.stop(reason) {
+        // The session ends through the fault path and finalizes its recording.
+        while daemon.busy() {
+            tokio::time::sleep(Duration::from_millis(20)).await;
+        }
+    }
+    server.abort();
+    let _ = std::fs::remove_file(path);
+    Ok(())
 }
 
 /// Serve clients on `listener` until the task is cancelled.
@@ -225,78 +222,67 @@ async fn connection(stream: UnixStream, daemon: Arc<Daemon>) -> std::io::Result<
         let (_, mut w) = stream.into_split();
         return send(
             &mut w,
-            &json!({"type":"error","message":"permission denied: only the daemon's user may command it"}),
+            &Response::error("permission denied: only the daemon's user may command it"),
         )
         .await;
     }
     let (r, mut w) = stream.into_split();
     let mut lines = BufReader::new(r).lines();
     while let Some(line) = lines.next_line().await? {
-        let req: Value = match serde_json::from_str(&line) {
-            Ok(v) => v,
-            Err(e) => {
-                send(
-                    &mut w,
-                    &json!({"type":"error","message":format!("bad request: {e}")}),
-                )
-                .await?;
-                continue;
-            }
-        };
-        match req.get("cmd").and_then(Value::as_str) {
-            Some("status") => {
-                let v = match &*daemon.lock() {
-                    None => json!({"type":"status","state":"idle"}),
-                    Some(r) => json!({
-                        "type":"status","state":"running","experiment":r.name,
-                        "output":r.output,"duration_s":r.duration_s,
-                        "t_s": r.ctl.counters.t_us.load(std::sync::atomic::Ordering::Relaxed) as f64 * 1e-6,
-                    }),
+        match Request::parse(&line) {
+            Err(message) => send(&mut w, &Response::Error { message }).await?,
+            Ok(Request::Status) => {
+                let state = match &*daemon.lock() {
+                    None => DaemonState::Idle,
+                    Some(r) => DaemonState::Running {
+                        experiment: r.name.clone(),
+                        output: r.output.clone(),
+                        duration_s: r.duration_s,
+                        t_s: r
+                            .ctl
+                            .counters
+                            .t_us
+                            .load(std::sync::atomic::Ordering::Relaxed)
+                            as f64
+                            * 1e-6,
+                    },
                 };
-                send(&mut w, &v).await?;
+                send(&mut w, &Response::Status(state)).await?;
             }
-            Some("stop") => {
-                let v = if daemon.stop(StopReason::Client) {
-                    json!({"type":"stopping"})
+            Ok(Request::Stop) => {
+                let r = if daemon.stop(StopReason::Client) {
+                    Response::Stopping
                 } else {
-                    json!({"type":"error","message":"no experiment is running"})
+                    Response::error("no experiment is running")
                 };
-                send(&mut w, &v).await?;
+                send(&mut w, &r).await?;
             }
-            Some("run") => run(&req, &daemon, &mut w).await?,
-            _ => {
-                send(&mut w, &json!({"type":"error","message":"unknown command; expected run, stop or status"})).await?;
-            }
+            Ok(Request::Run {
+                experiment,
+                file,
+                output,
+            }) => run(&experiment, &file, output, &daemon, &mut w).await?,
         }
     }
     Ok(())
 }
 
 async fn run(
-    req: &Value,
+    text: &str,
+    file: &str,
+    output: Option<PathBuf>,
     daemon: &Arc<Daemon>,
     w: &mut (impl AsyncWriteExt + Unpin),
 ) -> std::io::Result<()> {
-    let text = req.get("experiment").and_then(Value::as_str).unwrap_or("");
-    let file = req
-        .get("file")
-        .and_then(Value::as_str)
-        .unwrap_or("<experiment>");
     let spec = match crate::experiment::ExperimentSpec::from_toml_str(text, file) {
         Ok(s) => s,
-        Err(e) => {
-            return send(w, &json!({"type":"error","message":e.to_string()})).await;
-        }
+        Err(e) => return send(w, &Response::error(e.to_string())).await,
     };
-    let output = req
-        .get("output")
-        .and_then(Value::as_str)
-        .map(PathBuf::from)
-        .unwrap_or_else(|| {
-            daemon
-                .output_dir
-                .join(format!("{}-{}.mcap", spec.name, timestamp()))
-        });
+    let output = output.unwrap_or_else(|| {
+        daemon
+            .output_dir
+            .join(format!("{}-{}.mcap", spec.name, timestamp()))
+    });
     let ctl = SessionControl::default();
     let busy = {
         let mut g = daemon.lock();
@@ -314,7 +300,7 @@ async fn run(
         }
     };
     if let Some(msg) = busy {
-        return send(w, &json!({"type":"error","message":msg})).await;
+        return send(w, &Response::error(msg)).await;
     }
     let mut opts = daemon.template.clone();
     opts.spec = spec;
@@ -342,34 +328,26 @@ async fn run(
         });
     if let Err(e) = spawned {
         *daemon.lock() = None;
-        return send(
-            w,
-            &json!({"type":"error","message":format!("starting the session: {e}")}),
-        )
-        .await;
+        return send(w, &Response::error(format!("starting the session: {e}"))).await;
     }
-    send(
-        w,
-        &json!({"type":"accepted","output":output,"duration_s":duration_s}),
-    )
-    .await?;
+    send(w, &Response::Accepted { output, duration_s }).await?;
     let mut tick = tokio::time::interval(Duration::from_millis(200));
     loop {
         tokio::select! {
             r = &mut rx => {
                 let v = match r {
-                    Ok(Ok(rep)) => report_json(&rep),
-                    Ok(Err(e)) => json!({"type":"error","message":e.to_string()}),
-                    Err(_) => json!({"type":"error","message":"the session thread ended without a report"}),
+                    Ok(Ok(rep)) => Response::Done(Box::new(SessionSummary::from(&rep))),
+                    Ok(Err(e)) => Response::error(e.to_string()),
+                    Err(_) => Response::error("the session thread ended without a report"),
                 };
                 // The client may have gone; the session is over either way.
                 let _ = send(w, &v).await;
                 return Ok(());
             }
             _ = tick.tick() => {
-                let t = ctl.counters.t_us.load(std::sync::atomic::Ordering::Relaxed) as f64 * 1e-6;
+                let t_s = ctl.counters.t_us.load(std::sync::atomic::Ordering::Relaxed) as f64 * 1e-6;
                 // A client that went away does not stop the experiment; keep waiting for the end.
-                let _ = send(w, &json!({"type":"progress","t_s":t})).await;
+                let _ = send(w, &Response::Progress { t_s }).await;
             }
         }
     }

@@ -3,23 +3,22 @@
 //! best supported one is added and the model re-identified, until nothing more is supported. The
 //! command prints the iterations, the fitted effects and the before/after gap on held-out data, and
 //! optionally writes the JSON report (`leg-discrepancy/1`) and an HTML report with plots
-//! (`discrepancy_report`).
+//! ([`super::report`]).
 
 use std::time::Duration;
 
 use anyhow::{Context, Result, bail};
 use clap::Args;
 use leg_estimator::config::EffectsConfig;
-use leg_estimator::discrepancy::evidence::{CandidateScore, Parameter};
 use leg_estimator::discrepancy::workflow::{DiscrepancyReport, SignalGap};
-use leg_estimator::discrepancy::{DiscrepancySettings, Verdict, run_with_traces};
+use leg_estimator::discrepancy::{DiscrepancySettings, run_with_traces};
+use leg_estimator::identify::report::ValidationSource;
 use leg_estimator::identify::{PrepSettings, Prepared};
 use serde::Serialize;
-use serde_json::{Value, json};
 
-use super::discrepancy_report::{ReportInput, render};
-use super::identify::{coulomb_smoothing, window_s};
-use super::session_input::{LoadedInput, SessionInput};
+use super::describe::{main_parameter, model_text, value_sigma, verdict_detail};
+use super::report::{ReportInput, render};
+use crate::input::{LoadedInput, SessionInput, coulomb_smoothing, window_s};
 
 /// Shortest identification or held-out part accepted, as recorded [s].
 pub const MIN_PART_SECONDS: f64 = 3.0;
@@ -34,10 +33,24 @@ struct JsonReport<'a> {
     report: &'a DiscrepancyReport,
     /// The session, as given.
     session: String,
-    /// `{"kind": "split", "fraction"}` or `{"kind": "file", "path"}`.
-    validation_source: Value,
+    /// Where the held-out data came from.
+    validation_source: ValidationSource,
     /// Preprocessing and workflow settings.
-    settings: Value,
+    settings: JsonSettings,
+}
+
+/// The settings a `leg-discrepancy/1` report was made with.
+#[derive(Debug, Serialize)]
+struct JsonSettings {
+    butterworth_order: usize,
+    cutoff_hz: f64,
+    n_cd: usize,
+    coulomb_smoothing_rad_s: f64,
+    max_iterations: usize,
+    seed: u64,
+    /// `None`: one open-loop run.
+    window_s: Option<f64>,
+    diagnostics: bool,
 }
 
 /// Candidates printed per iteration.
@@ -176,17 +189,20 @@ pub fn run(args: &DiscrepancyArgs) -> Result<()> {
             report: &report,
             session: input.session.display().to_string(),
             validation_source,
-            settings: json!({
-                "butterworth_order": prep.order,
-                "cutoff_hz": prep.cutoff_hz,
-                "n_cd": prep.n_cd,
-                "coulomb_smoothing_rad_s": prep.coulomb_smoothing_rad_s,
-                "max_iterations": settings.max_iterations,
-                "seed": settings.seed,
-                "window_s": settings.validate.window_s.is_finite()
+            settings: JsonSettings {
+                butterworth_order: prep.order,
+                cutoff_hz: prep.cutoff_hz,
+                n_cd: prep.n_cd,
+                coulomb_smoothing_rad_s: prep.coulomb_smoothing_rad_s,
+                max_iterations: settings.max_iterations,
+                seed: settings.seed,
+                window_s: settings
+                    .validate
+                    .window_s
+                    .is_finite()
                     .then_some(settings.validate.window_s),
-                "diagnostics": settings.diagnostics,
-            }),
+                diagnostics: settings.diagnostics,
+            },
         };
         // serde_json writes non-finite floats (e.g. an undefined σ) as null.
         let text = serde_json::to_string_pretty(&doc).context("serializing the report")?;
@@ -205,68 +221,6 @@ pub fn run(args: &DiscrepancyArgs) -> Result<()> {
         eprintln!("wrote {}", out.display());
     }
     Ok(())
-}
-
-/// The parameter that best summarizes a candidate: a derived amplitude when there is one (cogging),
-/// else the first linear parameter.
-pub fn main_parameter(c: &CandidateScore) -> Option<&Parameter> {
-    c.parameters
-        .iter()
-        .find(|p| p.name.contains("amplitude"))
-        .or(c.parameters.first())
-}
-
-/// `value ± σ` with σ omitted when it is not finite.
-pub fn value_sigma(p: &Parameter) -> String {
-    if p.sigma.is_finite() {
-        format!("{:.5} ± {:.5}", p.value, p.sigma)
-    } else {
-        format!("{:.5}", p.value)
-    }
-}
-
-/// One line describing a verdict, with its details (experiment, note).
-pub fn verdict_detail(v: &Verdict) -> String {
-    match v {
-        Verdict::Effect {
-            high_confidence, ..
-        } => format!(
-            "{}{}",
-            v.describe(),
-            if *high_confidence {
-                ", high confidence"
-            } else {
-                ""
-            }
-        ),
-        Verdict::Ambiguous {
-            posteriors,
-            experiment,
-            ..
-        } => format!(
-            "{} (posteriors {}); to separate them: {experiment}",
-            v.describe(),
-            posteriors
-                .iter()
-                .map(|p| format!("{p:.2}"))
-                .collect::<Vec<_>>()
-                .join(", ")
-        ),
-        Verdict::UnexplainedResidual { note, .. } => format!("{}: {note}", v.describe()),
-        _ => v.describe(),
-    }
-}
-
-/// The effects of a model as text.
-pub fn model_text(model: &[leg_estimator::discrepancy::EffectId]) -> String {
-    if model.is_empty() {
-        "baseline".into()
-    } else {
-        format!(
-            "baseline + {}",
-            model.iter().map(|e| e.id()).collect::<Vec<_>>().join(" + ")
-        )
-    }
 }
 
 fn print_summary(r: &DiscrepancyReport) {
