@@ -11,45 +11,42 @@
 //! However the experiment ends (finished, fault, stop request, signal) the same path follows: torque
 //! zero and quick stop from the control thread in the faulting cycle, then the drive's safe stop by
 //! SDO (quick stop, disable voltage), the fault and the drive's final state recorded, the recording
-//! finished and renamed into place.
+//! finished and renamed into place. A session that cannot reach the experiment (a thread that does
+//! not start, the board link taken, the drive not enabled or not primed, the logger gone) and one
+//! whose thread panics take the same clean-up: the safe stop once enabling the drive was attempted,
+//! the failure recorded, the recording finished.
+//!
+//! Files: this one holds the options, the report, the errors and [`run_session`]; `phases.rs` the
+//! session's phases (pre-flight, devices, recording, threads, enable and prime, hand-over, finish);
+//! `guard.rs` the guard that owns what the phases set up and takes it down in one order on every
+//! exit path (its `Drop` covers early returns and panics); `control_thread.rs` the control thread;
+//! `records.rs` the session description and sensor samples for the recording.
 
+mod control_thread;
+mod guard;
 pub mod inject;
+mod phases;
+mod records;
 pub mod sink;
 
-use std::collections::BTreeMap;
 use std::path::PathBuf;
 use std::sync::Arc;
-use std::sync::atomic::{AtomicU64, Ordering};
-use std::time::{Duration, Instant};
 
 use leg_drivers::cia402::State;
 use leg_estimator::RigConfig;
-use leg_estimator::bench::{RawReadings, SiReadings};
-use leg_estimator::sensors::calibration::Calibration;
-use leg_recorder::convert::{event, sensor_sample};
-use leg_recorder::info::AttachmentFile;
-use leg_recorder::record::Record;
-use leg_recorder::recorder::DEFAULT_QUEUE_CAPACITY;
-use leg_recorder::schema::pb;
-use leg_recorder::{Recorder, SessionInfo, WriterOptions};
 
-use crate::control::cycle::{CycleHook, LoopConfig, Outcome, StopFlag, run_experiment};
-use crate::devices::rt_links::{
-    BridgeConfig, DriveCells, MonoClock, RtDrive, RtSensor, reading, spawn_drive_bridge,
-};
-use crate::devices::{self, DeviceOptions, SimBench};
+use crate::control::cycle::{Outcome, StopFlag};
+use crate::devices::{self, DeviceOptions};
 use crate::experiment::ExperimentSpec;
-use crate::experiment::control::KneeController;
 use crate::experiment::preflight;
 use crate::live::LiveConfig;
-use crate::rt::clock::now_ns;
-use crate::rt::sched::try_realtime;
-use crate::safety::{SafetyConfig, SafetyLayer};
-use inject::{Injection, InjectionKind};
-use sink::{LoggerSettings, RtSink, SinkCounters, spawn_logger};
+use inject::Injection;
+use phases::Session;
+use sink::SinkCounters;
 
 /// Errors of a session that prevent it from running (faults during the run are not errors: they
-/// end the experiment and are reported in [`SessionReport`]).
+/// end the experiment and are reported in [`SessionReport`]). Each failure after the recording was
+/// started is recorded in it too, with the drive's state after its safe stop where it was enabled.
 #[derive(Debug, thiserror::Error)]
 pub enum SessionError {
     /// The experiment breaks the rig's limits on the model: refused before any torque.
@@ -61,9 +58,50 @@ pub enum SessionError {
     /// The recording could not be created or finished.
     #[error("recording: {0}")]
     Recorder(leg_recorder::RecorderError),
-    /// A thread could not be started or panicked.
-    #[error("{0}")]
-    Thread(String),
+    /// The recording could not be finished: something still held it.
+    #[error("recorder still shared")]
+    RecorderShared,
+    /// A session thread could not be started.
+    #[error("starting the {thread} thread: {cause}")]
+    Spawn {
+        /// Which thread (`logger`, `control`).
+        thread: &'static str,
+        /// Why (part of the message).
+        cause: std::io::Error,
+    },
+    /// The sensor board's real-time reader was already taken: nothing was enabled.
+    #[error("sensor-board link already in use")]
+    BoardLinkInUse,
+    /// Enabling the drive failed; it got the safe stop. (The message is the one the drive's other
+    /// bring-up errors have.)
+    #[error("drive start-up: {cause}")]
+    DriveNotEnabled {
+        /// Why (part of the message).
+        cause: leg_drivers::cia402::drive::DriveError,
+        /// The drive's state after the safe stop (`None`: unreadable).
+        state: Option<State>,
+    },
+    /// The first drive feedback or board sample did not come within 2 s of enabling the drive; it
+    /// got the safe stop.
+    #[error("no {what} within 2 s of enabling the drive; drive left in {state:?}")]
+    NotPrimed {
+        /// What did not come.
+        what: &'static str,
+        /// The drive's state after the safe stop (`None`: unreadable).
+        state: Option<State>,
+    },
+    /// The logger thread ended before the experiment; the drive got the safe stop.
+    #[error("the logger thread ended before the experiment; drive left in {state:?}")]
+    LoggerEnded {
+        /// The drive's state after the safe stop (`None`: unreadable).
+        state: Option<State>,
+    },
+    /// The control thread panicked (the drive got the safe stop, the recording was finished).
+    #[error("the control thread panicked")]
+    ControlThreadPanicked,
+    /// The logger thread panicked (the drive got the safe stop, the recording was finished).
+    #[error("the logger thread panicked")]
+    LoggerThreadPanicked,
 }
 
 impl From<preflight::PreflightError> for SessionError {
@@ -220,580 +258,26 @@ impl SessionReport {
     }
 }
 
-/// What the control thread gets once the drive is enabled and primed.
-struct Go {
-    drive: RtDrive,
-    sensor: RtSensor,
-    tx: crossbeam_channel::Sender<sink::RtMsg>,
-    fault_tx: crossbeam_channel::Sender<sink::RtMsg>,
-    logger: std::thread::Thread,
-    filter: Option<sink::OnlineFilter>,
-}
-
-/// Test hook: an injected stall of the control thread.
-struct StallHook {
-    at_cycle: Option<u64>,
-    stall: Duration,
-}
-
-impl CycleHook for StallHook {
-    fn after_cycle(&mut self, cycle: u64) {
-        // `>=`, not `==`: a host preemption may skip the target grid point itself.
-        if self.at_cycle.is_some_and(|at| cycle >= at) {
-            self.at_cycle = None;
-            std::thread::sleep(self.stall);
-        }
-    }
-}
-
-fn session_info(o: &SessionOptions) -> SessionInfo {
-    let mut info = SessionInfo::new("daemon");
-    info.rig = Some(o.rig.clone());
-    let mut exp = BTreeMap::new();
-    exp.insert("name".to_string(), o.spec.name.clone());
-    exp.insert("duration_s".to_string(), o.spec.duration_s.to_string());
-    exp.insert(
-        "mode".to_string(),
-        format!("{:?}", o.spec.mode).to_lowercase(),
-    );
-    if let Some([a, b]) = o.spec.segments.identification_s {
-        exp.insert("identification_s".to_string(), format!("{a},{b}"));
-    }
-    if let Some([a, b]) = o.spec.segments.validation_s {
-        exp.insert("validation_s".to_string(), format!("{a},{b}"));
-    }
-    info.experiment = exp;
-    info.session
-        .insert("devices".to_string(), o.devices.describe());
-    info.session
-        .insert("seed".to_string(), o.devices.seed.to_string());
-    // Drive records are numbered by TPDO set (one per SYNC), gaps meaning sets lost.
-    info.session
-        .insert("drive_seq".to_string(), "tpdo_set".to_string());
-    if o.devices.lockstep() && o.devices.all_simulated() {
-        // One board sample and one TPDO set per SYNC: the aligner pairs them by SYNC.
-        info.session
-            .insert("pairing".to_string(), "one_to_one".to_string());
-    }
-    info.attachments.push(AttachmentFile {
-        name: "experiment.toml".into(),
-        media_type: "application/toml".into(),
-        data: o.spec_text.clone().into_bytes(),
-    });
-    info.attachments.push(AttachmentFile {
-        name: "rig.toml".into(),
-        media_type: "application/toml".into(),
-        data: o
-            .rig_text
-            .clone()
-            .unwrap_or_else(|| leg_estimator::config::DEFAULT_RIG_TOML.to_string())
-            .into_bytes(),
-    });
-    info
-}
-
-fn sensor_record(
-    s: &leg_drivers::sensor_board::link::ReceivedSample,
-    cal: &Calibration,
-    clock: &MonoClock,
-) -> Record {
-    let r = reading(s, cal, clock);
-    let p = &s.frame.payload;
-    let raw = RawReadings {
-        optical_counts: 0,
-        hall_counts: p.hall_counts.map(u32::from),
-        shunt_code: p.shunt_code,
-        accel_counts: p.accel_counts,
-        gyro_counts: p.gyro_counts,
-        imu_fresh: p
-            .status
-            .contains(leg_drivers::sensor_board::StatusFlags::IMU_FRESH),
-    };
-    let si = SiReadings {
-        q2_opt_rad: f64::NAN,
-        q1_hall_rad: r.q1_hall_rad,
-        q2_hall_rad: r.q2_hall_rad,
-        current_a: r.current_a,
-        tau2_meas_nm: r.tau2_nm,
-        accel_m_s2: r.accel_m_s2,
-        gyro_rad_s: r.gyro_rad_s,
-    };
-    Record::Sensor(sensor_sample(
-        u64::from(s.frame.seq),
-        r.rx_ns,
-        s.frame.board_time_us as f64 * 1e-6,
-        &raw,
-        &si,
-    ))
-}
-
 /// Run one session on the runtime `rt` (call from a thread that is not a runtime worker).
+///
+/// The session's phases in order; whatever they set up is taken down by one guard on every exit
+/// path, the normal end included (see the module docs).
 pub fn run_session(
     o: &SessionOptions,
     rt: &tokio::runtime::Handle,
     ctl: &SessionControl,
 ) -> Result<SessionReport, SessionError> {
-    let rig = &o.rig;
     // This thread orchestrates the motor (enable, hand-over, safe stop): it must not wait behind
     // ordinary processes either, so it runs at SCHED_FIFO below the I/O threads when permitted.
     // Back to the caller's policy when the session ends; helper threads are spawned at the default
     // policy (they would inherit this one).
     let _restore = crate::rt::sched::SchedGuard::save();
     let _ = crate::rt::sched::try_fifo((o.rt_priority - 30).max(1));
-    // 1. Pre-flight: the experiment on the model of the rig; refused before anything moves.
-    let prediction = preflight::check(&o.spec, rig)?;
-    tracing::info!(
-        "pre-flight: peak torque {:.3} N·m, knee {:.3}…{:.3} rad, knee speed {:.2} rad/s",
-        prediction.max_torque_nm,
-        prediction.knee_range_rad[0],
-        prediction.knee_range_rad[1],
-        prediction.max_knee_speed_rad_s
-    );
-
-    // The CPU wake-up latency limit, held from here until this function returns (on the session's
-    // CPUs when it is pinned, restored by the next session if this process dies; else on every CPU,
-    // dropped by the kernel if the process dies).
-    let cpus = crate::rt::sched::current_cpus();
-    let cpu_latency = crate::rt::cpu_latency::SessionLatency::hold(o.cpu_latency_us, &cpus);
-    // 2. Devices, through the real driver stack.
-    let clock = MonoClock::new();
-    let cells = Arc::new(DriveCells::default());
-    let devs = rt.block_on(devices::open(rig, &o.devices, cells.clone()))?;
-    let cal = Calibration::from_config(rig);
-    let lockstep = o.devices.lockstep();
-    let w = &devices::effective_watchdogs(rig, &o.devices);
-    let period_ns = u64::from(w.period_us) * 1000;
-    let stall_ms = o.stall_limit_ms.unwrap_or(w.stall_limit_ms);
-    let mut safety_cfg = SafetyConfig::from_rig(
-        rig,
-        u64::from(w.heartbeat_timeout_ms) * 1_000_000,
-        u64::from(w.sensor_timeout_ms) * 1_000_000,
-        u64::from(stall_ms) * 1_000_000,
-    );
-    if o.devices.any_sim() && !o.devices.all_simulated() {
-        tracing::warn!(
-            "one device is simulated and one real: the optical-vs-Hall encoder cross-check is off"
-        );
-        safety_cfg.encoder_disagreement_rad = f64::INFINITY;
-    }
-    let (fb_in, fb_out) = crate::devices::rt_links::feedback_channel();
-    let (drive_rec_tx, drive_rec_rx) = crossbeam_channel::bounded(16_384);
-    let bridge = {
-        let pdos = devs.drive.pdos().clone();
-        let _g = rt.enter();
-        spawn_drive_bridge(
-            devs.master.clone(),
-            devs.drive.cyclic(),
-            BridgeConfig {
-                node: o.devices.node,
-                tpdo_last_cob: pdos.tpdo2.cob_id,
-                optical_counts_per_rad: cal.optical_counts_per_rad,
-                gear_ratio: rig.motor.gear_ratio,
-            },
-            cells.clone(),
-            fb_in,
-            Some(drive_rec_tx),
-            clock,
-        )
-    };
-
-    // 3. The recording, before the drive is enabled, so everything from here on is in it.
-    let info = session_info(o);
-    let recorder = Arc::new(crate::rt::sched::with_normal_policy(|| {
-        Recorder::start(
-            &o.output,
-            &info,
-            &WriterOptions::default(),
-            DEFAULT_QUEUE_CAPACITY,
-        )
-    })?);
-    recorder.try_record(event(
-        now_ns(),
-        0.0,
-        "start",
-        &format!("{} on {}", o.spec.name, o.devices.describe()),
-    ));
-
-    recorder.try_record(event(now_ns(), 0.0, "cpu_latency", &cpu_latency.note()));
-    recorder.try_record(event(
-        now_ns(),
-        0.0,
-        "cpus",
-        &format!("session threads on CPU(s) {cpus:?}"),
-    ));
-    recorder.try_record(event(
-        now_ns(),
-        0.0,
-        "drive_startup",
-        &format!(
-            "drive on {}, board on {}: rated torque {} mN·m, max torque {} ‰, own set-point deadline {}",
-            devs.drive_link,
-            devs.board_link,
-            devs.startup.rated_torque_mnm,
-            devs.startup.max_torque_permille,
-            devs.startup
-                .rpdo_deadline_ms
-                .map_or("not supported by the drive".to_string(), |ms| format!("{ms} ms"))
-        ),
-    ));
-    let ended = |recorder: Arc<Recorder>, what: &str| -> Result<u64, SessionError> {
-        recorder.try_record(event(now_ns(), 0.0, "stop", what));
-        match Arc::try_unwrap(recorder) {
-            Ok(r) => Ok(r.finish()?.messages),
-            Err(_) => Err(SessionError::Thread("recorder still shared".into())),
-        }
-    };
-
-    // 4. The online estimator and the logger thread, whose live publishers may take a while to
-    //    create.
-    let filter = o.estimator.as_ref().and_then(|e| {
-        use leg_estimator::online::{FilterParams, FilterSettings, OnlineFilter};
-        let (params, warning) = FilterParams::load_or_nominal(e.params.as_deref(), rig, None);
-        if let Some(w) = &warning {
-            tracing::warn!("online estimator: {w}");
-        }
-        let settings = FilterSettings::new(e.kind, e.sensors, rig);
-        recorder.try_record(event(
-            now_ns(),
-            0.0,
-            "estimator",
-            &format!(
-                "{} with {} on {}{}",
-                e.kind.id(),
-                e.sensors.id(),
-                e.params
-                    .as_ref()
-                    .map_or("the rig's nominal β".to_string(), |p| p
-                        .display()
-                        .to_string()),
-                warning.map_or(String::new(), |w| format!(" (warning: {w})"))
-            ),
-        ));
-        match OnlineFilter::new(&params, &settings) {
-            Ok(f) => Some(f),
-            Err(err) => {
-                tracing::warn!("online estimator off: {err}");
-                None
-            }
-        }
-    });
-    let estimator_name = match (&filter, &o.estimator) {
-        (Some(_), Some(e)) => e.kind.id(),
-        _ => "none",
-    };
-    let logger = spawn_logger(
-        o.live.clone(),
-        LoggerSettings {
-            estimator: estimator_name,
-            period_ns,
-            rated_knee_nm: rig.motor.rated_knee_torque_nm(),
-        },
-        ctl.counters.clone(),
-        Some((o.rt_priority - 35).max(1)),
-    )
-    .map_err(|e| SessionError::Thread(format!("starting the logger thread: {e}")))?;
-
-    // 5. The control thread: real-time set-up first, then it waits for the go, given once the
-    //    drive is enabled and primed, so nothing delays the first set-point beyond the drive's own
-    //    deadline.
-    let controller = KneeController::new(&o.spec, rig.leg.params().beta(), rig.leg.gravity_m_s2);
-    let counters = ctl.counters.clone();
-    let stop = ctl.stop.clone();
-    let duration = o.spec.duration_s;
-    let prio = o.rt_priority;
-    let start_ns = Arc::new(AtomicU64::new(0));
-    let stall = o.injections.iter().find_map(|i| match i.kind {
-        InjectionKind::Stall { ms } => Some((i.at_s, ms)),
-        _ => None,
-    });
-    let (ready_tx, ready_rx) = std::sync::mpsc::channel::<()>();
-    let (go_tx, go_rx) = std::sync::mpsc::channel::<Option<Go>>();
-    let thread_start = start_ns.clone();
-    let control = std::thread::Builder::new()
-        .name("leg-control".into())
-        .spawn(move || {
-            let setup = try_realtime(prio);
-            for w in &setup.warnings {
-                tracing::warn!("control thread: {w}");
-            }
-            let _ = ready_tx.send(());
-            let Ok(Some(go)) = go_rx.recv() else {
-                return None;
-            };
-            let Go {
-                drive: mut drive_link,
-                sensor: mut sensor_link,
-                tx,
-                fault_tx,
-                logger,
-                filter,
-            } = go;
-            let with_filter = filter.is_some();
-            let mut sink = RtSink::new(tx, fault_tx, logger, counters).with_filter(filter);
-            let mut safety = SafetyLayer::new(safety_cfg);
-            let mut hook = StallHook {
-                at_cycle: stall.map(|(t, _)| (t * 1e9 / period_ns as f64).round() as u64),
-                stall: Duration::from_millis(stall.map_or(0, |(_, ms)| ms)),
-            };
-            thread_start.store(now_ns(), Ordering::Release);
-            let out = run_experiment(
-                LoopConfig {
-                    period_ns,
-                    compensate_stream_skew: !lockstep,
-                },
-                duration,
-                &controller,
-                &mut safety,
-                &mut drive_link,
-                &mut sensor_link,
-                &mut sink,
-                &stop,
-                &mut hook,
-            );
-            let cost = with_filter.then(|| sink.filter_cost().clone());
-            Some((out, drive_link.frames_sent(), setup.warnings, cost))
-        })
-        .map_err(|e| SessionError::Thread(format!("starting the control thread: {e}")))?;
-    let _ = ready_rx.recv_timeout(Duration::from_secs(10));
-    // A session that cannot reach the go: the control thread and the logger are told and joined,
-    // the drive (once enabled) gets its safe stop, the bridge ends. Returns the drive's state.
-    let abandon = |control: std::thread::JoinHandle<_>, logger: sink::Logger, enabled: bool| {
-        let _ = go_tx.send(None);
-        let _ = control.join();
-        let _ = logger.join();
-        let state = if enabled {
-            rt.block_on(devs.drive.safe_stop())
-        } else {
-            None
-        };
-        bridge.abort();
-        state
-    };
-
-    // The board link's real-time reader, before anything is enabled.
-    let mut board = devs.board;
-    let Some(latest) = board.take_rt_latest() else {
-        abandon(control, logger, false);
-        let what = "sensor-board link already in use";
-        recorder.try_record(event(now_ns(), 0.0, "fault", what));
-        ended(recorder, what)?;
-        return Err(SessionError::Thread(what.into()));
-    };
-
-    // 6. Enable the drive.
-    if let Err(e) = rt.block_on(devs.drive.enable_operation()) {
-        let state = abandon(control, logger, true);
-        recorder.try_record(Record::Fault(pb::Fault {
-            host_time_ns: now_ns(),
-            source: "drive".into(),
-            code: crate::live::fault::DRIVE_FAULT,
-            severity: "fatal".into(),
-            message: format!("enabling the drive failed: {e}; drive left in {state:?}"),
-        }));
-        ended(recorder, "drive could not be enabled")?;
-        return Err(devices::DeviceError::Drive(e).into());
-    }
-
-    // 7. First feedback: a few SYNCs until the drive's TPDOs and a board sample are in (in lock-step
-    //    each steps the plant once at zero torque), so the first cycle does not see "no data".
-    let board_latest = |b: &leg_drivers::sensor_board::link::SensorBoardLink| b.latest().is_some();
-    let primed = rt.block_on(async {
-        let until = tokio::time::Instant::now() + Duration::from_secs(2);
-        while tokio::time::Instant::now() < until {
-            if cells.feedback_count.load(Ordering::Acquire) > 0 && board_latest(&board) {
-                return true;
-            }
-            let _ = devs
-                .master
-                .try_send(leg_drivers::canopen::sync::SyncProducer::frame());
-            let _ = devs.drive.cyclic().send_rpdo(
-                leg_drivers::cia402::Command::EnableOperation.controlword(),
-                0,
-            );
-            tokio::time::sleep(Duration::from_millis(5)).await;
-        }
-        false
-    });
-    // Let the answers to the priming SYNCs arrive, so lock-step counting starts from a quiet bus;
-    // set-points keep coming so the drive's own deadline (0x1400:05) stays satisfied.
-    for _ in 0..4 {
-        let _ = devs.drive.cyclic().send_rpdo(
-            leg_drivers::cia402::Command::EnableOperation.controlword(),
-            0,
-        );
-        std::thread::sleep(Duration::from_millis(5));
-    }
-    // 8. Logger: the recording of every stream from here on.
-    let (tx, rx) = crossbeam_channel::bounded(16_384);
-    let (fault_tx, fault_rx) = crossbeam_channel::bounded(4);
-    let not_ready = if !primed {
-        Some(format!(
-            "no {} within 2 s of enabling the drive",
-            if cells.feedback_count.load(Ordering::Acquire) == 0 {
-                "drive feedback (TPDO)"
-            } else {
-                "sensor-board sample"
-            }
-        ))
-    } else if !logger.start(sink::LoggerStart {
-        rx,
-        fault_rx,
-        drive_rx: drive_rec_rx,
-        board: sink::BoardTap {
-            link: board,
-            convert: Box::new(move |x| sensor_record(x, &cal, &clock)),
-        },
-        recorder: recorder.clone(),
-        started: (now_ns(), o.spec.name.clone()),
-    }) {
-        Some("the logger thread ended before the experiment".to_string())
-    } else {
-        None
-    };
-    // The drive is enabled: a session that cannot go on stops it like any other fault.
-    if let Some(why) = not_ready {
-        let state = abandon(control, logger, true);
-        let what = format!("{why}; drive left in {state:?}");
-        recorder.try_record(Record::Fault(pb::Fault {
-            host_time_ns: now_ns(),
-            source: "session".into(),
-            code: crate::live::fault::OTHER,
-            severity: "fatal".into(),
-            message: what.clone(),
-        }));
-        ended(recorder, &what)?;
-        return Err(SessionError::Thread(what));
-    }
-    let inject_task = inject::spawn(rt, &o.injections, devs.sim.as_ref(), start_ns.clone());
-
-    // 9. Hand over to the control thread.
-    let last_sync = Arc::new(AtomicU64::new(0));
-    // Lock-step: wait for the data of this cycle's own SYNC (the plant does not move meanwhile; a
-    // long wait makes the cycle late, which is counted, instead of feeding it stale data).
-    let wait_ns = if lockstep {
-        (u64::from(stall_ms) * 1_000_000 / 2).clamp(period_ns, 50_000_000)
-    } else {
-        0
-    };
-    let drive_link = RtDrive::new(
-        devs.master.clone(),
-        devs.drive.cyclic(),
-        cells.clone(),
-        fb_out,
-        last_sync.clone(),
-        wait_ns,
-    );
-    let sensor_link = RtSensor::new(latest, cal, clock, last_sync, wait_ns);
-    let t0 = Instant::now();
-    let _ = go_tx.send(Some(Go {
-        drive: drive_link,
-        sensor: sensor_link,
-        tx,
-        fault_tx,
-        logger: logger.thread(),
-        filter,
-    }));
-    let joined = control.join();
-    // 10. Whatever happened: the drive's safe stop by SDO right away.
-    let drive_state = rt.block_on(devs.drive.safe_stop());
-    // An EMCY that arrived after the last cycle (e.g. behind the Fault statusword that ended it).
-    if let Some(code) = cells.take_emcy() {
-        recorder.try_record(sink::emcy_event(
-            now_ns(),
-            0.0,
-            code,
-            "after the last cycle",
-        ));
-    }
-    let wall_s = t0.elapsed().as_secs_f64();
-    if let Some(t) = inject_task {
-        t.abort();
-    }
-    // The bridge's end closes the drive-record queue; the logger then drains what is left of
-    // every stream and ends, releasing its handle on the recorder — also when the control thread
-    // panicked, so that the recording can be finished either way.
-    bridge.abort();
-    // Wait for the cancelled task to be dropped: with it go the master's hooks and the sender of
-    // the drive-record queue.
-    let _ = rt.block_on(bridge);
-    let log = logger.join();
-    let (outcome, frames_sent, mut rt_warnings, filter_cost) = match joined {
-        Ok(Some(x)) => x,
-        Ok(None) | Err(_) => {
-            recorder.try_record(event(now_ns(), 0.0, "fault", "control thread panicked"));
-            let _ = ended(recorder, "control thread panicked");
-            return Err(SessionError::Thread("the control thread panicked".into()));
-        }
-    };
-    let Ok(log) = log else {
-        recorder.try_record(event(now_ns(), 0.0, "fault", "logger thread panicked"));
-        let _ = ended(recorder, "logger thread panicked");
-        return Err(SessionError::Thread("the logger thread panicked".into()));
-    };
-    let sensor_samples = log.sensor_samples;
-    let board_stats = log.board_stats.clone().unwrap_or_default();
-    let sim_drive = devs.sim.as_ref().and_then(SimBench::drive_report);
-    let state_text = drive_state.map_or("unknown".to_string(), |s| s.to_string());
-    // Experiment time at the end, for the events about the stop.
-    let end_s = outcome.cycles as f64 * period_ns as f64 * 1e-9;
-    recorder.try_record(event(
-        now_ns(),
-        end_s,
-        "drive_state",
-        &format!(
-            "drive after stop: {state_text}{}",
-            sim_drive.as_ref().map_or(String::new(), |r| format!(
-                "; simulated drive: state {}, quick stop seen {}, last torques {:?} N·m",
-                r.state, r.quick_stop_seen, r.last_torques
-            ))
-        ),
-    ));
-    // A fault whose cyclic quick stop could not be queued (a send queue the link no longer drains):
-    // the stop by SDO above is what stopped the drive, and the recording says so.
-    if let Some(Err(e)) = &outcome.quick_stop {
-        let what = format!(
-            "the quick stop by PDO was not sent ({e}); the stop by SDO followed, drive after it: {state_text}"
-        );
-        recorder.try_record(event(now_ns(), end_s, "quick_stop_not_sent", &what));
-        rt_warnings.push(what);
-    }
-    let sensor_errors = board_stats.decoder.crc_errors + board_stats.decoder.framing_errors;
-    recorder.try_record(event(
-        now_ns(),
-        0.0,
-        "sensor_link",
-        &format!(
-            "{sensor_samples} samples; decoder {:?}; line {:?}",
-            board_stats.decoder, board_stats.line
-        ),
-    ));
-    let recorder_dropped = recorder.dropped();
-    let what = match &outcome.fault {
-        None => "completed".to_string(),
-        Some(f) => format!("{}: {f}", f.code()),
-    };
-    let messages = ended(recorder, &what)?;
-    drop(devs.sim);
-    rt_warnings.extend(cpu_latency.warning().map(str::to_string));
-    Ok(SessionReport {
-        output: o.output.clone(),
-        experiment: o.spec.name.clone(),
-        devices: o.devices.describe(),
-        dropped_cycle_records: ctl.counters.dropped.load(Ordering::Relaxed),
-        recorder_dropped,
-        messages,
-        sensor_samples,
-        sensor_errors,
-        frames_sent,
-        drive_feedback_messages: log.drive_messages,
-        drive_state,
-        sim_drive,
-        rt_warnings,
-        cpu_latency_us: cpu_latency.limit_us(),
-        cpu_latency_cpus: cpu_latency.cpus(),
-        cpus,
-        wall_s,
-        filter_cost,
-        outcome,
-    })
+    phases::pre_flight(o)?;
+    let mut session = Session::open_devices(o, rt, ctl)?;
+    session.start_recording()?;
+    session.start_threads()?;
+    let primed = session.enable_and_prime()?;
+    let stopped = session.hand_over(primed);
+    session.finish(stopped)
 }
