@@ -9,7 +9,7 @@
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::sync::atomic::{AtomicUsize, Ordering};
 
-use leg_daemon::cli::run::{BenchArgs, CpuLatency, io_runtime};
+use leg_daemon::cli::run::{CpuLatency, DeviceArgs, io_runtime};
 use leg_daemon::experiment::ExperimentSpec;
 use leg_daemon::session::{SessionControl, run_session};
 
@@ -66,7 +66,7 @@ components = [{{ freq_hz = 1.0, amplitude = 0.2, phase_rad = 0.0 }}]
 "#
     );
     let spec = ExperimentSpec::from_toml_str(&text, "alloc.toml").unwrap();
-    let bench = BenchArgs {
+    let devices = DeviceArgs {
         rig: None,
         sim: true,
         drive: None,
@@ -84,7 +84,7 @@ components = [{{ freq_hz = 1.0, amplitude = 0.2, phase_rad = 0.0 }}]
         // Not what this test is about: the machine is left to sleep when idle.
         cpu_latency_us: Some(CpuLatency::Off),
     };
-    let mut opts = bench.template(spec, text).unwrap();
+    let mut opts = devices.template(spec, text).unwrap();
     opts.output = dir.path().join(format!("{name}.mcap"));
     opts.injections = inject.iter().map(|s| s.parse().unwrap()).collect();
     let rt = io_runtime(80).unwrap();

@@ -1,4 +1,4 @@
-//! `leg watch` and `leg bench-live` end to end against `leg live-demo`, and `leg bench-daemon` (short).
+//! `leg watch` and `leg perf-live` end to end against `leg live-demo`, and `leg perf-daemon` (short).
 
 use std::io::{BufRead, BufReader};
 use std::process::{Child, Command, Stdio};
@@ -118,9 +118,9 @@ fn json_reports(args: &[&str]) -> Vec<Value> {
 }
 
 #[test]
-fn bench_live_reports_latency_for_each_subscriber_count() {
+fn perf_live_reports_latency_for_each_subscriber_count() {
     let reports = json_reports(&[
-        "bench-live",
+        "perf-live",
         "--seconds",
         "1",
         "--subscribers",
@@ -147,10 +147,10 @@ fn bench_live_reports_latency_for_each_subscriber_count() {
 }
 
 #[test]
-fn bench_daemon_reports_timing_cpu_wakeups_and_bus_load_per_client_count() {
+fn perf_daemon_reports_timing_cpu_wakeups_and_bus_load_per_client_count() {
     // A session per client count on the simulated bench in real time, beside a bare loop; the report
     // holds what docs/performance.md quotes.
-    let reports = json_reports(&["bench-daemon", "--seconds", "2", "--subscribers", "0,2"]);
+    let reports = json_reports(&["perf-daemon", "--seconds", "2", "--subscribers", "0,2"]);
     assert_eq!(reports.len(), 2);
     for (r, n) in reports.iter().zip([0u64, 2]) {
         assert_eq!(r["subscribers"], n);

@@ -4,7 +4,7 @@
 use std::sync::atomic::Ordering;
 use std::time::{Duration, Instant};
 
-use leg_daemon::cli::run::{BenchArgs, CpuLatency, io_runtime};
+use leg_daemon::cli::run::{CpuLatency, DeviceArgs, io_runtime};
 use leg_daemon::experiment::ExperimentSpec;
 use leg_daemon::live::{EventKind, EventSubscriber, ExperimentPhase, LiveConfig, LiveSubscriber};
 use leg_daemon::session::{SessionControl, run_session};
@@ -25,7 +25,7 @@ identification_s = [0.0, 1.2]
 validation_s = [1.2, 2.0]
 "#;
     let spec = ExperimentSpec::from_toml_str(text, "live.toml").unwrap();
-    let bench = BenchArgs {
+    let devices = DeviceArgs {
         rig: None,
         sim: true,
         drive: None,
@@ -43,7 +43,7 @@ validation_s = [1.2, 2.0]
         // Not what this test is about: the machine is left to sleep when idle.
         cpu_latency_us: Some(CpuLatency::Off),
     };
-    let mut opts = bench.template(spec, text.into()).unwrap();
+    let mut opts = devices.template(spec, text.into()).unwrap();
     opts.output = dir.path().join("live.mcap");
     let rt = io_runtime(80).unwrap();
     let ctl = SessionControl::default();

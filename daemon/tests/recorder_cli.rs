@@ -225,7 +225,7 @@ fn sigkilled_writer_loses_at_most_one_second() {
     let tmp = dir.path().join("crash.mcap.tmp");
     let mut child = leg()
         .args([
-            "bench-recorder",
+            "perf-recorder",
             "--paced-hz",
             "1000",
             "--seconds",

@@ -16,15 +16,15 @@
 //! * [`load`] — the one session loader of the analysis commands: MCAP or interchange CSV → rows.
 //! * [`convert`] — simulated bench samples and interchange CSV rows to records, and back.
 //! * [`inspect`] — the summary printed by `leg inspect`.
-//! * [`bench`] — the recorder throughput benchmark and a paced synthetic recording.
+//! * [`perf`] — the recorder throughput benchmark and a paced synthetic recording.
 
 pub mod align;
-pub mod bench;
 pub mod convert;
 pub mod error;
 pub mod info;
 pub mod inspect;
 pub mod load;
+pub mod perf;
 pub mod reader;
 pub mod record;
 pub mod recorder;

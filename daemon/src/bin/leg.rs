@@ -36,13 +36,16 @@ enum Command {
     /// Restore a truncated recording (crashed writer) into a valid MCAP file.
     Recover(cli::recover::RecoverArgs),
     /// Benchmark the recorder: sustained messages/s, CPU per message, RSS growth.
-    BenchRecorder(cli::bench_recorder::BenchRecorderArgs),
+    #[command(alias = "bench-recorder")]
+    PerfRecorder(cli::perf_recorder::PerfRecorderArgs),
     /// Show the daemon's live state (read-only) in the terminal.
     Watch(cli::watch::WatchArgs),
     /// Benchmark the daemon's cycle against a bare loop on the simulated bench (timing, CPU, RSS, bus load).
-    BenchDaemon(cli::bench_daemon::BenchDaemonArgs),
+    #[command(alias = "bench-daemon")]
+    PerfDaemon(cli::perf_daemon::PerfDaemonArgs),
     /// Benchmark live state: publish cost and publish→subscriber latency.
-    BenchLive(cli::bench_live::BenchLiveArgs),
+    #[command(alias = "bench-live")]
+    PerfLive(cli::perf_live::PerfLiveArgs),
     /// Run an experiment: through the daemon, or with `--sim` on the simulated bench in this process.
     Run(cli::run::RunArgs),
     /// Known-truth studies: `identify` (Monte Carlo, every method) and `walker` (Table 3.3).
@@ -85,10 +88,10 @@ fn dispatch(cli: &Cli) -> Result<()> {
         Command::Export(a) => cli::export::run(a),
         Command::Inspect(a) => cli::inspect::run(a),
         Command::Recover(a) => cli::recover::run(a),
-        Command::BenchRecorder(a) => cli::bench_recorder::run(a),
+        Command::PerfRecorder(a) => cli::perf_recorder::run(a),
         Command::Watch(a) => cli::watch::run(a),
-        Command::BenchLive(a) => cli::bench_live::run(a),
-        Command::BenchDaemon(a) => cli::bench_daemon::run(a),
+        Command::PerfLive(a) => cli::perf_live::run(a),
+        Command::PerfDaemon(a) => cli::perf_daemon::run(a),
         Command::LiveDemo(a) => cli::live_demo::run(a),
         Command::Drive(a) => cli::drive::run(a),
         Command::Run(a) => cli::run::run(a),

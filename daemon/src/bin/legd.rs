@@ -5,7 +5,7 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use clap::Parser;
-use leg_daemon::cli::run::BenchArgs;
+use leg_daemon::cli::run::DeviceArgs;
 
 /// The leg bench daemon.
 #[derive(Debug, Parser)]
@@ -19,7 +19,7 @@ struct Args {
     output_dir: PathBuf,
     /// Devices and session options.
     #[command(flatten)]
-    bench: BenchArgs,
+    devices: DeviceArgs,
 }
 
 fn main() -> ExitCode {
@@ -31,7 +31,7 @@ fn main() -> ExitCode {
         .with_writer(std::io::stderr)
         .init();
     let a = Args::parse();
-    match leg_daemon::cli::run::daemon(&a.bench, a.socket, a.output_dir) {
+    match leg_daemon::cli::run::daemon(&a.devices, a.socket, a.output_dir) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("legd: error: {e:#}");

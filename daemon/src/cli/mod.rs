@@ -1,14 +1,14 @@
 //! One module per `leg` subcommand.
 
-pub mod bench_daemon;
-pub mod bench_live;
-pub mod bench_recorder;
 pub mod drive;
 pub mod excite;
 pub mod export;
 pub mod import;
 pub mod inspect;
 pub mod live_demo;
+pub mod perf_daemon;
+pub mod perf_live;
+pub mod perf_recorder;
 pub mod recover;
 pub mod run;
 pub mod sim;

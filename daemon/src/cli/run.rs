@@ -21,7 +21,7 @@ use crate::session::{SessionControl, SessionOptions, run_session};
 
 /// Device and session options shared by `leg run` (in-process) and `legd`.
 #[derive(Debug, Clone, Args)]
-pub struct BenchArgs {
+pub struct DeviceArgs {
     /// Rig configuration; defaults to the embedded `configs/rig.toml`.
     #[arg(long)]
     pub rig: Option<PathBuf>,
@@ -137,7 +137,7 @@ pub(crate) fn parse_cpu_latency(s: &str) -> Result<CpuLatency, String> {
     }
 }
 
-impl BenchArgs {
+impl DeviceArgs {
     /// Apply `--cpu` to the calling thread. Call it before the runtime and the session threads are
     /// started: they inherit it, and `sched_setaffinity` changes only the calling thread. Without
     /// `--cpu` (`auto`) the process goes onto the CPU it is running on; if that cannot be done it
@@ -260,7 +260,7 @@ pub struct RunArgs {
     pub socket: Option<PathBuf>,
     /// Devices and session options (any of them runs the session in this process).
     #[command(flatten)]
-    pub bench: BenchArgs,
+    pub devices: DeviceArgs,
 }
 
 /// Arguments of `leg stop` and `leg status`.
@@ -291,18 +291,18 @@ pub fn run(a: &RunArgs) -> Result<()> {
     let text = std::fs::read_to_string(&a.experiment)
         .with_context(|| format!("reading experiment {}", a.experiment.display()))?;
     let spec = ExperimentSpec::from_toml_str(&text, &a.experiment.display().to_string())?;
-    let report = if a.bench.in_process() {
+    let report = if a.devices.in_process() {
         run_in_process(a, spec, text)?
     } else {
         if !a.inject.is_empty() {
             bail!("--inject needs the in-process simulated bench (--sim)");
         }
-        if a.bench.cpu.is_some() {
+        if a.devices.cpu.is_some() {
             bail!(
                 "--cpu applies to a session in this process (--sim, --drive, --board) or to legd itself; start legd with --cpu"
             );
         }
-        if a.bench.cpu_latency_us.is_some() {
+        if a.devices.cpu_latency_us.is_some() {
             bail!(
                 "--cpu-latency-us applies to a session in this process (--sim, --drive, --board) or to legd itself; start legd with --cpu-latency-us"
             );
@@ -373,7 +373,7 @@ fn quiet_iceoryx2() {
 
 fn run_in_process(a: &RunArgs, spec: ExperimentSpec, text: String) -> Result<SessionSummary> {
     quiet_iceoryx2();
-    let mut opts = a.bench.template(spec, text)?;
+    let mut opts = a.devices.template(spec, text)?;
     opts.injections = a
         .inject
         .iter()
@@ -387,8 +387,8 @@ fn run_in_process(a: &RunArgs, spec: ExperimentSpec, text: String) -> Result<Ses
     {
         std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
     }
-    a.bench.pin_cpus()?;
-    let rt = io_runtime(a.bench.rt_priority)?;
+    a.devices.pin_cpus()?;
+    let rt = io_runtime(a.devices.rt_priority)?;
     let ctl = SessionControl::default();
     {
         let stop = ctl.stop.clone();
@@ -509,15 +509,15 @@ pub fn status(a: &ClientArgs) -> Result<()> {
 }
 
 /// Run `legd` with these arguments (blocks until SIGINT/SIGTERM).
-pub fn daemon(bench: &BenchArgs, socket: Option<PathBuf>, output_dir: PathBuf) -> Result<()> {
+pub fn daemon(devices: &DeviceArgs, socket: Option<PathBuf>, output_dir: PathBuf) -> Result<()> {
     quiet_iceoryx2();
     let placeholder = ExperimentSpec::from_toml_str(
         include_str!("../../../configs/experiments/multisine-torque.toml"),
         "<embedded experiment>",
     )?;
-    let template = bench.template(placeholder, String::new())?;
-    bench.pin_cpus()?;
-    let rt = io_runtime(bench.rt_priority)?;
+    let template = devices.template(placeholder, String::new())?;
+    devices.pin_cpus()?;
+    let rt = io_runtime(devices.rt_priority)?;
     let path = socket.unwrap_or_else(default_socket_path);
     std::fs::create_dir_all(&output_dir)
         .with_context(|| format!("creating {}", output_dir.display()))?;

@@ -20,8 +20,8 @@ mod publisher;
 mod state;
 mod subscriber;
 
-pub mod bench;
 pub mod demo;
+pub mod perf;
 
 pub use clock::monotonic_ns;
 pub use event::{EVENT_TEXT_LEN, EventKind, LIVE_EVENT_TYPE_NAME, LIVE_EVENT_VERSION, LiveEvent};

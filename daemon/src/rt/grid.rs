@@ -34,7 +34,7 @@ impl DeadlineGrid {
 
     /// A grid whose cycle 0 is the first instant at least one period after `now_ns` that falls
     /// `phase_ns` after a whole multiple of the period (on the same clock). Loops started this way
-    /// keep a fixed phase to each other: the daemon's cycle sits at phase 0, and `leg bench-daemon`
+    /// keep a fixed phase to each other: the daemon's cycle sits at phase 0, and `leg perf-daemon`
     /// runs its bare baseline loop half a period away, so that the two never wake together and
     /// neither's lateness includes the other's work (with a random phase they sometimes did).
     pub fn aligned(now_ns: u64, period_ns: u64, phase_ns: u64) -> Self {

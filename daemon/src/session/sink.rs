@@ -78,7 +78,7 @@ pub struct RtSink {
 /// Each cycle it gets the measured knee torque (shunt) as input and the optical q2 plus the IMU
 /// (only when the board delivered a new sample) as measurements; its estimate goes to the live
 /// state (next to the Hall benchmark) and to `/estimate/live` in the recording. It costs a few µs
-/// per cycle (measured by `leg bench-daemon`).
+/// per cycle (measured by `leg perf-daemon`).
 pub use leg_estimator::online::OnlineFilter;
 
 impl RtSink {

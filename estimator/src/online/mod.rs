@@ -10,7 +10,7 @@
 //!   returns that estimate, then predicts t_{k+1} with the torque applied from t_k (RK4, ZOH) — the
 //!   order of the thesis's algorithms.
 //! * Everything is fixed-size (nalgebra `SMatrix`/`SVector`): a step allocates nothing, so the filters
-//!   fit the 1 kHz control cycle (`estimator/examples/online_bench.rs` measures the cost).
+//!   fit the 1 kHz control cycle (`estimator/examples/perf_online.rs` measures the cost).
 //!
 //! [`replay`] runs a filter over a recorded session and scores it against the Hall benchmark.
 //! Details and results: `docs/estimation.md`.

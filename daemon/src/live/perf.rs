@@ -1,4 +1,4 @@
-//! The live-state benchmark (`leg bench-live`): a publisher loop on absolute 1 kHz deadlines and N
+//! The live-state benchmark (`leg perf-live`): a publisher loop on absolute 1 kHz deadlines and N
 //! subscriber threads (each with its own iceoryx2 node) measuring publish→receive latency from the
 //! `publish_time_ns` stamp, plus the publish call's own cost and the loop's wake-up lateness.
 
@@ -24,7 +24,7 @@ pub enum PollMode {
 
 /// Benchmark settings.
 #[derive(Debug, Clone)]
-pub struct BenchConfig {
+pub struct PerfConfig {
     /// Service prefix (unique per run).
     pub prefix: String,
     /// Publishing duration, s.
@@ -76,7 +76,7 @@ impl Summary {
 
 /// Result of one benchmark run.
 #[derive(Debug, Clone, serde::Serialize)]
-pub struct BenchReport {
+pub struct PerfReport {
     /// Subscriber threads.
     pub subscribers: usize,
     /// Publish rate, Hz.
@@ -145,7 +145,7 @@ fn subscriber_thread(
 }
 
 /// Run the benchmark.
-pub fn run(cfg: &BenchConfig) -> Result<BenchReport, LiveError> {
+pub fn run(cfg: &PerfConfig) -> Result<PerfReport, LiveError> {
     if !(cfg.seconds > 0.0 && cfg.rate_hz > 0.0 && cfg.rate_hz <= 100_000.0) {
         return Err(LiveError::Config(format!(
             "bad duration {} s or rate {} Hz",
@@ -219,7 +219,7 @@ pub fn run(cfg: &BenchConfig) -> Result<BenchReport, LiveError> {
         received.push(lat.len() as u64);
         all.extend(lat);
     }
-    Ok(BenchReport {
+    Ok(PerfReport {
         subscribers: cfg.subscribers,
         rate_hz: cfg.rate_hz,
         seconds: (cycles - WARMUP_CYCLES) as f64 / cfg.rate_hz,

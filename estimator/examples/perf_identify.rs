@@ -3,7 +3,7 @@
 //! simulated 1 kHz session and on a 60 s × 1 kHz session. Prints iterations, final cost ½S, runtime
 //! (median of `RUNS`) and β errors.
 //!
-//! `cargo run --release -p leg-estimator --example bench_identify -- [RUNS] [DENSE_SIZES] [SECONDS]`
+//! `cargo run --release -p leg-estimator --example perf_identify -- [RUNS] [DENSE_SIZES] [SECONDS]`
 //! (defaults: 5 runs, dense on 200,400,800 samples, 60 s).
 use std::time::Instant;
 

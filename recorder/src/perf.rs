@@ -1,4 +1,4 @@
-//! The recorder benchmark (`leg bench-recorder`) and a paced synthetic recording used by the crash
+//! The recorder benchmark (`leg perf-recorder`) and a paced synthetic recording used by the crash
 //! test.
 //!
 //! [`throughput`] pushes synthetic sensor-board samples through a [`Recorder`] as fast as the writer
@@ -19,7 +19,7 @@ use crate::writer::{WriteSummary, WriterOptions, unix_now_ns};
 
 /// Options of [`throughput`].
 #[derive(Debug, Clone)]
-pub struct BenchOptions {
+pub struct PerfOptions {
     /// Messages to write.
     pub messages: u64,
     /// Output file.
@@ -32,7 +32,7 @@ pub struct BenchOptions {
 
 /// Results of [`throughput`].
 #[derive(Debug, Clone, PartialEq)]
-pub struct BenchReport {
+pub struct PerfReport {
     /// Messages written.
     pub messages: u64,
     /// Encoded size of one synthetic sample (protobuf payload), bytes.
@@ -120,7 +120,7 @@ pub fn synthetic_sample(i: u64, t0_ns: u64) -> pb::SensorSample {
 }
 
 /// Run the throughput benchmark; the file is left at `opts.path`.
-pub fn throughput(opts: &BenchOptions) -> Result<BenchReport, RecorderError> {
+pub fn throughput(opts: &PerfOptions) -> Result<PerfReport, RecorderError> {
     let payload_bytes = {
         let mut b = Vec::new();
         Record::Sensor(synthetic_sample(12345, 0)).encode_into(&mut b);
@@ -155,7 +155,7 @@ pub fn throughput(opts: &BenchOptions) -> Result<BenchReport, RecorderError> {
     let summary: WriteSummary = rec.finish()?;
     let seconds = start.elapsed().as_secs_f64();
     let cpu = process_cpu_s() - cpu0;
-    Ok(BenchReport {
+    Ok(PerfReport {
         messages: opts.messages,
         payload_bytes,
         seconds,

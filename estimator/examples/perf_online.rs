@@ -6,7 +6,7 @@
 //! the median of the batch means (which excludes the timer's own overhead).
 //!
 //! ```sh
-//! cargo run --release -p leg-estimator --example online_bench -- [--steps 100000]
+//! cargo run --release -p leg-estimator --example perf_online -- [--steps 100000]
 //! ```
 
 use std::hint::black_box;

@@ -1,4 +1,4 @@
-//! `leg bench-daemon`: the daemon's cycle against a bare absolute-deadline loop run alongside, on the
+//! `leg perf-daemon`: the daemon's cycle against a bare absolute-deadline loop run alongside, on the
 //! simulated bench in real-time mode, with 0, 1 and 8 live-state subscribers. Prints what it measured:
 //! lateness percentiles and missed deadlines of both loops, the daemon's work per cycle, the live
 //! latency, CPU per thread group and per wake-up (against the bare loop's, the machine's floor), RSS,
@@ -13,16 +13,16 @@ use anyhow::{Context, Result, anyhow};
 use clap::Args;
 use serde_json::json;
 
-use crate::cli::run::{BenchArgs, CpuLatency, io_runtime};
+use crate::cli::run::{CpuLatency, DeviceArgs, io_runtime};
 use crate::experiment::ExperimentSpec;
 use crate::live::{LiveConfig, LiveSubscriber, monotonic_ns};
 use crate::rt::grid::DeadlineGrid;
 use crate::rt::timing::DurationHistogram;
 use crate::session::{SessionControl, SessionReport, run_session};
 
-/// Arguments of `leg bench-daemon`.
+/// Arguments of `leg perf-daemon`.
 #[derive(Debug, Args)]
-pub struct BenchDaemonArgs {
+pub struct PerfDaemonArgs {
     /// Seconds per configuration.
     #[arg(long, default_value_t = 60.0)]
     pub seconds: f64,
@@ -59,7 +59,7 @@ pub struct BenchDaemonArgs {
     pub client_cpus: ClientCpus,
 }
 
-/// Where `leg bench-daemon` runs its live-state clients.
+/// Where `leg perf-daemon` runs its live-state clients.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 pub enum ClientCpus {
     /// The CPUs the benchmark started with, the daemon's included.
@@ -227,13 +227,13 @@ fn pct(v: &mut [u64], p: f64) -> f64 {
 }
 
 fn one(
-    a: &BenchDaemonArgs,
+    a: &PerfDaemonArgs,
     subs: usize,
     dir: &std::path::Path,
     initial_cpus: &[usize],
 ) -> Result<serde_json::Value> {
     let text = format!(
-        r#"name = "bench"
+        r#"name = "perf"
 duration_s = {}
 ramp_s = 1.0
 mode = "torque"
@@ -248,8 +248,8 @@ components = [
         a.seconds
     );
     let spec = ExperimentSpec::from_toml_str(&text, "<benchmark>")?;
-    let prefix = format!("leg-bench-daemon-{}-{subs}", std::process::id());
-    let bench = BenchArgs {
+    let prefix = format!("leg-perf-daemon-{}-{subs}", std::process::id());
+    let devices = DeviceArgs {
         rig: None,
         sim: true,
         drive: Some(a.drive.clone()),
@@ -266,10 +266,10 @@ components = [
         cpu: a.cpu.clone(),
         cpu_latency_us: a.cpu_latency_us,
     };
-    let mut opts = bench.template(spec, text)?;
-    opts.output = dir.join(format!("bench-{subs}.mcap"));
+    let mut opts = devices.template(spec, text)?;
+    opts.output = dir.join(format!("perf-{subs}.mcap"));
     let period_ns = u64::from(opts.rig.watchdogs.period_us) * 1000;
-    let pinned = bench.pin_cpus()?;
+    let pinned = devices.pin_cpus()?;
     let cpus = crate::rt::sched::current_cpus();
     let client_cpus = client_cpu_set(a.client_cpus, initial_cpus, &cpus);
     let rt = io_runtime(80)?;
@@ -319,7 +319,7 @@ components = [
     let cpu_s = sampler
         .join()
         .map_err(|_| anyhow!("CPU sampler panicked"))?;
-    let rss_kib = leg_recorder::bench::rss_kib();
+    let rss_kib = leg_recorder::perf::rss_kib();
     stop.store(true, Ordering::Relaxed);
     let (bare_h, bare_late, bare_skipped) =
         bare.join().map_err(|_| anyhow!("bare loop panicked"))?;
@@ -396,8 +396,8 @@ components = [
     }))
 }
 
-/// Run `leg bench-daemon`.
-pub fn run(a: &BenchDaemonArgs) -> Result<()> {
+/// Run `leg perf-daemon`.
+pub fn run(a: &PerfDaemonArgs) -> Result<()> {
     iceoryx2::prelude::set_log_level_from_env_or(iceoryx2::prelude::LogLevel::Error);
     let tmp = tempfile::tempdir().context("temporary directory")?;
     let dir = a
@@ -409,10 +409,7 @@ pub fn run(a: &BenchDaemonArgs) -> Result<()> {
     let initial_cpus = crate::rt::sched::current_cpus();
     let mut all = Vec::new();
     for &n in &a.subscribers {
-        eprintln!(
-            "bench-daemon: {} s with {n} live subscriber(s) …",
-            a.seconds
-        );
+        eprintln!("perf-daemon: {} s with {n} live subscriber(s) …", a.seconds);
         all.push(one(a, n, &dir, &initial_cpus)?);
     }
     if a.json {

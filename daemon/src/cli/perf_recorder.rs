@@ -1,4 +1,4 @@
-//! `leg bench-recorder`: sustained recorder throughput, CPU per message and RSS growth; with
+//! `leg perf-recorder`: sustained recorder throughput, CPU per message and RSS growth; with
 //! `--paced-hz`, a paced synthetic recording (used by the crash-recovery test).
 
 use std::path::PathBuf;
@@ -6,7 +6,7 @@ use std::path::PathBuf;
 use anyhow::{Result, bail};
 use clap::{Args, ValueEnum};
 use leg_recorder::WriterOptions;
-use leg_recorder::bench::{BenchOptions, paced, throughput};
+use leg_recorder::perf::{PerfOptions, paced, throughput};
 use leg_recorder::writer::ChunkCompression;
 
 /// Chunk compression choice.
@@ -20,9 +20,9 @@ pub enum CompressionArg {
     None,
 }
 
-/// Arguments of `leg bench-recorder`.
+/// Arguments of `leg perf-recorder`.
 #[derive(Debug, Args)]
-pub struct BenchRecorderArgs {
+pub struct PerfRecorderArgs {
     /// Messages to write.
     #[arg(long, default_value_t = 10_000_000)]
     pub messages: u64,
@@ -44,8 +44,8 @@ pub struct BenchRecorderArgs {
     pub seconds: f64,
 }
 
-/// Run `leg bench-recorder`.
-pub fn run(args: &BenchRecorderArgs) -> Result<()> {
+/// Run `leg perf-recorder`.
+pub fn run(args: &PerfRecorderArgs) -> Result<()> {
     if let Some(hz) = args.paced_hz {
         let Some(path) = &args.output else {
             bail!("--paced-hz needs --output");
@@ -67,9 +67,7 @@ pub fn run(args: &BenchRecorderArgs) -> Result<()> {
     }
     let path = match &args.output {
         Some(p) => p.clone(),
-        None => {
-            std::env::temp_dir().join(format!("leg-bench-recorder-{}.mcap", std::process::id()))
-        }
+        None => std::env::temp_dir().join(format!("leg-perf-recorder-{}.mcap", std::process::id())),
     };
     let writer = WriterOptions {
         compression: match args.compression {
@@ -79,7 +77,7 @@ pub fn run(args: &BenchRecorderArgs) -> Result<()> {
         },
         ..WriterOptions::default()
     };
-    let r = throughput(&BenchOptions {
+    let r = throughput(&PerfOptions {
         messages: args.messages,
         path: path.clone(),
         queue: args.queue,

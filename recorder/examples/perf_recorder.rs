@@ -1,8 +1,8 @@
-//! The recorder benchmark without the rest of the `leg` binary (same code as `leg bench-recorder`):
-//! `cargo run --release -p leg-recorder --example bench_recorder -- [MESSAGES] [zstd|lz4|none]`.
+//! The recorder benchmark without the rest of the `leg` binary (same code as `leg perf-recorder`):
+//! `cargo run --release -p leg-recorder --example perf_recorder -- [MESSAGES] [zstd|lz4|none]`.
 
 use leg_recorder::WriterOptions;
-use leg_recorder::bench::{BenchOptions, throughput};
+use leg_recorder::perf::{PerfOptions, throughput};
 use leg_recorder::writer::ChunkCompression;
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
@@ -18,8 +18,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             return Err(format!("unknown compression {other:?} (zstd, lz4 or none)").into());
         }
     };
-    let path = std::env::temp_dir().join(format!("leg-bench-recorder-{}.mcap", std::process::id()));
-    let r = throughput(&BenchOptions {
+    let path = std::env::temp_dir().join(format!("leg-perf-recorder-{}.mcap", std::process::id()));
+    let r = throughput(&PerfOptions {
         messages,
         path: path.clone(),
         queue: leg_recorder::recorder::DEFAULT_QUEUE_CAPACITY,

@@ -1,15 +1,15 @@
-//! `leg bench-live`: measure live-state publish cost and publish→subscriber latency.
+//! `leg perf-live`: measure live-state publish cost and publish→subscriber latency.
 
 use std::time::Duration;
 
 use anyhow::{Result, bail};
 use clap::Args;
 
-use crate::live::bench::{BenchConfig, BenchReport, PollMode, Summary, run as run_bench};
+use crate::live::perf::{PerfConfig, PerfReport, PollMode, Summary, run as run_bench};
 
-/// Arguments of `leg bench-live`.
+/// Arguments of `leg perf-live`.
 #[derive(Debug, Args)]
-pub struct BenchLiveArgs {
+pub struct PerfLiveArgs {
     /// Seconds per run.
     #[arg(long, default_value_t = 60.0)]
     pub seconds: f64,
@@ -43,7 +43,7 @@ fn row(name: &str, s: &Summary) -> String {
     )
 }
 
-fn print_report(r: &BenchReport) {
+fn print_report(r: &PerfReport) {
     println!(
         "subscribers {}  rate {} Hz  {:.1} s  published {}  failures {}  missed cycles {}  received {:?}",
         r.subscribers,
@@ -59,8 +59,8 @@ fn print_report(r: &BenchReport) {
     println!("{}", row("loop wake lateness", &r.lateness_ns));
 }
 
-/// Run `leg bench-live`.
-pub fn run(args: &BenchLiveArgs) -> Result<()> {
+/// Run `leg perf-live`.
+pub fn run(args: &PerfLiveArgs) -> Result<()> {
     if args.subscribers.is_empty() {
         bail!("--subscribers needs at least one value");
     }
@@ -71,7 +71,7 @@ pub fn run(args: &BenchLiveArgs) -> Result<()> {
     };
     let mut reports = Vec::new();
     for (i, &n) in args.subscribers.iter().enumerate() {
-        let cfg = BenchConfig {
+        let cfg = PerfConfig {
             prefix: format!("leg-bench-{}-{i}", std::process::id()),
             seconds: args.seconds,
             rate_hz: args.rate,
