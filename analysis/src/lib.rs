@@ -13,9 +13,18 @@
 //! Sessions are opened by [`leg_recorder::load`]; the science is in [`leg_estimator`]. The crate
 //! has no real-time or I/O-runtime dependencies (no tokio, no iceoryx2).
 
+#![warn(missing_docs)]
+#![forbid(unsafe_code)]
+
 pub mod discrepancy;
 pub mod estimate;
 pub mod html;
 pub mod identify;
 pub mod input;
 pub mod study;
+
+pub use discrepancy::DiscrepancyArgs;
+pub use estimate::{EstimateArgs, EstimateReport};
+pub use identify::IdentifyArgs;
+pub use input::SessionInput;
+pub use study::StudyArgs;

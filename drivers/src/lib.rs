@@ -4,6 +4,8 @@
 //! Protocols are sans-IO state machines (pure functions of bytes/frames and time); the async drivers
 //! around them are thin.
 
+#![warn(missing_docs)]
+
 pub mod can;
 pub mod canopen;
 pub mod cia402;

@@ -135,8 +135,9 @@ async fn a_serial_port_opens_as_a_configured_stream() {
     let mut port = open_serial(tokio_serial::new(&path, 115_200)).unwrap();
     // The terminal attributes were set on the tty itself (seen through the other descriptor).
     // (`serialport` sets the rate with termios2, so it is read back the same way.)
-    // SAFETY: TCGETS2 fills a `termios2` on an open tty descriptor.
+    // SAFETY: `termios2` is plain old data; all zeros is a valid value.
     let mut t2: libc::termios2 = unsafe { std::mem::zeroed() };
+    // SAFETY: TCGETS2 fills a `termios2` on an open tty descriptor; `t2` outlives the call.
     let r = unsafe { libc::ioctl(pty.device.as_raw_fd(), libc::TCGETS2, &mut t2) };
     assert_eq!(r, 0, "TCGETS2: {}", std::io::Error::last_os_error());
     assert_eq!(t2.c_ospeed, 115_200);

@@ -28,20 +28,26 @@ fn note() {
     });
 }
 
+// SAFETY: every method forwards to the system allocator with the caller's arguments unchanged, so
+// the allocator contract is `System`'s; the counting touches only atomics and never allocates.
 unsafe impl GlobalAlloc for Counting {
     unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
         note();
+        // SAFETY: forwarded as received; the caller upholds `GlobalAlloc`\'s contract.
         unsafe { System.alloc(layout) }
     }
     unsafe fn alloc_zeroed(&self, layout: Layout) -> *mut u8 {
         note();
+        // SAFETY: forwarded as received; the caller upholds `GlobalAlloc`\'s contract.
         unsafe { System.alloc_zeroed(layout) }
     }
     unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        // SAFETY: forwarded as received; the caller upholds `GlobalAlloc`\'s contract.
         unsafe { System.dealloc(ptr, layout) }
     }
     unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
         note();
+        // SAFETY: forwarded as received; the caller upholds `GlobalAlloc`\'s contract.
         unsafe { System.realloc(ptr, layout, new_size) }
     }
 }

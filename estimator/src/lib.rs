@@ -14,6 +14,9 @@
 //!
 //! Sign conventions are those of `docs/conventions.md`.
 
+#![warn(missing_docs)]
+#![forbid(unsafe_code)]
+
 pub mod bench;
 pub mod config;
 pub mod discrepancy;
@@ -26,4 +29,9 @@ pub mod online;
 pub mod sensors;
 pub mod walker_study;
 
+pub use bench::{Bench, BenchSample};
 pub use config::RigConfig;
+pub use identify::report::IdentifyReport;
+pub use identify::{Dataset, Estimate, Method, Prepared};
+pub use interchange::InterchangeRow;
+pub use model::leg::{Beta, Leg, LegParams};

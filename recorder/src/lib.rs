@@ -18,6 +18,8 @@
 //! * [`inspect`] — the summary printed by `leg inspect`.
 //! * [`perf`] — the recorder throughput benchmark and a paced synthetic recording.
 
+#![warn(missing_docs)]
+
 pub mod align;
 pub mod convert;
 pub mod error;
@@ -35,6 +37,7 @@ pub mod writer;
 
 pub use error::RecorderError;
 pub use info::SessionInfo;
+pub use load::{LoadedSession, load_session};
 pub use reader::Session;
 pub use record::Record;
 pub use recorder::Recorder;

@@ -7,8 +7,8 @@ use std::path::Path;
 use leg_estimator::RigConfig;
 use leg_estimator::interchange::{InterchangeRow, read_csv_file};
 
-use crate::RecorderError;
 use crate::align::{GapReport, align};
+use crate::error::RecorderError;
 use crate::reader::Session;
 
 /// Grid rate MCAP sessions are aligned onto [Hz] (the bench's control rate).

@@ -27,8 +27,8 @@ use crate::devices::SimBench;
 use crate::devices::rt_links::DriveCells;
 use crate::rt::clock::now_ns;
 
-use super::SessionError;
 use super::control_thread::{ControlEnd, ControlThread, Go};
+use super::error::SessionError;
 use super::sink::{self, Logger, LoggerReport};
 
 /// A failure that ends a session early, as the guard records it and reports it.

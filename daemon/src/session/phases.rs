@@ -28,11 +28,13 @@ use crate::rt::cpu_latency::SessionLatency;
 use crate::safety::SafetyConfig;
 
 use super::control_thread::{ControlSetup, ControlThread, Go};
+use super::error::SessionError;
 use super::guard::{Failure, SessionGuard, Stopped};
 use super::inject::{self, InjectionKind};
+use super::options::{SessionControl, SessionOptions};
 use super::records::{sensor_record, session_info};
+use super::report::SessionReport;
 use super::sink::{self, LoggerSettings, OnlineFilter, spawn_logger};
-use super::{SessionControl, SessionError, SessionOptions, SessionReport};
 
 #[cfg(test)]
 mod tests;

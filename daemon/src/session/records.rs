@@ -14,7 +14,7 @@ use leg_recorder::record::Record;
 
 use crate::devices::rt_links::{MonoClock, reading};
 
-use super::SessionOptions;
+use super::options::SessionOptions;
 
 /// The recording's session description: rig, experiment, devices, the experiment and rig files.
 pub(super) fn session_info(o: &SessionOptions) -> SessionInfo {
