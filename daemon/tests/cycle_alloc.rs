@@ -71,7 +71,7 @@ components = [{{ freq_hz = 1.0, amplitude = 0.2, phase_rad = 0.0 }}]
         sim: true,
         drive: None,
         board: None,
-        sim_mode: Some(mode.into()),
+        sim_mode: Some(mode.parse().unwrap()),
         seed: 5,
         no_noise: false,
         stall_limit_ms: None,

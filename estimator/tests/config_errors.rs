@@ -111,3 +111,29 @@ fn lockstep_watchdogs_raise_what_a_host_stall_trips_and_keep_the_rest() {
     assert_eq!(l.heartbeat_timeout_ms, 5000);
     assert_eq!(l.drive_rpdo_timeout_ms, 0);
 }
+
+#[test]
+fn device_settings_are_checked_by_their_one_parse() {
+    let e = err("[devices]\nsim_mode = \"lock-step\"\n");
+    assert!(
+        e.contains("bad.toml: key `devices.sim_mode`")
+            && e.contains("\"lockstep\" or \"realtime\""),
+        "{e}"
+    );
+    let e = err("[devices]\nboard = \"\"\n");
+    assert!(
+        e.contains("devices.board") && e.contains("serial port"),
+        "{e}"
+    );
+    let cfg = RigConfig::from_toml_str(
+        "[devices]\ndrive = \"socketcan:can0\"\nboard = \"/dev/ttyACM1\"\nsim_mode = \"realtime\"\n",
+        "real.toml",
+    )
+    .expect("real devices accepted");
+    assert_eq!(
+        cfg.devices.drive,
+        leg_estimator::config::DriveSetting::Can("socketcan:can0".into())
+    );
+    let back = RigConfig::from_toml_str(&cfg.to_toml_string(), "round-trip").unwrap();
+    assert_eq!(back, cfg);
+}

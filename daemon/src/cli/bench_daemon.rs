@@ -252,9 +252,9 @@ components = [
     let bench = BenchArgs {
         rig: None,
         sim: true,
-        drive: Some(a.drive.clone()),
+        drive: Some(a.drive.parse()?),
         board: None,
-        sim_mode: Some("realtime".into()),
+        sim_mode: Some(crate::devices::SimMode::RealTime),
         seed: 1,
         no_noise: false,
         stall_limit_ms: Some(a.stall_limit_ms),

@@ -12,7 +12,7 @@ use clap::{Args, Parser};
 use leg_estimator::RigConfig;
 use serde_json::{Value, json};
 
-use crate::devices::{DeviceOptions, SimMode};
+use crate::devices::{BoardSetting, DeviceOptions, DriveSetting, SimMode};
 use crate::experiment::ExperimentSpec;
 use crate::live::LiveConfig;
 use crate::safety::StopReason;
@@ -32,13 +32,13 @@ pub struct BenchArgs {
     /// The drive: `sim`, `sim-virtual` or a CAN spec (`slcan:/dev/ttyACM0@115200`, `socketcan:can0`);
     /// overrides `devices.drive` of the rig.
     #[arg(long)]
-    pub drive: Option<String>,
+    pub drive: Option<DriveSetting>,
     /// The sensor board: `sim` or a serial port; overrides `devices.board`.
     #[arg(long)]
-    pub board: Option<String>,
+    pub board: Option<BoardSetting>,
     /// Simulated plant timing: `lockstep` (one step per SYNC, reproducible) or `realtime`.
     #[arg(long)]
-    pub sim_mode: Option<String>,
+    pub sim_mode: Option<SimMode>,
     /// Seed of the simulated bench's noise.
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
@@ -178,8 +178,8 @@ impl BenchArgs {
             None => None,
         };
         if self.sim {
-            rig.devices.drive = "sim".into();
-            rig.devices.board = "sim".into();
+            rig.devices.drive = DriveSetting::Sim;
+            rig.devices.board = BoardSetting::Sim;
         }
         if let Some(d) = &self.drive {
             rig.devices.drive = d.clone();
@@ -187,11 +187,8 @@ impl BenchArgs {
         if let Some(b) = &self.board {
             rig.devices.board = b.clone();
         }
-        if let Some(m) = &self.sim_mode {
-            if SimMode::parse(m).is_none() {
-                bail!("--sim-mode must be lockstep or realtime, got {m:?}");
-            }
-            rig.devices.sim_mode = m.clone();
+        if let Some(m) = self.sim_mode {
+            rig.devices.sim_mode = m;
         }
         Ok((rig, text))
     }

@@ -5,11 +5,12 @@
 //! is `sim` (simulated, SLCAN on a pseudo-terminal), `sim-virtual` (simulated, in-process virtual CAN
 //! bus) or a CAN spec; the board is `sim` or a serial port. Simulated devices are reached through the
 //! same code as real ones: the daemon opens `slcan:/dev/pts/N` and `/dev/pts/M` like any adapter.
+//! The settings are the config's enums ([`DriveSetting`], [`BoardSetting`], [`SimMode`]), parsed once
+//! by their `FromStr` for the rig file and the command line alike.
 
 pub mod rt_links;
 pub mod sim;
 
-use std::path::PathBuf;
 use std::sync::Arc;
 use std::time::Duration;
 
@@ -19,6 +20,7 @@ use leg_drivers::canopen::master::Master;
 use leg_drivers::cia402::drive::{Drive, DriveConfig};
 use leg_drivers::sensor_board::link::SensorBoardLink;
 use leg_estimator::RigConfig;
+pub use leg_estimator::config::{BoardSetting, DriveSetting};
 
 use rt_links::DriveCells;
 pub use sim::{BoardLine, SimBench, SimMode, SimOptions};
@@ -54,7 +56,7 @@ impl From<leg_drivers::cia402::drive::DriveError> for DeviceError {
     }
 }
 
-/// The drive: simulated or real.
+/// The drive: the rig's [`DriveSetting`] with a real drive's CAN spec parsed ([`CanSpec`]).
 #[derive(Debug, Clone, PartialEq)]
 pub enum DriveChoice {
     /// The simulated drive behind SLCAN on a pseudo-terminal.
@@ -65,15 +67,6 @@ pub enum DriveChoice {
     Real(CanSpec),
 }
 
-/// The sensor board: simulated or real.
-#[derive(Debug, Clone, PartialEq)]
-pub enum BoardChoice {
-    /// The simulated board on a pseudo-terminal.
-    Sim,
-    /// A real board on this serial port.
-    Real(PathBuf),
-}
-
 /// Which devices to use and how.
 #[derive(Debug, Clone, PartialEq)]
 pub struct DeviceOptions {
@@ -81,8 +74,8 @@ pub struct DeviceOptions {
     pub drive: DriveChoice,
     /// Node id of the drive.
     pub node: NodeId,
-    /// The board.
-    pub board: BoardChoice,
+    /// The board: simulated or a real one on a serial port.
+    pub board: BoardSetting,
     /// Baud rate of a real board.
     pub board_baud: u32,
     /// Timing of the simulated plant.
@@ -97,28 +90,21 @@ impl DeviceOptions {
     /// The choices of the rig config's `[devices]` section.
     pub fn from_rig(rig: &RigConfig) -> Result<Self, DeviceError> {
         let d = &rig.devices;
-        let drive = match d.drive.as_str() {
-            "sim" => DriveChoice::Sim,
-            "sim-virtual" => DriveChoice::SimVirtual,
-            spec => DriveChoice::Real(
+        let drive = match &d.drive {
+            DriveSetting::Sim => DriveChoice::Sim,
+            DriveSetting::SimVirtual => DriveChoice::SimVirtual,
+            DriveSetting::Can(spec) => DriveChoice::Real(
                 spec.parse()
                     .map_err(|e| DeviceError::Config(format!("devices.drive = {spec:?}: {e}")))?,
             ),
-        };
-        let board = match d.board.as_str() {
-            "sim" => BoardChoice::Sim,
-            "" => return Err(DeviceError::Config("devices.board is empty".into())),
-            path => BoardChoice::Real(PathBuf::from(path)),
         };
         Ok(Self {
             drive,
             node: NodeId::new(d.drive_node)
                 .map_err(|e| DeviceError::Config(format!("devices.drive_node: {e}")))?,
-            board,
+            board: d.board.clone(),
             board_baud: d.board_baud,
-            sim_mode: SimMode::parse(&d.sim_mode).ok_or_else(|| {
-                DeviceError::Config(format!("devices.sim_mode = {:?}", d.sim_mode))
-            })?,
+            sim_mode: d.sim_mode,
             seed: 1,
             noise: true,
         })
@@ -129,7 +115,7 @@ impl DeviceOptions {
         Self {
             drive: DriveChoice::Sim,
             node: NodeId::new(1).unwrap_or_else(|_| unreachable!("1 is a valid node id")),
-            board: BoardChoice::Sim,
+            board: BoardSetting::Sim,
             board_baud: leg_drivers::sensor_board::link::DEFAULT_BAUD,
             sim_mode: mode,
             seed: 1,
@@ -139,12 +125,12 @@ impl DeviceOptions {
 
     /// Whether any device is simulated.
     pub fn any_sim(&self) -> bool {
-        !matches!(self.drive, DriveChoice::Real(_)) || self.board == BoardChoice::Sim
+        !matches!(self.drive, DriveChoice::Real(_)) || self.board == BoardSetting::Sim
     }
 
     /// Whether both devices are simulated (the cross-device encoder check compares like with like).
     pub fn all_simulated(&self) -> bool {
-        !matches!(self.drive, DriveChoice::Real(_)) && self.board == BoardChoice::Sim
+        !matches!(self.drive, DriveChoice::Real(_)) && self.board == BoardSetting::Sim
     }
 
     /// Whether the cycle runs in lock-step with a simulated plant.
@@ -160,14 +146,14 @@ impl DeviceOptions {
             DriveChoice::Real(s) => format!("real on {s}"),
         };
         let board = match &self.board {
-            BoardChoice::Sim => "simulated (pty)".to_string(),
-            BoardChoice::Real(p) => format!("real on {}", p.display()),
+            BoardSetting::Sim => "simulated (pty)".to_string(),
+            BoardSetting::Serial(p) => format!("real on {}", p.display()),
         };
         let mode = match (&self.drive, &self.board) {
-            (DriveChoice::Real(_), BoardChoice::Sim) => {
+            (DriveChoice::Real(_), BoardSetting::Sim) => {
                 ", board plant on the wall clock".to_string()
             }
-            (DriveChoice::Real(_), BoardChoice::Real(_)) => String::new(),
+            (DriveChoice::Real(_), BoardSetting::Serial(_)) => String::new(),
             _ => format!(", plant {}", self.sim_mode.name()),
         };
         format!("drive {drive}, sensor board {board}{mode}")
@@ -222,7 +208,7 @@ pub async fn open(
                     DriveChoice::SimVirtual => Some(true),
                     DriveChoice::Real(_) => None,
                 },
-                board: opts.board == BoardChoice::Sim,
+                board: opts.board == BoardSetting::Sim,
                 node: opts.node,
                 mode: opts.sim_mode,
                 seed: opts.seed,
@@ -261,7 +247,7 @@ pub async fn open(
     let mut drive = Drive::new(master.clone(), cfg);
     let startup = drive.start_up().await?;
     let (board, board_link) = match (&opts.board, sim.as_ref().and_then(|s| s.board.as_ref())) {
-        (BoardChoice::Real(p), _) => (
+        (BoardSetting::Serial(p), _) => (
             SensorBoardLink::open(p, opts.board_baud)?,
             format!("{} @ {} baud", p.display(), opts.board_baud),
         ),

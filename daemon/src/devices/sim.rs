@@ -30,39 +30,12 @@ use leg_drivers::mock::sensor_board::{BoardClock, MockSensorBoard};
 use leg_drivers::pty::open_raw_pty;
 use leg_estimator::RigConfig;
 use leg_estimator::bench::{Bench, BenchSample};
+pub use leg_estimator::config::SimMode;
 use tokio::sync::mpsc;
 use tokio::task::JoinHandle;
 
 use super::DeviceError;
 use super::rt_links::DriveCells;
-
-/// How the simulated plant follows time.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum SimMode {
-    /// One plant step per SYNC (deterministic).
-    LockStep,
-    /// The plant follows the wall clock.
-    RealTime,
-}
-
-impl SimMode {
-    /// Parse `lockstep` / `realtime`.
-    pub fn parse(s: &str) -> Option<Self> {
-        match s {
-            "lockstep" | "lock-step" => Some(Self::LockStep),
-            "realtime" | "real-time" => Some(Self::RealTime),
-            _ => None,
-        }
-    }
-
-    /// The config spelling.
-    pub fn name(self) -> &'static str {
-        match self {
-            Self::LockStep => "lockstep",
-            Self::RealTime => "realtime",
-        }
-    }
-}
 
 /// What the simulated board's line does.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

@@ -32,7 +32,7 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
-pub use devices::DevicesConfig;
+pub use devices::{BoardSetting, DevicesConfig, DriveSetting, SettingError, SimMode};
 pub use effects::{
     AccelMisalignmentEffect, AsymmetricCoulombEffect, BacklashEffect, CoggingEffect,
     CurrentOffsetEffect, EffectsConfig, GyroBiasEffect, ImuDelayEffect, KneeSpringEffect,
