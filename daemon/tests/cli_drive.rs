@@ -9,10 +9,10 @@ use leg_drivers::can::fd_stream::FdStream;
 use leg_drivers::can::slcan::SlcanTransport;
 use leg_drivers::canopen::NodeId;
 use leg_drivers::cia402::State;
-use leg_drivers::mock::drive::{MockDrive, MockDriveConfig, MockDriveHandle, spawn_mock_drive};
 use leg_drivers::pty::{PtyPair, open_raw_pty};
 use leg_estimator::RigConfig;
 use leg_estimator::bench::Bench;
+use leg_mock_devices::drive::{MockDrive, MockDriveConfig, MockDriveHandle, spawn_mock_drive};
 
 struct Setup {
     mock: Arc<MockDriveHandle>,

@@ -23,14 +23,14 @@ use leg_drivers::can::slcan::SlcanTransport;
 use leg_drivers::can::virtual_bus::VirtualBus;
 use leg_drivers::canopen::NodeId;
 use leg_drivers::cia402::State;
-use leg_drivers::mock::drive::{
-    MockDrive, MockDriveConfig, MockDriveHandle, MockPlant, spawn_mock_drive,
-};
-use leg_drivers::mock::sensor_board::{BoardClock, MockSensorBoard};
 use leg_drivers::pty::open_raw_pty;
 use leg_estimator::RigConfig;
 use leg_estimator::bench::{Bench, BenchSample};
 pub use leg_estimator::config::SimMode;
+use leg_mock_devices::drive::{
+    MockDrive, MockDriveConfig, MockDriveHandle, MockPlant, spawn_mock_drive,
+};
+use leg_mock_devices::sensor_board::{BoardClock, MockSensorBoard};
 use tokio::sync::mpsc;
 use tokio::task::JoinHandle;
 

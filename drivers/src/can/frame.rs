@@ -73,8 +73,9 @@ impl CanFrame {
 
     /// A standard data frame from an identifier and payload that are valid by construction; the id is
     /// masked to 11 bits and the payload cut to 8 bytes (used by the protocol layers, whose COB-IDs
-    /// and payload sizes are fixed).
-    pub(crate) fn fixed(id: u16, data: &[u8]) -> Self {
+    /// and payload sizes are fixed, and by the mocked devices of `leg-mock-devices`). For ids and
+    /// payloads from outside, use [`Self::new`], which refuses what does not fit.
+    pub fn fixed(id: u16, data: &[u8]) -> Self {
         let n = data.len().min(8);
         let mut d = [0u8; 8];
         d[..n].copy_from_slice(&data[..n]);

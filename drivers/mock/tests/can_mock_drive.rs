@@ -15,11 +15,11 @@ use leg_drivers::canopen::sdo::{AbortSide, SdoError};
 use leg_drivers::cia402::drive::{Drive, DriveConfig, DriveError, PdoSet};
 use leg_drivers::cia402::objects as od;
 use leg_drivers::cia402::{Command, State};
-use leg_drivers::mock::drive::{
-    MockDrive, MockDriveConfig, MockDriveHandle, SdoFault, as_i32, spawn_mock_drive,
-};
 use leg_estimator::RigConfig;
 use leg_estimator::bench::Bench;
+use leg_mock_devices::drive::{
+    MockDrive, MockDriveConfig, MockDriveHandle, SdoFault, as_i32, spawn_mock_drive,
+};
 
 const NODE: u8 = 7;
 
@@ -617,7 +617,7 @@ async fn rpdo_deadline_stops_the_motor_when_set_points_stop() {
     .await
     .expect("an EMCY");
     let after = stopped.elapsed();
-    assert_eq!(emcy, leg_drivers::mock::drive::EMCY_RPDO_TIMEOUT);
+    assert_eq!(emcy, leg_mock_devices::drive::EMCY_RPDO_TIMEOUT);
     // Counted from the drive's receipt of the last set-point, which is after its sending.
     assert!(
         after >= Duration::from_millis(249),

@@ -14,17 +14,17 @@ use std::time::{Duration, Instant};
 
 use leg_estimator::bench::{Bench, BenchSample};
 
-use crate::can::{CanError, CanFrame, CanTransport};
-use crate::canopen::NodeId;
-use crate::canopen::abort::AbortCode;
-use crate::canopen::cob::{CobKind, SYNC, classify};
-use crate::canopen::emcy::Emergency;
-use crate::canopen::nmt::{NmtCommand, NmtState};
-use crate::canopen::pdo::{COB_INVALID, MappedObject, sign_extend};
-use crate::canopen::sdo::abort_bytes;
-use crate::cia402::State;
-use crate::cia402::device::DeviceStateMachine;
-use crate::cia402::objects as od;
+use leg_drivers::can::{CanError, CanFrame, CanTransport};
+use leg_drivers::canopen::NodeId;
+use leg_drivers::canopen::abort::AbortCode;
+use leg_drivers::canopen::cob::{CobKind, SYNC, classify};
+use leg_drivers::canopen::emcy::Emergency;
+use leg_drivers::canopen::nmt::{NmtCommand, NmtState};
+use leg_drivers::canopen::pdo::{COB_INVALID, MappedObject, sign_extend};
+use leg_drivers::canopen::sdo::abort_bytes;
+use leg_drivers::cia402::State;
+use leg_drivers::cia402::device::DeviceStateMachine;
+use leg_drivers::cia402::objects as od;
 
 /// Access rights of an object.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

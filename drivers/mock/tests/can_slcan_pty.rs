@@ -13,10 +13,10 @@ use leg_drivers::canopen::NodeId;
 use leg_drivers::canopen::master::Master;
 use leg_drivers::cia402::State;
 use leg_drivers::cia402::drive::{Drive, DriveConfig};
-use leg_drivers::mock::drive::{MockDrive, MockDriveConfig, spawn_mock_drive};
 use leg_drivers::pty::open_raw_pty;
 use leg_estimator::RigConfig;
 use leg_estimator::bench::Bench;
+use leg_mock_devices::drive::{MockDrive, MockDriveConfig, spawn_mock_drive};
 use tokio::io::{AsyncReadExt, AsyncWriteExt};
 
 #[tokio::test]

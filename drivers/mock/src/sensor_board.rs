@@ -11,9 +11,9 @@ use leg_estimator::bench::{Bench, BenchError, BenchSample};
 use leg_estimator::sensors::calibration::Calibration;
 use tokio::io::AsyncWriteExt;
 
-use crate::can::fd_stream::FdStream;
-use crate::pty::{PtyError, open_raw_pty};
-use crate::sensor_board::frame::{self, SensorFrame, SensorPayload, StatusFlags};
+use leg_drivers::can::fd_stream::FdStream;
+use leg_drivers::pty::{PtyError, open_raw_pty};
+use leg_drivers::sensor_board::frame::{self, SensorFrame, SensorPayload, StatusFlags};
 
 /// The board's free-running clock relative to the bench's simulated time.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -117,7 +117,7 @@ pub enum MockBoardError {
 }
 
 /// A simulated sensor board behind a pseudo-terminal. Open [`MockSensorBoard::path`] with the
-/// real link (e.g. [`crate::sensor_board::SensorBoardLink::open`]).
+/// real link (e.g. [`leg_drivers::sensor_board::SensorBoardLink::open`]).
 #[derive(Debug)]
 pub struct MockSensorBoard {
     /// The controller side of the pty (registered for reading only: see [`FdStream`]).
@@ -245,7 +245,7 @@ mod tests {
     use leg_estimator::config::RigConfig;
 
     use super::*;
-    use crate::sensor_board::Decoder;
+    use leg_drivers::sensor_board::Decoder;
 
     #[test]
     fn frames_carry_the_raw_readings_and_the_board_clock() {

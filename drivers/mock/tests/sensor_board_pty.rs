@@ -6,11 +6,11 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::time::Duration;
 
-use leg_drivers::mock::sensor_board::{BoardClock, MockSensorBoard};
 use leg_drivers::sensor_board::link::DEFAULT_BAUD;
 use leg_drivers::sensor_board::{LineState, LinkError, ReceivedSample, SensorBoardLink};
 use leg_estimator::bench::Bench;
 use leg_estimator::config::RigConfig;
+use leg_mock_devices::sensor_board::{BoardClock, MockSensorBoard};
 
 fn garbage(n: usize, seed: u64) -> Vec<u8> {
     let mut x = seed;
