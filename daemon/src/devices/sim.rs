@@ -23,46 +23,19 @@ use leg_drivers::can::slcan::SlcanTransport;
 use leg_drivers::can::virtual_bus::VirtualBus;
 use leg_drivers::canopen::NodeId;
 use leg_drivers::cia402::State;
-use leg_drivers::mock::drive::{
-    MockDrive, MockDriveConfig, MockDriveHandle, MockPlant, spawn_mock_drive,
-};
-use leg_drivers::mock::sensor_board::{BoardClock, MockSensorBoard};
 use leg_drivers::pty::open_raw_pty;
 use leg_estimator::RigConfig;
 use leg_estimator::bench::{Bench, BenchSample};
+pub use leg_estimator::config::SimMode;
+use leg_mock_devices::drive::{
+    MockDrive, MockDriveConfig, MockDriveHandle, MockPlant, spawn_mock_drive,
+};
+use leg_mock_devices::sensor_board::{BoardClock, MockSensorBoard};
 use tokio::sync::mpsc;
 use tokio::task::JoinHandle;
 
 use super::DeviceError;
 use super::rt_links::DriveCells;
-
-/// How the simulated plant follows time.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum SimMode {
-    /// One plant step per SYNC (deterministic).
-    LockStep,
-    /// The plant follows the wall clock.
-    RealTime,
-}
-
-impl SimMode {
-    /// Parse `lockstep` / `realtime`.
-    pub fn parse(s: &str) -> Option<Self> {
-        match s {
-            "lockstep" | "lock-step" => Some(Self::LockStep),
-            "realtime" | "real-time" => Some(Self::RealTime),
-            _ => None,
-        }
-    }
-
-    /// The config spelling.
-    pub fn name(self) -> &'static str {
-        match self {
-            Self::LockStep => "lockstep",
-            Self::RealTime => "realtime",
-        }
-    }
-}
 
 /// What the simulated board's line does.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
