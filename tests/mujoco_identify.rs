@@ -3,7 +3,7 @@
 //! the default multisine knee torque, with joint damping, a tanh Coulomb force law, realistic sensor
 //! noise and quantization, written as the interchange CSV. The Rust side only reads the CSV and must
 //! recover β — computed here from the physical parameters by (3.85), not by the project's model code —
-//! within the errors documented in docs/identification.md ("MuJoCo-generated session").
+//! within the errors documented in docs/identification-methods.md ("MuJoCo-generated session").
 
 use leg_estimator::RigConfig;
 use leg_estimator::identify::validate::{ValidateSettings, validate};

@@ -1,6 +1,6 @@
 //! `leg study identify` (the known-truth Monte Carlo study of every identification method) and
 //! `leg study walker` (the thesis's Table 3.3 on the 3-link walker). Both print the markdown tables
-//! of `docs/identification.md` and can write the full results as JSON.
+//! of `docs/identification-methods.md` and can write the full results as JSON.
 
 use std::path::PathBuf;
 

@@ -1,5 +1,5 @@
 //! `leg identify` end to end: a simulated session in, a Table-3.5-style table and a JSON report out
-//! whose schema matches `docs/identify.md`.
+//! whose schema matches `docs/identify-command.md`.
 
 use std::process::Command;
 
@@ -53,7 +53,7 @@ fn identify_writes_the_documented_json() {
         .iter()
         .map(|m| m["id"].as_str().expect("id"))
         .collect();
-    // Every method, in the report order of `docs/identify.md`.
+    // Every method, in the report order of `docs/identify-command.md`.
     assert_eq!(
         ids,
         ["wls_hall", "wls_imu", "mle_imu", "ml_latent", "rls", "hekf"]
@@ -66,7 +66,7 @@ fn identify_writes_the_documented_json() {
         assert_eq!(m["sigma"].as_array().expect("sigma").len(), 9);
         // β4 (first mass moment, dominant in gravity) is recovered by every method within 5 %;
         // the HEKF (the thesis's weakest comparison method, errors of 4–11 % on sessions this
-        // short, docs/identification.md) within 15 %.
+        // short, docs/identification-methods.md) within 15 %.
         let b4 = beta[3].as_f64().expect("β4");
         let tol = if m["id"] == "hekf" { 0.15 } else { 0.05 };
         assert!(

@@ -1,5 +1,5 @@
 //! `leg study identify` and `leg study walker` run and print their tables (tiny run counts; the
-//! figures of docs/identification.md come from the full runs).
+//! figures of docs/identification-methods.md come from the full runs).
 
 use std::process::Command;
 

@@ -1,5 +1,5 @@
 //! Exploration aid: identify a simulated session with chosen preprocessing and print β errors (how the
-//! friction-bias study of docs/identification.md was run).
+//! friction-bias study of docs/identification-methods.md was run).
 //! `cargo run --release -p leg-estimator --example explore_identify -- SECONDS SEED NOISE(0|1) CUTOFF_HZ
 //! N_CD [METHODS] [KNEE_WIDE_CUTOFF_HZ] [KNEE_WIDE_N_CD] [newton]`
 use leg_estimator::RigConfig;

@@ -1,7 +1,7 @@
 //! The latent-q1 ML and MLE-IMU on a 60 s × 1 kHz session: accuracy targets of the latent ML (β1–β5
 //! within 1 %, viscous β6–β7 within 10 %, with the bench's friction shape) and the measured runtime
 //! (median of 5 runs, printed, not asserted: the machine is shared). Run with
-//! `--release -- --nocapture` for the runtime quoted in docs/identification.md.
+//! `--release -- --nocapture` for the runtime quoted in docs/identification-methods.md.
 
 use leg_estimator::RigConfig;
 use leg_estimator::identify::dataset::simulate_session;

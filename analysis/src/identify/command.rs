@@ -40,7 +40,7 @@ pub struct IdentifyArgs {
     #[arg(long, value_delimiter = ',')]
     pub methods: Vec<String>,
     /// Write a URDF with the physical parameters implied by one method's β̂ here (l1, l2, m1, m2
-    /// from the rig file; see `docs/identify.md`).
+    /// from the rig file; see `docs/identify-command.md`).
     #[arg(long)]
     pub urdf: Option<PathBuf>,
     /// Method whose β̂ goes into the URDF (default: the smallest validation Σe²(q1)).

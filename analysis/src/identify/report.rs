@@ -166,7 +166,7 @@ fn physical_table(h: &mut String, ph: &PhysicalSummary) {
         h,
         "<h2>Physical parameters ({}, as exported to URDF)</h2>\n\
          <p>l1, l2, m1 and m2 are taken from the rig file (β cannot separate them); the rest follows \
-         from β̂ (see <code>docs/identify.md</code>). σ: first-order propagation of σ(β̂).</p>\n<table>\n\
+         from β̂ (see <code>docs/identify-command.md</code>). σ: first-order propagation of σ(β̂).</p>\n<table>\n\
          <tr><th class=\"l\">quantity</th><th>value</th><th>σ</th><th class=\"l\">source</th></tr>",
         ph.method.label()
     );

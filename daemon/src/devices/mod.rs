@@ -8,6 +8,7 @@
 //! The settings are the config's enums ([`DriveSetting`], [`BoardSetting`], [`SimMode`]), parsed once
 //! by their `FromStr` for the rig file and the command line alike.
 
+mod error;
 pub mod rt_links;
 pub mod sim;
 
@@ -22,39 +23,9 @@ use leg_drivers::sensor_board::link::SensorBoardLink;
 use leg_estimator::RigConfig;
 pub use leg_estimator::config::{BoardSetting, DriveSetting};
 
+pub use error::DeviceError;
 use rt_links::DriveCells;
 pub use sim::{BoardLine, SimBench, SimMode, SimOptions};
-
-/// Errors bringing the devices up.
-#[derive(Debug, thiserror::Error)]
-pub enum DeviceError {
-    /// A device choice is invalid.
-    #[error("device configuration: {0}")]
-    Config(String),
-    /// The simulated bench could not start.
-    #[error("simulated bench: {0}")]
-    Sim(String),
-    /// The CAN link could not be opened.
-    #[error("opening the drive's CAN link {spec}: {cause}")]
-    Can {
-        /// The spec.
-        spec: String,
-        /// Cause (part of the message).
-        cause: leg_drivers::can::CanError,
-    },
-    /// The sensor board could not be opened.
-    #[error(transparent)]
-    Board(#[from] leg_drivers::sensor_board::link::LinkError),
-    /// The drive did not come up.
-    #[error("drive start-up: {0}")]
-    Drive(leg_drivers::cia402::drive::DriveError),
-}
-
-impl From<leg_drivers::cia402::drive::DriveError> for DeviceError {
-    fn from(e: leg_drivers::cia402::drive::DriveError) -> Self {
-        Self::Drive(e)
-    }
-}
 
 /// The drive: the rig's [`DriveSetting`] with a real drive's CAN spec parsed ([`CanSpec`]).
 #[derive(Debug, Clone, PartialEq)]

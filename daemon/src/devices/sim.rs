@@ -34,7 +34,7 @@ use leg_mock_devices::sensor_board::{BoardClock, MockSensorBoard};
 use tokio::sync::mpsc;
 use tokio::task::JoinHandle;
 
-use super::DeviceError;
+use super::error::DeviceError;
 use super::rt_links::DriveCells;
 
 /// What the simulated board's line does.

@@ -1,7 +1,7 @@
 //! A deterministic live-state generator for `leg live-demo`, the tests and the Python example's check:
 //! every field is a pure function of the cycle counter, so a subscriber's values can be verified exactly.
 
-use super::{ExperimentPhase, LiveState, fault};
+use super::state::{ExperimentPhase, LiveState, fault};
 
 /// Cycles per demo phase.
 pub const CYCLES_PER_PHASE: u64 = 50;

@@ -6,8 +6,12 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Barrier};
 use std::time::{Duration, Instant};
 
+use super::clock::monotonic_ns;
+use super::config::LiveConfig;
 use super::demo::demo_state;
-use super::{LiveConfig, LiveError, LivePublisher, LiveSubscriber, monotonic_ns};
+use super::error::LiveError;
+use super::publisher::LivePublisher;
+use super::subscriber::LiveSubscriber;
 
 /// Cycles at the start that are not counted (connections settling, caches warming).
 pub const WARMUP_CYCLES: u64 = 200;

@@ -8,7 +8,11 @@ use iceoryx2::port::publisher::Publisher;
 use iceoryx2::prelude::*;
 use iceoryx2::service::port_factory::publish_subscribe;
 
-use super::{LiveConfig, LiveError, LiveEvent, LiveState, monotonic_ns};
+use super::clock::monotonic_ns;
+use super::config::LiveConfig;
+use super::error::LiveError;
+use super::event::LiveEvent;
+use super::state::LiveState;
 
 /// Node name of the daemon's iceoryx2 node.
 const DAEMON_NODE_NAME: &str = "legd";

@@ -9,8 +9,11 @@ use iceoryx2::prelude::*;
 use iceoryx2::service::builder::publish_subscribe::PublishSubscribeOpenError;
 use iceoryx2::service::port_factory::publish_subscribe;
 
+use super::config::LiveConfig;
+use super::error::LiveError;
+use super::event::LiveEvent;
 use super::publisher::{create_node, service_name};
-use super::{LiveConfig, LiveError, LiveEvent, LiveState};
+use super::state::LiveState;
 
 fn open_error(service: String, e: PublishSubscribeOpenError) -> LiveError {
     match e {

@@ -14,9 +14,11 @@ use std::time::{Duration, Instant};
 use tokio::io::{AsyncRead, AsyncReadExt, AsyncWrite, AsyncWriteExt, ReadHalf, WriteHalf};
 use tokio::sync::Mutex;
 
+use super::error::CanError;
 use super::fd_stream::FdStream;
+use super::frame::{CanFrame, ReceivedFrame};
 use super::slcan_codec::{SlcanDecoder, SlcanEvent, bitrate_code, encode_frame};
-use super::{BoxFuture, CanError, CanFrame, CanTransport, ReceivedFrame};
+use super::transport::{BoxFuture, CanTransport};
 
 /// How long to wait for an adapter's reply to a set-up command before assuming a silent peer.
 pub const SETUP_REPLY_WAIT: Duration = Duration::from_millis(100);

@@ -8,7 +8,9 @@ use std::time::Instant;
 
 use socketcan::{EmbeddedFrame, ExtendedId, Frame as _, Id, StandardId};
 
-use super::{BoxFuture, CanError, CanFrame, CanTransport, ReceivedFrame};
+use super::error::CanError;
+use super::frame::{CanFrame, ReceivedFrame};
+use super::transport::{BoxFuture, CanTransport};
 
 /// The operations the transport needs from a CAN socket.
 pub trait RawCanSocket: Send + Sync + 'static {
@@ -37,7 +39,7 @@ pub fn to_socketcan(frame: &CanFrame) -> Result<socketcan::CanFrame, CanError> {
             .and_then(StandardId::new)
             .map(Id::Standard)
     }
-    .ok_or(CanError::Frame(super::FrameError::IdOutOfRange {
+    .ok_or(CanError::Frame(super::frame::FrameError::IdOutOfRange {
         id: frame.id(),
         extended: frame.is_extended(),
     }))?;
@@ -46,9 +48,9 @@ pub fn to_socketcan(frame: &CanFrame) -> Result<socketcan::CanFrame, CanError> {
     } else {
         socketcan::CanFrame::new(id, frame.data())
     };
-    out.ok_or(CanError::Frame(super::FrameError::TooLong(usize::from(
-        frame.dlc(),
-    ))))
+    out.ok_or(CanError::Frame(super::frame::FrameError::TooLong(
+        usize::from(frame.dlc()),
+    )))
 }
 
 /// Convert a received `socketcan` frame; error frames (bus errors reported by the controller) give

@@ -3,7 +3,7 @@
 use std::fmt;
 use std::str::FromStr;
 
-use super::CanError;
+use super::error::CanError;
 
 /// Serial baud rate used for SLCAN when the spec gives none.
 pub const DEFAULT_SLCAN_BAUD: u32 = 115_200;

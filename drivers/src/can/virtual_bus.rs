@@ -10,7 +10,9 @@ use std::time::Instant;
 
 use tokio::sync::broadcast;
 
-use super::{BoxFuture, CanError, CanFrame, CanTransport, ReceivedFrame};
+use super::error::CanError;
+use super::frame::{CanFrame, ReceivedFrame};
+use super::transport::{BoxFuture, CanTransport};
 
 /// Frames buffered per receiver before the slowest one starts losing frames.
 pub const BUS_CAPACITY: usize = 4096;

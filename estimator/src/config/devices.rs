@@ -11,7 +11,7 @@ use std::str::FromStr;
 
 use serde::{Deserialize, Serialize};
 
-use super::InvalidValue;
+use super::error::InvalidValue;
 
 /// A device setting that does not parse: the message lists what is valid.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]

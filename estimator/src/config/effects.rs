@@ -3,7 +3,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use super::InvalidValue;
+use super::error::InvalidValue;
 
 /// Catalogue of optional effects that the baseline model (3.86)–(3.90) lacks. All off by default.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]

@@ -2,7 +2,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use super::{InvalidValue, non_negative, positive};
+use super::error::{InvalidValue, non_negative, positive};
 use crate::model::leg::LegParams;
 
 /// Physical parameters of the leg (thesis table 3.4). Inertias are about each link's centre of mass.

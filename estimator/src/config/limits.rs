@@ -2,7 +2,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use super::{InvalidValue, positive};
+use super::error::{InvalidValue, positive};
 
 /// Safety limits enforced by the daemon and checked on experiments before they run.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

@@ -2,7 +2,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use super::{InvalidValue, positive};
+use super::error::{InvalidValue, positive};
 
 /// Knee motor and gearbox.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

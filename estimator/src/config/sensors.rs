@@ -3,7 +3,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use super::{InvalidValue, non_negative, positive};
+use super::error::{InvalidValue, non_negative, positive};
 
 /// All sensor models.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]

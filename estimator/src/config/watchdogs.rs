@@ -2,7 +2,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use super::InvalidValue;
+use super::error::InvalidValue;
 
 /// The daemon's cycle period and watchdogs.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

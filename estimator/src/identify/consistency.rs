@@ -7,7 +7,7 @@
 
 use serde::Serialize;
 
-use super::Prepared;
+use super::prepare::Prepared;
 use crate::model::leg::Beta;
 
 /// Outcome of the consistency check.

@@ -1,7 +1,7 @@
 //! The consistency constraint: the nearest physically consistent β to an estimate.
 //!
 //! "Nearest" is measured in the estimate's own uncertainty, Σ ((β_i − β̂_i)/σ_i)², so parameters that
-//! the data pin down move least. The constraints are those [`Consistency`](super::Consistency)
+//! the data pin down move least. The constraints are those [`Consistency`](super::consistency::Consistency)
 //! checks: β1, β2 > 0; β4, β5 ≥ 0; friction β6…β9 ≥ 0; and det D(q2) = β1 β2 − β3² cos² q2 > 0 at every
 //! visited knee angle, i.e. β1 β2 − c β3² ≥ δ with c the largest visited cos² q2.
 //!
@@ -12,7 +12,7 @@
 //! μ is found by bisection. Written here because it is a 3-variable problem with a known structure; a
 //! general QP/NLP crate would be heavier than the problem.
 
-use super::Prepared;
+use super::prepare::Prepared;
 use crate::model::leg::{Beta, N_BETA};
 
 /// Relative margins kept inside the feasible set (so the result passes the strict checks).

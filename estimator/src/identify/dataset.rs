@@ -5,7 +5,7 @@ use crate::config::RigConfig;
 use crate::excitation::Multisine;
 use crate::interchange::InterchangeRow;
 
-use super::IdentifyError;
+use super::error::IdentifyError;
 
 /// A session on a uniform time grid.
 #[derive(Debug, Clone, PartialEq)]

@@ -10,8 +10,12 @@
 
 use nalgebra::{DMatrix, DVector};
 
+use super::consistency::Consistency;
+use super::error::IdentifyError;
+use super::estimate::Estimate;
+use super::method::Method;
 use super::mle_imu::{MleImuSettings, MleProblem};
-use super::{Consistency, Estimate, IdentifyError, Method, Prepared};
+use super::prepare::Prepared;
 use crate::model::leg::{Beta, N_BETA};
 
 /// Settings of the dense baseline.

@@ -8,7 +8,7 @@
 
 use nalgebra::{Complex, DMatrix, DVector};
 
-use super::IdentifyError;
+use super::error::IdentifyError;
 
 /// A digital IIR filter as transfer-function coefficients, `a[0] == 1`.
 #[derive(Debug, Clone, PartialEq)]

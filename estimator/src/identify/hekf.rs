@@ -22,8 +22,13 @@
 
 use nalgebra::{SMatrix, SVector, Vector2};
 
+use super::consistency::Consistency;
+use super::error::IdentifyError;
+use super::estimate::Estimate;
+use super::method::Method;
+use super::prepare::Prepared;
 use super::regressor::coulomb;
-use super::{Consistency, Estimate, IdentifyError, Method, Prepared, rls, wls};
+use super::{rls, wls};
 use crate::integrate::{ChainState, rk4_zoh};
 use crate::model::PlanarChain;
 use crate::model::leg::{Beta, Leg, N_BETA};

@@ -12,7 +12,7 @@
 //!   and its derivatives are the *wide-band* optical knee signals (`Prepared::q2_w` etc., 80 Hz,
 //!   n_cd = 1 by default): the IMU and torque residuals are unfiltered, and a narrow knee filter
 //!   smooths away the q̈2 kinks of the friction torque at knee reversals, which biases the friction
-//!   parameters (see docs/identification.md).
+//!   parameters (see docs/identification-methods.md).
 //!
 //! Every residual at k touches q1 at k−1, k, k+1 only, so the Hessian is a pentadiagonal band in q1
 //! bordered by the 10 global columns (β, b). Each damped Newton step factors the band by a banded
@@ -36,8 +36,13 @@
 // obscure the linear algebra.
 #![allow(clippy::needless_range_loop)]
 
+use super::consistency::Consistency;
+use super::error::IdentifyError;
+use super::estimate::Estimate;
+use super::method::Method;
+use super::prepare::Prepared;
 use super::regressor::coulomb;
-use super::{Consistency, Estimate, IdentifyError, Method, Prepared, wls};
+use super::wls;
 use crate::model::leg::{Beta, N_BETA};
 
 /// Number of global unknowns of the plain estimator (β1…β9, gyro bias).

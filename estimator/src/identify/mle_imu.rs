@@ -9,7 +9,7 @@
 //! low-passed knee torque (steps 1(b)–(c)). Which low-pass is the designer's choice: by default
 //! (`wide_knee`) the wide-band knee signals of the preprocessing (80 Hz) and the two-sample mean of
 //! the held torque; with `wide_knee = false` the common 10 Hz low-pass, which biases the friction
-//! parameters (docs/identification.md, "Friction parameters"). The criterion (3.73) is
+//! parameters (docs/identification-methods.md, "Friction parameters"). The criterion (3.73) is
 //!
 //! S = Σ_k e_τ(t_k)ᵀ Σ_τ⁻¹ e_τ(t_k) + e_η(t_k)ᵀ Σ_η⁻¹ e_η(t_k),
 //! e_τ = y_τ − Z_η(η̂) β (both rows, τ1 = 0), e_η = y_η − η̂ (the raw IMU samples),
@@ -34,9 +34,14 @@
 // Index-heavy band kernels.
 #![allow(clippy::needless_range_loop)]
 
+use super::consistency::Consistency;
+use super::error::IdentifyError;
+use super::estimate::Estimate;
 use super::latent::{LatentSettings, band_cholesky, band_solve, dense_spd_solve, noise_levels};
+use super::method::Method;
+use super::prepare::Prepared;
 use super::regressor::coulomb;
-use super::{Consistency, Estimate, IdentifyError, Method, Prepared, wls};
+use super::wls;
 use crate::model::leg::{Beta, N_BETA};
 
 /// Band width (sub-diagonals + 1) of the η block.

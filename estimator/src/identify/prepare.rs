@@ -1,10 +1,11 @@
 //! Preprocessing shared by every estimator: zero-phase low-pass filtering, decimation and filtered
 //! central differences, trimmed to the samples where all derivatives are genuine.
 
+use super::dataset::Dataset;
 use super::diff::{central_difference, decimate, fcd, valid_range};
+use super::error::IdentifyError;
 use super::filter::{butter_lowpass, filtfilt};
 use super::regressor::Sample;
-use super::{Dataset, IdentifyError};
 
 /// Preprocessing settings.
 #[derive(Debug, Clone, PartialEq)]

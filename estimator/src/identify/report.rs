@@ -1,4 +1,4 @@
-//! The JSON report of `leg identify` (schema [`SCHEMA`], `docs/identify.md`) as one typed document:
+//! The JSON report of `leg identify` (schema [`SCHEMA`], `docs/identify-command.md`) as one typed document:
 //! `leg identify --json` writes an [`IdentifyReport`] and the online filters read the same type
 //! (`online::params`), so the format is spelled in one place.
 //!
@@ -8,8 +8,10 @@
 
 use serde::{Deserialize, Serialize};
 
+use super::consistency::Consistency;
+use super::estimate::Estimate;
+use super::method::Method;
 use super::validate::{ChannelScore, Validation};
-use super::{Consistency, Estimate, Method};
 use crate::model::leg::{BETA_NAMES, BETA_UNITS, Beta};
 
 /// Version tag of the report (`schema` field); bump on incompatible changes.

@@ -21,8 +21,12 @@
 
 use nalgebra::{SMatrix, SVector};
 
+use super::consistency::Consistency;
+use super::error::IdentifyError;
+use super::estimate::Estimate;
+use super::method::Method;
+use super::prepare::Prepared;
 use super::regressor::{Sample, dot, rows_vs};
-use super::{Consistency, Estimate, IdentifyError, Method, Prepared};
 use crate::model::leg::{Beta, N_BETA};
 
 type M9 = SMatrix<f64, N_BETA, N_BETA>;

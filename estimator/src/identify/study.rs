@@ -14,11 +14,13 @@ use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
 use serde::Serialize;
 
-use super::dataset::simulate_session;
+use super::dataset::{Dataset, simulate_session};
+use super::error::IdentifyError;
+use super::method::Method;
+use super::prepare::Prepared;
+use super::run::{relative_errors, run_method};
+use super::settings::IdentifySettings;
 use super::validate::{ValidateSettings, validate};
-use super::{
-    Dataset, IdentifyError, IdentifySettings, Method, Prepared, relative_errors, run_method,
-};
 use crate::bench::Bench;
 use crate::config::RigConfig;
 use crate::excitation::Multisine;
@@ -45,7 +47,7 @@ pub struct StudySettings {
 }
 
 impl StudySettings {
-    /// The study of `docs/identification.md` for `rig`: 100 runs of 30 s, 20 s validation sessions,
+    /// The study of `docs/identification-methods.md` for `rig`: 100 runs of 30 s, 20 s validation sessions,
     /// every method, the estimators' and the validation's Coulomb shape matched to the bench's
     /// tanh(q̇/v_s).
     pub fn for_rig(rig: &RigConfig) -> Self {

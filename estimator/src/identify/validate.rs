@@ -11,7 +11,7 @@
 use nalgebra::Vector2;
 use serde::Serialize;
 
-use super::Prepared;
+use super::prepare::Prepared;
 use super::regressor::{dot, rows_vs};
 use crate::integrate::{ChainState, rk4_zoh};
 use crate::model::PlanarChain;

@@ -8,10 +8,13 @@
 
 use nalgebra::{SMatrix, SVector, Vector2};
 
-use super::{
-    Core, Estimate, FilterParams, FilterSettings, Measurement, OnlineError, bias, chain,
-    mask_channels, model::channel, symmetrize,
-};
+use super::error::OnlineError;
+use super::estimate::Estimate;
+use super::measurement::Measurement;
+use super::model::channel;
+use super::params::FilterParams;
+use super::settings::FilterSettings;
+use super::shared::{Core, bias, chain, mask_channels, symmetrize};
 
 /// The EKF with `N` states: 4 (q1, q2, q̇1, q̇2) or 5 (plus the gyro bias).
 #[derive(Debug, Clone)]
@@ -24,7 +27,7 @@ impl<const N: usize> Ekf<N> {
     /// v_s > 0 is required).
     pub fn new(params: &FilterParams, settings: &FilterSettings) -> Result<Self, OnlineError> {
         let mut s = *settings;
-        s.kind = super::FilterKind::Ekf;
+        s.kind = super::settings::FilterKind::Ekf;
         Ok(Self {
             core: Core::new(params, &s)?,
         })
@@ -40,7 +43,7 @@ impl<const N: usize> Ekf<N> {
         self.core.p
     }
 
-    /// One filter cycle; see [`super::OnlineFilter::step`].
+    /// One filter cycle; see [`super::filter::OnlineFilter::step`].
     pub fn step(&mut self, u: f64, meas: &Measurement) -> Estimate {
         self.core.begin_step(meas);
         self.update(u, meas);

@@ -4,7 +4,7 @@
 //! are linear in β1…β9, so β plus g, the IMU distance l_s and the sample period is all they need — the
 //! physical parameters (masses, lengths, inertias), which β cannot determine uniquely, are never
 //! required. β comes from the JSON report of `leg identify` (schema `leg-identify/1`,
-//! `docs/identify.md`) or, failing that, from the rig configuration's nominal values.
+//! `docs/identify-command.md`) or, failing that, from the rig configuration's nominal values.
 
 use std::path::Path;
 
@@ -15,7 +15,7 @@ use crate::config::RigConfig;
 use crate::identify::report::IdentifyReport;
 use crate::model::leg::{Beta, N_BETA};
 
-use super::OnlineError;
+use super::error::OnlineError;
 
 /// Order in which identified methods are preferred when none is named: the ML estimate of the latent
 /// pivot trajectory, then WLS on the IMU, then WLS on the Hall benchmark.

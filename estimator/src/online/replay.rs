@@ -10,7 +10,12 @@ use crate::identify::diff::central_difference;
 use crate::identify::filter::lowpass;
 use crate::interchange::InterchangeRow;
 
-use super::{Estimate, FilterParams, FilterSettings, Measurement, OnlineError, OnlineFilter};
+use super::error::OnlineError;
+use super::estimate::Estimate;
+use super::filter::OnlineFilter;
+use super::measurement::Measurement;
+use super::params::FilterParams;
+use super::settings::FilterSettings;
 
 /// Settings of the reference and the scoring.
 #[derive(Debug, Clone, Copy, PartialEq)]

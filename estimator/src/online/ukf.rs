@@ -7,10 +7,12 @@
 
 use nalgebra::{SMatrix, SVector, Vector4};
 
-use super::{
-    Core, Estimate, FilterParams, FilterSettings, Measurement, OnlineError, bias, chain,
-    mask_channels, symmetrize,
-};
+use super::error::OnlineError;
+use super::estimate::Estimate;
+use super::measurement::Measurement;
+use super::params::FilterParams;
+use super::settings::FilterSettings;
+use super::shared::{Core, bias, chain, mask_channels, symmetrize};
 
 /// The UKF with `N` states: 4 (q1, q2, q̇1, q̇2) or 5 (plus the gyro bias).
 #[derive(Debug, Clone)]
@@ -54,7 +56,7 @@ impl<const N: usize> Ukf<N> {
         self.core.p
     }
 
-    /// One filter cycle; see [`super::OnlineFilter::step`].
+    /// One filter cycle; see [`super::filter::OnlineFilter::step`].
     pub fn step(&mut self, u: f64, meas: &Measurement) -> Estimate {
         self.core.begin_step(meas);
         self.update(u, meas);

@@ -1,7 +1,7 @@
 //! The walker experiment of thesis section 3.4: a fixed open-loop excitation, the true trajectory it
 //! produces, noisy measurements of it, and the simulation error of an identified model.
 //!
-//! Excitation (documented in `docs/identification.md`, "Table 3.3"): the swing phase starts from
+//! Excitation (documented in `docs/identification-methods.md`, "Table 3.3"): the swing phase starts from
 //! q = (−0.15, π + 0.35, 0.1) rad — stance leg 0.15 rad behind the vertical, swing leg hanging behind
 //! the hip, torso slightly forward — with q̇ = (0.8, −0.6, 0) rad/s, i.e. the stance leg vaulting
 //! forward. The torque sequence u(t_k), k = 0 … N−1, is computed once, before any Monte Carlo run, by

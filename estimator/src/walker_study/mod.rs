@@ -13,7 +13,7 @@
 //! three angles is recorded. A run *fails* for a method when the estimator fails (singular normal
 //! equations, diverging filter) or the simulation of its β̂ does (D not positive definite,
 //! non-finite or exploding state). The thesis does not spell its error out; this is the reading
-//! documented in `docs/identification.md`.
+//! documented in `docs/identification-methods.md`.
 //!
 //! * [`experiment`] — the excitation, the true trajectory, the simulation error;
 //! * [`estimators`] — the four estimators.

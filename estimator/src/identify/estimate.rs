@@ -1,0 +1,26 @@
+//! The result of one estimator.
+
+use super::consistency::Consistency;
+use super::method::Method;
+use crate::model::leg::Beta;
+
+/// Result of one estimator.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Estimate {
+    /// The method.
+    pub method: Method,
+    /// β̂1…β̂9 in the order of (3.85).
+    pub beta: Beta,
+    /// Standard deviations of β̂ (Cramér–Rao / asymptotic covariance of the estimator).
+    pub sigma: Beta,
+    /// Wall-clock runtime of the estimator (after preprocessing) [s].
+    pub runtime_s: f64,
+    /// Iterations (re-weighting passes for WLS, Gauss–Newton/LM iterations for ML).
+    pub iterations: usize,
+    /// Final value of the estimator's cost (½ Σ weighted residual², per method's weighting).
+    pub cost: f64,
+    /// Estimated gyro bias [rad/s] (latent ML with bias enabled).
+    pub gyro_bias_rad_s: Option<f64>,
+    /// Physical-consistency check of β̂.
+    pub consistency: Consistency,
+}
