@@ -35,13 +35,17 @@ pub enum RecorderError {
     },
     /// The file is damaged (truncated, crashed writer) and must be recovered first.
     #[error(
-        "{path}: damaged recording after {offset_bytes} bytes ({reason}); run `leg recover` on it"
+        "{path}: damaged recording: whole records end at byte {offset_bytes} of {file_bytes} \
+         ({reason}); nothing after that can be read as it is. Keep what is intact with \
+         `leg recover {path} -o <new name>.mcap`, then use the recovered file"
     )]
     Damaged {
         /// The file.
         path: PathBuf,
-        /// Bytes of valid records before the damage.
+        /// Bytes of whole records before the damage (from the start of the file).
         offset_bytes: u64,
+        /// The file's length.
+        file_bytes: u64,
         /// What the scan reported.
         reason: String,
     },

@@ -68,7 +68,8 @@ impl Session {
         if let Some(reason) = &scan.damage {
             return Err(RecorderError::Damaged {
                 path: path.to_path_buf(),
-                offset_bytes: 0,
+                offset_bytes: scan.intact_bytes,
+                file_bytes: scan.file_bytes,
                 reason: reason.clone(),
             });
         }

@@ -66,12 +66,70 @@ pub struct Scan {
     pub reached_data_end: bool,
     /// The error that stopped the scan, if any.
     pub damage: Option<String>,
+    /// Bytes of the file that hold whole top-level records (from the start, magic included): where a
+    /// truncated or damaged file stops being readable. Equal to the file's length for a complete file.
+    pub intact_bytes: u64,
+    /// The file's length.
+    pub file_bytes: u64,
+}
+
+/// Length of the leading magic of an MCAP file.
+const MAGIC_LEN: usize = 8;
+/// Opcode of the footer record, after which only the closing magic follows.
+const OP_FOOTER: u8 = 0x02;
+
+/// Bytes of `bytes` from the start that hold whole, readable top-level MCAP records (opcode,
+/// little-endian u64 length, body; a chunk's records decompressed and parsed too): the offset of the
+/// first record that is cut off or cannot be read, or the file's length when every record is whole.
+/// The closing magic counts once the footer is whole.
+pub fn intact_prefix(bytes: &[u8]) -> u64 {
+    if bytes.len() < MAGIC_LEN {
+        return 0;
+    }
+    let mut at = MAGIC_LEN;
+    while let Some(head) = bytes.get(at..at + 9) {
+        let op = head[0];
+        let mut len = [0u8; 8];
+        len.copy_from_slice(&head[1..9]);
+        let end = u64::try_from(at + 9)
+            .ok()
+            .and_then(|start| start.checked_add(u64::from_le_bytes(len)))
+            .and_then(|e| usize::try_from(e).ok())
+            .filter(|&e| e <= bytes.len());
+        let Some(end) = end else { break };
+        if !readable(op, &bytes[at + 9..end]) {
+            break;
+        }
+        at = end;
+        if op == OP_FOOTER {
+            at = (at + MAGIC_LEN).min(bytes.len());
+            break;
+        }
+    }
+    at as u64
+}
+
+/// Whether one top-level record parses (and, for a chunk, every record inside it).
+fn readable(op: u8, body: &[u8]) -> bool {
+    match mcap::read::parse_record(op, body) {
+        Ok(McapRecord::Chunk { header, data }) => match mcap::read::ChunkReader::new(header, &data)
+        {
+            Ok(mut records) => records.all(|r| r.is_ok()),
+            Err(_) => false,
+        },
+        Ok(_) => true,
+        Err(_) => false,
+    }
 }
 
 impl Scan {
     /// Scan `bytes` (a whole MCAP file, possibly truncated) until the end or the first damage.
     pub fn of(bytes: &[u8]) -> Scan {
-        let mut scan = Scan::default();
+        let mut scan = Scan {
+            intact_bytes: intact_prefix(bytes),
+            file_bytes: bytes.len() as u64,
+            ..Scan::default()
+        };
         let reader = match ChunkFlattener::new_with_options(bytes, Options::IgnoreEndMagic.into()) {
             Ok(r) => r,
             Err(e) => {
@@ -136,5 +194,79 @@ impl Scan {
             .iter()
             .find(|(n, _)| n == name)
             .map(|(_, m)| m)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::error::RecorderError;
+    use crate::info::SessionInfo;
+    use crate::reader::Session;
+    use crate::record::Record;
+    use crate::schema::pb;
+    use crate::writer::{SessionWriter, WriterOptions, temp_path};
+
+    fn sample(i: u64) -> Record {
+        Record::Sensor(pb::SensorSample {
+            seq: i,
+            host_time_ns: i * 1000,
+            q1_hall_rad: i as f64,
+            ..Default::default()
+        })
+    }
+
+    #[test]
+    fn the_damage_is_reported_where_whole_records_end() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("t.mcap");
+        let mut w =
+            SessionWriter::create(&path, &SessionInfo::new("test"), &WriterOptions::default())
+                .unwrap();
+        for i in 0..2000 {
+            w.write(&sample(i)).unwrap();
+        }
+        w.flush().unwrap();
+        let tmp = temp_path(&path);
+        let first_part = std::fs::metadata(&tmp).unwrap().len();
+        for i in 2000..4000 {
+            w.write(&sample(i)).unwrap();
+        }
+        w.flush().unwrap();
+        let unfinished = std::fs::read(&tmp).unwrap();
+        w.finish(0).unwrap();
+        let full = std::fs::read(&path).unwrap();
+
+        // A complete file is intact to its last byte.
+        let scan = Scan::of(&full);
+        assert!(scan.damage.is_none());
+        assert_eq!(scan.intact_bytes, full.len() as u64);
+
+        // Cut inside the second chunk: whole records end where the first flush ended, wherever the
+        // cut falls inside that chunk.
+        for extra in [1usize, 100, 2000] {
+            let cut = first_part as usize + extra;
+            assert!(cut < unfinished.len());
+            let damaged = dir.path().join(format!("cut{extra}.mcap"));
+            std::fs::write(&damaged, &unfinished[..cut]).unwrap();
+            match Session::load(&damaged) {
+                Err(RecorderError::Damaged {
+                    offset_bytes,
+                    file_bytes,
+                    ..
+                }) => {
+                    assert_eq!(offset_bytes, first_part, "cut at {cut}");
+                    assert_eq!(file_bytes, cut as u64);
+                }
+                other => panic!("cut at {cut}: {other:?}"),
+            }
+        }
+        // The message says where and what to run.
+        let damaged = dir.path().join("cut1.mcap");
+        let e = Session::load(&damaged).unwrap_err().to_string();
+        assert!(e.contains(&format!("byte {first_part} of")), "{e}");
+        assert!(e.contains("leg recover"), "{e}");
+        // The unfinished file itself (both chunks flushed, no summary) ends with whole records.
+        assert_eq!(Scan::of(&unfinished).intact_bytes, unfinished.len() as u64);
     }
 }
