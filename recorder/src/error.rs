@@ -57,6 +57,21 @@ pub enum RecorderError {
         /// What is wrong.
         message: String,
     },
+    /// A session file too large to read in the memory available.
+    #[error(
+        "{path}: {bytes} bytes would need about {needed} bytes of memory to read, but {available} \
+         are available; read it on a machine with more memory, or split the session"
+    )]
+    TooLarge {
+        /// The file.
+        path: PathBuf,
+        /// Its length.
+        bytes: u64,
+        /// Memory reading it would need (estimated).
+        needed: u64,
+        /// Memory available.
+        available: u64,
+    },
     /// An interchange CSV could not be read.
     #[error(transparent)]
     Csv(#[from] leg_estimator::interchange::InterchangeError),

@@ -14,6 +14,7 @@
 //! * [`reader`] — [`reader::Session`], a whole recording decoded channel by channel.
 //! * [`align`] — the aligned dataset for identification (uniform grid on host time, gap report).
 //! * [`load`] — the one session loader of the analysis commands: MCAP or interchange CSV → rows.
+//! * [`memory`] — refusing, from its length, a session file too large for the memory available.
 //! * [`convert`] — simulated bench samples and interchange CSV rows to records, and back.
 //! * [`inspect`] — the summary printed by `leg inspect`.
 //! * [`perf`] — the recorder throughput benchmark and a paced synthetic recording.
@@ -26,6 +27,7 @@ pub mod error;
 pub mod info;
 pub mod inspect;
 pub mod load;
+pub mod memory;
 pub mod perf;
 pub mod reader;
 pub mod record;

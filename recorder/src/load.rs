@@ -9,6 +9,7 @@ use leg_estimator::interchange::{InterchangeRow, read_csv_file};
 
 use crate::align::{GapReport, align};
 use crate::error::RecorderError;
+use crate::memory::{CSV_MEMORY_PER_BYTE, ensure_fits_in_memory};
 use crate::reader::Session;
 
 /// Grid rate MCAP sessions are aligned onto [Hz] (the bench's control rate).
@@ -39,6 +40,8 @@ impl LoadedSession {
 }
 
 /// Load the session at `path` by its extension: `.mcap` (aligned at [`MCAP_GRID_HZ`]) or `.csv`.
+/// A file too large for the memory available is refused before it is read
+/// ([`ensure_fits_in_memory`]).
 pub fn load_session(path: &Path) -> Result<LoadedSession, RecorderError> {
     let ext = path
         .extension()
@@ -46,7 +49,10 @@ pub fn load_session(path: &Path) -> Result<LoadedSession, RecorderError> {
         .unwrap_or_default();
     match ext.as_str() {
         "csv" => Ok(LoadedSession {
-            rows: read_csv_file(path)?,
+            rows: {
+                ensure_fits_in_memory(path, CSV_MEMORY_PER_BYTE)?;
+                read_csv_file(path)?
+            },
             rig: None,
             gaps: None,
         }),

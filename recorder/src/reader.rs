@@ -63,6 +63,7 @@ impl Session {
     /// Read and decode a finished recording. A damaged (crashed, truncated) file is an error that
     /// points to `leg recover`.
     pub fn load(path: &Path) -> Result<Session, RecorderError> {
+        crate::memory::ensure_fits_in_memory(path, crate::memory::MCAP_MEMORY_PER_BYTE)?;
         let bytes = std::fs::read(path).map_err(|e| RecorderError::io(path, e))?;
         let scan = Scan::of(&bytes);
         if let Some(reason) = &scan.damage {

@@ -3,9 +3,11 @@
 
 use std::path::PathBuf;
 use std::process::ExitCode;
+use std::time::Duration;
 
 use clap::Parser;
 use leg_daemon::cli::run::DeviceArgs;
+use leg_daemon::server::ClientLimits;
 
 /// The leg bench daemon.
 #[derive(Debug, Parser)]
@@ -17,6 +19,15 @@ struct Args {
     /// Directory for recordings when the client names none.
     #[arg(long, default_value = "sessions")]
     output_dir: PathBuf,
+    /// Longest request line a client may send [KiB].
+    #[arg(long, default_value_t = 1024)]
+    max_request_kib: usize,
+    /// Seconds a client may stay silent before its next request; then legd closes the connection.
+    #[arg(long, default_value_t = 60.0)]
+    client_idle_s: f64,
+    /// Clients served at once.
+    #[arg(long, default_value_t = 16)]
+    max_clients: usize,
     /// Devices and session options.
     #[command(flatten)]
     devices: DeviceArgs,
@@ -31,7 +42,21 @@ fn main() -> ExitCode {
         .with_writer(std::io::stderr)
         .init();
     let a = Args::parse();
-    match leg_daemon::cli::run::daemon(&a.devices, a.socket, a.output_dir) {
+    let limits = ClientLimits {
+        max_request_bytes: a.max_request_kib.saturating_mul(1024),
+        idle_timeout: match Duration::try_from_secs_f64(a.client_idle_s) {
+            Ok(d) if !d.is_zero() => d,
+            _ => {
+                eprintln!(
+                    "legd: error: --client-idle-s must be a positive number of seconds, got {}",
+                    a.client_idle_s
+                );
+                return ExitCode::FAILURE;
+            }
+        },
+        max_clients: a.max_clients.max(1),
+    };
+    match leg_daemon::cli::run::daemon(&a.devices, a.socket, a.output_dir, limits) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("legd: error: {e:#}");

@@ -8,7 +8,7 @@ use leg_estimator::RigConfig;
 
 use crate::experiment::ExperimentSpec;
 use crate::experiment::design::{Criterion, DesignOptions, design};
-use crate::experiment::preflight::check;
+use crate::experiment::preflight::{check, check_with_progress};
 
 /// Arguments of `leg excite`.
 #[derive(Debug, Args)]
@@ -76,7 +76,18 @@ pub fn run(args: &ExciteArgs) -> Result<()> {
         ExciteCommand::Check { experiment, rig } => {
             let rig = RigConfig::load_or_default(rig.as_deref())?;
             let spec = ExperimentSpec::load(experiment)?;
-            let p = check(&spec, &rig)?;
+            // The pre-flight simulates the whole experiment; show how far it is on long ones.
+            let bar = if spec.duration_s > 120.0 {
+                let b = indicatif::ProgressBar::new(1000);
+                b.set_message("pre-flight");
+                b
+            } else {
+                indicatif::ProgressBar::hidden()
+            };
+            let p =
+                check_with_progress(&spec, &rig, &mut |f| bar.set_position((f * 1000.0) as u64));
+            bar.finish_and_clear();
+            let p = p?;
             println!(
                 "experiment `{}` is within the limits of rig `{}`: |τ2| ≤ {:.3} N·m, q2 ∈ [{:.3}, {:.3}] rad, |q̇2| ≤ {:.2} rad/s, |q1| ≤ {:.3} rad, |q̇1| ≤ {:.2} rad/s",
                 spec.name,

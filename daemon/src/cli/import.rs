@@ -27,6 +27,10 @@ pub struct ImportArgs {
 /// Run `leg import`.
 pub fn run(args: &ImportArgs) -> Result<()> {
     let rig = RigConfig::load_or_default(args.rig.as_deref())?;
+    leg_recorder::memory::ensure_fits_in_memory(
+        &args.csv,
+        leg_recorder::memory::CSV_MEMORY_PER_BYTE,
+    )?;
     let rows = read_csv_file(&args.csv)?;
     let mut info = SessionInfo::new("import");
     info.rig = Some(rig.clone());

@@ -418,9 +418,15 @@ fn run_in_process(a: &RunArgs, spec: ExperimentSpec, text: String) -> Result<Ses
         .spawn(move || run_session(&opts, &handle, &thread_ctl))
         .context("starting the session thread")?;
     while !session.is_finished() {
-        let t = ctl.counters.t_us.load(std::sync::atomic::Ordering::Relaxed) as f64 * 1e-6;
+        use std::sync::atomic::Ordering::Relaxed;
+        let t = ctl.counters.t_us.load(Relaxed) as f64 * 1e-6;
+        let checked = ctl.counters.preflight_permille.load(Relaxed);
         pb.set_position((t * 10.0) as u64);
-        pb.set_message(format!("t = {t:.1} s"));
+        if checked < 1000 {
+            pb.set_message(format!("pre-flight {:.0} %", checked as f64 * 0.1));
+        } else {
+            pb.set_message(format!("t = {t:.1} s"));
+        }
         std::thread::sleep(Duration::from_millis(100));
     }
     pb.finish_and_clear();
@@ -506,7 +512,12 @@ pub fn status(a: &ClientArgs) -> Result<()> {
 }
 
 /// Run `legd` with these arguments (blocks until SIGINT/SIGTERM).
-pub fn daemon(devices: &DeviceArgs, socket: Option<PathBuf>, output_dir: PathBuf) -> Result<()> {
+pub fn daemon(
+    devices: &DeviceArgs,
+    socket: Option<PathBuf>,
+    output_dir: PathBuf,
+    limits: crate::server::ClientLimits,
+) -> Result<()> {
     quiet_iceoryx2();
     let placeholder = ExperimentSpec::from_toml_str(
         include_str!("../../../configs/experiments/multisine-torque.toml"),
@@ -520,7 +531,9 @@ pub fn daemon(devices: &DeviceArgs, socket: Option<PathBuf>, output_dir: PathBuf
         .with_context(|| format!("creating {}", output_dir.display()))?;
     rt.block_on(async move {
         let listener = crate::server::bind(&path).await?;
-        let daemon = Arc::new(crate::server::Daemon::new(template.clone(), output_dir));
+        let mut daemon = crate::server::Daemon::new(template.clone(), output_dir);
+        daemon.limits = limits;
+        let daemon = Arc::new(daemon);
         eprintln!(
             "legd: listening on {} ({}); live state {}",
             path.display(),

@@ -75,6 +75,15 @@ fn describe(v: &[Violation]) -> String {
 
 /// Simulate `spec` on `rig`'s nominal model and return the predicted peaks and violations.
 pub fn predict(spec: &ExperimentSpec, rig: &RigConfig) -> Result<Prediction, PreflightError> {
+    predict_with_progress(spec, rig, &mut |_| {})
+}
+
+/// [`predict`], telling `progress` the fraction simulated (0…1) about a hundred times on the way.
+pub fn predict_with_progress(
+    spec: &ExperimentSpec,
+    rig: &RigConfig,
+    progress: &mut dyn FnMut(f64),
+) -> Result<Prediction, PreflightError> {
     let mut nominal = rig.clone();
     nominal.effects = Default::default();
     let mut bench = Bench::with_noise(&nominal, 0, false);
@@ -99,7 +108,11 @@ pub fn predict(spec: &ExperimentSpec, rig: &RigConfig) -> Result<Prediction, Pre
         }
     };
     let mut violations = Vec::new();
-    for _ in 0..=n {
+    let every = (n / 100).max(1);
+    for k in 0..=n {
+        if k % every == 0 {
+            progress(k as f64 / n.max(1) as f64);
+        }
         let t = bench.time_s();
         let st = bench.state();
         let x = ControlState {
@@ -201,7 +214,16 @@ pub fn predict(spec: &ExperimentSpec, rig: &RigConfig) -> Result<Prediction, Pre
 
 /// Simulate and refuse on any violation.
 pub fn check(spec: &ExperimentSpec, rig: &RigConfig) -> Result<Prediction, PreflightError> {
-    let p = predict(spec, rig)?;
+    check_with_progress(spec, rig, &mut |_| {})
+}
+
+/// [`check`] with the progress of [`predict_with_progress`].
+pub fn check_with_progress(
+    spec: &ExperimentSpec,
+    rig: &RigConfig,
+    progress: &mut dyn FnMut(f64),
+) -> Result<Prediction, PreflightError> {
+    let p = predict_with_progress(spec, rig, progress)?;
     if p.violations.is_empty() {
         Ok(p)
     } else {

@@ -101,6 +101,12 @@ pub struct Segments {
     pub validation_s: Option<[f64; 2]>,
 }
 
+/// The longest experiment accepted [s]. The pre-flight simulates the whole experiment at the
+/// bench rate before anything moves (about 100× faster than real time on the lab PC, so a 2 h
+/// experiment is checked in a little over a minute), and a 2 h session at 1 kHz records about a
+/// gigabyte; longer runs are better split into sessions.
+pub const MAX_DURATION_S: f64 = 7200.0;
+
 /// A complete experiment.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -182,6 +188,16 @@ impl ExperimentSpec {
             return Err((
                 "duration_s",
                 format!("must be > 0, got {}", self.duration_s),
+            ));
+        }
+        if self.duration_s > MAX_DURATION_S {
+            return Err((
+                "duration_s",
+                format!(
+                    "must be at most {MAX_DURATION_S} s (2 h), got {}; split a longer experiment \
+                     into several sessions",
+                    self.duration_s
+                ),
             ));
         }
         if !(self.ramp_s >= 0.0 && 2.0 * self.ramp_s <= self.duration_s) {

@@ -14,7 +14,7 @@ use std::path::{Path, PathBuf};
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
-use tokio::io::{AsyncBufReadExt, AsyncWriteExt, BufReader};
+use tokio::io::{AsyncBufReadExt, AsyncReadExt, AsyncWriteExt, BufReader};
 use tokio::net::{UnixListener, UnixStream};
 
 use crate::safety::StopReason;
@@ -66,12 +66,37 @@ struct Running {
     duration_s: f64,
 }
 
+/// Bounds of the command socket: what one client may send and how many may be connected.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct ClientLimits {
+    /// Longest request line [bytes]; a longer one is answered with an error and the connection
+    /// closed. Experiment files are a few KiB.
+    pub max_request_bytes: usize,
+    /// How long a connection may wait to send its next request; a silent one is then answered with
+    /// an error and closed. (A running experiment's answers are not bounded by it.)
+    pub idle_timeout: Duration,
+    /// Connections served at once; one more is answered with an error and closed.
+    pub max_clients: usize,
+}
+
+impl Default for ClientLimits {
+    fn default() -> Self {
+        Self {
+            max_request_bytes: 1 << 20,
+            idle_timeout: Duration::from_secs(60),
+            max_clients: 16,
+        }
+    }
+}
+
 /// The daemon's state shared by connections.
 pub struct Daemon {
     /// Template of every session (rig, devices, live); `spec` and `output` are replaced per run.
     pub template: SessionOptions,
     /// Where recordings go when the client names no output.
     pub output_dir: PathBuf,
+    /// Bounds of the command socket.
+    pub limits: ClientLimits,
     running: Mutex<Option<Running>>,
 }
 
@@ -81,6 +106,7 @@ impl Daemon {
         Self {
             template,
             output_dir,
+            limits: ClientLimits::default(),
             running: Mutex::new(None),
         }
     }
@@ -201,19 +227,80 @@ pub async fn run_daemon(
     Ok(())
 }
 
-/// Serve clients on `listener` until the task is cancelled.
+/// Serve clients on `listener` until the task is cancelled, at most
+/// [`ClientLimits::max_clients`] at once.
 pub async fn serve(listener: UnixListener, daemon: Arc<Daemon>) {
+    let permits = Arc::new(tokio::sync::Semaphore::new(daemon.limits.max_clients));
     loop {
-        let Ok((stream, _)) = listener.accept().await else {
+        let stream = match listener.accept().await {
+            Ok((stream, _)) => stream,
+            Err(e) => {
+                // Out of descriptors, for example: wait instead of spinning on the error.
+                tracing::warn!("accepting a command connection: {e}");
+                tokio::time::sleep(Duration::from_millis(100)).await;
+                continue;
+            }
+        };
+        let Ok(permit) = permits.clone().try_acquire_owned() else {
+            let max = daemon.limits.max_clients;
+            tokio::spawn(async move {
+                let (_, mut w) = stream.into_split();
+                let answer = Response::error(format!(
+                    "too many clients: legd serves {max} connections at once; try again later"
+                ));
+                let _ = tokio::time::timeout(Duration::from_secs(1), send(&mut w, &answer)).await;
+            });
             continue;
         };
         let d = daemon.clone();
         tokio::spawn(async move {
+            let _permit = permit;
             if let Err(e) = connection(stream, d).await {
                 tracing::debug!("client connection: {e}");
             }
         });
     }
+}
+
+/// One request line as [`read_request`] found it.
+enum RequestLine {
+    /// A line (without its newline).
+    Text(String),
+    /// The client closed the connection.
+    Closed,
+    /// The line exceeds [`ClientLimits::max_request_bytes`].
+    TooLong,
+    /// Nothing arrived within [`ClientLimits::idle_timeout`].
+    Idle,
+    /// The line is not UTF-8.
+    NotText,
+}
+
+/// The next request line of `r`, read within the limits: at most `max_request_bytes` (plus its
+/// newline) are buffered, and only for `idle_timeout`.
+async fn read_request(
+    r: &mut BufReader<tokio::net::unix::OwnedReadHalf>,
+    limits: &ClientLimits,
+) -> std::io::Result<RequestLine> {
+    let mut buf = Vec::new();
+    let cap = u64::try_from(limits.max_request_bytes)
+        .unwrap_or(u64::MAX)
+        .saturating_add(1);
+    let mut bounded = (&mut *r).take(cap);
+    let read = bounded.read_until(b'\n', &mut buf);
+    let n = match tokio::time::timeout(limits.idle_timeout, read).await {
+        Err(_) => return Ok(RequestLine::Idle),
+        Ok(n) => n?,
+    };
+    if n == 0 {
+        return Ok(RequestLine::Closed);
+    }
+    if buf.last() == Some(&b'\n') {
+        buf.pop();
+    } else if buf.len() > limits.max_request_bytes {
+        return Ok(RequestLine::TooLong);
+    }
+    Ok(String::from_utf8(buf).map_or(RequestLine::NotText, RequestLine::Text))
 }
 
 async fn connection(stream: UnixStream, daemon: Arc<Daemon>) -> std::io::Result<()> {
@@ -227,8 +314,27 @@ async fn connection(stream: UnixStream, daemon: Arc<Daemon>) -> std::io::Result<
         .await;
     }
     let (r, mut w) = stream.into_split();
-    let mut lines = BufReader::new(r).lines();
-    while let Some(line) = lines.next_line().await? {
+    let mut r = BufReader::new(r);
+    let limits = daemon.limits;
+    loop {
+        let line = match read_request(&mut r, &limits).await? {
+            RequestLine::Text(line) => line,
+            RequestLine::Closed => return Ok(()),
+            RequestLine::TooLong => {
+                let max = limits.max_request_bytes;
+                let answer = format!("request longer than {max} bytes; closing the connection");
+                return send(&mut w, &Response::error(answer)).await;
+            }
+            RequestLine::Idle => {
+                let s = limits.idle_timeout.as_secs_f64();
+                let answer = format!("no request within {s} s; closing the connection");
+                return send(&mut w, &Response::error(answer)).await;
+            }
+            RequestLine::NotText => {
+                send(&mut w, &Response::error("bad request: not UTF-8 text")).await?;
+                continue;
+            }
+        };
         match Request::parse(&line) {
             Err(message) => send(&mut w, &Response::Error { message }).await?,
             Ok(Request::Status) => {
@@ -264,7 +370,6 @@ async fn connection(stream: UnixStream, daemon: Arc<Daemon>) -> std::io::Result<
             }) => run(&experiment, &file, output, &daemon, &mut w).await?,
         }
     }
-    Ok(())
 }
 
 async fn run(

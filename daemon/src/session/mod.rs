@@ -54,7 +54,7 @@ pub fn run_session(
     // policy (they would inherit this one).
     let _restore = crate::rt::sched::SchedGuard::save();
     let _ = crate::rt::sched::try_fifo((o.rt_priority - 30).max(1));
-    phases::pre_flight(o)?;
+    phases::pre_flight(o, ctl)?;
     let mut session = Session::open_devices(o, rt, ctl)?;
     session.start_recording()?;
     session.start_threads()?;

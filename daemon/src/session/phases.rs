@@ -40,8 +40,12 @@ use super::sink::{self, LoggerSettings, OnlineFilter, spawn_logger};
 mod tests;
 
 /// Phase 1, pre-flight: the experiment on the model of the rig; refused before anything moves.
-pub(super) fn pre_flight(o: &SessionOptions) -> Result<(), SessionError> {
-    let prediction = preflight::check(&o.spec, &o.rig)?;
+pub(super) fn pre_flight(o: &SessionOptions, ctl: &SessionControl) -> Result<(), SessionError> {
+    let done = &ctl.counters.preflight_permille;
+    let prediction = preflight::check_with_progress(&o.spec, &o.rig, &mut |f| {
+        done.store((f * 1000.0) as u64, Ordering::Relaxed);
+    })?;
+    done.store(1000, Ordering::Relaxed);
     tracing::info!(
         "pre-flight: peak torque {:.3} N·m, knee {:.3}…{:.3} rad, knee speed {:.2} rad/s",
         prediction.max_torque_nm,

@@ -58,6 +58,9 @@ pub struct SinkCounters {
     pub live_failures: AtomicU64,
     /// Experiment time of the latest cycle [µs] (progress).
     pub t_us: AtomicU64,
+    /// Pre-flight progress [‰] while the experiment is checked on the model, before any device is
+    /// opened (1000 once it is done).
+    pub preflight_permille: AtomicU64,
 }
 
 /// The control thread's sink.
