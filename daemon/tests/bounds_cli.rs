@@ -88,6 +88,19 @@ fn an_experiment_longer_than_the_maximum_is_refused_before_the_pre_flight() {
     assert!(!ok && err.contains("7200"), "{err}");
     assert!(took < Duration::from_secs(20), "took {took:?}");
     assert!(!out.exists() && !dir.path().join("never.mcap.tmp").exists());
+
+    // The other ways to ask for that many samples: a simulated session, a designed experiment.
+    let csv = dir.path().join("never.csv");
+    let (ok, err, _) = run(&["sim", "--seconds", "1e12", "-o"], &[&csv]);
+    assert!(!ok && err.contains("7200"), "{err}");
+    assert!(!csv.exists());
+    let designed = dir.path().join("designed.toml");
+    let (ok, err, _) = run(
+        &["excite", "design", "--seconds", "1e12", "-o"],
+        &[&designed],
+    );
+    assert!(!ok && err.contains("7200"), "{err}");
+    assert!(!designed.exists());
 }
 
 /// A sparse file (no disk blocks) of `bytes`.

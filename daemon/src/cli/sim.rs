@@ -35,6 +35,13 @@ pub fn run(args: &SimArgs) -> Result<()> {
     if !(args.seconds.is_finite() && args.seconds > 0.0) {
         bail!("--seconds must be a positive number, got {}", args.seconds);
     }
+    let max = crate::experiment::spec::MAX_DURATION_S;
+    if args.seconds > max {
+        bail!(
+            "--seconds must be at most {max} (2 h, the longest experiment), got {}",
+            args.seconds
+        );
+    }
     let rig = RigConfig::load_or_default(args.rig.as_deref())?;
     let is_csv = args
         .output

@@ -184,6 +184,13 @@ pub fn design(o: &DesignOptions, rig: &RigConfig) -> Result<Design, DesignError>
             "need base_freq_hz > 0, duration_s > 2·ramp_s and 0 < margin ≤ 1".into(),
         ));
     }
+    if !(o.duration_s <= super::spec::MAX_DURATION_S) {
+        return Err(DesignError::Options(format!(
+            "duration_s must be at most {} s (the longest experiment), got {}",
+            super::spec::MAX_DURATION_S,
+            o.duration_s
+        )));
+    }
     let dim = 2 * o.harmonics;
     let mut rng = ChaCha8Rng::seed_from_u64(o.seed);
     let mut evals = 0usize;
