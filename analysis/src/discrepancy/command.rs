@@ -10,11 +10,12 @@ use std::time::Duration;
 use anyhow::{Context, Result, bail};
 use clap::Args;
 use leg_estimator::config::EffectsConfig;
-use leg_estimator::discrepancy::workflow::{DiscrepancyReport, SignalGap};
+use leg_estimator::discrepancy::json::null_as_nan;
+use leg_estimator::discrepancy::workflow::{DiscrepancyReport, SCHEMA, SignalGap};
 use leg_estimator::discrepancy::{DiscrepancySettings, run_with_traces};
 use leg_estimator::identify::report::ValidationSource;
 use leg_estimator::identify::{PrepSettings, Prepared};
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use super::describe::{main_parameter, model_text, value_sigma, verdict_detail};
 use super::report::{ReportInput, render};
@@ -26,31 +27,90 @@ pub const MIN_PART_SECONDS: f64 = 3.0;
 /// and difference transients at both ends) [s].
 pub const MIN_PREPARED_SECONDS: f64 = 2.0;
 
-/// The JSON document: the workflow's report (`leg-discrepancy/1`) with what it was run on.
-#[derive(Debug, Serialize)]
-struct JsonReport<'a> {
+/// The `leg-discrepancy/1` JSON document that `leg discrepancy --json` writes: the workflow's
+/// report with what it was run on, written and read through this one type
+/// ([`DiscrepancyDocument::to_json`], [`DiscrepancyDocument::from_json`]).
+///
+/// Non-finite numbers are written as `null` and read back as NaN (see
+/// [`leg_estimator::discrepancy::json`]).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct DiscrepancyDocument {
+    /// The workflow's report; its fields are the document's top-level fields.
     #[serde(flatten)]
-    report: &'a DiscrepancyReport,
+    pub report: DiscrepancyReport,
     /// The session, as given.
-    session: String,
+    pub session: String,
     /// Where the held-out data came from.
-    validation_source: ValidationSource,
+    pub validation_source: ValidationSource,
     /// Preprocessing and workflow settings.
-    settings: JsonSettings,
+    pub settings: DocumentSettings,
+}
+
+impl DiscrepancyDocument {
+    /// The document as written: pretty-printed JSON with a final newline.
+    pub fn to_json(&self) -> Result<String, serde_json::Error> {
+        serde_json::to_string_pretty(self).map(|t| t + "\n")
+    }
+
+    /// Parse a document; the error says what is wrong (not JSON, another schema, a malformed or
+    /// missing field).
+    pub fn from_json(text: &str) -> Result<Self, String> {
+        let v: serde_json::Value =
+            serde_json::from_str(text).map_err(|e| format!("not JSON: {e}"))?;
+        match v.get("schema").and_then(serde_json::Value::as_str) {
+            Some(s) if s.starts_with("leg-discrepancy/") => {}
+            other => {
+                return Err(format!(
+                    "schema {other:?} is not a `leg discrepancy` report ({SCHEMA})"
+                ));
+            }
+        }
+        serde_json::from_value(v).map_err(|e| format!("not a {SCHEMA} report: {e}"))
+    }
 }
 
 /// The settings a `leg-discrepancy/1` report was made with.
-#[derive(Debug, Serialize)]
-struct JsonSettings {
-    butterworth_order: usize,
-    cutoff_hz: f64,
-    n_cd: usize,
-    coulomb_smoothing_rad_s: f64,
-    max_iterations: usize,
-    seed: u64,
-    /// `None`: one open-loop run.
-    window_s: Option<f64>,
-    diagnostics: bool,
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct DocumentSettings {
+    /// Butterworth order of the preprocessing.
+    pub butterworth_order: usize,
+    /// Butterworth cut-off [Hz].
+    #[serde(deserialize_with = "null_as_nan")]
+    pub cutoff_hz: f64,
+    /// Central-difference half-width n_cd [samples].
+    pub n_cd: usize,
+    /// Coulomb smoothing v_s of the model [rad/s] (0: sign()).
+    #[serde(deserialize_with = "null_as_nan")]
+    pub coulomb_smoothing_rad_s: f64,
+    /// Most add-and-re-identify iterations.
+    pub max_iterations: usize,
+    /// Seed of the block bootstrap.
+    pub seed: u64,
+    /// Validation simulation window W [s]; `None`: one open-loop run.
+    #[serde(deserialize_with = "null_as_nan")]
+    pub window_s: Option<f64>,
+    /// Whether the residual diagnostics were computed.
+    pub diagnostics: bool,
+}
+
+impl DocumentSettings {
+    /// The settings of a run with preprocessing `prep` and workflow settings `s`.
+    pub fn new(prep: &PrepSettings, s: &DiscrepancySettings) -> Self {
+        Self {
+            butterworth_order: prep.order,
+            cutoff_hz: prep.cutoff_hz,
+            n_cd: prep.n_cd,
+            coulomb_smoothing_rad_s: prep.coulomb_smoothing_rad_s,
+            max_iterations: s.max_iterations,
+            seed: s.seed,
+            window_s: s
+                .validate
+                .window_s
+                .is_finite()
+                .then_some(s.validate.window_s),
+            diagnostics: s.diagnostics,
+        }
+    }
 }
 
 /// Candidates printed per iteration.
@@ -184,29 +244,16 @@ pub fn run(args: &DiscrepancyArgs) -> Result<()> {
     spinner.finish_and_clear();
 
     print_summary(&report);
+    let doc = DiscrepancyDocument {
+        report,
+        session: input.session.display().to_string(),
+        validation_source,
+        settings: DocumentSettings::new(&prep, &settings),
+    };
     if let Some(out) = &input.json {
-        let doc = JsonReport {
-            report: &report,
-            session: input.session.display().to_string(),
-            validation_source,
-            settings: JsonSettings {
-                butterworth_order: prep.order,
-                cutoff_hz: prep.cutoff_hz,
-                n_cd: prep.n_cd,
-                coulomb_smoothing_rad_s: prep.coulomb_smoothing_rad_s,
-                max_iterations: settings.max_iterations,
-                seed: settings.seed,
-                window_s: settings
-                    .validate
-                    .window_s
-                    .is_finite()
-                    .then_some(settings.validate.window_s),
-                diagnostics: settings.diagnostics,
-            },
-        };
-        // serde_json writes non-finite floats (e.g. an undefined σ) as null.
-        let text = serde_json::to_string_pretty(&doc).context("serializing the report")?;
-        std::fs::write(out, text + "\n").with_context(|| format!("writing {}", out.display()))?;
+        // Non-finite floats (e.g. an undefined σ) are written as null.
+        let text = doc.to_json().context("serializing the report")?;
+        std::fs::write(out, text).with_context(|| format!("writing {}", out.display()))?;
         eprintln!("wrote {}", out.display());
     }
     if let Some(out) = &input.report {
@@ -214,7 +261,7 @@ pub fn run(args: &DiscrepancyArgs) -> Result<()> {
         let html = render(&ReportInput {
             session: &input.session.display().to_string(),
             validation: &validation,
-            report: &report,
+            report: &doc.report,
             traces: traces.as_ref(),
         });
         std::fs::write(out, html).with_context(|| format!("writing {}", out.display()))?;
@@ -343,5 +390,114 @@ fn percent(x: f64) -> String {
         format!("{x:.1}")
     } else {
         "—".into()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use leg_estimator::config::RigConfig;
+    use leg_estimator::discrepancy::EffectId;
+    use leg_estimator::discrepancy::study::{Case, Hidden, StudySettings, prep_for, simulate_case};
+    use serde_json::Value;
+
+    use super::*;
+
+    /// A document of the workflow run on short simulated sessions with a hidden current offset,
+    /// judged by one open-loop simulation (no window: `window_s` is `None`).
+    fn sample_document() -> DiscrepancyDocument {
+        let rig = RigConfig::default();
+        let mut workflow = DiscrepancySettings {
+            max_iterations: 2,
+            ..DiscrepancySettings::default()
+        };
+        workflow.validate.window_s = f64::INFINITY;
+        workflow.validate.coulomb_smoothing_rad_s = rig.simulation.coulomb_smoothing_rad_s;
+        let s = StudySettings {
+            seconds: 10.0,
+            validation_seconds: 6.0,
+            first_seed: 0,
+            workflow,
+        };
+        let case = Case {
+            hidden: vec![Hidden::Library(EffectId::CurrentOffset)],
+        };
+        let (p, pv) = simulate_case(&rig, &case, &s, 5).expect("sessions");
+        let report = leg_estimator::discrepancy::run(&p, &pv, &s.workflow).expect("workflow");
+        DiscrepancyDocument {
+            report,
+            session: "sim.mcap".into(),
+            validation_source: ValidationSource::Split { fraction: 0.6 },
+            settings: DocumentSettings::new(&prep_for(&rig), &s.workflow),
+        }
+    }
+
+    /// Every float of `v` replaced by `null`; returns how many there were.
+    fn floats_to_null(v: &mut Value) -> usize {
+        match v {
+            Value::Number(n) if n.is_f64() => {
+                *v = Value::Null;
+                1
+            }
+            Value::Array(a) => a.iter_mut().map(floats_to_null).sum(),
+            Value::Object(o) => o.values_mut().map(floats_to_null).sum(),
+            _ => 0,
+        }
+    }
+
+    #[test]
+    fn a_document_reads_back_as_it_was_written() {
+        let d = sample_document();
+        assert!(!d.report.effects.is_empty(), "{}", d.report.conclusion);
+        assert!(d.report.diagnostics.is_some());
+        let text = d.to_json().expect("serializes");
+        let written: Value = serde_json::from_str(&text).expect("JSON");
+        // The report's fields sit at the top level, beside what it was run on.
+        for k in [
+            "schema",
+            "iterations",
+            "effects",
+            "gaps",
+            "diagnostics",
+            "runtime_s",
+            "session",
+            "validation_source",
+            "settings",
+        ] {
+            assert!(written.get(k).is_some(), "no `{k}`");
+        }
+        assert!(written.get("report").is_none());
+        assert_eq!(written["schema"], SCHEMA);
+        assert!(written["settings"]["window_s"].is_null());
+        assert!(written["gaps"]["window_s"].is_null());
+        // Read back, through the checked parser and straight from the text (flatten buffers the
+        // top-level fields): the same document. NaN ≠ NaN, so compare what is written again and
+        // the Debug text, which shows every float exactly and NaN as NaN.
+        let back = DiscrepancyDocument::from_json(&text).expect("reads back");
+        let direct: DiscrepancyDocument = serde_json::from_str(&text).expect("reads back");
+        for b in [&back, &direct] {
+            assert_eq!(serde_json::to_value(b).expect("serializes"), written);
+            assert_eq!(format!("{b:?}"), format!("{d:?}"));
+        }
+        assert_eq!(back.settings.window_s, None);
+        // Every float reads `null` as NaN, so every undefined number reads back.
+        let mut nulled = written.clone();
+        assert!(floats_to_null(&mut nulled) > 1000);
+        // Not a discrepancy type (`leg identify`'s), and its split fraction is always in (0, 1).
+        nulled["validation_source"] = written["validation_source"].clone();
+        let back = DiscrepancyDocument::from_json(&nulled.to_string()).expect("reads nulls");
+        assert!(back.settings.cutoff_hz.is_nan());
+        assert_eq!(serde_json::to_value(&back).expect("serializes"), nulled);
+    }
+
+    #[test]
+    fn a_wrong_document_says_why() {
+        let e = DiscrepancyDocument::from_json("{").expect_err("not JSON");
+        assert!(e.starts_with("not JSON"), "{e}");
+        let e = DiscrepancyDocument::from_json(r#"{"schema":"leg-identify/1","methods":[]}"#)
+            .expect_err("other schema");
+        assert!(e.contains("leg-identify/1"), "{e}");
+        let e = DiscrepancyDocument::from_json(r#"{"schema":"leg-discrepancy/1"}"#)
+            .expect_err("no fields");
+        assert!(e.contains("not a leg-discrepancy/1 report"), "{e}");
     }
 }

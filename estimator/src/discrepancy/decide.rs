@@ -16,9 +16,10 @@
 //!    If the runner-up holds a posterior above [`AMBIGUOUS_POSTERIOR`], the verdict is "ambiguous"
 //!    with an experiment that separates the two.
 
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use super::evidence::CandidateScore;
+use super::json::null_as_nan;
 use super::library::EffectId;
 
 /// Posterior of the runner-up above which the verdict is ambiguous.
@@ -29,7 +30,7 @@ pub const MIN_EXPLAINED: f64 = 0.5;
 pub const HIGH_CONFIDENCE: f64 = 0.9;
 
 /// What one iteration concludes.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "kind", rename_all = "snake_case")]
 pub enum Verdict {
     /// A named effect, to be added to the model.
@@ -37,6 +38,7 @@ pub enum Verdict {
         /// The effect.
         effect: EffectId,
         /// Confidence in [0, 1].
+        #[serde(deserialize_with = "null_as_nan")]
         confidence: f64,
         /// confidence ≥ [`HIGH_CONFIDENCE`].
         high_confidence: bool,
@@ -46,6 +48,7 @@ pub enum Verdict {
         /// The candidates, best first.
         effects: Vec<EffectId>,
         /// Their posteriors.
+        #[serde(deserialize_with = "null_as_nan")]
         posteriors: Vec<f64>,
         /// An experiment that would separate them.
         experiment: String,

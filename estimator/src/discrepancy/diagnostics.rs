@@ -35,16 +35,20 @@
 //!   a parabolic sub-sample refinement of the minimum.
 //! * [`chi2_sf`] — the χ² survival function used for the p-values above.
 
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
+
+use super::json::null_as_nan;
 
 /// Result of the Ljung–Box portmanteau test of whiteness.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct LjungBox {
     /// Number of autocorrelation lags actually used (the request, capped at `n − 1`).
     pub lags: usize,
     /// The statistic `Q = n (n + 2) Σ_{k=1..h} ρ_k² / (n − k)`.
+    #[serde(deserialize_with = "null_as_nan")]
     pub q: f64,
     /// `P(χ²_h > Q)`: small values reject whiteness.
+    #[serde(deserialize_with = "null_as_nan")]
     pub p_value: f64,
 }
 
@@ -84,19 +88,22 @@ pub fn ljung_box(r: &[f64], lags: usize) -> LjungBox {
 }
 
 /// Normalised cross-correlation of a residual with one signal over a symmetric range of lags.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct CrossCorrelation {
     /// Name of the signal (or of the derived series for the Billings tests).
     pub signal: String,
     /// Largest lag magnitude evaluated.
     pub max_lag: usize,
     /// `rho[i]` is the correlation at lag `i − max_lag`; `NaN` if either series has zero variance.
+    #[serde(deserialize_with = "null_as_nan")]
     pub rho: Vec<f64>,
     /// Lag of the largest |ρ| (over the lags the test considers; see [`billings_tests`]).
     pub peak_lag: i64,
     /// The correlation at `peak_lag` (signed).
+    #[serde(deserialize_with = "null_as_nan")]
     pub peak_rho: f64,
     /// Half-width of the 95 % band for one lag of a white residual, `1.96/√n`.
+    #[serde(deserialize_with = "null_as_nan")]
     pub band: f64,
     /// Whether `|peak_rho| > band`.
     pub significant: bool,
@@ -137,24 +144,29 @@ pub fn billings_tests(name: &str, r: &[f64], u: &[f64], max_lag: usize) -> Vec<C
 }
 
 /// Residual mean in bins of an explanatory variable, with a χ² test that all bin means are zero.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct BinnedView {
     /// Name of the explanatory variable.
     pub variable: String,
     /// Bin centres: the mean of the variable in each bin ([`binned_view`]) or the phase at the middle
     /// of each bin, in `[0, 1)` ([`periodic_view`]). `NaN` for an empty bin.
+    #[serde(deserialize_with = "null_as_nan")]
     pub centers: Vec<f64>,
     /// Residual mean in each bin (`NaN` if empty).
+    #[serde(deserialize_with = "null_as_nan")]
     pub mean: Vec<f64>,
     /// Standard error of each mean, inflated for autocorrelation (`NaN` with fewer than two samples).
+    #[serde(deserialize_with = "null_as_nan")]
     pub stderr: Vec<f64>,
     /// Samples in each bin.
     pub count: Vec<usize>,
     /// `Σ (mean_b / stderr_b)²` over the bins with a finite, positive standard error.
+    #[serde(deserialize_with = "null_as_nan")]
     pub chi2: f64,
     /// Number of bins entering `chi2`.
     pub dof: usize,
     /// `P(χ²_dof > chi2)`; `NaN` when `dof == 0`.
+    #[serde(deserialize_with = "null_as_nan")]
     pub p_value: f64,
 }
 
@@ -204,19 +216,25 @@ pub fn periodic_view(variable: &str, x: &[f64], r: &[f64], period: f64, bins: us
 }
 
 /// Periodogram of the residual in the angle domain.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct AnglePeriodogram {
     /// The wavenumbers scanned (cycles per 2π of the angle, i.e. rad⁻¹ in angle units).
+    #[serde(deserialize_with = "null_as_nan")]
     pub wavenumbers: Vec<f64>,
     /// `|Σ_j (r_j − r̄) e^{−i k x_j}|² / n` for each wavenumber `k`.
+    #[serde(deserialize_with = "null_as_nan")]
     pub power: Vec<f64>,
     /// Wavenumber with the largest power (`NaN` for an empty grid).
+    #[serde(deserialize_with = "null_as_nan")]
     pub best_wavenumber: f64,
     /// The corresponding period in the angle, `2π / best_wavenumber`.
+    #[serde(deserialize_with = "null_as_nan")]
     pub best_period: f64,
     /// The largest power.
+    #[serde(deserialize_with = "null_as_nan")]
     pub best_power: f64,
     /// `best_power` divided by the mean power over the grid: how much the peak stands out.
+    #[serde(deserialize_with = "null_as_nan")]
     pub peak_ratio: f64,
 }
 
@@ -258,7 +276,7 @@ pub fn angle_periodogram(x: &[f64], r: &[f64], wavenumbers: &[f64]) -> AnglePeri
 }
 
 /// Residual averaged around the direction reversals of a velocity.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ReversalView {
     /// Reversals from positive to negative velocity that were used.
     pub reversals_pos_to_neg: usize,
@@ -267,12 +285,16 @@ pub struct ReversalView {
     /// Sample offsets from the reversal, `−half..=half`.
     pub offsets: Vec<i64>,
     /// Mean residual at each offset for + → − reversals (`NaN` with no sample).
+    #[serde(deserialize_with = "null_as_nan")]
     pub mean_pos_to_neg: Vec<f64>,
     /// Mean residual at each offset for − → + reversals (`NaN` with no sample).
+    #[serde(deserialize_with = "null_as_nan")]
     pub mean_neg_to_pos: Vec<f64>,
     /// Standard error at each offset, shared by both directions (see [`reversal_view`]).
+    #[serde(deserialize_with = "null_as_nan")]
     pub stderr: Vec<f64>,
     /// Largest `|mean| / stderr` over all offsets and both directions (`NaN` if none is defined).
+    #[serde(deserialize_with = "null_as_nan")]
     pub peak_z: f64,
 }
 
@@ -355,17 +377,19 @@ pub fn reversal_view(v: &[f64], r: &[f64], half: usize, min_gap: usize) -> Rever
 }
 
 /// A cost evaluated on a range of integer lags, with its minimum.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct LagScan {
     /// The lags evaluated, `−max_lag..=max_lag`.
     pub lags: Vec<i64>,
     /// The cost at each lag.
+    #[serde(deserialize_with = "null_as_nan")]
     pub cost: Vec<f64>,
     /// Lag of the smallest finite cost (0 if no cost is finite).
     pub best_lag: i64,
     /// `best_lag` refined by a parabola through it and its two neighbours, moved by at most half a
     /// sample; equal to `best_lag` at the ends of the range or without upward curvature, `NaN` if no
     /// cost is finite.
+    #[serde(deserialize_with = "null_as_nan")]
     pub refined_lag: f64,
 }
 

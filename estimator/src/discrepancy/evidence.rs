@@ -4,28 +4,32 @@
 
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use super::calibration::threshold;
 use super::fit::{HeldOut, ModelFit};
+use super::json::null_as_nan;
 use super::library::{Candidate, EffectId};
 use crate::identify::latent::NR;
 
 /// One fitted parameter.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Parameter {
     /// Name with unit suffix.
     pub name: String,
     /// Value.
+    #[serde(deserialize_with = "null_as_nan")]
     pub value: f64,
     /// Standard deviation (Cramér–Rao, q1 marginalized).
+    #[serde(deserialize_with = "null_as_nan")]
     pub sigma: f64,
     /// 100·σ/|value|.
+    #[serde(deserialize_with = "null_as_nan")]
     pub rel_sigma_percent: f64,
 }
 
 /// Evidence for one candidate.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct CandidateScore {
     /// Effect id.
     pub effect: EffectId,
@@ -34,29 +38,39 @@ pub struct CandidateScore {
     /// Whether it is a named effect (false: generic detector).
     pub named: bool,
     /// Grid-searched shape parameter and its selected value.
+    #[serde(deserialize_with = "null_as_nan")]
     pub grid: Option<(String, f64)>,
     /// Linear parameters θ (and derived physical ones, e.g. cogging amplitude and period).
     pub parameters: Vec<Parameter>,
     /// Parameters counted by the criteria (linear + grid-searched).
     pub k: usize,
     /// χ² decrease on the identification data (2 × cost decrease).
+    #[serde(deserialize_with = "null_as_nan")]
     pub delta_chi2: f64,
     /// ΔBIC = Δχ² − k ln n (positive favours the effect).
+    #[serde(deserialize_with = "null_as_nan")]
     pub delta_bic: f64,
     /// ΔAICc = Δχ² − 2k − 2k(k+1)/(n−k−1).
+    #[serde(deserialize_with = "null_as_nan")]
     pub delta_aicc: f64,
     /// Threshold on ΔBIC for significance (calibrated on sessions without hidden effects).
+    #[serde(deserialize_with = "null_as_nan")]
     pub threshold: f64,
     /// Held-out χ² decrease (positive: the effect predicts the held-out data better).
+    #[serde(deserialize_with = "null_as_nan")]
     pub heldout_delta_chi2: f64,
     /// Fraction of the baseline's held-out gap the effect removes (gap measured against the
     /// candidate model's own in-sample χ² per sample; 1 = all, negative = worse).
+    #[serde(deserialize_with = "null_as_nan")]
     pub heldout_gain: f64,
     /// Block-bootstrap probability that ΔBIC exceeds the threshold.
+    #[serde(deserialize_with = "null_as_nan")]
     pub bootstrap_inclusion: f64,
     /// Largest R² of an effect parameter on the other globals (Fisher metric).
+    #[serde(deserialize_with = "null_as_nan")]
     pub collinearity: f64,
     /// Largest |value|/σ of the effect's main parameter(s).
+    #[serde(deserialize_with = "null_as_nan")]
     pub z: f64,
     /// Physically plausible values (and significant main parameter).
     pub plausible: bool,

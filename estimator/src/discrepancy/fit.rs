@@ -1,8 +1,9 @@
 //! Fitting a model — the baseline plus a list of effects — with the latent-q1 ML, and evaluating a
 //! fitted model on held-out data.
 
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
+use super::json::null_as_nan;
 use super::library::{Candidate, ColumnContext, EffectId};
 use crate::identify::latent::{
     ExtraColumns, LatentFit, LatentSettings, LatentStart, NR, ml_latent_extended, residuals,
@@ -114,11 +115,13 @@ pub fn fit_model(
 }
 
 /// A fitted model scored on other data: only the latent q1 is re-estimated.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct HeldOut {
     /// Σ r² per residual group (gyro, a_x, a_y, pivot, knee), raw units.
+    #[serde(deserialize_with = "null_as_nan")]
     pub group_sse: [f64; NR],
     /// Σ w r² per group (χ² contributions, w = 1/σ² of the identification session's noise levels).
+    #[serde(deserialize_with = "null_as_nan")]
     pub group_chi2: [f64; NR],
     /// Residual samples per group.
     pub samples: usize,

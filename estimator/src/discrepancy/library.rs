@@ -28,7 +28,7 @@
 //! function of that variable could explain, so that a named effect that explains much less than the
 //! generic function of its own variable is not reported as the answer (see `decide`).
 
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use crate::identify::Prepared;
 use crate::identify::diff::central_difference;
@@ -49,7 +49,7 @@ pub const G_PIVOT: usize = 3;
 pub const G_KNEE: usize = 4;
 
 /// Stable identifiers of the candidate effects (serialized as the ids of the table above).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, PartialOrd, Ord)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize, PartialOrd, Ord)]
 #[serde(rename_all = "snake_case")]
 pub enum EffectId {
     /// Stribeck friction on the knee.

@@ -3,7 +3,7 @@
 //! and states, and conditional views (vs knee velocity, angle, torque, angle modulo the strongest
 //! period, around knee reversals, and the lag between the gyro and the latent pivot rate).
 
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use super::diagnostics::{
     AnglePeriodogram, BinnedView, CrossCorrelation, LagScan, LjungBox, ReversalView,
@@ -11,6 +11,7 @@ use super::diagnostics::{
     periodic_view, reversal_view,
 };
 use super::fit::{ModelFit, model_residuals};
+use super::json::null_as_nan;
 use super::library::{G_GYRO, G_KNEE, cogging_wavenumbers};
 use crate::identify::{IdentifyError, Prepared};
 
@@ -18,13 +19,14 @@ use crate::identify::{IdentifyError, Prepared};
 pub const GROUP_NAMES: [&str; 5] = ["gyro", "accel_x", "accel_y", "pivot_torque", "knee_torque"];
 
 /// Diagnostics of one fitted model.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Diagnostics {
     /// Effects of the model diagnosed.
     pub model: Vec<String>,
     /// Ljung–Box (20 lags) per residual group, in [`GROUP_NAMES`] order.
     pub whiteness: Vec<(String, LjungBox)>,
     /// RMS of each residual group (raw units).
+    #[serde(deserialize_with = "null_as_nan")]
     pub rms: Vec<(String, f64)>,
     /// Knee-torque residual against inputs and states (lags ±50 samples).
     pub cross_correlations: Vec<CrossCorrelation>,

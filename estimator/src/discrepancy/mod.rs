@@ -9,13 +9,15 @@
 //! [`calibration`]; [`decide`] turns the scores into a statement. A named effect is added and the
 //! loop repeats. [`locate`] computes the residual diagnostics of the report ([`diagnostics`] holds
 //! the statistics), [`simulate`] the simulation-space gaps. [`study`] runs the hidden-effect
-//! study of docs/discrepancy.md.
+//! study of docs/discrepancy.md. The report is `Serialize + Deserialize` (schema
+//! [`workflow::SCHEMA`]); [`json`] says how it carries non-finite numbers.
 
 pub mod calibration;
 pub mod decide;
 pub mod diagnostics;
 pub mod evidence;
 pub mod fit;
+pub mod json;
 pub mod library;
 pub mod locate;
 pub mod simulate;

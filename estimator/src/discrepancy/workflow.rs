@@ -4,12 +4,13 @@
 use std::time::Instant;
 
 use rayon::prelude::*;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use super::decide::{Verdict, decide};
 use super::diagnostics::angle_periodogram;
 use super::evidence::{COLLINEAR, CandidateScore, Parameter, score};
 use super::fit::{HeldOut, ModelFit, contains, fit_model, held_out, model_residuals};
+use super::json::null_as_nan;
 use super::library::{Candidate, EffectId, G_KNEE, cogging_wavenumbers};
 use super::locate::{Diagnostics, locate};
 use super::simulate::validate_model;
@@ -52,13 +53,14 @@ impl Default for DiscrepancySettings {
 }
 
 /// One iteration: the candidates scored against the current model and the decision.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Iteration {
     /// 1-based.
     pub index: usize,
     /// Effects in the model being tested.
     pub model: Vec<EffectId>,
     /// ½χ² of the model on the identification data.
+    #[serde(deserialize_with = "null_as_nan")]
     pub cost: f64,
     /// Held-out score of the model.
     pub held_out: HeldOut,
@@ -69,37 +71,43 @@ pub struct Iteration {
 }
 
 /// An effect of the final model with its fitted parameters.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct FittedEffect {
     /// Effect id.
     pub effect: EffectId,
     /// Physical name.
     pub name: String,
     /// Grid parameter and value.
+    #[serde(deserialize_with = "null_as_nan")]
     pub grid: Option<(String, f64)>,
     /// Fitted parameters (final model).
     pub parameters: Vec<Parameter>,
     /// Iteration that added it.
     pub iteration: usize,
     /// Confidence when it was named (scaled down when it left an unexplained residual).
+    #[serde(deserialize_with = "null_as_nan")]
     pub confidence: f64,
     /// Its χ² gain when it was named.
+    #[serde(deserialize_with = "null_as_nan")]
     pub delta_chi2: f64,
     /// Set when the residual still showed structure after it was added.
     pub partial: Option<String>,
 }
 
 /// Before/after gap of one signal.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct SignalGap {
     /// Σe² with the baseline model.
+    #[serde(deserialize_with = "null_as_nan")]
     pub before: f64,
     /// Σe² with the final model.
+    #[serde(deserialize_with = "null_as_nan")]
     pub after: f64,
     /// 100 (before − after)/before; for the model-space gaps, whose "after" can fall below zero
     /// (held-out χ² per sample under the model's own in-sample level: noise), `after` is taken
     /// as ≥ 0, so 100 % means "closed to within the noise", and a gap that was not positive
     /// before has no reduction (NaN, null in JSON).
+    #[serde(deserialize_with = "null_as_nan")]
     pub reduction_percent: f64,
 }
 
@@ -127,7 +135,7 @@ impl SignalGap {
 }
 
 /// The gap between model and measurement on the held-out data, baseline vs final model.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Gaps {
     /// Model space: Σe² of each residual group (gyro, accel_x, accel_y, pivot_torque, knee_torque)
     /// with q1 re-estimated on the held-out data and β, θ fixed.
@@ -140,11 +148,12 @@ pub struct Gaps {
     /// Simulation space: windowed open-loop simulation vs Hall, Σe² of q1, q2, q̇1, q̇2.
     pub simulation_sse: Vec<(String, SignalGap)>,
     /// Simulation window [s].
+    #[serde(deserialize_with = "null_as_nan")]
     pub window_s: Option<f64>,
 }
 
 /// A fact about identifiability, stated with every report.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Identifiability {
     /// What.
     pub effect: String,
@@ -153,7 +162,7 @@ pub struct Identifiability {
 }
 
 /// Diagnostics before and after.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct DiagnosticsPair {
     /// Of the baseline model.
     pub baseline: Diagnostics,
@@ -162,21 +171,24 @@ pub struct DiagnosticsPair {
 }
 
 /// The whole result.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct DiscrepancyReport {
     /// [`SCHEMA`].
-    pub schema: &'static str,
+    pub schema: String,
     /// Identification samples.
     pub samples: usize,
     /// Held-out samples.
     pub validation_samples: usize,
     /// β names.
-    pub beta_names: Vec<&'static str>,
+    pub beta_names: Vec<String>,
     /// Baseline β̂.
+    #[serde(deserialize_with = "null_as_nan")]
     pub beta_baseline: Vec<f64>,
     /// Final β̂ and σ.
+    #[serde(deserialize_with = "null_as_nan")]
     pub beta_final: Vec<f64>,
     /// σ of the final β̂.
+    #[serde(deserialize_with = "null_as_nan")]
     pub beta_final_sigma: Vec<f64>,
     /// The iterations.
     pub iterations: Vec<Iteration>,
@@ -196,6 +208,7 @@ pub struct DiscrepancyReport {
     /// Residual diagnostics of the baseline and of the final model (identification data).
     pub diagnostics: Option<DiagnosticsPair>,
     /// Wall-clock time [s].
+    #[serde(deserialize_with = "null_as_nan")]
     pub runtime_s: f64,
 }
 
@@ -551,10 +564,10 @@ pub fn run_with_traces(
         None
     };
     let report = DiscrepancyReport {
-        schema: SCHEMA,
+        schema: SCHEMA.to_string(),
         samples: p.len(),
         validation_samples: pv.len(),
-        beta_names: BETA_NAMES.to_vec(),
+        beta_names: BETA_NAMES.iter().map(|s| s.to_string()).collect(),
         beta_baseline: (0..N_BETA).map(|i| baseline.beta()[i]).collect(),
         beta_final: (0..N_BETA).map(|i| model.beta()[i]).collect(),
         beta_final_sigma: (0..N_BETA).map(|i| sigma[i]).collect(),
@@ -716,5 +729,136 @@ pub fn shift_imu(p: &Prepared, d: i64) -> Prepared {
         qdd1_imu: i(&p.qdd1_imu),
         s1_imu: i(&p.s1_imu),
         c1_imu: i(&p.c1_imu),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use std::sync::OnceLock;
+
+    use serde_json::Value;
+
+    use super::*;
+    use crate::config::RigConfig;
+    use crate::discrepancy::study::{Case, Hidden, StudySettings, simulate_case};
+
+    /// The workflow's report on short simulated sessions with hidden cogging (a named effect with a
+    /// grid parameter, NaN σ of derived parameters, diagnostics), with one more iteration for every
+    /// verdict kind the run did not reach and a partially explaining effect.
+    fn sample_report() -> DiscrepancyReport {
+        static REPORT: OnceLock<DiscrepancyReport> = OnceLock::new();
+        REPORT.get_or_init(make_report).clone()
+    }
+
+    fn make_report() -> DiscrepancyReport {
+        let rig = RigConfig::default();
+        let s = StudySettings {
+            seconds: 12.0,
+            validation_seconds: 6.0,
+            first_seed: 0,
+            workflow: DiscrepancySettings {
+                max_iterations: 2,
+                diagnostics: true,
+                ..DiscrepancySettings::default()
+            },
+        };
+        let case = Case {
+            hidden: vec![Hidden::Library(EffectId::Cogging)],
+        };
+        let (p, pv) = simulate_case(&rig, &case, &s, 3).expect("sessions");
+        let mut r = run(&p, &pv, &s.workflow).expect("workflow");
+        let template = r.iterations[0].clone();
+        let verdicts = [
+            Verdict::Effect {
+                effect: EffectId::Backlash,
+                confidence: 0.93,
+                high_confidence: true,
+            },
+            Verdict::Ambiguous {
+                effects: vec![EffectId::AsymmetricCoulomb, EffectId::CurrentOffset],
+                posteriors: vec![0.55, 0.45],
+                experiment: EffectId::AsymmetricCoulomb
+                    .separating_experiment(EffectId::CurrentOffset),
+            },
+            Verdict::NoSignificantMissingEffect,
+            Verdict::UnexplainedResidual {
+                detector: EffectId::ResidualVsKneeVelocity,
+                best_named: Some(EffectId::StribeckFriction),
+                note: "explains 30 %".into(),
+            },
+            Verdict::UnexplainedResidual {
+                detector: EffectId::ResidualVsKneeAngle,
+                best_named: None,
+                note: "no library effect".into(),
+            },
+            Verdict::IterationLimit,
+        ];
+        for v in verdicts {
+            let mut it = template.clone();
+            it.index = r.iterations.len() + 1;
+            it.verdict = v;
+            r.iterations.push(it);
+        }
+        if let Some(e) = r.effects.first_mut() {
+            e.partial = Some("explains 80 % of the structure found".into());
+        }
+        // Not the default, so a field read as its default would show.
+        r.imu_shift_samples = -2;
+        r
+    }
+
+    /// Every float of `v` replaced by `null`; returns how many there were.
+    fn floats_to_null(v: &mut Value) -> usize {
+        match v {
+            Value::Number(n) if n.is_f64() => {
+                *v = Value::Null;
+                1
+            }
+            Value::Array(a) => a.iter_mut().map(floats_to_null).sum(),
+            Value::Object(o) => o.values_mut().map(floats_to_null).sum(),
+            _ => 0,
+        }
+    }
+
+    #[test]
+    fn a_report_reads_back_as_it_was_written() {
+        let r = sample_report();
+        // What the test needs the run to have produced.
+        assert!(matches!(r.iterations[0].verdict, Verdict::Effect { .. }));
+        assert!(r.effects.iter().any(|e| e.grid.is_some()));
+        assert!(r.diagnostics.is_some());
+        let text = serde_json::to_string_pretty(&r).expect("serializes");
+        let written: Value = serde_json::from_str(&text).expect("JSON");
+        assert!(
+            floats_to_null(&mut written.clone()) > 1000,
+            "a realistic report"
+        );
+        let back: DiscrepancyReport = serde_json::from_str(&text).expect("reads back");
+        // NaN ≠ NaN, so `back == r` cannot hold: compare what is written again, and the Debug text
+        // (which shows every float exactly, and NaN as NaN).
+        assert_eq!(serde_json::to_value(&back).expect("serializes"), written);
+        assert_eq!(format!("{back:?}"), format!("{r:?}"));
+        // The undefined numbers of this run are nulls and come back as NaN.
+        assert!(r.effects[0].parameters.iter().any(|p| p.sigma.is_nan()));
+        let i = r.effects[0]
+            .parameters
+            .iter()
+            .position(|p| p.sigma.is_nan())
+            .expect("a NaN σ");
+        assert!(written["effects"][0]["parameters"][i]["sigma"].is_null());
+        assert!(back.effects[0].parameters[i].sigma.is_nan());
+        assert_eq!(written["schema"], SCHEMA);
+    }
+
+    #[test]
+    fn every_float_of_a_report_reads_null_as_nan() {
+        // A float field without `deserialize_with = "null_as_nan"` fails to read null here.
+        let r = sample_report();
+        let mut v = serde_json::to_value(&r).expect("serializes");
+        let n = floats_to_null(&mut v);
+        assert!(n > 1000, "{n} floats");
+        let back: DiscrepancyReport = serde_json::from_value(v.clone()).expect("reads nulls");
+        assert!(back.runtime_s.is_nan() && back.gaps.gap.before.is_nan());
+        assert_eq!(serde_json::to_value(&back).expect("serializes"), v);
     }
 }
