@@ -401,6 +401,7 @@ mod tests {
     use serde_json::Value;
 
     use super::*;
+    use leg_estimator::discrepancy::json::floats_to_null;
 
     /// A document of the workflow run on short simulated sessions with a hidden current offset,
     /// judged by one open-loop simulation (no window: `window_s` is `None`).
@@ -428,19 +429,6 @@ mod tests {
             session: "sim.mcap".into(),
             validation_source: ValidationSource::Split { fraction: 0.6 },
             settings: DocumentSettings::new(&prep_for(&rig), &s.workflow),
-        }
-    }
-
-    /// Every float of `v` replaced by `null`; returns how many there were.
-    fn floats_to_null(v: &mut Value) -> usize {
-        match v {
-            Value::Number(n) if n.is_f64() => {
-                *v = Value::Null;
-                1
-            }
-            Value::Array(a) => a.iter_mut().map(floats_to_null).sum(),
-            Value::Object(o) => o.values_mut().map(floats_to_null).sum(),
-            _ => 0,
         }
     }
 

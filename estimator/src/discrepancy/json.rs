@@ -75,6 +75,22 @@ pub fn null_as_nan<'de, D: Deserializer<'de>, T: NullAsNan>(d: D) -> Result<T, D
     T::deserialize_null_as_nan(d)
 }
 
+/// Every float of `v` replaced by `null`, as a writer does with NaN and ±∞; returns how many there
+/// were. The round-trip tests of the reports use it to check that every float field reads `null`
+/// back (as NaN).
+pub fn floats_to_null(v: &mut serde_json::Value) -> usize {
+    use serde_json::Value;
+    match v {
+        Value::Number(n) if n.is_f64() => {
+            *v = Value::Null;
+            1
+        }
+        Value::Array(a) => a.iter_mut().map(floats_to_null).sum(),
+        Value::Object(o) => o.values_mut().map(floats_to_null).sum(),
+        _ => 0,
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -740,6 +740,7 @@ mod tests {
 
     use super::*;
     use crate::config::RigConfig;
+    use crate::discrepancy::json::floats_to_null;
     use crate::discrepancy::study::{Case, Hidden, StudySettings, simulate_case};
 
     /// The workflow's report on short simulated sessions with hidden cogging (a named effect with a
@@ -805,19 +806,6 @@ mod tests {
         // Not the default, so a field read as its default would show.
         r.imu_shift_samples = -2;
         r
-    }
-
-    /// Every float of `v` replaced by `null`; returns how many there were.
-    fn floats_to_null(v: &mut Value) -> usize {
-        match v {
-            Value::Number(n) if n.is_f64() => {
-                *v = Value::Null;
-                1
-            }
-            Value::Array(a) => a.iter_mut().map(floats_to_null).sum(),
-            Value::Object(o) => o.values_mut().map(floats_to_null).sum(),
-            _ => 0,
-        }
     }
 
     #[test]
