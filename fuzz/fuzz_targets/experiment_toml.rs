@@ -1,0 +1,4 @@
+//! Fuzz target `experiment_toml`: the check [`leg_fuzz_checks::experiment_toml`] on libFuzzer's inputs.
+#![no_main]
+
+libfuzzer_sys::fuzz_target!(|data: &[u8]| leg_fuzz_checks::experiment_toml(data));
