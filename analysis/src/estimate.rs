@@ -18,7 +18,7 @@ use leg_estimator::online::{
 use leg_recorder::load::LoadedSession;
 use serde::{Deserialize, Serialize};
 
-use crate::input::load;
+use crate::input::{check_outputs, load, write_output};
 
 /// Version tag of the JSON report (`schema` field); bump on incompatible changes.
 pub const JSON_SCHEMA: &str = "leg-estimate/1";
@@ -65,6 +65,10 @@ pub struct EstimateArgs {
     /// Skip the 10 %-wrong-parameter runs.
     #[arg(long)]
     pub no_robustness: bool,
+    /// Replace an existing `--json` file; without it an existing one is refused before anything
+    /// is computed.
+    #[arg(long)]
+    pub overwrite: bool,
 }
 
 /// One scored run.
@@ -109,6 +113,7 @@ pub fn run(args: &EstimateArgs) -> Result<()> {
         ],
     };
     let sensor_sets = parse_sensors(&args.sensors)?;
+    check_outputs(&[args.json.as_deref()], args.overwrite)?;
     let sigma_tau = match args.sigma_tau[..] {
         [] => None,
         [a, b] if a > 0.0 && b > 0.0 => Some([a, b]),
@@ -226,7 +231,7 @@ pub fn run(args: &EstimateArgs) -> Result<()> {
             runs: results.iter().map(RunReport::from).collect(),
         };
         let text = serde_json::to_string_pretty(&report)?;
-        std::fs::write(out, text + "\n").with_context(|| format!("writing {}", out.display()))?;
+        write_output(out, text + "\n", args.overwrite)?;
         eprintln!("wrote {}", out.display());
     }
     Ok(())

@@ -14,6 +14,7 @@ use leg_estimator::RigConfig;
 use leg_estimator::identify::Dataset;
 use leg_estimator::identify::report::ValidationSource;
 use leg_recorder::load::{LoadedSession, load_session};
+use leg_recorder::output::{check_new_output, write_new};
 
 /// Fraction of the session identified on when neither `--split` nor `--validate` is given.
 pub const DEFAULT_SPLIT: f64 = 0.7;
@@ -39,6 +40,10 @@ pub struct SessionInput {
     /// Write a self-contained HTML report here.
     #[arg(long)]
     pub report: Option<PathBuf>,
+    /// Replace existing output files (`--json`, `--report`, …); without it an existing one is
+    /// refused before anything is computed.
+    #[arg(long)]
+    pub overwrite: bool,
 }
 
 /// The rig and the two data sets [`SessionInput::load`] produces.
@@ -64,6 +69,14 @@ impl SessionInput {
             bail!("--split must be strictly between 0 and 1, got {f}");
         }
         Ok(f)
+    }
+
+    /// Refuse, before anything is read or computed, any of `--json`, `--report` and `more` (the
+    /// command's other outputs) that exists, unless `--overwrite`.
+    pub fn check_outputs(&self, more: &[Option<&Path>]) -> Result<()> {
+        let mut all = vec![self.json.as_deref(), self.report.as_deref()];
+        all.extend_from_slice(more);
+        check_outputs(&all, self.overwrite)
     }
 
     /// Where the validation data comes from, as a phrase for the HTML reports.
@@ -129,6 +142,20 @@ impl SessionInput {
             validation_source,
         })
     }
+}
+
+/// Refuse every output in `outputs` that exists unless `overwrite` ([`check_new_output`]); call it
+/// before anything long is computed.
+pub fn check_outputs(outputs: &[Option<&Path>], overwrite: bool) -> Result<()> {
+    for p in outputs.iter().flatten() {
+        check_new_output(p, overwrite)?;
+    }
+    Ok(())
+}
+
+/// Write an output file: refused if it exists unless `overwrite` ([`write_new`]).
+pub fn write_output(path: &Path, contents: impl AsRef<[u8]>, overwrite: bool) -> Result<()> {
+    write_new(path, contents, overwrite).with_context(|| format!("writing {}", path.display()))
 }
 
 /// Load a session through [`leg_recorder::load`], warning on stderr when grid points fall in stream

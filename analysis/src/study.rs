@@ -6,7 +6,7 @@ use std::path::PathBuf;
 
 use std::path::Path;
 
-use anyhow::{Context, Result, bail};
+use anyhow::{Result, bail};
 use clap::{Args, Subcommand};
 use leg_estimator::RigConfig;
 use leg_estimator::discrepancy::study::{
@@ -15,6 +15,8 @@ use leg_estimator::discrepancy::study::{
 };
 use leg_estimator::identify::study::{StudySettings, run_study};
 use leg_estimator::walker_study::{Table33Settings, run_table33};
+
+use crate::input::{check_outputs, write_output};
 
 /// Arguments of `leg study`.
 #[derive(Debug, Args)]
@@ -42,6 +44,9 @@ pub enum StudyCommand {
         /// Write the full results as JSON.
         #[arg(long)]
         json: Option<PathBuf>,
+        /// Replace an existing `--json` file (refused before the study runs without it).
+        #[arg(long)]
+        overwrite: bool,
     },
     /// The hidden-effect study of the discrepancy workflow: simulated sessions with library effects
     /// (one or two), none, or an out-of-library effect switched on; the confusion matrix of what the
@@ -68,6 +73,9 @@ pub enum StudyCommand {
         /// Write the full results as JSON.
         #[arg(long)]
         json: Option<PathBuf>,
+        /// Replace an existing `--json` file (refused before the study runs without it).
+        #[arg(long)]
+        overwrite: bool,
     },
     /// Table 3.3 of the thesis: the 3-link walker, four noise cases, MLE / WLS-FCD / RLS / HEKF.
     Walker {
@@ -77,6 +85,9 @@ pub enum StudyCommand {
         /// Write the full results as JSON.
         #[arg(long)]
         json: Option<PathBuf>,
+        /// Replace an existing `--json` file (refused before the study runs without it).
+        #[arg(long)]
+        overwrite: bool,
     },
 }
 
@@ -88,7 +99,9 @@ pub fn run(a: &StudyArgs) -> Result<()> {
             seconds,
             rig,
             json,
+            overwrite,
         } => {
+            check_outputs(&[json.as_deref()], *overwrite)?;
             let rig = RigConfig::load_or_default(rig.as_deref())?;
             let mut settings = StudySettings::for_rig(&rig);
             settings.runs = *runs;
@@ -106,8 +119,7 @@ pub fn run(a: &StudyArgs) -> Result<()> {
                 report.threads
             );
             if let Some(p) = json {
-                std::fs::write(p, serde_json::to_string_pretty(&report)?)
-                    .with_context(|| format!("writing {}", p.display()))?;
+                write_output(p, serde_json::to_string_pretty(&report)?, *overwrite)?;
             }
         }
         StudyCommand::Discrepancy {
@@ -118,6 +130,7 @@ pub fn run(a: &StudyArgs) -> Result<()> {
             cases,
             rig,
             json,
+            overwrite,
         } => discrepancy(
             *seeds,
             *clean_seeds,
@@ -125,9 +138,17 @@ pub fn run(a: &StudyArgs) -> Result<()> {
             *calibrate,
             cases,
             rig.as_deref(),
-            json.as_deref(),
+            JsonOutput {
+                path: json.as_deref(),
+                overwrite: *overwrite,
+            },
         )?,
-        StudyCommand::Walker { runs, json } => {
+        StudyCommand::Walker {
+            runs,
+            json,
+            overwrite,
+        } => {
+            check_outputs(&[json.as_deref()], *overwrite)?;
             let settings = Table33Settings {
                 runs: *runs,
                 ..Table33Settings::default()
@@ -142,8 +163,7 @@ pub fn run(a: &StudyArgs) -> Result<()> {
                 report.threads
             );
             if let Some(p) = json {
-                std::fs::write(p, serde_json::to_string_pretty(&report)?)
-                    .with_context(|| format!("writing {}", p.display()))?;
+                write_output(p, serde_json::to_string_pretty(&report)?, *overwrite)?;
             }
         }
     }
@@ -153,6 +173,13 @@ pub fn run(a: &StudyArgs) -> Result<()> {
 /// First noise seed of `leg study discrepancy --calibrate` (the study itself starts at 5000).
 pub const CALIBRATION_FIRST_SEED: u64 = 90_000;
 
+/// Where `--json` goes, and whether it may replace a file (`--overwrite`).
+#[derive(Debug, Clone, Copy)]
+struct JsonOutput<'a> {
+    path: Option<&'a Path>,
+    overwrite: bool,
+}
+
 fn discrepancy(
     seeds: usize,
     clean_seeds: usize,
@@ -160,11 +187,12 @@ fn discrepancy(
     calibrate: bool,
     filter: &[String],
     rig: Option<&Path>,
-    json: Option<&Path>,
+    json: JsonOutput<'_>,
 ) -> Result<()> {
     if !(seconds.is_finite() && seconds >= 5.0) {
         bail!("--seconds must be at least 5, got {seconds}");
     }
+    check_outputs(&[json.path], json.overwrite)?;
     let rig = RigConfig::load_or_default(rig)?;
     let all = default_cases();
     let keep = |c: &Case| {
@@ -240,9 +268,8 @@ fn discrepancy(
     if calibrate || report.cases.iter().any(|c| c.case == "clean") {
         println!("\n{}", calibration_markdown(&calibration_table(&report)));
     }
-    if let Some(p) = json {
-        std::fs::write(p, serde_json::to_string_pretty(&report)?)
-            .with_context(|| format!("writing {}", p.display()))?;
+    if let Some(p) = json.path {
+        write_output(p, serde_json::to_string_pretty(&report)?, json.overwrite)?;
     }
     Ok(())
 }

@@ -32,6 +32,26 @@ components = [{{ freq_hz = 0.67, amplitude = 0.2, phase_rad = 0.0 }}]
 
 struct Daemon(Child);
 
+/// `legd --sim --no-live` on the socket `sock`, recording into `output_dir`; returns once it listens.
+fn start_legd(sock: &Path, output_dir: &Path) -> Daemon {
+    let child = Command::new(env!("CARGO_BIN_EXE_legd"))
+        .args(["--sim", "--no-live", "--socket"])
+        .arg(sock)
+        .arg("--output-dir")
+        .arg(output_dir)
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let daemon = Daemon(child);
+    let t0 = Instant::now();
+    while !sock.exists() {
+        assert!(t0.elapsed() < Duration::from_secs(30), "legd did not start");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    daemon
+}
+
 impl Drop for Daemon {
     fn drop(&mut self) {
         let _ = self.0.kill();
@@ -103,13 +123,13 @@ fn legd_runs_stops_and_reports_over_its_socket() {
     assert!(status(&sock).contains("idle"));
 
     // A complete run: progress, then the summary.
+    // (`-o` names a file below legd's --output-dir.)
     let exp = experiment(dir.path(), "short", 2.0);
-    let out = dir.path().join("short.mcap");
+    let out = dir.path().join("sessions").join("short.mcap");
     let o = leg()
         .args(["run", "--quiet", "--json", "--socket"])
         .arg(&sock)
-        .arg("-o")
-        .arg(&out)
+        .args(["-o", "short.mcap"])
         .arg(&exp)
         .output()
         .unwrap();
@@ -125,12 +145,11 @@ fn legd_runs_stops_and_reports_over_its_socket() {
 
     // A long run stopped by `leg stop`; a second run is refused while it runs.
     let long = experiment(dir.path(), "long", 60.0);
-    let out2 = dir.path().join("long.mcap");
+    let out2 = dir.path().join("sessions").join("long.mcap");
     let runner = leg()
         .args(["run", "--quiet", "--json", "--socket"])
         .arg(&sock)
-        .arg("-o")
-        .arg(&out2)
+        .args(["-o", "long.mcap"])
         .arg(&long)
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
@@ -182,4 +201,145 @@ fn legd_runs_stops_and_reports_over_its_socket() {
         std::thread::sleep(Duration::from_millis(20));
     }
     assert!(!sock.exists());
+}
+
+/// Every name below `dir`, recursively (symbolic links not followed).
+fn listing(dir: &Path) -> std::collections::BTreeSet<PathBuf> {
+    let mut out = std::collections::BTreeSet::new();
+    let mut todo = vec![dir.to_path_buf()];
+    while let Some(d) = todo.pop() {
+        for e in std::fs::read_dir(&d).unwrap() {
+            let e = e.unwrap();
+            if e.file_type().unwrap().is_dir() {
+                todo.push(e.path());
+            }
+            out.insert(e.path());
+        }
+    }
+    out
+}
+
+/// Send one request line to legd and return its first answer.
+fn request(sock: &Path, req: &serde_json::Value) -> serde_json::Value {
+    use std::io::{BufRead, Write};
+    let mut s = std::os::unix::net::UnixStream::connect(sock).unwrap();
+    s.set_read_timeout(Some(Duration::from_secs(30))).unwrap();
+    writeln!(s, "{req}").unwrap();
+    let mut line = String::new();
+    std::io::BufReader::new(s).read_line(&mut line).unwrap();
+    serde_json::from_str(&line).unwrap_or_else(|e| panic!("{e}: {line:?}"))
+}
+
+#[test]
+fn legd_writes_only_new_files_inside_its_output_directory() {
+    let dir = tempfile::tempdir().unwrap();
+    let base = dir.path();
+    let sock = base.join("run").join("legd.sock");
+    let sessions = base.join("sessions");
+    let _daemon = start_legd(&sock, &sessions);
+    let text = std::fs::read_to_string(experiment(base, "place", 1.0)).unwrap();
+    // Outside the output directory: a directory a symbolic link inside leads to, and a file there.
+    let outside = base.join("outside");
+    std::fs::create_dir(&outside).unwrap();
+    std::os::unix::fs::symlink(&outside, sessions.join("out")).unwrap();
+    let system_file = outside.join("system.conf");
+    std::fs::write(&system_file, "precious").unwrap();
+    let prev = sessions.join("prev.mcap");
+    std::fs::write(&prev, "precious").unwrap();
+    let refused = [
+        (
+            serde_json::json!(system_file),
+            false,
+            "an absolute path is refused",
+        ),
+        (
+            serde_json::json!(system_file),
+            true,
+            "an absolute path is refused",
+        ),
+        (
+            serde_json::json!("../escape.mcap"),
+            false,
+            "`..` is refused",
+        ),
+        (serde_json::json!("sub/../../escape.mcap"), false, "`..`"),
+        (serde_json::json!("out/system.conf"), true, "leads out"),
+        (serde_json::json!("out/new.mcap"), false, "leads out"),
+        (serde_json::json!("prev.mcap"), false, "already exists"),
+    ];
+    let before = listing(base);
+    for (output, overwrite, says) in refused {
+        let req = serde_json::json!({
+            "cmd": "run",
+            "experiment": text,
+            "file": "place.toml",
+            "output": output,
+            "overwrite": overwrite,
+        });
+        let t0 = Instant::now();
+        let answer = request(&sock, &req);
+        assert_eq!(answer["type"], "error", "{req}: {answer}");
+        let msg = answer["message"].as_str().unwrap();
+        assert!(msg.contains(says), "{output}: {msg}");
+        assert!(
+            t0.elapsed() < Duration::from_secs(5),
+            "{output}: not refused at once"
+        );
+        // The session did not start, nothing was written anywhere.
+        assert!(status(&sock).contains("idle"), "{output}");
+        assert_eq!(listing(base), before, "{output}: {msg}");
+    }
+    assert_eq!(std::fs::read_to_string(&system_file).unwrap(), "precious");
+    assert_eq!(std::fs::read_to_string(&prev).unwrap(), "precious");
+    assert!(!base.join("escape.mcap").exists());
+    let o = base.join("outside").join("new.mcap");
+    assert!(!o.exists());
+
+    // Through `leg run`: an absolute -o is refused naming the output directory.
+    let exp = base.join("place.toml");
+    let o = leg()
+        .args(["run", "--quiet", "--socket"])
+        .arg(&sock)
+        .arg("-o")
+        .arg(&system_file)
+        .arg(&exp)
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success());
+    assert!(
+        err.contains("--output-dir")
+            && err.contains(&sessions.canonicalize().unwrap().display().to_string()),
+        "{err}"
+    );
+    assert_eq!(listing(base), before);
+
+    // A plain name and a relative path land inside; --overwrite replaces an existing file there.
+    for (name, extra) in [
+        ("plain.mcap", None),
+        ("sub/dir/nested.mcap", None),
+        ("prev.mcap", Some("--overwrite")),
+    ] {
+        let o = leg()
+            .args(["run", "--quiet", "--json", "--socket"])
+            .arg(&sock)
+            .args(["-o", name])
+            .args(extra)
+            .arg(&exp)
+            .output()
+            .unwrap();
+        assert!(
+            o.status.success(),
+            "{name}: {}",
+            String::from_utf8_lossy(&o.stderr)
+        );
+        let report: serde_json::Value =
+            serde_json::from_str(String::from_utf8_lossy(&o.stdout).trim()).unwrap();
+        let at = sessions.canonicalize().unwrap().join(name);
+        assert_eq!(report["output"], serde_json::json!(at), "{report}");
+        assert!(leg_recorder::Session::load(&at).is_ok(), "{name}");
+        assert!(!leg_recorder::writer::temp_path(&at).exists());
+    }
+    assert!(!std::fs::read(&prev).unwrap().starts_with(b"precious"));
+    assert_eq!(std::fs::read_to_string(&system_file).unwrap(), "precious");
 }

@@ -25,6 +25,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         queue: leg_recorder::recorder::DEFAULT_QUEUE_CAPACITY,
         writer: WriterOptions {
             compression,
+            // The benchmark's own scratch file (named by this process's id).
+            overwrite: true,
             ..WriterOptions::default()
         },
     })?;

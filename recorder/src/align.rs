@@ -355,7 +355,7 @@ mod tests {
             .collect();
         let mut info = SessionInfo::new("import");
         info.rig = Some(rig.clone());
-        import_rows(&path, &rows, &rig, &info).unwrap();
+        import_rows(&path, &rows, &rig, &info, false).unwrap();
         let s = Session::load(&path).unwrap();
         let a = align(&s, 1000.0).unwrap();
         assert_eq!(a.rows.len(), 500);

@@ -188,14 +188,20 @@ pub fn event(host_time_ns: u64, device_time_s: f64, kind: &str, detail: &str) ->
     })
 }
 
-/// Write interchange rows as a session (`leg import`): `info.rig` should hold the rig.
+/// Write interchange rows as a session (`leg import`): `info.rig` should hold the rig. An existing
+/// `path` is refused unless `overwrite`.
 pub fn import_rows(
     path: &Path,
     rows: &[InterchangeRow],
     rig: &RigConfig,
     info: &SessionInfo,
+    overwrite: bool,
 ) -> Result<WriteSummary, RecorderError> {
-    let mut w = SessionWriter::create(path, info, &WriterOptions::default())?;
+    let opts = WriterOptions {
+        overwrite,
+        ..WriterOptions::default()
+    };
+    let mut w = SessionWriter::create(path, info, &opts)?;
     let t_origin = rows.first().map_or(0.0, |r| r.t.min(0.0));
     if let Some(first) = rows.first() {
         w.write(&event(
@@ -304,7 +310,7 @@ mod tests {
         let mut info = SessionInfo::new("import");
         info.rig = Some(rig.clone());
         let input = rows(2500);
-        let sum = import_rows(&path, &input, &rig, &info).unwrap();
+        let sum = import_rows(&path, &input, &rig, &info, false).unwrap();
         assert_eq!(
             sum.per_topic[crate::schema::Topic::SensorBoard.index()],
             2500

@@ -62,6 +62,9 @@ pub enum RecorderError {
         /// The file.
         path: PathBuf,
     },
+    /// An output that exists, or whose name was taken (see [`crate::output`]).
+    #[error(transparent)]
+    Output(#[from] crate::output::OutputError),
     /// The writer thread of a [`crate::Recorder`] stopped (its error, or a panic).
     #[error("recorder writer thread: {0}")]
     WriterThread(String),

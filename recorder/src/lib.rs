@@ -7,6 +7,8 @@
 //! * [`info`] — [`info::SessionInfo`]: metadata records and attachments written at the start.
 //! * [`writer`] — [`writer::SessionWriter`], the synchronous MCAP writer (temporary name, chunked
 //!   zstd/lz4, periodic chunk close, rename on a clean finish).
+//! * [`output`] — outputs never replaced unless asked: the up-front check, the exclusive `.tmp`, the
+//!   rename that does not replace (used by every writer of the workspace).
 //! * [`recorder`] — [`recorder::Recorder`], the writer on its own thread behind a bounded queue whose
 //!   producer side never blocks; overflow is counted and recorded.
 //! * [`scan`] — a lenient linear scan of an MCAP file that stops at the first damage.
@@ -26,6 +28,7 @@ pub mod error;
 pub mod info;
 pub mod inspect;
 pub mod load;
+pub mod output;
 pub mod perf;
 pub mod reader;
 pub mod record;
@@ -38,6 +41,7 @@ pub mod writer;
 pub use error::RecorderError;
 pub use info::SessionInfo;
 pub use load::{LoadedSession, load_session};
+pub use output::OutputError;
 pub use reader::Session;
 pub use record::Record;
 pub use recorder::Recorder;

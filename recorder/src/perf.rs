@@ -183,18 +183,23 @@ pub struct PacedReport {
 }
 
 /// Record `seconds` of synthetic 1-sample-per-tick data at `rate_hz` with wall-clock host times and
-/// the never-blocking producer path. Calls `progress(samples)` about once per second.
+/// the never-blocking producer path. Calls `progress(samples)` about once per second. An existing
+/// `path` is refused unless `overwrite`.
 pub fn paced(
     path: &std::path::Path,
     rate_hz: f64,
     seconds: f64,
     queue: usize,
+    overwrite: bool,
     mut progress: impl FnMut(u64),
 ) -> Result<PacedReport, RecorderError> {
     let rec = Recorder::start(
         path,
         &SessionInfo::new("bench-paced"),
-        &WriterOptions::default(),
+        &WriterOptions {
+            overwrite,
+            ..WriterOptions::default()
+        },
         queue,
     )?;
     let period = Duration::from_secs_f64(1.0 / rate_hz.max(1.0));

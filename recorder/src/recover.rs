@@ -6,14 +6,20 @@
 
 use std::borrow::Cow;
 use std::collections::BTreeMap;
-use std::fs::File;
 use std::io::BufWriter;
 use std::path::{Path, PathBuf};
 
 use crate::error::RecorderError;
 use crate::info::META_RECOVERY;
+use crate::output::{check_new_output, create_exclusive, persist};
 use crate::scan::Scan;
-use crate::writer::temp_path;
+
+/// The temporary name `leg recover` writes `output` under: `output` + `.recover.tmp`.
+pub fn recover_temp_path(output: &Path) -> PathBuf {
+    let mut s = output.as_os_str().to_os_string();
+    s.push(".recover.tmp");
+    PathBuf::from(s)
+}
 
 /// What a recovery did.
 #[derive(Debug, Clone, PartialEq)]
@@ -34,8 +40,15 @@ pub struct RecoveryReport {
     pub last_log_time_ns: Option<u64>,
 }
 
-/// Recover `input` into `output`.
-pub fn recover(input: &Path, output: &Path) -> Result<RecoveryReport, RecorderError> {
+/// Recover `input` into `output`, refusing an existing `output` (before reading `input`) unless
+/// `overwrite`. The new file is written as `output.recover.tmp` (exclusively; not `output.tmp`,
+/// which is typically the input) and renamed without replacing a file that appeared meanwhile.
+pub fn recover(
+    input: &Path,
+    output: &Path,
+    overwrite: bool,
+) -> Result<RecoveryReport, RecorderError> {
+    check_new_output(output, overwrite)?;
     let bytes = std::fs::read(input).map_err(|e| RecorderError::io(input, e))?;
     let scan = Scan::of(&bytes);
     if scan.channels.is_empty() && scan.messages.is_empty() {
@@ -47,9 +60,9 @@ pub fn recover(input: &Path, output: &Path) -> Result<RecoveryReport, RecorderEr
             ),
         });
     }
-    let tmp = temp_path(output);
+    let tmp = recover_temp_path(output);
     let mcap_err = |e| RecorderError::mcap(&tmp, e);
-    let file = File::create(&tmp).map_err(|e| RecorderError::io(&tmp, e))?;
+    let file = create_exclusive(output, &tmp)?;
     let mut w = mcap::WriteOptions::new()
         .profile("")
         .library(concat!(
@@ -131,7 +144,7 @@ pub fn recover(input: &Path, output: &Path) -> Result<RecoveryReport, RecorderEr
         .map_err(|e| RecorderError::io(&tmp, e.into_error()))?;
     file.sync_all().map_err(|e| RecorderError::io(&tmp, e))?;
     drop(file);
-    std::fs::rename(&tmp, output).map_err(|e| RecorderError::io(output, e))?;
+    persist(&tmp, output, overwrite)?;
     Ok(RecoveryReport {
         output: output.to_path_buf(),
         messages: restored,
@@ -171,7 +184,7 @@ mod tests {
                 w.flush().unwrap();
             }
         }
-        let tmp = temp_path(&path);
+        let tmp = crate::output::temp_path(&path);
         let first_part = std::fs::metadata(&tmp).unwrap().len() as usize;
         w.flush().unwrap();
         let full = std::fs::read(&tmp).unwrap();
@@ -184,7 +197,7 @@ mod tests {
         drop(w);
         assert!(Session::load(&damaged).is_err());
         let out = dir.path().join("fixed.mcap");
-        let rep = recover(&damaged, &out).unwrap();
+        let rep = recover(&damaged, &out, false).unwrap();
         assert!(rep.damage.is_some());
         assert_eq!(rep.messages, 2000);
         let s = Session::load(&out).unwrap();

@@ -1,7 +1,10 @@
 //! [`SessionWriter`]: the synchronous MCAP writer of a session.
 //!
-//! The file is written as `NAME.tmp` (e.g. `session.mcap.tmp`) and renamed to `NAME` by
-//! [`SessionWriter::finish`]. Messages go into compressed chunks; [`SessionWriter::flush_if_due`] closes
+//! The file is written as `NAME.tmp` (e.g. `session.mcap.tmp`, created exclusively: two writers never
+//! share one) and renamed to `NAME` by [`SessionWriter::finish`]. An existing `NAME` is refused at
+//! [`SessionWriter::create`] and never replaced by the rename unless [`WriterOptions::overwrite`]; a
+//! `NAME` that appeared meanwhile leaves the finished recording as `NAME.tmp` (see
+//! [`crate::output`]). Messages go into compressed chunks; [`SessionWriter::flush_if_due`] closes
 //! the open chunk and hands it to the OS at least every [`WriterOptions::flush_interval`], so a crashed
 //! writer loses at most that much data (see `leg recover`). Metadata and attachments are written at the
 //! start, so they survive a crash too.
@@ -15,6 +18,7 @@ use std::time::{Duration, Instant};
 
 use crate::error::RecorderError;
 use crate::info::{META_RECORDER, SessionInfo};
+use crate::output::{check_new_output, create_exclusive, persist};
 use crate::record::Record;
 use crate::schema::{FILE_DESCRIPTOR_SET, MESSAGE_ENCODING, SCHEMA_ENCODING, Topic, pb};
 
@@ -42,6 +46,9 @@ pub struct WriterOptions {
     /// steady 1 kHz producer wakes it 1/batch_interval times a second instead of once per message
     /// (and never pays a futex wake-up on the producer side). Zero: wake per message.
     pub batch_interval: Duration,
+    /// Replace an existing file of the final name (`--overwrite`); without it an existing file is
+    /// refused at the start and never replaced at the end.
+    pub overwrite: bool,
 }
 
 impl Default for WriterOptions {
@@ -53,6 +60,7 @@ impl Default for WriterOptions {
             chunk_size: 1 << 20,
             flush_interval: Duration::from_millis(500),
             batch_interval: Duration::from_millis(20),
+            overwrite: false,
         }
     }
 }
@@ -72,17 +80,13 @@ pub struct WriteSummary {
     pub bytes: u64,
 }
 
-/// The temporary name a recording to `path` is written under: `path` + `.tmp`.
-pub fn temp_path(path: &Path) -> PathBuf {
-    let mut s = path.as_os_str().to_os_string();
-    s.push(".tmp");
-    PathBuf::from(s)
-}
+pub use crate::output::temp_path;
 
 /// Synchronous writer of one session.
 pub struct SessionWriter {
     path: PathBuf,
     tmp: PathBuf,
+    overwrite: bool,
     mcap: mcap::Writer<BufWriter<File>>,
     channel_ids: [u16; 8],
     sequence: [u32; 8],
@@ -102,14 +106,17 @@ impl std::fmt::Debug for SessionWriter {
 }
 
 impl SessionWriter {
-    /// Create `path.tmp`, register every channel and write the metadata and attachments of `info`.
+    /// Create `path.tmp` (exclusively), register every channel and write the metadata and
+    /// attachments of `info`. Refused ([`crate::output::OutputError`]) when `path` exists and
+    /// [`WriterOptions::overwrite`] is not set, or when `path.tmp` exists.
     pub fn create(
         path: &Path,
         info: &SessionInfo,
         opts: &WriterOptions,
     ) -> Result<Self, RecorderError> {
+        check_new_output(path, opts.overwrite)?;
         let tmp = temp_path(path);
-        let file = File::create(&tmp).map_err(|e| RecorderError::io(&tmp, e))?;
+        let file = create_exclusive(path, &tmp)?;
         let mcap_err = |e| RecorderError::mcap(&tmp, e);
         let compression = match opts.compression {
             ChunkCompression::Zstd => Some(mcap::Compression::Zstd),
@@ -152,6 +159,7 @@ impl SessionWriter {
         Ok(Self {
             path: path.to_path_buf(),
             tmp,
+            overwrite: opts.overwrite,
             mcap,
             channel_ids,
             sequence: [0; 8],
@@ -210,7 +218,9 @@ impl SessionWriter {
     }
 
     /// Write the `recorder` metadata (counts, `dropped`), the summary section, sync the file and
-    /// rename it to its final name.
+    /// rename it to its final name ([`persist`]: a file that took that name meanwhile is not
+    /// replaced unless [`WriterOptions::overwrite`]; the recording then stays at `path.tmp` and the
+    /// error says so).
     pub fn finish(mut self, dropped: u64) -> Result<WriteSummary, RecorderError> {
         let mut meta = BTreeMap::new();
         let messages = self.messages_written();
@@ -243,7 +253,7 @@ impl SessionWriter {
             .map_err(|e| RecorderError::io(&self.tmp, e))?
             .len();
         drop(file);
-        std::fs::rename(&self.tmp, &self.path).map_err(|e| RecorderError::io(&self.path, e))?;
+        persist(&self.tmp, &self.path, self.overwrite)?;
         Ok(WriteSummary {
             path: self.path,
             per_topic: self.per_topic,
@@ -271,4 +281,60 @@ pub fn unix_now_ns() -> u64 {
         .duration_since(std::time::UNIX_EPOCH)
         .map(|d| d.as_nanos() as u64)
         .unwrap_or(0)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::output::OutputError;
+
+    fn create(path: &Path, overwrite: bool) -> Result<SessionWriter, RecorderError> {
+        let opts = WriterOptions {
+            overwrite,
+            ..WriterOptions::default()
+        };
+        SessionWriter::create(path, &SessionInfo::new("test"), &opts)
+    }
+
+    #[test]
+    fn two_writers_of_one_path_cannot_both_start() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("one.mcap");
+        let first = create(&path, false).unwrap();
+        // Not even with overwrite: the first one's `.tmp` is never shared.
+        for overwrite in [false, true] {
+            match create(&path, overwrite) {
+                Err(RecorderError::Output(OutputError::InProgress { tmp, .. })) => {
+                    assert_eq!(tmp, temp_path(&path));
+                }
+                other => panic!("second writer: {other:?}"),
+            }
+        }
+        first.finish(0).unwrap();
+        assert!(crate::Session::load(&path).is_ok());
+        // Now the file exists: refused unless overwrite.
+        assert!(matches!(
+            create(&path, false),
+            Err(RecorderError::Output(OutputError::Exists { .. }))
+        ));
+        create(&path, true).unwrap().finish(0).unwrap();
+    }
+
+    #[test]
+    fn a_final_name_taken_meanwhile_is_not_replaced_and_the_recording_is_kept() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("race.mcap");
+        let w = create(&path, false).unwrap();
+        std::fs::write(&path, "someone else's").unwrap();
+        let e = w.finish(0).unwrap_err();
+        let kept = temp_path(&path);
+        assert!(
+            matches!(&e, RecorderError::Output(OutputError::Taken { kept: k, .. }) if *k == kept),
+            "{e}"
+        );
+        assert!(e.to_string().contains(&kept.display().to_string()), "{e}");
+        assert_eq!(std::fs::read_to_string(&path).unwrap(), "someone else's");
+        // The finished recording, complete, under its `.tmp` name.
+        assert!(crate::Session::load(&kept).is_ok());
+    }
 }

@@ -18,7 +18,7 @@ use serde::Serialize;
 
 use super::describe::{main_parameter, model_text, value_sigma, verdict_detail};
 use super::report::{ReportInput, render};
-use crate::input::{LoadedInput, SessionInput, coulomb_smoothing, window_s};
+use crate::input::{LoadedInput, SessionInput, coulomb_smoothing, window_s, write_output};
 
 /// Shortest identification or held-out part accepted, as recorded [s].
 pub const MIN_PART_SECONDS: f64 = 3.0;
@@ -113,6 +113,7 @@ pub fn run(args: &DiscrepancyArgs) -> Result<()> {
     let input = &args.input;
     // Checked before any file is read.
     input.split_fraction()?;
+    input.check_outputs(&[])?;
     if args.max_iterations == 0 {
         bail!("--max-iterations must be at least 1");
     }
@@ -206,7 +207,7 @@ pub fn run(args: &DiscrepancyArgs) -> Result<()> {
         };
         // serde_json writes non-finite floats (e.g. an undefined σ) as null.
         let text = serde_json::to_string_pretty(&doc).context("serializing the report")?;
-        std::fs::write(out, text + "\n").with_context(|| format!("writing {}", out.display()))?;
+        write_output(out, text + "\n", input.overwrite)?;
         eprintln!("wrote {}", out.display());
     }
     if let Some(out) = &input.report {
@@ -217,7 +218,7 @@ pub fn run(args: &DiscrepancyArgs) -> Result<()> {
             report: &report,
             traces: traces.as_ref(),
         });
-        std::fs::write(out, html).with_context(|| format!("writing {}", out.display()))?;
+        write_output(out, html, input.overwrite)?;
         eprintln!("wrote {}", out.display());
     }
     Ok(())

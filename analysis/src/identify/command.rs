@@ -14,7 +14,7 @@ use leg_estimator::model::urdf::leg_urdf_with;
 
 use super::report::{ReportInput, render};
 use super::results::{MethodResult, PhysicalSummary, best_method};
-use crate::input::{LoadedInput, SessionInput, coulomb_smoothing, window_s};
+use crate::input::{LoadedInput, SessionInput, coulomb_smoothing, window_s, write_output};
 
 /// Version tag of the JSON report (`schema` field).
 pub use leg_estimator::identify::report::SCHEMA as JSON_SCHEMA;
@@ -93,6 +93,8 @@ pub fn run(args: &IdentifyArgs) -> Result<()> {
         );
     }
     let input = &args.input;
+    // Before anything is read or computed.
+    input.check_outputs(&[args.urdf.as_deref()])?;
     let LoadedInput {
         rig,
         ident,
@@ -195,7 +197,7 @@ pub fn run(args: &IdentifyArgs) -> Result<()> {
             .map(|((m, r), u)| MethodReport::new(*m, r, u.as_ref()))
             .collect();
         let text = serde_json::to_string_pretty(&report)?;
-        std::fs::write(out, text + "\n").with_context(|| format!("writing {}", out.display()))?;
+        write_output(out, text + "\n", input.overwrite)?;
         eprintln!("wrote {}", out.display());
     }
     if let Some(out) = &input.report {
@@ -211,7 +213,7 @@ pub fn run(args: &IdentifyArgs) -> Result<()> {
                 .as_ref()
                 .map(|r| r.as_ref().cloned().map_err(|e| format!("{e:#}"))),
         });
-        std::fs::write(out, html).with_context(|| format!("writing {}", out.display()))?;
+        write_output(out, html, input.overwrite)?;
         eprintln!("wrote {}", out.display());
     }
     if let Some(out) = &args.urdf {
@@ -220,7 +222,7 @@ pub fn run(args: &IdentifyArgs) -> Result<()> {
             None => bail!("--urdf: no method succeeded"),
         };
         let text = urdf_text(&ph, &rig, &input.session);
-        std::fs::write(out, text).with_context(|| format!("writing {}", out.display()))?;
+        write_output(out, text, input.overwrite)?;
         eprintln!(
             "wrote {} (physical parameters from {})",
             out.display(),

@@ -14,7 +14,8 @@ struct Args {
     /// Command socket (default: $LEG_SOCKET, $XDG_RUNTIME_DIR/leg/legd.sock or /tmp/leg-UID/legd.sock).
     #[arg(long)]
     socket: Option<PathBuf>,
-    /// Directory for recordings when the client names none.
+    /// Directory legd writes recordings in, and only in: a client names a file or a relative path
+    /// below it (absolute paths, `..`, symbolic links out of it and existing files are refused).
     #[arg(long, default_value = "sessions")]
     output_dir: PathBuf,
     /// Devices and session options.

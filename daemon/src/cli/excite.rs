@@ -5,6 +5,7 @@ use std::path::PathBuf;
 use anyhow::{Context, Result, bail};
 use clap::{Args, Subcommand, ValueEnum};
 use leg_estimator::RigConfig;
+use leg_recorder::output::{check_new_output, write_new};
 
 use crate::experiment::ExperimentSpec;
 use crate::experiment::design::{Criterion, DesignOptions, design};
@@ -58,6 +59,10 @@ pub enum ExciteCommand {
         /// Seed of the random starts.
         #[arg(long, default_value_t = 1)]
         seed: u64,
+        /// Replace an existing output file; without it an existing one is refused before the
+        /// design runs.
+        #[arg(long)]
+        overwrite: bool,
     },
 }
 
@@ -100,7 +105,9 @@ pub fn run(args: &ExciteArgs) -> Result<()> {
             criterion,
             evaluations,
             seed,
+            overwrite,
         } => {
+            check_new_output(output, *overwrite)?;
             let rig = RigConfig::load_or_default(rig.as_deref())?;
             if *evaluations < 10 {
                 bail!("--evaluations must be at least 10");
@@ -129,7 +136,7 @@ pub fn run(args: &ExciteArgs) -> Result<()> {
                 d.condition,
                 d.spec.to_toml_string()
             );
-            std::fs::write(output, text)
+            write_new(output, text, *overwrite)
                 .with_context(|| format!("writing {}", output.display()))?;
             println!(
                 "wrote {} (condition number {:.2} after {} evaluations)",

@@ -9,6 +9,7 @@ use leg_estimator::interchange::write_csv;
 use leg_recorder::Session;
 use leg_recorder::align::align;
 use leg_recorder::convert::session_rows;
+use leg_recorder::output::{check_new_output, create_new};
 
 /// Arguments of `leg export`.
 #[derive(Debug, Args)]
@@ -18,6 +19,10 @@ pub struct ExportArgs {
     /// Output CSV.
     #[arg(short, long)]
     pub output: PathBuf,
+    /// Replace an existing output file; without it an existing one is refused before anything
+    /// is computed.
+    #[arg(long)]
+    pub overwrite: bool,
     /// Resample onto a uniform grid at this rate (Hz), aligned on host time; without it, one row per
     /// sensor-board sample at its own time (lossless).
     #[arg(long)]
@@ -26,6 +31,7 @@ pub struct ExportArgs {
 
 /// Run `leg export`.
 pub fn run(args: &ExportArgs) -> Result<()> {
+    check_new_output(&args.output, args.overwrite)?;
     let session = Session::load(&args.session)?;
     let rows = match args.rate {
         None => session_rows(&session)?,
@@ -52,8 +58,7 @@ pub fn run(args: &ExportArgs) -> Result<()> {
             a.rows
         }
     };
-    let f = std::fs::File::create(&args.output)
-        .with_context(|| format!("creating {}", args.output.display()))?;
+    let f = create_new(&args.output, args.overwrite)?;
     write_csv(BufWriter::new(f), rows.iter())
         .with_context(|| format!("writing {}", args.output.display()))?;
     eprintln!("wrote {} rows to {}", rows.len(), args.output.display());

@@ -10,6 +10,7 @@ use leg_estimator::interchange::read_csv_file;
 use leg_recorder::SessionInfo;
 use leg_recorder::convert::import_rows;
 use leg_recorder::info::AttachmentFile;
+use leg_recorder::output::check_new_recording;
 
 /// Arguments of `leg import`.
 #[derive(Debug, Args)]
@@ -22,10 +23,15 @@ pub struct ImportArgs {
     /// Output session file (MCAP).
     #[arg(short, long)]
     pub output: PathBuf,
+    /// Replace an existing output file; without it an existing one is refused before anything
+    /// is computed.
+    #[arg(long)]
+    pub overwrite: bool,
 }
 
 /// Run `leg import`.
 pub fn run(args: &ImportArgs) -> Result<()> {
+    check_new_recording(&args.output, args.overwrite)?;
     let rig = RigConfig::load_or_default(args.rig.as_deref())?;
     let rows = read_csv_file(&args.csv)?;
     let mut info = SessionInfo::new("import");
@@ -44,7 +50,7 @@ pub fn run(args: &ImportArgs) -> Result<()> {
         media_type: "application/toml".into(),
         data: rig_text,
     });
-    let summary = import_rows(&args.output, &rows, &rig, &info)
+    let summary = import_rows(&args.output, &rows, &rig, &info, args.overwrite)
         .with_context(|| format!("writing {}", args.output.display()))?;
     eprintln!(
         "imported {} rows from {} into {} ({} messages, {} bytes)",

@@ -38,6 +38,9 @@ pub struct PerfDaemonArgs {
     /// Directory for the benchmark's recordings (default: a temporary directory).
     #[arg(long)]
     pub output_dir: Option<std::path::PathBuf>,
+    /// Replace existing recordings of the same names (`perf-N.mcap`) in `--output-dir`.
+    #[arg(long)]
+    pub overwrite: bool,
     /// The simulated drive's bus: `sim` (SLCAN on a pseudo-terminal) or `sim-virtual` (the in-process
     /// virtual CAN bus).
     #[arg(long, default_value = "sim")]
@@ -268,6 +271,7 @@ components = [
     };
     let mut opts = devices.template(spec, text)?;
     opts.output = dir.join(format!("perf-{subs}.mcap"));
+    opts.overwrite = a.overwrite;
     let period_ns = u64::from(opts.rig.watchdogs.period_us) * 1000;
     let pinned = devices.pin_cpus()?;
     let cpus = crate::rt::sched::current_cpus();

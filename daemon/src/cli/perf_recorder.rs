@@ -42,6 +42,9 @@ pub struct PerfRecorderArgs {
     /// Duration of the paced recording, s.
     #[arg(long, default_value_t = 10.0)]
     pub seconds: f64,
+    /// Replace an existing `--output` file.
+    #[arg(long)]
+    pub overwrite: bool,
 }
 
 /// Run `leg perf-recorder`.
@@ -53,7 +56,7 @@ pub fn run(args: &PerfRecorderArgs) -> Result<()> {
         if !(hz > 0.0 && args.seconds > 0.0) {
             bail!("--paced-hz and --seconds must be positive");
         }
-        let r = paced(path, hz, args.seconds, args.queue, |n| {
+        let r = paced(path, hz, args.seconds, args.queue, args.overwrite, |n| {
             eprintln!("recorded {n} samples");
         })?;
         println!(
@@ -75,6 +78,8 @@ pub fn run(args: &PerfRecorderArgs) -> Result<()> {
             CompressionArg::Lz4 => ChunkCompression::Lz4,
             CompressionArg::None => ChunkCompression::None,
         },
+        // Without --output: the benchmark's own scratch file (named by this process's id).
+        overwrite: args.overwrite || args.output.is_none(),
         ..WriterOptions::default()
     };
     let r = throughput(&PerfOptions {

@@ -13,11 +13,15 @@ pub struct RecoverArgs {
     /// Output file.
     #[arg(short, long)]
     pub output: PathBuf,
+    /// Replace an existing output file; without it an existing one is refused before the input is
+    /// read.
+    #[arg(long)]
+    pub overwrite: bool,
 }
 
 /// Run `leg recover`.
 pub fn run(args: &RecoverArgs) -> Result<()> {
-    let r = leg_recorder::recover::recover(&args.input, &args.output)?;
+    let r = leg_recorder::recover::recover(&args.input, &args.output, args.overwrite)?;
     eprintln!(
         "recovered {} messages on {} channels, {} metadata records, {} attachments into {}",
         r.messages,

@@ -8,6 +8,7 @@ use std::time::Duration;
 use anyhow::{Context, Result, anyhow, bail};
 use clap::{Args, Parser};
 use leg_estimator::RigConfig;
+use leg_recorder::output::check_new_recording;
 
 use crate::devices::{BoardSetting, DeviceOptions, DriveSetting, SimMode};
 use crate::experiment::ExperimentSpec;
@@ -209,6 +210,7 @@ impl DeviceArgs {
             spec_text,
             devices,
             output: PathBuf::new(),
+            overwrite: false,
             live,
             injections: Vec::new(),
             stall_limit_ms: self.stall_limit_ms,
@@ -236,9 +238,14 @@ impl DeviceArgs {
 pub struct RunArgs {
     /// Experiment file (TOML, see `configs/experiments/`).
     pub experiment: PathBuf,
-    /// Output recording (default: `sessions/NAME-TIMESTAMP.mcap`).
+    /// Output recording (default: `sessions/NAME-TIMESTAMP.mcap`). Through legd: a file name or a
+    /// relative path below legd's `--output-dir` (absolute paths and `..` are refused).
     #[arg(short, long)]
     pub output: Option<PathBuf>,
+    /// Replace an existing output file; without it an existing one (the default timestamped name
+    /// included) is refused before any device is opened.
+    #[arg(long)]
+    pub overwrite: bool,
     /// Identify the leg from the recording afterwards (using the experiment's segments).
     #[arg(long)]
     pub identify: bool,
@@ -379,6 +386,9 @@ fn run_in_process(a: &RunArgs, spec: ExperimentSpec, text: String) -> Result<Ses
     opts.output = a.output.clone().unwrap_or_else(|| {
         PathBuf::from("sessions").join(format!("{}-{}.mcap", opts.spec.name, timestamp()))
     });
+    opts.overwrite = a.overwrite;
+    // Before any device is opened or anything is started (the session checks it again).
+    check_new_recording(&opts.output, opts.overwrite)?;
     if let Some(dir) = opts.output.parent()
         && !dir.as_os_str().is_empty()
     {
@@ -439,10 +449,10 @@ fn run_via_daemon(a: &RunArgs, text: &str) -> Result<SessionSummary> {
     c.send(&Request::Run {
         experiment: text.to_string(),
         file: a.experiment.display().to_string(),
-        output: a
-            .output
-            .as_ref()
-            .map(|o| std::path::absolute(o).unwrap_or_else(|_| o.clone())),
+        // As given: legd places it below its output directory, or refuses it (absolute paths,
+        // `..`, existing files; see docs/daemon.md).
+        output: a.output.clone(),
+        overwrite: a.overwrite,
     })?;
     let mut pb = None;
     loop {

@@ -9,6 +9,7 @@ use leg_estimator::RigConfig;
 use leg_estimator::bench::Bench;
 use leg_estimator::excitation::Multisine;
 use leg_estimator::interchange::{InterchangeRow, write_csv};
+use leg_recorder::output::{check_new_output, check_new_recording, create_new};
 
 /// Arguments of `leg sim`.
 #[derive(Debug, Args)]
@@ -28,6 +29,10 @@ pub struct SimArgs {
     /// Output file; `.csv` writes the interchange CSV.
     #[arg(short, long)]
     pub output: PathBuf,
+    /// Replace an existing output file; without it an existing one is refused before anything
+    /// is computed.
+    #[arg(long)]
+    pub overwrite: bool,
 }
 
 /// Run `leg sim`: MCAP by default, the interchange CSV when the output name ends in `.csv`.
@@ -40,12 +45,17 @@ pub fn run(args: &SimArgs) -> Result<()> {
         .output
         .extension()
         .is_some_and(|e| e.eq_ignore_ascii_case("csv"));
+    // Before anything is simulated.
+    if is_csv {
+        check_new_output(&args.output, args.overwrite)?;
+    } else {
+        check_new_recording(&args.output, args.overwrite)?;
+    }
     if !is_csv {
         return write_mcap(args, &rig);
     }
     let rows = simulate(&rig, args.seconds, args.seed, !args.no_noise)?;
-    let f = std::fs::File::create(&args.output)
-        .with_context(|| format!("creating {}", args.output.display()))?;
+    let f = create_new(&args.output, args.overwrite)?;
     write_csv(BufWriter::new(f), rows.iter())
         .with_context(|| format!("writing {}", args.output.display()))?;
     eprintln!(
@@ -94,7 +104,11 @@ fn write_mcap(args: &SimArgs, rig: &RigConfig) -> Result<()> {
         data: spec_json.clone(),
     });
 
-    let mut w = SessionWriter::create(&args.output, &info, &WriterOptions::default())
+    let opts = WriterOptions {
+        overwrite: args.overwrite,
+        ..WriterOptions::default()
+    };
+    let mut w = SessionWriter::create(&args.output, &info, &opts)
         .with_context(|| format!("creating {}", args.output.display()))?;
     let cal = leg_estimator::sensors::calibration::Calibration::from_config(rig);
     let mut bench = Bench::with_noise(rig, args.seed, noise);

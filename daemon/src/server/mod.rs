@@ -4,9 +4,11 @@
 //! (iceoryx2).
 //!
 //! Protocol: [`protocol`] (one JSON object per line each way). [`client`] is its blocking client;
-//! [`run_daemon`] is `legd`'s serve loop.
+//! [`run_daemon`] is `legd`'s serve loop. Recordings go only below the output directory
+//! ([`output::resolve`]).
 
 pub mod client;
+pub mod output;
 pub mod protocol;
 
 use std::os::unix::fs::PermissionsExt;
@@ -70,7 +72,8 @@ struct Running {
 pub struct Daemon {
     /// Template of every session (rig, devices, live); `spec` and `output` are replaced per run.
     pub template: SessionOptions,
-    /// Where recordings go when the client names no output.
+    /// Where recordings go: a client names a file or a relative path below it
+    /// ([`output::resolve`]).
     pub output_dir: PathBuf,
     running: Mutex<Option<Running>>,
 }
@@ -261,7 +264,18 @@ async fn connection(stream: UnixStream, daemon: Arc<Daemon>) -> std::io::Result<
                 experiment,
                 file,
                 output,
-            }) => run(&experiment, &file, output, &daemon, &mut w).await?,
+                overwrite,
+            }) => {
+                run(
+                    &experiment,
+                    &file,
+                    output.as_deref(),
+                    overwrite,
+                    &daemon,
+                    &mut w,
+                )
+                .await?;
+            }
         }
     }
     Ok(())
@@ -270,7 +284,8 @@ async fn connection(stream: UnixStream, daemon: Arc<Daemon>) -> std::io::Result<
 async fn run(
     text: &str,
     file: &str,
-    output: Option<PathBuf>,
+    output: Option<&Path>,
+    overwrite: bool,
     daemon: &Arc<Daemon>,
     w: &mut (impl AsyncWriteExt + Unpin),
 ) -> std::io::Result<()> {
@@ -278,11 +293,12 @@ async fn run(
         Ok(s) => s,
         Err(e) => return send(w, &Response::error(e.to_string())).await,
     };
-    let output = output.unwrap_or_else(|| {
-        daemon
-            .output_dir
-            .join(format!("{}-{}.mcap", spec.name, timestamp()))
-    });
+    // Inside the output directory, new unless asked: refused here, before any device is opened.
+    let default_name = format!("{}-{}.mcap", spec.name, timestamp());
+    let output = match output::resolve(&daemon.output_dir, output, &default_name, overwrite) {
+        Ok(p) => p,
+        Err(e) => return send(w, &Response::error(e)).await,
+    };
     let ctl = SessionControl::default();
     let busy = {
         let mut g = daemon.lock();
@@ -306,11 +322,7 @@ async fn run(
     opts.spec = spec;
     opts.spec_text = text.to_string();
     opts.output = output.clone();
-    if let Some(dir) = output.parent()
-        && !dir.as_os_str().is_empty()
-    {
-        let _ = std::fs::create_dir_all(dir);
-    }
+    opts.overwrite = overwrite;
     let rt = tokio::runtime::Handle::current();
     let (tx, mut rx) = tokio::sync::oneshot::channel();
     let thread_ctl = ctl.clone();

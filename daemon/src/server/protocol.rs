@@ -1,7 +1,8 @@
 //! The command protocol of `legd`: one JSON object per line each way, as tagged enums that the
 //! server and the client (`leg run`, `leg stop`, `leg status`) both use.
 //!
-//! * [`Request::Run`] `{"cmd":"run","experiment":"<TOML text>","file":"name.toml","output":"…"?}` →
+//! * [`Request::Run`] `{"cmd":"run","experiment":"<TOML text>","file":"name.toml","output":"…"?,
+//!   "overwrite":true?}` (`output` is a name below legd's output directory) →
 //!   [`Response::Accepted`], then [`Response::Progress`] about five times a second, then
 //!   [`Response::Done`] (the [`SessionSummary`]) or [`Response::Error`].
 //! * [`Request::Stop`] `{"cmd":"stop"}` → [`Response::Stopping`] (or an error when idle): the running
@@ -26,9 +27,14 @@ pub enum Request {
         /// The experiment file's name, for error messages and the recording.
         #[serde(default = "unnamed_experiment")]
         file: String,
-        /// Where to record (default: a timestamped file in the daemon's output directory).
+        /// Where to record: a file name or a relative path below the daemon's output directory
+        /// (absolute paths, `..`, symbolic links out of it and existing files are refused; see
+        /// `docs/daemon.md`). Default: a timestamped file in the output directory.
         #[serde(default, skip_serializing_if = "Option::is_none")]
         output: Option<PathBuf>,
+        /// Replace an existing file of that name (`leg run --overwrite`).
+        #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+        overwrite: bool,
     },
     /// Stop the running experiment.
     Stop,
@@ -255,6 +261,7 @@ mod tests {
                 experiment: "x = 1".into(),
                 file: "e.toml".into(),
                 output: Some("a.mcap".into()),
+                overwrite: false,
             })
         );
         assert_eq!(
@@ -263,6 +270,16 @@ mod tests {
                 experiment: String::new(),
                 file: "<experiment>".into(),
                 output: None,
+                overwrite: false,
+            })
+        );
+        assert_eq!(
+            Request::parse(r#"{"cmd":"run","experiment":"","output":"b.mcap","overwrite":true}"#),
+            Ok(Request::Run {
+                experiment: String::new(),
+                file: "<experiment>".into(),
+                output: Some("b.mcap".into()),
+                overwrite: true,
             })
         );
         assert_eq!(Request::parse(r#"{"cmd":"stop"}"#), Ok(Request::Stop));
@@ -280,6 +297,13 @@ mod tests {
                 experiment: "a".into(),
                 file: "f".into(),
                 output: None,
+                overwrite: false,
+            },
+            Request::Run {
+                experiment: "a".into(),
+                file: "f".into(),
+                output: Some("sub/b.mcap".into()),
+                overwrite: true,
             },
         ] {
             let text = serde_json::to_string(&r).expect("serializes");

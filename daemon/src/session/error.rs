@@ -13,6 +13,9 @@ pub enum SessionError {
     /// The experiment breaks the rig's limits on the model: refused before any torque.
     #[error("{0} (nothing was sent to the drive)")]
     Refused(preflight::PreflightError),
+    /// The output exists (or its `.tmp`): refused before any device was opened.
+    #[error("{0} (no device was opened)")]
+    Output(leg_recorder::OutputError),
     /// The devices could not be brought up.
     #[error(transparent)]
     Devices(#[from] devices::DeviceError),

@@ -27,6 +27,9 @@ pub struct SessionOptions {
     pub devices: DeviceOptions,
     /// Output MCAP path.
     pub output: PathBuf,
+    /// Replace an existing file at `output` (`--overwrite`); without it the session is refused in
+    /// its pre-flight, before any device is opened.
+    pub overwrite: bool,
     /// Live state over iceoryx2 (None: off).
     pub live: Option<LiveConfig>,
     /// Faults to inject (tests, demonstrations).

@@ -13,6 +13,7 @@ use leg_drivers::cia402::drive::StartupReport;
 use leg_drivers::sensor_board::link::{RtLatest, SensorBoardLink};
 use leg_estimator::sensors::calibration::Calibration;
 use leg_recorder::convert::event;
+use leg_recorder::output::check_new_recording;
 use leg_recorder::recorder::DEFAULT_QUEUE_CAPACITY;
 use leg_recorder::{Recorder, WriterOptions};
 
@@ -39,8 +40,10 @@ use super::sink::{self, LoggerSettings, OnlineFilter, spawn_logger};
 #[cfg(test)]
 mod tests;
 
-/// Phase 1, pre-flight: the experiment on the model of the rig; refused before anything moves.
+/// Phase 1, pre-flight: the output (an existing file is refused unless `overwrite`, its `.tmp`
+/// always), then the experiment on the model of the rig; refused before anything moves.
 pub(super) fn pre_flight(o: &SessionOptions) -> Result<(), SessionError> {
+    check_new_recording(&o.output, o.overwrite).map_err(SessionError::Output)?;
     let prediction = preflight::check(&o.spec, &o.rig)?;
     tracing::info!(
         "pre-flight: peak torque {:.3} N·m, knee {:.3}…{:.3} rad, knee speed {:.2} rad/s",
@@ -193,7 +196,10 @@ impl<'a> Session<'a> {
             Recorder::start(
                 &o.output,
                 &info,
-                &WriterOptions::default(),
+                &WriterOptions {
+                    overwrite: o.overwrite,
+                    ..WriterOptions::default()
+                },
                 DEFAULT_QUEUE_CAPACITY,
             )
         })?;

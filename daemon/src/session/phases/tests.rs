@@ -32,6 +32,7 @@ components = [{ freq_hz = 1.0, amplitude = 0.2, phase_rad = 0.0 }]
         spec_text: text.to_string(),
         devices: DeviceOptions::all_sim(SimMode::LockStep),
         output: dir.join("early.mcap"),
+        overwrite: false,
         live: None,
         injections: Vec::new(),
         stall_limit_ms: None,
