@@ -142,6 +142,8 @@ fn constrain_makes_every_estimate_consistent_and_keeps_the_original() {
                 "0.6",
                 "--methods",
                 "wls_hall,wls_imu,rls,hekf",
+                // The second report replaces the first on purpose.
+                "--overwrite",
                 "--json",
             ])
             .arg(&json)
