@@ -19,7 +19,7 @@ use serde::{Deserialize, Serialize};
 
 use super::describe::{main_parameter, model_text, value_sigma, verdict_detail};
 use super::report::{ReportInput, render};
-use crate::input::{LoadedInput, SessionInput, coulomb_smoothing, window_s};
+use crate::input::{LoadedInput, SessionInput, coulomb_smoothing, window_s, write_output};
 
 /// Shortest identification or held-out part accepted, as recorded [s].
 pub const MIN_PART_SECONDS: f64 = 3.0;
@@ -173,6 +173,7 @@ pub fn run(args: &DiscrepancyArgs) -> Result<()> {
     let input = &args.input;
     // Checked before any file is read.
     input.split_fraction()?;
+    input.check_outputs(&[])?;
     if args.max_iterations == 0 {
         bail!("--max-iterations must be at least 1");
     }
@@ -253,7 +254,7 @@ pub fn run(args: &DiscrepancyArgs) -> Result<()> {
     if let Some(out) = &input.json {
         // Non-finite floats (e.g. an undefined σ) are written as null.
         let text = doc.to_json().context("serializing the report")?;
-        std::fs::write(out, text).with_context(|| format!("writing {}", out.display()))?;
+        write_output(out, text, input.overwrite)?;
         eprintln!("wrote {}", out.display());
     }
     if let Some(out) = &input.report {
@@ -264,7 +265,7 @@ pub fn run(args: &DiscrepancyArgs) -> Result<()> {
             report: &doc.report,
             traces: traces.as_ref(),
         });
-        std::fs::write(out, html).with_context(|| format!("writing {}", out.display()))?;
+        write_output(out, html, input.overwrite)?;
         eprintln!("wrote {}", out.display());
     }
     Ok(())

@@ -13,6 +13,7 @@ use leg_drivers::cia402::drive::StartupReport;
 use leg_drivers::sensor_board::link::{RtLatest, SensorBoardLink};
 use leg_estimator::sensors::calibration::Calibration;
 use leg_recorder::convert::event;
+use leg_recorder::output::check_new_recording;
 use leg_recorder::recorder::DEFAULT_QUEUE_CAPACITY;
 use leg_recorder::{Recorder, WriterOptions};
 
@@ -39,8 +40,10 @@ use super::sink::{self, LoggerSettings, OnlineFilter, spawn_logger};
 #[cfg(test)]
 mod tests;
 
-/// Phase 1, pre-flight: the experiment on the model of the rig; refused before anything moves.
+/// Phase 1, pre-flight: the output (an existing file is refused unless `overwrite`, its `.tmp`
+/// always), then the experiment on the model of the rig; refused before anything moves.
 pub(super) fn pre_flight(o: &SessionOptions, ctl: &SessionControl) -> Result<(), SessionError> {
+    check_new_recording(&o.output, o.overwrite).map_err(SessionError::Output)?;
     let done = &ctl.counters.preflight_permille;
     let prediction = preflight::check_with_progress(&o.spec, &o.rig, &mut |f| {
         done.store((f * 1000.0) as u64, Ordering::Relaxed);
@@ -197,7 +200,10 @@ impl<'a> Session<'a> {
             Recorder::start(
                 &o.output,
                 &info,
-                &WriterOptions::default(),
+                &WriterOptions {
+                    overwrite: o.overwrite,
+                    ..WriterOptions::default()
+                },
                 DEFAULT_QUEUE_CAPACITY,
             )
         })?;
