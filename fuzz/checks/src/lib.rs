@@ -191,7 +191,9 @@ pub fn interchange_csv(data: &[u8]) {
     for (a, b) in rows.iter().zip(&back) {
         let (a, b) = (a.values(), b.values());
         assert!(
-            a.iter().zip(b.iter()).all(|(x, y)| x.to_bits() == y.to_bits() || (x.is_nan() && y.is_nan())),
+            a.iter()
+                .zip(b.iter())
+                .all(|(x, y)| x.to_bits() == y.to_bits() || (x.is_nan() && y.is_nan())),
             "a row changed through writing it"
         );
     }
@@ -220,7 +222,11 @@ pub fn legd_request(data: &[u8]) {
         Err(message) => assert!(!message.is_empty()),
         Ok(r) => {
             let text = serde_json::to_string(&r).unwrap_or_else(|e| panic!("serializing: {e}"));
-            assert_eq!(Request::parse(&text), Ok(r), "the request changed through writing it");
+            assert_eq!(
+                Request::parse(&text),
+                Ok(r),
+                "the request changed through writing it"
+            );
         }
     }
 }

@@ -17,7 +17,11 @@ fn every_corpus_input_passes_its_check() {
         for input in &inputs {
             let bytes = std::fs::read(input).expect("corpus file");
             let outcome = std::panic::catch_unwind(|| check(&bytes));
-            assert!(outcome.is_ok(), "{name}: {} fails its check", input.display());
+            assert!(
+                outcome.is_ok(),
+                "{name}: {} fails its check",
+                input.display()
+            );
         }
         println!("{name}: {} corpus inputs pass", inputs.len());
     }
