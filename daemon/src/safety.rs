@@ -2,7 +2,8 @@
 //!
 //! [`SafetyLayer::evaluate`] is a pure, allocation-free function of the requested torque and the cycle's
 //! observations. It clamps the torque to the rig's limit, and on any fault — a limit exceeded, a watchdog
-//! expired, an EMCY, a drive fault, a stall of the control thread, a stop request or a non-finite value —
+//! expired, an EMCY, a drive fault, a stall of the control thread, a stop request, a recording that can
+//! no longer be written or a non-finite value —
 //! it latches the fault: from then on every verdict is "fault, torque zero", until a new layer is built
 //! for the next experiment. The caller turns a fault verdict into torque zero *in the same cycle*, a quick
 //! stop of the drive, a fault record and the end of the experiment.
@@ -104,6 +105,9 @@ pub struct Observation {
     pub cycle_lateness_ns: u64,
     /// A stop was requested.
     pub stop: Option<StopReason>,
+    /// The recording failed: its writer could not write (disk full, a file-size limit, an I/O
+    /// error). What the experiment does from then on would not be recorded.
+    pub recording_failed: bool,
 }
 
 /// The cause of a fault. `Copy` and allocation-free, so it can be built inside the cycle.
@@ -141,6 +145,8 @@ pub enum FaultCause {
         /// Lateness [ns].
         lateness_ns: u64,
     },
+    /// The recording could not be written (the writer's error is in the session report).
+    Recording,
     /// A measured or requested quantity is NaN or infinite.
     NonFinite {
         /// Which quantity.
@@ -168,6 +174,7 @@ impl FaultCause {
             Self::SensorStale { .. } => "sensor_stale",
             Self::FeedbackStale { .. } => "feedback_stale",
             Self::Stall { .. } => "stall",
+            Self::Recording => "recording",
             Self::NonFinite { .. } => "non_finite",
             Self::Limit { .. } => "limit",
         }
@@ -184,6 +191,7 @@ impl FaultCause {
             Self::SensorStale { .. } => fault::SENSOR_TIMEOUT,
             Self::FeedbackStale { .. } => fault::DRIVE_FEEDBACK,
             Self::Stall { .. } => fault::CYCLE_STALL,
+            Self::Recording => fault::RECORDING,
             Self::Limit { what, .. } if what.starts_with("knee angle") => fault::KNEE_ANGLE_LIMIT,
             Self::Limit { what, .. } if what.starts_with("knee speed") => fault::KNEE_SPEED_LIMIT,
             Self::NonFinite { .. } | Self::Limit { .. } => fault::OTHER,
@@ -227,6 +235,7 @@ impl fmt::Display for FaultCause {
                     *lateness_ns as f64 * 1e-6
                 )
             }
+            Self::Recording => write!(f, "the recording failed (its file could not be written)"),
             Self::NonFinite { what } => write!(f, "{what} is not a finite number"),
             Self::Limit { what, value, limit } => {
                 write!(f, "{what} {value:.4} beyond limit {limit:.4}")
@@ -353,6 +362,10 @@ impl SafetyLayer {
             return Some(FaultCause::FeedbackStale {
                 age_ns: o.feedback_age_ns,
             });
+        }
+        // An experiment that can no longer be recorded is not worth the risk of running on.
+        if o.recording_failed {
+            return Some(FaultCause::Recording);
         }
         let finite: [(&'static str, f64); 6] = [
             ("requested knee torque", requested_nm),
@@ -568,6 +581,14 @@ mod tests {
                 },
                 0.1,
             ),
+            (
+                "recording",
+                Observation {
+                    recording_failed: true,
+                    ..ok_obs()
+                },
+                0.1,
+            ),
             ("non_finite", ok_obs(), f64::NAN),
             (
                 "non_finite",
@@ -734,6 +755,7 @@ mod tests {
                 fault::DRIVE_FEEDBACK,
             ),
             (FaultCause::Stall { lateness_ns: 0 }, fault::CYCLE_STALL),
+            (FaultCause::Recording, fault::RECORDING),
             (FaultCause::NonFinite { what: "" }, fault::OTHER),
             (lim("knee angle (Hall)"), fault::KNEE_ANGLE_LIMIT),
             (lim("knee speed"), fault::KNEE_SPEED_LIMIT),

@@ -2,7 +2,8 @@
 //! thread while it is inside `run_experiment`'s loop (`rt::region`), during whole sessions on the
 //! simulated bench through the real drivers — live state on, the online UKF or EKF on — and
 //! through the fault paths that can be injected: an EMCY and a closed sensor-board line in
-//! lock-step; a stall and a lost drive heartbeat in real time (each checked to end by its own fault,
+//! lock-step, and a recording whose writes fail; a stall and a lost drive heartbeat in real time
+//! (each checked to end by its own fault,
 //! with the drive stopped and the fault recorded once; daemon_sessions.rs checks the torque). Not
 //! covered: a CAN link that fails under the master (no injection for it).
 
@@ -95,11 +96,21 @@ components = [{{ freq_hz = 1.0, amplitude = 0.2, phase_rad = 0.0 }}]
     opts.injections = inject.iter().map(|s| s.parse().unwrap()).collect();
     let rt = io_runtime(80).unwrap();
     let report = run_session(&opts, rt.handle(), &SessionControl::default()).unwrap();
-    // The recording is complete and readable, with every stream the logger writes.
-    let rec = leg_recorder::reader::Session::load(&opts.output).unwrap();
+    // The recording is complete and readable, with every stream the logger writes — or, when
+    // writing it failed, recoverable up to the failure.
+    let file = match &report.recording_error {
+        None => opts.output.clone(),
+        Some(_) => {
+            let fixed = dir.path().join(format!("{name}-recovered.mcap"));
+            let tmp = leg_recorder::writer::temp_path(&opts.output);
+            leg_recorder::recover::recover(&tmp, &fixed).unwrap();
+            fixed
+        }
+    };
+    let rec = leg_recorder::reader::Session::load(&file).unwrap();
     assert!(!rec.drive.is_empty() && !rec.sensors.is_empty() && !rec.torque.is_empty());
     assert!(!rec.estimates.is_empty());
-    if report.outcome.fault.is_some() {
+    if report.outcome.fault.is_some() && report.recording_error.is_none() {
         assert_eq!(rec.faults.len(), 1, "the fault is recorded once");
     }
     report
@@ -151,6 +162,12 @@ fn the_control_cycle_allocates_nothing_in_a_session_nor_on_its_fault_path() {
             "realtime",
             "heartbeat-stop@1.0",
             &["heartbeat_lost"][..],
+        ),
+        (
+            "recording",
+            "lockstep",
+            "record-error@1.0",
+            &["recording"][..],
         ),
     ] {
         let r = session(name, mode, "ukf", &[inject]);

@@ -549,3 +549,201 @@ fn sigkill_leaves_a_recoverable_recording() {
     );
     assert!(s.torque.len() > 1000);
 }
+
+/// A recording that cannot be written is a fault like any other: the session run as `leg run`
+/// (`extra` options, `pre_exec` for the child) ends through the fault path with code `recording`
+/// — torque zero and quick stop at the drive, the summary printed with the writer's error
+/// (`os_error`), a failed exit — and what was written stays in the `.tmp`, which `leg recover`
+/// restores. `out` is where the recording was to go; `recovered` where to restore it.
+fn assert_recording_fault_path(r: &Run, out: &Path, recovered: &Path, os_error: &str, cycles: u64) {
+    assert!(
+        !r.status.success(),
+        "a write failure must fail the run: {}",
+        r.stderr
+    );
+    assert_eq!(r.report["fault_code"], "recording", "report {}", r.report);
+    let error = r.report["recording_error"]
+        .as_str()
+        .unwrap_or_else(|| panic!("no recording_error: {}", r.report));
+    let tmp = leg_recorder::writer::temp_path(out);
+    assert!(
+        error.contains(&tmp.display().to_string()) && error.contains(os_error),
+        "recording_error {error:?} names neither the file nor {os_error:?}"
+    );
+    // The summary says how the experiment ended and where what was written is.
+    let summary = r.report["summary"].as_str().unwrap();
+    assert!(
+        summary.contains("ended by fault: the recording failed"),
+        "{summary}"
+    );
+    assert!(
+        summary.contains("INCOMPLETE")
+            && summary.contains(&format!("leg recover {}", tmp.display())),
+        "{summary}"
+    );
+    assert!(
+        r.stderr.contains("ended by a fault") && r.stderr.contains("leg recover"),
+        "{}",
+        r.stderr
+    );
+    // Ended early by the fault, not by the end of the experiment.
+    let n = r.report["cycles"].as_u64().unwrap();
+    assert!(n > 500 && n < cycles, "{n} cycles of {cycles}");
+    // Torque zero at the drive when the cycle stopped it (quick stop), and not left enabled.
+    let sim = &r.report["sim_drive"];
+    assert_eq!(sim["quick_stop_seen"], true, "no quick stop: {sim}");
+    assert_ne!(
+        sim["state"], "Operation enabled",
+        "motor left enabled: {sim}"
+    );
+    assert_eq!(
+        sim["torque_at_stop_nm"].as_f64(),
+        Some(0.0),
+        "the set-point was not zero when the drive was stopped: {sim}"
+    );
+    assert_eq!(
+        r.report["drive_state"], "Switch on disabled",
+        "{}",
+        r.report
+    );
+    // Never deleted, never renamed as if complete; restored by `leg recover`.
+    assert!(!out.exists(), "an incomplete recording got the final name");
+    assert!(tmp.exists(), "the temporary file was not kept");
+    let o = leg()
+        .args(["recover", "-o"])
+        .arg(recovered)
+        .arg(&tmp)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let s = Session::load(recovered).expect("the recovered recording is readable");
+    assert!(
+        s.torque.len() > 200 && s.sensors.len() > 200 && s.drive.len() > 200,
+        "{} torque commands, {} samples, {} TPDO sets recovered",
+        s.torque.len(),
+        s.sensors.len(),
+        s.drive.len()
+    );
+}
+
+/// A small tmpfs mounted for one test, unmounted when dropped.
+struct Tmpfs(PathBuf);
+
+impl Tmpfs {
+    /// Mount a tmpfs of `size` (e.g. `1m`) on `dir`. Fails, never skips: the tests run as root
+    /// here and in CI.
+    fn mount(dir: &Path, size: &str) -> Self {
+        std::fs::create_dir_all(dir).unwrap();
+        let o = Command::new("mount")
+            .args(["-t", "tmpfs", "-o", &format!("size={size}"), "tmpfs"])
+            .arg(dir)
+            .output()
+            .expect("running mount");
+        assert!(
+            o.status.success(),
+            "mounting a {size} tmpfs on {} failed (the test needs root): {}",
+            dir.display(),
+            String::from_utf8_lossy(&o.stderr)
+        );
+        Self(dir.to_path_buf())
+    }
+}
+
+impl Drop for Tmpfs {
+    fn drop(&mut self) {
+        let _ = Command::new("umount").arg(&self.0).status();
+    }
+}
+
+#[test]
+fn disk_full_mid_experiment_ends_through_the_fault_path() {
+    let _serial = serial();
+    let dir = tempfile::tempdir().unwrap();
+    // The case: a 1 MiB filesystem, full after about 3 s of an 8 s experiment.
+    let exp = experiment(dir.path(), "full", 8.0, 1.0);
+    let disk = Tmpfs::mount(&dir.path().join("disk"), "1m");
+    let out = disk.0.join("full.mcap");
+    let r = run_sim(&exp, &out, &[]);
+    assert_recording_fault_path(
+        &r,
+        &out,
+        &dir.path().join("full-recovered.mcap"),
+        "No space left on device",
+        8000,
+    );
+}
+
+#[test]
+fn file_size_limit_mid_experiment_ends_through_the_fault_path() {
+    use std::os::unix::process::CommandExt;
+    let _serial = serial();
+    let dir = tempfile::tempdir().unwrap();
+    let exp = experiment(dir.path(), "fsize", 8.0, 1.0);
+    let out = dir.path().join("fsize.mcap");
+    let limit: libc::rlim_t = 512 * 1024;
+    let mut cmd = leg();
+    cmd.args(["run", "--sim", "--quiet", "--json", "--no-live", "-o"])
+        .arg(&out)
+        .arg(&exp);
+    // SAFETY: runs in the forked child before exec; `setrlimit` is async-signal-safe and the
+    // closure touches nothing but its copied limit.
+    unsafe {
+        cmd.pre_exec(move || {
+            let l = libc::rlimit {
+                rlim_cur: limit,
+                rlim_max: limit,
+            };
+            if libc::setrlimit(libc::RLIMIT_FSIZE, &l) == 0 {
+                Ok(())
+            } else {
+                Err(std::io::Error::last_os_error())
+            }
+        });
+    }
+    let o = cmd.output().unwrap();
+    let stdout = String::from_utf8_lossy(&o.stdout).into_owned();
+    let stderr = String::from_utf8_lossy(&o.stderr).into_owned();
+    // Without SIGXFSZ ignored the kernel kills `leg` at the limit: no report at all.
+    use std::os::unix::process::ExitStatusExt;
+    assert_eq!(o.status.signal(), None, "killed by a signal: {stderr}");
+    let report = stdout
+        .lines()
+        .rev()
+        .find_map(|l| serde_json::from_str::<Value>(l).ok())
+        .unwrap_or_else(|| panic!("no JSON report; stdout {stdout}\nstderr {stderr}"));
+    let r = Run {
+        status: o.status,
+        report,
+        stderr,
+    };
+    assert_recording_fault_path(
+        &r,
+        &out,
+        &dir.path().join("fsize-recovered.mcap"),
+        "File too large",
+        8000,
+    );
+    assert!(
+        std::fs::metadata(leg_recorder::writer::temp_path(&out))
+            .unwrap()
+            .len()
+            <= limit
+    );
+}
+
+#[test]
+fn a_write_error_mid_experiment_ends_through_the_fault_path() {
+    let _serial = serial();
+    let dir = tempfile::tempdir().unwrap();
+    let exp = experiment(dir.path(), "eio", 4.0, 1.0);
+    let out = dir.path().join("eio.mcap");
+    // Every write of the recording's file fails with EIO from t = 1 s on.
+    let r = run_sim(&exp, &out, &["--inject", "record-error@1.0"]);
+    assert_recording_fault_path(
+        &r,
+        &out,
+        &dir.path().join("eio-recovered.mcap"),
+        "os error 5",
+        4000,
+    );
+}

@@ -13,13 +13,16 @@ pub enum RecorderError {
         /// Cause.
         source: std::io::Error,
     },
-    /// The MCAP library reported an error.
-    #[error("{path}: MCAP: {source}")]
+    /// The MCAP library reported an error. The message includes what the library wraps (the
+    /// operating system's error of a failed write: "No space left on device", "File too large"),
+    /// which the library's own message leaves out; so the cause is part of the message, not a
+    /// separate source (an error chain would print it twice).
+    #[error("{path}: MCAP: {}", mcap_message(cause))]
     Mcap {
         /// The file.
         path: PathBuf,
         /// Cause.
-        source: mcap::McapError,
+        cause: mcap::McapError,
     },
     /// A message could not be decoded with its channel's schema.
     #[error("{path}: channel `{topic}`, message #{index}: {source}")]
@@ -98,7 +101,19 @@ impl RecorderError {
     pub fn mcap(path: impl Into<PathBuf>, source: mcap::McapError) -> Self {
         Self::Mcap {
             path: path.into(),
-            source,
+            cause: source,
         }
     }
+}
+
+/// The MCAP library's message followed by those of the errors it wraps.
+fn mcap_message(e: &mcap::McapError) -> String {
+    use std::fmt::Write;
+    let mut s = e.to_string();
+    let mut next = std::error::Error::source(e);
+    while let Some(inner) = next {
+        let _ = write!(s, ": {inner}");
+        next = inner.source();
+    }
+    s
 }

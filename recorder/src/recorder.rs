@@ -4,10 +4,16 @@
 //! The writer thread writes a `/recorder/stats` message (cumulative drop count, queue high-water mark)
 //! at every flush, i.e. about every [`WriterOptions::flush_interval`], and the final counts into the
 //! `recorder` metadata record, so overflow is always visible in the file.
+//!
+//! A write that fails (disk full, a file-size limit, an I/O error) ends the writer thread at once;
+//! the file stays at its temporary name with everything written before the error (`leg recover`
+//! restores it). The failure is published in the recorder's [`WriterHealth`] the moment the writer
+//! sees it, so that a producer — the control cycle — can act on it without waiting for
+//! [`Recorder::finish`], which returns the same error.
 
 use std::path::Path;
-use std::sync::Arc;
-use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::{Arc, OnceLock};
 use std::thread::JoinHandle;
 use std::time::Instant;
 
@@ -16,7 +22,7 @@ use crossbeam_channel::{Receiver, RecvTimeoutError, Sender, TrySendError, bounde
 use crate::error::RecorderError;
 use crate::info::SessionInfo;
 use crate::record::Record;
-use crate::writer::{SessionWriter, WriteSummary, WriterOptions};
+use crate::writer::{SessionWriter, WriteErrorSwitch, WriteSummary, WriterOptions};
 
 /// Default queue capacity (records).
 pub const DEFAULT_QUEUE_CAPACITY: usize = 8192;
@@ -27,11 +33,46 @@ struct Counters {
     high_water: AtomicU64,
 }
 
+/// The writer thread's state as the producers see it: whether writing failed, and why. Reading it
+/// is a load of an atomic (no lock, no allocation), so a real-time thread may poll it every cycle.
+#[derive(Debug, Default)]
+pub struct WriterHealth {
+    failed: AtomicBool,
+    error: OnceLock<String>,
+    flushed_messages: AtomicU64,
+}
+
+impl WriterHealth {
+    /// Whether a write failed (the writer thread has stopped writing; the file is incomplete).
+    pub fn failed(&self) -> bool {
+        self.failed.load(Ordering::Acquire)
+    }
+
+    /// The first write error, once [`failed`](Self::failed) is true.
+    pub fn error(&self) -> Option<&str> {
+        self.error.get().map(String::as_str)
+    }
+
+    /// Messages written before the last successful flush: what a recovery of the temporary file
+    /// can get back after a failure.
+    pub fn flushed_messages(&self) -> u64 {
+        self.flushed_messages.load(Ordering::Relaxed)
+    }
+
+    fn set_failed(&self, e: &RecorderError) {
+        // The reason first, so that whoever sees the flag finds it.
+        let _ = self.error.set(e.to_string());
+        self.failed.store(true, Ordering::Release);
+    }
+}
+
 /// A session recorder running its writer on a dedicated thread.
 #[derive(Debug)]
 pub struct Recorder {
     tx: Option<Sender<Record>>,
     counters: Arc<Counters>,
+    health: Arc<WriterHealth>,
+    write_error: WriteErrorSwitch,
     capacity: usize,
     handle: Option<JoinHandle<Result<WriteSummary, RecorderError>>>,
 }
@@ -45,18 +86,29 @@ impl Recorder {
         capacity: usize,
     ) -> Result<Self, RecorderError> {
         let writer = SessionWriter::create(path, info, opts)?;
+        let write_error = writer.write_error_switch();
         let capacity = capacity.max(1);
         let (tx, rx) = bounded(capacity);
         let counters = Arc::new(Counters::default());
+        let health = Arc::new(WriterHealth::default());
         let c = Arc::clone(&counters);
+        let h = Arc::clone(&health);
         let opts = opts.clone();
         let handle = std::thread::Builder::new()
             .name("leg-recorder".into())
-            .spawn(move || writer_loop(writer, rx, c, capacity as u64, opts))
+            .spawn(move || {
+                let result = writer_loop(writer, rx, c, capacity as u64, opts, &h);
+                if let Err(e) = &result {
+                    h.set_failed(e);
+                }
+                result
+            })
             .map_err(|e| RecorderError::io(path, e))?;
         Ok(Self {
             tx: Some(tx),
             counters,
+            health,
+            write_error,
             capacity,
             handle: Some(handle),
         })
@@ -99,6 +151,17 @@ impl Recorder {
         self.counters.dropped.load(Ordering::Relaxed)
     }
 
+    /// The writer's health, shared: poll [`WriterHealth::failed`] to learn of a write failure as
+    /// soon as the writer thread does.
+    pub fn health(&self) -> Arc<WriterHealth> {
+        Arc::clone(&self.health)
+    }
+
+    /// The switch that makes every later write of the file fail (fault injection for tests).
+    pub fn write_error_switch(&self) -> WriteErrorSwitch {
+        self.write_error.clone()
+    }
+
     /// Capacity of the queue.
     pub fn capacity(&self) -> usize {
         self.capacity
@@ -136,6 +199,7 @@ fn writer_loop(
     counters: Arc<Counters>,
     capacity: u64,
     opts: WriterOptions,
+    health: &WriterHealth,
 ) -> Result<WriteSummary, RecorderError> {
     let mut next_flush = Instant::now() + opts.flush_interval;
     let stats = |w: &SessionWriter| {
@@ -173,6 +237,9 @@ fn writer_loop(
             let s = stats(&w);
             w.write(&s)?;
             w.flush()?;
+            health
+                .flushed_messages
+                .store(w.messages_written(), Ordering::Relaxed);
             next_flush = Instant::now() + opts.flush_interval;
         }
     }
@@ -219,5 +286,66 @@ mod tests {
         let s = crate::Session::load(&path).unwrap();
         assert_eq!(s.sensors.len() as u64, accepted);
         assert_eq!(s.recorder_dropped(), Some(dropped));
+    }
+
+    #[test]
+    fn a_write_error_is_published_at_once_and_keeps_what_was_written() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("fail.mcap");
+        let opts = WriterOptions {
+            flush_interval: std::time::Duration::from_millis(50),
+            ..WriterOptions::default()
+        };
+        let rec = Recorder::start(&path, &SessionInfo::new("test"), &opts, 1024).unwrap();
+        let health = rec.health();
+        let sample = |i: u64| {
+            Record::Sensor(pb::SensorSample {
+                seq: i,
+                host_time_ns: i + 1,
+                ..Default::default()
+            })
+        };
+        for i in 0..500 {
+            assert!(rec.try_record(sample(i)));
+        }
+        // Written and flushed before the error.
+        let t0 = Instant::now();
+        while health.flushed_messages() < 500 {
+            assert!(t0.elapsed().as_secs() < 10, "no flush");
+            std::thread::sleep(std::time::Duration::from_millis(5));
+        }
+        assert!(!health.failed() && health.error().is_none());
+        rec.write_error_switch().trip();
+        let _ = rec.try_record(sample(500));
+        // The writer learns of it at its next write or flush and says so without being finished.
+        let t0 = Instant::now();
+        while !health.failed() {
+            assert!(t0.elapsed().as_secs() < 10, "the failure was not published");
+            std::thread::sleep(std::time::Duration::from_millis(5));
+        }
+        let reason = health.error().expect("a reason").to_string();
+        assert!(reason.contains("fail.mcap.tmp"), "{reason}");
+        assert!(reason.contains("os error 5"), "{reason}");
+        // From then on nothing is accepted (and that is counted), and the finish reports the error.
+        assert!(!rec.try_record(sample(501)));
+        assert!(rec.dropped() >= 1);
+        let e = rec
+            .finish()
+            .expect_err("the finish reports the write error");
+        assert_eq!(e.to_string(), reason);
+        assert!(
+            !path.exists(),
+            "an incomplete recording is not given the final name"
+        );
+        let tmp = crate::writer::temp_path(&path);
+        assert!(tmp.exists(), "the temporary file is kept");
+        let fixed = dir.path().join("fixed.mcap");
+        crate::recover::recover(&tmp, &fixed).unwrap();
+        let s = crate::Session::load(&fixed).unwrap();
+        assert!(
+            s.sensors.len() >= 500,
+            "{} samples recovered",
+            s.sensors.len()
+        );
     }
 }

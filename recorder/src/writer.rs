@@ -9,8 +9,10 @@
 use std::borrow::Cow;
 use std::collections::BTreeMap;
 use std::fs::File;
-use std::io::BufWriter;
+use std::io::{BufWriter, Seek, SeekFrom, Write};
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
 use crate::error::RecorderError;
@@ -79,11 +81,65 @@ pub fn temp_path(path: &Path) -> PathBuf {
     PathBuf::from(s)
 }
 
+/// Fault injection (tests, demonstrations): once tripped, every later write of the file it belongs
+/// to fails with `EIO`, as a failing disk's would, below the buffering and the MCAP layer — so the
+/// error takes the path a real one takes. Cloned handles share one switch.
+#[derive(Debug, Clone, Default)]
+pub struct WriteErrorSwitch(Arc<AtomicBool>);
+
+impl WriteErrorSwitch {
+    /// Make every later write fail.
+    pub fn trip(&self) {
+        self.0.store(true, Ordering::Release);
+    }
+
+    /// Whether [`trip`](Self::trip) was called.
+    pub fn is_tripped(&self) -> bool {
+        self.0.load(Ordering::Acquire)
+    }
+}
+
+/// The recording's file, with the [`WriteErrorSwitch`] in front of its writes.
+struct SessionFile {
+    file: File,
+    fail: WriteErrorSwitch,
+}
+
+impl SessionFile {
+    fn injected() -> std::io::Error {
+        // EIO: an error that is not "disk full" (those are ENOSPC and EFBIG, tested for real).
+        std::io::Error::from_raw_os_error(5)
+    }
+}
+
+impl Write for SessionFile {
+    fn write(&mut self, buf: &[u8]) -> std::io::Result<usize> {
+        if self.fail.is_tripped() {
+            return Err(Self::injected());
+        }
+        self.file.write(buf)
+    }
+
+    fn flush(&mut self) -> std::io::Result<()> {
+        if self.fail.is_tripped() {
+            return Err(Self::injected());
+        }
+        self.file.flush()
+    }
+}
+
+impl Seek for SessionFile {
+    fn seek(&mut self, pos: SeekFrom) -> std::io::Result<u64> {
+        self.file.seek(pos)
+    }
+}
+
 /// Synchronous writer of one session.
 pub struct SessionWriter {
     path: PathBuf,
     tmp: PathBuf,
-    mcap: mcap::Writer<BufWriter<File>>,
+    mcap: mcap::Writer<BufWriter<SessionFile>>,
+    fail: WriteErrorSwitch,
     channel_ids: [u16; 8],
     sequence: [u32; 8],
     per_topic: [u64; 8],
@@ -110,6 +166,11 @@ impl SessionWriter {
     ) -> Result<Self, RecorderError> {
         let tmp = temp_path(path);
         let file = File::create(&tmp).map_err(|e| RecorderError::io(&tmp, e))?;
+        let fail = WriteErrorSwitch::default();
+        let file = SessionFile {
+            file,
+            fail: fail.clone(),
+        };
         let mcap_err = |e| RecorderError::mcap(&tmp, e);
         let compression = match opts.compression {
             ChunkCompression::Zstd => Some(mcap::Compression::Zstd),
@@ -153,6 +214,7 @@ impl SessionWriter {
             path: path.to_path_buf(),
             tmp,
             mcap,
+            fail,
             channel_ids,
             sequence: [0; 8],
             per_topic: [0; 8],
@@ -165,6 +227,11 @@ impl SessionWriter {
     /// The final path (the file is at [`temp_path`] until [`SessionWriter::finish`]).
     pub fn path(&self) -> &Path {
         &self.path
+    }
+
+    /// The switch that makes this writer's file fail its writes (fault injection).
+    pub fn write_error_switch(&self) -> WriteErrorSwitch {
+        self.fail.clone()
     }
 
     /// Messages written so far, all channels.
@@ -235,7 +302,8 @@ impl SessionWriter {
             .mcap
             .into_inner()
             .into_inner()
-            .map_err(|e| RecorderError::io(&self.tmp, e.into_error()))?;
+            .map_err(|e| RecorderError::io(&self.tmp, e.into_error()))?
+            .file;
         file.sync_all()
             .map_err(|e| RecorderError::io(&self.tmp, e))?;
         let bytes = file

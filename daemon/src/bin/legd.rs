@@ -34,6 +34,8 @@ struct Args {
 }
 
 fn main() -> ExitCode {
+    // A file-size limit must fail the recording's writes, not kill the process (see there).
+    leg_daemon::rt::sched::ignore_file_size_signal();
     tracing_subscriber::fmt()
         .with_env_filter(
             tracing_subscriber::EnvFilter::try_from_default_env()

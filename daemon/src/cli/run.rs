@@ -249,7 +249,8 @@ pub struct RunArgs {
     #[arg(long)]
     pub quiet: bool,
     /// Inject a fault on the simulated bench: `KIND@SECONDS[:ARG]` with KIND board-close,
-    /// board-garbage, heartbeat-stop, emcy (ARG: hex code), stall (ARG: ms). Repeatable.
+    /// board-garbage, heartbeat-stop, emcy (ARG: hex code), stall (ARG: ms), record-error (every
+    /// later write of the recording fails). Repeatable.
     #[arg(long = "inject", hide = true)]
     pub inject: Vec<String>,
     /// Command socket of the daemon (without `--sim`).
@@ -315,6 +316,20 @@ pub fn run(a: &RunArgs) -> Result<()> {
         );
     } else {
         println!("{}", report.summary);
+    }
+    if let Some(e) = &report.recording_error {
+        let tmp = report.recording_file();
+        let ended = report
+            .fault
+            .as_ref()
+            .map_or("experiment finished".to_string(), |f| {
+                format!("experiment ended by a fault: {f}")
+            });
+        bail!(
+            "{ended}; the recording is incomplete ({e}): what was written is kept in {}, restore it with `{}`",
+            tmp.display(),
+            crate::session::recover_command(&report.output)
+        );
     }
     if let Some(f) = &report.fault {
         bail!("experiment ended by a fault: {f} (recording finalized)");

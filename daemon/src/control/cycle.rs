@@ -52,6 +52,12 @@ pub trait CycleSink {
     fn cycle(&mut self, rec: &CycleRecord);
     /// A fault latched (called once, in the cycle it happened).
     fn fault(&mut self, rec: &CycleRecord, cause: &FaultCause);
+    /// Whether the records can no longer be kept (the recording's writer failed). Asked once per
+    /// cycle, before the safety layer decides, which turns `true` into a fault: it must be as cheap
+    /// as an atomic load. A sink that keeps nothing never fails.
+    fn recording_failed(&self) -> bool {
+        false
+    }
 }
 
 /// Stop request shared with signal handlers and the command interface (0 = none).
@@ -189,6 +195,7 @@ pub fn run_experiment(
             drive_fault_statusword: fb.fault.then_some(fb.statusword),
             cycle_lateness_ns: wake.lateness_ns,
             stop: stop.get(),
+            recording_failed: sink.recording_failed(),
         };
         let state = ControlState {
             q: [sample.map_or(0.0, |s| s.q1_hall_rad), fb.q2_rad],

@@ -220,11 +220,13 @@ pub mod fault {
     pub const DRIVE_FAULT: u32 = 1 << 9;
     /// The drive's feedback (TPDOs) stopped arriving.
     pub const DRIVE_FEEDBACK: u32 = 1 << 10;
+    /// The recording could not be written (disk full, a file-size limit, an I/O error).
+    pub const RECORDING: u32 = 1 << 11;
     /// Any other fault; the event record's text says which.
     pub const OTHER: u32 = 1 << 31;
 
     /// Names of the known bits, for display.
-    pub const NAMES: [(u32, &str); 12] = [
+    pub const NAMES: [(u32, &str); 13] = [
         (TORQUE_LIMIT, "torque_limit"),
         (KNEE_ANGLE_LIMIT, "knee_angle_limit"),
         (KNEE_SPEED_LIMIT, "knee_speed_limit"),
@@ -236,6 +238,7 @@ pub mod fault {
         (STOP_REQUEST, "stop_request"),
         (DRIVE_FAULT, "drive_fault"),
         (DRIVE_FEEDBACK, "drive_feedback"),
+        (RECORDING, "recording"),
         (OTHER, "other"),
     ];
 

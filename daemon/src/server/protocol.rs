@@ -190,8 +190,23 @@ pub struct SessionSummary {
     pub filter_cost_us: Option<HistogramSummary>,
     /// Wall time of the control loop [s].
     pub wall_s: f64,
+    /// Why the recording could not be written (`None`: it was finished). The recording is then
+    /// incomplete, at `output` + `.tmp`, for `leg recover`.
+    #[serde(default)]
+    pub recording_error: Option<String>,
     /// The report as text.
     pub summary: String,
+}
+
+impl SessionSummary {
+    /// The file the recording is in: `output`, or its temporary name when writing it failed.
+    pub fn recording_file(&self) -> PathBuf {
+        if self.recording_error.is_some() {
+            leg_recorder::writer::temp_path(&self.output)
+        } else {
+            self.output.clone()
+        }
+    }
 }
 
 impl From<&SessionReport> for SessionSummary {
@@ -229,6 +244,7 @@ impl From<&SessionReport> for SessionSummary {
             cpus: r.cpus.clone(),
             filter_cost_us: r.filter_cost.as_ref().map(DurationHistogram::summary_us),
             wall_s: r.wall_s,
+            recording_error: r.recording_error.clone(),
             summary: r.summary(),
         }
     }
@@ -341,6 +357,7 @@ mod tests {
             cpus: vec![1],
             filter_cost_us: None,
             wall_s: 1.0,
+            recording_error: Some("a.mcap.tmp: MCAP: I/O error".into()),
             summary: "recording: a.mcap".into(),
         })));
         // The wire format keeps the documented tags.

@@ -33,6 +33,8 @@ pub(super) struct Go {
     pub logger: std::thread::Thread,
     /// The online estimator, if it runs.
     pub filter: Option<OnlineFilter>,
+    /// The recording's writer: its failure is a fault.
+    pub recording: Option<Arc<leg_recorder::recorder::WriterHealth>>,
 }
 
 /// What the control thread hands back when the experiment is over.
@@ -113,9 +115,12 @@ impl ControlThread {
                     fault_tx,
                     logger,
                     filter,
+                    recording,
                 } = go;
                 let with_filter = filter.is_some();
-                let mut sink = RtSink::new(tx, fault_tx, logger, counters).with_filter(filter);
+                let mut sink = RtSink::new(tx, fault_tx, logger, counters)
+                    .with_filter(filter)
+                    .with_recording(recording);
                 let mut safety = SafetyLayer::new(safety_cfg);
                 let mut hook = StallHook {
                     at_cycle: stall.map(|(t, _)| (t * 1e9 / period_ns as f64).round() as u64),

@@ -1,10 +1,13 @@
 //! Fault injection into a session on the simulated bench (for the fault tests and demonstrations):
 //! `KIND@SECONDS[:ARG]`, e.g. `board-close@2`, `board-garbage@2`, `heartbeat-stop@2`,
-//! `emcy@2:0x2310`, `stall@2:50` (a 50 ms stall of the control thread).
+//! `emcy@2:0x2310`, `stall@2:50` (a 50 ms stall of the control thread), `record-error@2` (every
+//! write of the recording's file fails from then on with EIO).
 
 use std::sync::Arc;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::Duration;
+
+use leg_recorder::writer::WriteErrorSwitch;
 
 use crate::devices::{BoardLine, SimBench};
 use crate::rt::clock::now_ns;
@@ -28,6 +31,8 @@ pub enum InjectionKind {
         /// Stall [ms].
         ms: u64,
     },
+    /// Every later write of the recording's file fails (an I/O error, not a full disk).
+    RecordError,
 }
 
 /// One injection at an experiment time.
@@ -45,7 +50,7 @@ impl std::str::FromStr for Injection {
     fn from_str(s: &str) -> Result<Self, Self::Err> {
         let bad = |why: &str| {
             format!(
-                "fault injection {s:?}: {why} (expected KIND@SECONDS[:ARG], KIND one of board-close, board-garbage, heartbeat-stop, emcy, stall)"
+                "fault injection {s:?}: {why} (expected KIND@SECONDS[:ARG], KIND one of board-close, board-garbage, heartbeat-stop, emcy, stall, record-error)"
             )
         };
         let (kind, rest) = s.split_once('@').ok_or_else(|| bad("missing @"))?;
@@ -73,18 +78,21 @@ impl std::str::FromStr for Injection {
                     .parse()
                     .map_err(|_| bad("stall must be whole milliseconds"))?,
             },
+            "record-error" => InjectionKind::RecordError,
             _ => return Err(bad("unknown kind")),
         };
         Ok(Self { at_s, kind })
     }
 }
 
-/// Start the task that performs the device injections (stalls are done by the control thread) once
-/// the experiment, started at `start_ns` (0 until it starts), reaches their time.
+/// Start the task that performs the device and recording injections (stalls are done by the
+/// control thread) once the experiment, started at `start_ns` (0 until it starts), reaches their
+/// time. `record_error` trips the recording's write errors.
 pub fn spawn(
     rt: &tokio::runtime::Handle,
     injections: &[Injection],
     sim: Option<&SimBench>,
+    record_error: Option<WriteErrorSwitch>,
     start_ns: Arc<AtomicU64>,
 ) -> Option<tokio::task::JoinHandle<()>> {
     let list: Vec<Injection> = injections
@@ -136,6 +144,11 @@ pub fn spawn(
                         && let Err(e) = d.inject_fault(code).await
                     {
                         tracing::warn!("EMCY injection failed: {e}");
+                    }
+                }
+                InjectionKind::RecordError => {
+                    if let Some(w) = &record_error {
+                        w.trip();
                     }
                 }
                 InjectionKind::Stall { .. } => {}

@@ -35,7 +35,7 @@ pub mod sink;
 
 pub use error::SessionError;
 pub use options::{EstimatorOptions, SessionControl, SessionOptions};
-pub use report::SessionReport;
+pub use report::{SessionReport, recover_command};
 
 use phases::Session;
 

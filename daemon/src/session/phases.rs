@@ -445,10 +445,12 @@ impl<'a> Session<'a> {
     /// go, and everything stopped in order once it ends (see [`SessionGuard::stop`]).
     pub fn hand_over(&mut self, primed: Primed) -> Stopped {
         let rt = self.guard_rt();
+        let recorder = self.guard.recorder();
         let inject_task = inject::spawn(
             rt,
             &self.o.injections,
             self.guard.sim.as_ref(),
+            recorder.as_ref().map(|r| r.write_error_switch()),
             self.start_ns.clone(),
         );
         self.guard.set_inject(inject_task);
@@ -484,6 +486,7 @@ impl<'a> Session<'a> {
                     fault_tx: primed.fault_tx,
                     logger,
                     filter: self.filter.take(),
+                    recording: recorder.as_ref().map(|r| r.health()),
                 })
             }
             _ => false,
@@ -553,11 +556,26 @@ impl<'a> Session<'a> {
             ),
         ));
         let recorder_dropped = g.recorder_dropped();
+        let health = g.recorder().map(|r| r.health());
         let what = match &outcome.fault {
             None => "completed".to_string(),
             Some(f) => format!("{}: {f}", f.code()),
         };
-        let messages = self.guard.end_recording(&what)?;
+        // A recording that could not be written (during the experiment, which the cycle then ended
+        // through the fault path, or at its finish) is part of the report, not an error that would
+        // hide it: the experiment ran, the drive was stopped, and what was written is kept in the
+        // temporary file for `leg recover`.
+        let (messages, recording_error) = match self.guard.end_recording(&what) {
+            Ok(n) => (n, None),
+            Err(SessionError::Recorder(e)) => {
+                tracing::error!("the recording failed: {e}");
+                (
+                    health.as_ref().map_or(0, |h| h.flushed_messages()),
+                    Some(e.to_string()),
+                )
+            }
+            Err(e) => return Err(e),
+        };
         self.guard.sim = None;
         rt_warnings.extend(self.cpu_latency.warning().map(str::to_string));
         let o = self.o;
@@ -580,6 +598,7 @@ impl<'a> Session<'a> {
             cpus: std::mem::take(&mut self.cpus),
             wall_s,
             filter_cost: end.filter_cost,
+            recording_error,
             outcome,
         })
     }

@@ -1,11 +1,26 @@
 //! How a session went.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use leg_drivers::cia402::State;
 
 use crate::control::cycle::Outcome;
 use crate::devices;
+
+/// The command that restores an incomplete recording meant for `output` from its temporary file,
+/// into a new file beside it (`NAME-recovered.mcap`: never over the temporary file itself).
+pub fn recover_command(output: &Path) -> String {
+    let stem = output
+        .file_stem()
+        .map_or("session".into(), |s| s.to_string_lossy());
+    format!(
+        "leg recover {} -o {}",
+        leg_recorder::writer::temp_path(output).display(),
+        output
+            .with_file_name(format!("{stem}-recovered.mcap"))
+            .display()
+    )
+}
 
 /// How a session went.
 #[derive(Debug, Clone)]
@@ -22,7 +37,8 @@ pub struct SessionReport {
     pub dropped_cycle_records: u64,
     /// Messages dropped by the recorder.
     pub recorder_dropped: u64,
-    /// Messages in the recording.
+    /// Messages in the recording (after a write failure: those written before its last successful
+    /// flush, about what `leg recover` restores).
     pub messages: u64,
     /// Sensor-board samples recorded.
     pub sensor_samples: u64,
@@ -49,15 +65,44 @@ pub struct SessionReport {
     pub wall_s: f64,
     /// Cost of the online filter's steps on the control thread (None: no filter ran).
     pub filter_cost: Option<crate::rt::timing::DurationHistogram>,
+    /// Why the recording could not be written, if it could not: it was then left incomplete at its
+    /// temporary name ([`recording_file`](Self::recording_file)), for `leg recover`.
+    pub recording_error: Option<String>,
 }
 
 impl SessionReport {
+    /// The file the recording is in: its final name, or its temporary one when writing it failed.
+    pub fn recording_file(&self) -> PathBuf {
+        if self.recording_error.is_some() {
+            leg_recorder::writer::temp_path(&self.output)
+        } else {
+            self.output.clone()
+        }
+    }
+
     /// A short multi-line summary.
     pub fn summary(&self) -> String {
         use std::fmt::Write;
         let o = &self.outcome;
         let mut s = String::new();
-        let _ = writeln!(s, "recording: {}", self.output.display());
+        match &self.recording_error {
+            None => {
+                let _ = writeln!(s, "recording: {}", self.output.display());
+            }
+            Some(e) => {
+                let tmp = self.recording_file();
+                let _ = writeln!(
+                    s,
+                    "recording: {} INCOMPLETE: writing it failed: {e}",
+                    tmp.display()
+                );
+                let _ = writeln!(
+                    s,
+                    "  what was written before the failure is kept there: restore it with `{}`",
+                    recover_command(&self.output)
+                );
+            }
+        }
         let end = match &o.fault {
             None => "finished".to_string(),
             Some(f) => format!("ended by fault: {f}"),
@@ -79,8 +124,13 @@ impl SessionReport {
         );
         let _ = writeln!(
             s,
-            "recorded {} messages ({} sensor samples, {} bad sensor frames); dropped: {} cycle records, {} messages",
+            "recorded {} messages{} ({} sensor samples, {} bad sensor frames); dropped: {} cycle records, {} messages",
             self.messages,
+            if self.recording_error.is_some() {
+                " up to the last flush before the failure"
+            } else {
+                ""
+            },
             self.sensor_samples,
             self.sensor_errors,
             self.dropped_cycle_records,

@@ -16,6 +16,7 @@ use crossbeam_channel::{Receiver, Sender, TrySendError};
 use leg_drivers::sensor_board::link::{LinkStats, ReceivedSample, SensorBoardLink};
 use leg_recorder::Recorder;
 use leg_recorder::record::Record;
+use leg_recorder::recorder::WriterHealth;
 use leg_recorder::schema::pb;
 
 use crate::control::cycle::{CycleRecord, CycleSink, Phase};
@@ -74,6 +75,8 @@ pub struct RtSink {
     filter: Option<OnlineFilter>,
     last_imu_seq: Option<u32>,
     filter_cost: DurationHistogram,
+    /// The recording's writer, whose failure the cycle turns into a fault.
+    recording: Option<Arc<WriterHealth>>,
 }
 
 /// The online estimator of q1 run on the control thread, and what it is fed.
@@ -102,7 +105,15 @@ impl RtSink {
             filter: None,
             last_imu_seq: None,
             filter_cost: DurationHistogram::default(),
+            recording: None,
         }
+    }
+
+    /// Report the failure of the recording behind `health` to the cycle
+    /// ([`CycleSink::recording_failed`]).
+    pub fn with_recording(mut self, health: Option<Arc<WriterHealth>>) -> Self {
+        self.recording = health;
+        self
     }
 
     /// Run `filter` every cycle.
@@ -206,6 +217,11 @@ impl CycleSink for RtSink {
             cause: *cause,
             fault_flags: self.fault_flags,
         });
+    }
+
+    fn recording_failed(&self) -> bool {
+        // The writer thread's flag: one atomic load, set the moment a write fails.
+        self.recording.as_ref().is_some_and(|h| h.failed())
     }
 }
 
