@@ -182,6 +182,24 @@ pub fn try_realtime(priority: i32) -> RtSetup {
     }
 }
 
+/// Let a write beyond the file-size limit (`RLIMIT_FSIZE`) fail with `EFBIG` instead of killing
+/// the process: call it at the start of `main`, before any thread is started.
+///
+/// By default the kernel sends `SIGXFSZ`, whose default action terminates the process at once —
+/// with the motor enabled, that would skip the whole fault path: no torque zero from the cycle, no
+/// quick stop, no safe stop by SDO (only the drive's own set-point deadline would remove the
+/// torque), no report. Ignored, the recording's writer gets an ordinary error and the session ends
+/// through the fault path like any other write failure. A bench PC can hit such a limit (a limit
+/// set by a service manager, a shell's `ulimit -f`), so `leg` and `legd` always ignore it.
+/// The disposition is inherited by child processes, which then see `EFBIG` as well.
+pub fn ignore_file_size_signal() {
+    // SAFETY: `signal` with `SIG_IGN` installs no handler (no code runs on delivery) and only
+    // changes this process's disposition of SIGXFSZ; it is called before threads are started.
+    unsafe {
+        libc::signal(libc::SIGXFSZ, libc::SIG_IGN);
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -255,23 +273,5 @@ mod tests {
         })
         .join()
         .expect("test thread");
-    }
-}
-
-/// Let a write beyond the file-size limit (`RLIMIT_FSIZE`) fail with `EFBIG` instead of killing
-/// the process: call it at the start of `main`, before any thread is started.
-///
-/// By default the kernel sends `SIGXFSZ`, whose default action terminates the process at once —
-/// with the motor enabled, that would skip the whole fault path: no torque zero from the cycle, no
-/// quick stop, no safe stop by SDO (only the drive's own set-point deadline would remove the
-/// torque), no report. Ignored, the recording's writer gets an ordinary error and the session ends
-/// through the fault path like any other write failure. A bench PC can hit such a limit (a limit
-/// set by a service manager, a shell's `ulimit -f`), so `leg` and `legd` always ignore it.
-/// The disposition is inherited by child processes, which then see `EFBIG` as well.
-pub fn ignore_file_size_signal() {
-    // SAFETY: `signal` with `SIG_IGN` installs no handler (no code runs on delivery) and only
-    // changes this process's disposition of SIGXFSZ; it is called before threads are started.
-    unsafe {
-        libc::signal(libc::SIGXFSZ, libc::SIG_IGN);
     }
 }
