@@ -550,12 +550,29 @@ fn sigkill_leaves_a_recoverable_recording() {
     assert!(s.torque.len() > 1000);
 }
 
+/// What a session whose recording failed leaves on disk.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Kept {
+    /// The file could take the closing records once cut back to its last flush (disk full, a
+    /// file-size limit): it is under its final name, with the fault and the stop event.
+    Salvaged,
+    /// Nothing more could be written (the device still fails): the `.tmp`, whole records only,
+    /// for `leg recover`.
+    Temporary,
+}
+
 /// A recording that cannot be written is a fault like any other: the session run as `leg run`
-/// (`extra` options, `pre_exec` for the child) ends through the fault path with code `recording`
-/// — torque zero and quick stop at the drive, the summary printed with the writer's error
-/// (`os_error`), a failed exit — and what was written stays in the `.tmp`, which `leg recover`
-/// restores. `out` is where the recording was to go; `recovered` where to restore it.
-fn assert_recording_fault_path(r: &Run, out: &Path, recovered: &Path, os_error: &str, cycles: u64) {
+/// ends through the fault path with code `recording` — torque zero and quick stop at the drive,
+/// the summary printed with the writer's error (`os_error`), a failed exit — and what was written
+/// is `kept`: salvaged under `out`, or in the `.tmp`, which `leg recover` restores to `recovered`.
+fn assert_recording_fault_path(
+    r: &Run,
+    out: &Path,
+    recovered: &Path,
+    os_error: &str,
+    cycles: u64,
+    kept: Kept,
+) {
     assert!(
         !r.status.success(),
         "a write failure must fail the run: {}",
@@ -576,16 +593,7 @@ fn assert_recording_fault_path(r: &Run, out: &Path, recovered: &Path, os_error: 
         summary.contains("ended by fault: the recording failed"),
         "{summary}"
     );
-    assert!(
-        summary.contains("INCOMPLETE")
-            && summary.contains(&format!("leg recover {}", tmp.display())),
-        "{summary}"
-    );
-    assert!(
-        r.stderr.contains("ended by a fault") && r.stderr.contains("leg recover"),
-        "{}",
-        r.stderr
-    );
+    assert!(r.stderr.contains("ended by a fault"), "{}", r.stderr);
     // Ended early by the fault, not by the end of the experiment.
     let n = r.report["cycles"].as_u64().unwrap();
     assert!(n > 500 && n < cycles, "{n} cycles of {cycles}");
@@ -606,20 +614,70 @@ fn assert_recording_fault_path(r: &Run, out: &Path, recovered: &Path, os_error: 
         "{}",
         r.report
     );
-    // Never deleted, never renamed as if complete; restored by `leg recover`.
-    assert!(!out.exists(), "an incomplete recording got the final name");
-    assert!(tmp.exists(), "the temporary file was not kept");
-    let o = leg()
-        .args(["recover", "-o"])
-        .arg(recovered)
-        .arg(&tmp)
-        .output()
-        .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let s = Session::load(recovered).expect("the recovered recording is readable");
+    assert_eq!(
+        r.report["recording_salvaged"],
+        kept == Kept::Salvaged,
+        "{}",
+        r.report
+    );
+    let s = match kept {
+        Kept::Salvaged => {
+            assert!(summary.contains("CUT SHORT"), "{summary}");
+            assert!(r.stderr.contains("cut short"), "{}", r.stderr);
+            assert!(
+                !tmp.exists(),
+                "the salvaged recording kept its temporary name"
+            );
+            let s = Session::load(out).expect("the salvaged recording is readable as it is");
+            // The fault and the stop reached the file after the failure.
+            assert!(
+                s.faults.iter().any(|f| f.message.contains("recording")),
+                "no recording fault in {:?}",
+                s.faults
+            );
+            assert_eq!(s.events.last().map(|e| e.kind.as_str()), Some("stop"));
+            let meta = &s.metadata["recorder"];
+            assert_eq!(meta["clean_finish"], "false");
+            assert!(meta["write_failure"].contains(os_error), "{meta:?}");
+            assert_eq!(
+                r.report["messages"].as_u64(),
+                Some(
+                    (s.drive.len()
+                        + s.sensors.len()
+                        + s.torque.len()
+                        + s.timing.len()
+                        + s.events.len()
+                        + s.faults.len()
+                        + s.estimates.len()
+                        + s.stats.len()) as u64
+                ),
+                "the report counts what the file holds"
+            );
+            s
+        }
+        Kept::Temporary => {
+            assert!(
+                summary.contains("INCOMPLETE")
+                    && summary.contains(&format!("leg recover {}", tmp.display())),
+                "{summary}"
+            );
+            assert!(r.stderr.contains("leg recover"), "{}", r.stderr);
+            // Never deleted, never renamed as if complete; restored by `leg recover`.
+            assert!(!out.exists(), "an incomplete recording got the final name");
+            assert!(tmp.exists(), "the temporary file was not kept");
+            let o = leg()
+                .args(["recover", "-o"])
+                .arg(recovered)
+                .arg(&tmp)
+                .output()
+                .unwrap();
+            assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+            Session::load(recovered).expect("the recovered recording is readable")
+        }
+    };
     assert!(
         s.torque.len() > 200 && s.sensors.len() > 200 && s.drive.len() > 200,
-        "{} torque commands, {} samples, {} TPDO sets recovered",
+        "{} torque commands, {} samples, {} TPDO sets kept",
         s.torque.len(),
         s.sensors.len(),
         s.drive.len()
@@ -670,6 +728,22 @@ fn disk_full_mid_experiment_ends_through_the_fault_path() {
         &dir.path().join("full-recovered.mcap"),
         "No space left on device",
         8000,
+        Kept::Salvaged,
+    );
+    // Stock readers read the salvaged file (it has no summary section) to its stop event.
+    let v: Value = serde_json::from_str(
+        leg_tests::run_python("salvaged_decode.py", &[out.to_str().unwrap()]).trim(),
+    )
+    .unwrap();
+    assert_eq!(v["last_event"], "stop", "{v}");
+    assert_eq!(v["recorder"]["clean_finish"], "false", "{v}");
+    let s = Session::load(&out).unwrap();
+    assert_eq!(v["counts"]["/sensors/board"], s.sensors.len(), "{v}");
+    assert!(
+        v["faults"].as_array().is_some_and(|f| f
+            .iter()
+            .any(|m| m.as_str().is_some_and(|m| m.starts_with("recording")))),
+        "{v}"
     );
 }
 
@@ -722,13 +796,9 @@ fn file_size_limit_mid_experiment_ends_through_the_fault_path() {
         &dir.path().join("fsize-recovered.mcap"),
         "File too large",
         8000,
+        Kept::Salvaged,
     );
-    assert!(
-        std::fs::metadata(leg_recorder::writer::temp_path(&out))
-            .unwrap()
-            .len()
-            <= limit
-    );
+    assert!(std::fs::metadata(&out).unwrap().len() <= limit);
 }
 
 #[test]
@@ -745,5 +815,6 @@ fn a_write_error_mid_experiment_ends_through_the_fault_path() {
         &dir.path().join("eio-recovered.mcap"),
         "os error 5",
         4000,
+        Kept::Temporary,
     );
 }

@@ -5,11 +5,14 @@
 //! at every flush, i.e. about every [`WriterOptions::flush_interval`], and the final counts into the
 //! `recorder` metadata record, so overflow is always visible in the file.
 //!
-//! A write that fails (disk full, a file-size limit, an I/O error) ends the writer thread at once;
-//! the file stays at its temporary name with everything written before the error (`leg recover`
-//! restores it). The failure is published in the recorder's [`WriterHealth`] the moment the writer
-//! sees it, so that a producer — the control cycle — can act on it without waiting for
-//! [`Recorder::finish`], which returns the same error.
+//! A write that fails (disk full, a file-size limit, an I/O error) ends the writing at once. The
+//! failure is published in the recorder's [`WriterHealth`] the moment the writer sees it, so that a
+//! producer — the control cycle — can act on it without waiting for [`Recorder::finish`], which
+//! returns the same error. From then on the writer thread keeps only the events and faults it is
+//! sent (at most [`MAX_TAIL`]: the fault, the stop) and, at the finish, salvages the file with them
+//! ([`SessionWriter::salvage`]): cut back to its last flush, those records appended, closed and
+//! given its final name; [`WriterHealth::salvage`] then says so. When even that cannot be written
+//! the file stays at its temporary name, whole records only, for `leg recover`.
 
 use std::path::Path;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
@@ -22,10 +25,14 @@ use crossbeam_channel::{Receiver, RecvTimeoutError, Sender, TrySendError, bounde
 use crate::error::RecorderError;
 use crate::info::SessionInfo;
 use crate::record::Record;
-use crate::writer::{SessionWriter, WriteErrorSwitch, WriteSummary, WriterOptions};
+use crate::schema::Topic;
+use crate::writer::{Salvage, SessionWriter, WriteErrorSwitch, WriteSummary, WriterOptions};
 
 /// Default queue capacity (records).
 pub const DEFAULT_QUEUE_CAPACITY: usize = 8192;
+
+/// Events and faults kept after a write failure for the salvaged file; later ones are discarded.
+pub const MAX_TAIL: usize = 1024;
 
 #[derive(Debug, Default)]
 struct Counters {
@@ -40,6 +47,7 @@ pub struct WriterHealth {
     failed: AtomicBool,
     error: OnceLock<String>,
     flushed_messages: AtomicU64,
+    salvage: OnceLock<Result<Salvage, String>>,
 }
 
 impl WriterHealth {
@@ -57,6 +65,12 @@ impl WriterHealth {
     /// can get back after a failure.
     pub fn flushed_messages(&self) -> u64 {
         self.flushed_messages.load(Ordering::Relaxed)
+    }
+
+    /// After a failure and [`Recorder::finish`]: what the salvage saved (the recording under its
+    /// final name), or why it could not be written (the file is then at its temporary name).
+    pub fn salvage(&self) -> Option<&Result<Salvage, String>> {
+        self.salvage.get()
     }
 
     fn set_failed(&self, e: &RecorderError) {
@@ -96,13 +110,7 @@ impl Recorder {
         let opts = opts.clone();
         let handle = std::thread::Builder::new()
             .name("leg-recorder".into())
-            .spawn(move || {
-                let result = writer_loop(writer, rx, c, capacity as u64, opts, &h);
-                if let Err(e) = &result {
-                    h.set_failed(e);
-                }
-                result
-            })
+            .spawn(move || writer_loop(writer, rx, c, capacity as u64, opts, &h))
             .map_err(|e| RecorderError::io(path, e))?;
         Ok(Self {
             tx: Some(tx),
@@ -201,7 +209,6 @@ fn writer_loop(
     opts: WriterOptions,
     health: &WriterHealth,
 ) -> Result<WriteSummary, RecorderError> {
-    let mut next_flush = Instant::now() + opts.flush_interval;
     let stats = |w: &SessionWriter| {
         w.stats_record(
             counters.dropped.load(Ordering::Relaxed),
@@ -209,6 +216,44 @@ fn writer_loop(
             capacity,
         )
     };
+    let written = write_until_closed(&mut w, &rx, &opts, health, &stats).and_then(|()| {
+        let s = stats(&w);
+        w.write(&s)
+    });
+    match written {
+        Ok(()) => {
+            let result = w.finish(counters.dropped.load(Ordering::Relaxed));
+            if let Err(e) = &result {
+                health.set_failed(e);
+            }
+            result
+        }
+        Err(e) => {
+            health.set_failed(&e);
+            let (tail, discarded) = keep_events_until_closed(&rx);
+            let salvage = w
+                .salvage(
+                    &tail,
+                    discarded,
+                    counters.dropped.load(Ordering::Relaxed),
+                    &e.to_string(),
+                )
+                .map_err(|e| e.to_string());
+            let _ = health.salvage.set(salvage);
+            Err(e)
+        }
+    }
+}
+
+/// Write what arrives, flushing on time, until the queue is closed or a write fails.
+fn write_until_closed(
+    w: &mut SessionWriter,
+    rx: &Receiver<Record>,
+    opts: &WriterOptions,
+    health: &WriterHealth,
+    stats: &dyn Fn(&SessionWriter) -> Record,
+) -> Result<(), RecorderError> {
+    let mut next_flush = Instant::now() + opts.flush_interval;
     loop {
         let timeout = next_flush.saturating_duration_since(Instant::now());
         match rx.recv_timeout(timeout) {
@@ -225,7 +270,7 @@ fn writer_loop(
                 }
             }
             Err(RecvTimeoutError::Timeout) => {}
-            Err(RecvTimeoutError::Disconnected) => break,
+            Err(RecvTimeoutError::Disconnected) => return Ok(()),
         }
         if !opts.batch_interval.is_zero() {
             std::thread::sleep(
@@ -234,7 +279,7 @@ fn writer_loop(
             );
         }
         if Instant::now() >= next_flush {
-            let s = stats(&w);
+            let s = stats(w);
             w.write(&s)?;
             w.flush()?;
             health
@@ -243,9 +288,21 @@ fn writer_loop(
             next_flush = Instant::now() + opts.flush_interval;
         }
     }
-    let s = stats(&w);
-    w.write(&s)?;
-    w.finish(counters.dropped.load(Ordering::Relaxed))
+}
+
+/// After a failure: the events and faults that arrive until the queue is closed (at most
+/// [`MAX_TAIL`]), and how many other records were discarded.
+fn keep_events_until_closed(rx: &Receiver<Record>) -> (Vec<Record>, u64) {
+    let mut kept = Vec::new();
+    let mut discarded = 0u64;
+    while let Ok(r) = rx.recv() {
+        if matches!(r.topic(), Topic::ExperimentEvents | Topic::Faults) && kept.len() < MAX_TAIL {
+            kept.push(r);
+        } else {
+            discarded += 1;
+        }
+    }
+    (kept, discarded)
 }
 
 #[cfg(test)]
@@ -326,19 +383,32 @@ mod tests {
         let reason = health.error().expect("a reason").to_string();
         assert!(reason.contains("fail.mcap.tmp"), "{reason}");
         assert!(reason.contains("os error 5"), "{reason}");
-        // From then on nothing is accepted (and that is counted), and the finish reports the error.
-        assert!(!rec.try_record(sample(501)));
-        assert!(rec.dropped() >= 1);
+        // From then on records are still taken (the fault and the stop must reach the writer) but
+        // only events and faults are kept; the finish reports the error.
+        assert!(rec.try_record(sample(501)));
+        assert!(rec.try_record(stop_event(502)));
         let e = rec
             .finish()
             .expect_err("the finish reports the write error");
         assert_eq!(e.to_string(), reason);
+        // The device still fails: the salvage cannot write either, and says so.
+        match health.salvage() {
+            Some(Err(why)) => assert!(why.contains("os error 5"), "{why}"),
+            other => panic!("salvage: {other:?}"),
+        }
         assert!(
             !path.exists(),
             "an incomplete recording is not given the final name"
         );
         let tmp = crate::writer::temp_path(&path);
         assert!(tmp.exists(), "the temporary file is kept");
+        // Cut back to whole records: nothing half-written at its end.
+        let bytes = std::fs::read(&tmp).unwrap();
+        assert_eq!(
+            crate::scan::intact_prefix(&bytes),
+            bytes.len() as u64,
+            "the kept file ends with a whole record"
+        );
         let fixed = dir.path().join("fixed.mcap");
         crate::recover::recover(&tmp, &fixed, false).unwrap();
         let s = crate::Session::load(&fixed).unwrap();
@@ -347,5 +417,84 @@ mod tests {
             "{} samples recovered",
             s.sensors.len()
         );
+    }
+
+    fn stop_event(i: u64) -> Record {
+        Record::Event(pb::ExperimentEvent {
+            host_time_ns: i + 1,
+            device_time_s: f64::NAN,
+            kind: "stop".into(),
+            detail: format!("fault #{i}"),
+        })
+    }
+
+    #[test]
+    fn after_a_transient_write_error_the_recording_ends_with_the_events_that_followed() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("salvaged.mcap");
+        let opts = WriterOptions {
+            flush_interval: std::time::Duration::from_millis(50),
+            ..WriterOptions::default()
+        };
+        let rec = Recorder::start(&path, &SessionInfo::new("test"), &opts, 1024).unwrap();
+        let health = rec.health();
+        for i in 0..300u64 {
+            assert!(rec.try_record(Record::Sensor(pb::SensorSample {
+                seq: i,
+                host_time_ns: i + 1,
+                ..Default::default()
+            })));
+        }
+        let t0 = Instant::now();
+        while health.flushed_messages() < 300 {
+            assert!(t0.elapsed().as_secs() < 10, "no flush");
+            std::thread::sleep(std::time::Duration::from_millis(5));
+        }
+        let switch = rec.write_error_switch();
+        switch.trip();
+        let _ = rec.try_record(Record::Sensor(pb::SensorSample {
+            seq: 300,
+            host_time_ns: 301,
+            ..Default::default()
+        }));
+        let t0 = Instant::now();
+        while !health.failed() {
+            assert!(t0.elapsed().as_secs() < 10, "the failure was not published");
+            std::thread::sleep(std::time::Duration::from_millis(5));
+        }
+        // The disk has room again; what comes now: one more sample (discarded) and the stop.
+        switch.clear();
+        assert!(rec.try_record(Record::Sensor(pb::SensorSample {
+            seq: 301,
+            host_time_ns: 302,
+            ..Default::default()
+        })));
+        assert!(rec.try_record(stop_event(400)));
+        let e = rec.finish().expect_err("the failure is still reported");
+        assert!(e.to_string().contains("os error 5"), "{e}");
+        let salvage = match health.salvage() {
+            Some(Ok(s)) => s.clone(),
+            other => panic!("salvage: {other:?}"),
+        };
+        assert_eq!(salvage.path, path);
+        assert_eq!(salvage.appended, 1);
+        assert!(salvage.lost >= 1, "{salvage:?}");
+        assert!(!crate::writer::temp_path(&path).exists());
+        // A whole, readable file with every flushed sample and the stop event at its end.
+        let bytes = std::fs::read(&path).unwrap();
+        let scan = crate::scan::Scan::of(&bytes);
+        assert_eq!(scan.damage, None);
+        assert_eq!(scan.intact_bytes, bytes.len() as u64);
+        let s = crate::Session::load(&path).unwrap();
+        assert!(s.sensors.len() >= 300, "{} samples", s.sensors.len());
+        assert_eq!(s.events.last().map(|e| e.kind.as_str()), Some("stop"));
+        assert_eq!(
+            s.sensors.len() as u64 + s.events.len() as u64 + s.stats.len() as u64,
+            salvage.messages
+        );
+        let meta = &s.metadata["recorder"];
+        assert_eq!(meta["clean_finish"], "false");
+        assert!(meta["write_failure"].contains("os error 5"));
+        assert_eq!(meta["messages_lost_in_failure"], salvage.lost.to_string());
     }
 }

@@ -1,10 +1,15 @@
 //! A linear scan of an MCAP file that collects schemas, channels, messages, metadata and attachments
 //! and stops at the first damage (truncation, a half-written chunk), reporting where.
 
+mod fields;
+mod records;
+
 use std::collections::BTreeMap;
 
-use mcap::read::{ChunkFlattener, Options};
 use mcap::records::Record as McapRecord;
+
+pub use records::RECORD_LIMIT;
+use records::Records;
 
 /// A schema record.
 #[derive(Debug, Clone, PartialEq)]
@@ -97,7 +102,7 @@ pub fn intact_prefix(bytes: &[u8]) -> u64 {
             .and_then(|e| usize::try_from(e).ok())
             .filter(|&e| e <= bytes.len());
         let Some(end) = end else { break };
-        if !readable(op, &bytes[at + 9..end]) {
+        if !readable(&bytes[at..end]) {
             break;
         }
         at = end;
@@ -109,17 +114,10 @@ pub fn intact_prefix(bytes: &[u8]) -> u64 {
     at as u64
 }
 
-/// Whether one top-level record parses (and, for a chunk, every record inside it).
-fn readable(op: u8, body: &[u8]) -> bool {
-    match mcap::read::parse_record(op, body) {
-        Ok(McapRecord::Chunk { header, data }) => match mcap::read::ChunkReader::new(header, &data)
-        {
-            Ok(mut records) => records.all(|r| r.is_ok()),
-            Err(_) => false,
-        },
-        Ok(_) => true,
-        Err(_) => false,
-    }
+/// Whether one top-level record (opcode, length, body) parses, its lengths within its bytes and
+/// within [`RECORD_LIMIT`] (and, for a chunk, every record inside it).
+fn readable(record: &[u8]) -> bool {
+    Records::of_record(record).all(|r| r.is_ok())
 }
 
 impl Scan {
@@ -130,14 +128,7 @@ impl Scan {
             file_bytes: bytes.len() as u64,
             ..Scan::default()
         };
-        let reader = match ChunkFlattener::new_with_options(bytes, Options::IgnoreEndMagic.into()) {
-            Ok(r) => r,
-            Err(e) => {
-                scan.damage = Some(e.to_string());
-                return scan;
-            }
-        };
-        for rec in reader {
+        for rec in Records::of_file(bytes) {
             match rec {
                 Ok(McapRecord::Schema { header, data }) => {
                     scan.schemas.insert(
@@ -177,7 +168,7 @@ impl Scan {
                 }
                 Ok(_) => {}
                 Err(e) => {
-                    scan.damage = Some(e.to_string());
+                    scan.damage = Some(e);
                     break;
                 }
             }

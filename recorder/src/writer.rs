@@ -7,7 +7,12 @@
 //! [`crate::output`]). Messages go into compressed chunks; [`SessionWriter::flush_if_due`] closes
 //! the open chunk and hands it to the OS at least every [`WriterOptions::flush_interval`], so a crashed
 //! writer loses at most that much data (see `leg recover`). Metadata and attachments are written at the
-//! start, so they survive a crash too.
+//! start, so they survive a crash too. A writer whose write failed can still end its file with the
+//! records that came after the failure ([`SessionWriter::salvage`], module `salvage`).
+
+mod salvage;
+
+pub use salvage::Salvage;
 
 use std::borrow::Cow;
 use std::collections::BTreeMap;
@@ -15,7 +20,7 @@ use std::fs::File;
 use std::io::{BufWriter, Seek, SeekFrom, Write};
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::time::{Duration, Instant};
 
 use crate::error::RecorderError;
@@ -96,16 +101,38 @@ impl WriteErrorSwitch {
         self.0.store(true, Ordering::Release);
     }
 
-    /// Whether [`trip`](Self::trip) was called.
+    /// Whether [`trip`](Self::trip) was called and not [`clear`](Self::clear)ed.
     pub fn is_tripped(&self) -> bool {
         self.0.load(Ordering::Acquire)
     }
+
+    /// Let writes succeed again: the error was transient (space was freed, a cable reseated).
+    pub fn clear(&self) {
+        self.0.store(false, Ordering::Release);
+    }
 }
 
-/// The recording's file, with the [`WriteErrorSwitch`] in front of its writes.
+/// The recording's file, with the [`WriteErrorSwitch`] in front of its writes, and the extent of
+/// what was written to it.
 struct SessionFile {
     file: File,
     fail: WriteErrorSwitch,
+    /// Where the next write goes.
+    pos: u64,
+    /// The end of the bytes written so far (shared with the [`SessionWriter`], which notes it at
+    /// each successful flush: a point where the file ends with a whole record).
+    end: Arc<AtomicU64>,
+}
+
+impl SessionFile {
+    fn new(file: File, fail: WriteErrorSwitch, at: u64) -> Self {
+        Self {
+            file,
+            fail,
+            pos: at,
+            end: Arc::new(AtomicU64::new(at)),
+        }
+    }
 }
 
 impl SessionFile {
@@ -120,7 +147,10 @@ impl Write for SessionFile {
         if self.fail.is_tripped() {
             return Err(Self::injected());
         }
-        self.file.write(buf)
+        let n = self.file.write(buf)?;
+        self.pos += n as u64;
+        self.end.fetch_max(self.pos, Ordering::Relaxed);
+        Ok(n)
     }
 
     fn flush(&mut self) -> std::io::Result<()> {
@@ -133,7 +163,8 @@ impl Write for SessionFile {
 
 impl Seek for SessionFile {
     fn seek(&mut self, pos: SeekFrom) -> std::io::Result<u64> {
-        self.file.seek(pos)
+        self.pos = self.file.seek(pos)?;
+        Ok(self.pos)
     }
 }
 
@@ -147,6 +178,10 @@ pub struct SessionWriter {
     channel_ids: [u16; 8],
     sequence: [u32; 8],
     per_topic: [u64; 8],
+    /// The file's written extent, shared with its [`SessionFile`].
+    written_end: Arc<AtomicU64>,
+    /// Where the file ended, and the messages per topic it held, at the last successful flush.
+    flushed: (u64, [u64; 8]),
     buf: Vec<u8>,
     flush_interval: Duration,
     last_flush: Instant,
@@ -174,10 +209,8 @@ impl SessionWriter {
         let tmp = temp_path(path);
         let file = create_exclusive(path, &tmp)?;
         let fail = WriteErrorSwitch::default();
-        let file = SessionFile {
-            file,
-            fail: fail.clone(),
-        };
+        let file = SessionFile::new(file, fail.clone(), 0);
+        let written_end = Arc::clone(&file.end);
         let mcap_err = |e| RecorderError::mcap(&tmp, e);
         let compression = match opts.compression {
             ChunkCompression::Zstd => Some(mcap::Compression::Zstd),
@@ -226,6 +259,8 @@ impl SessionWriter {
             channel_ids,
             sequence: [0; 8],
             per_topic: [0; 8],
+            flushed: (written_end.load(Ordering::Relaxed), [0; 8]),
+            written_end,
             buf: Vec::with_capacity(512),
             flush_interval: opts.flush_interval,
             last_flush: Instant::now(),
@@ -280,6 +315,7 @@ impl SessionWriter {
         self.mcap
             .flush()
             .map_err(|e| RecorderError::mcap(&self.tmp, e))?;
+        self.flushed = (self.written_end.load(Ordering::Relaxed), self.per_topic);
         self.last_flush = Instant::now();
         Ok(())
     }

@@ -332,6 +332,12 @@ pub fn run(a: &RunArgs) -> Result<()> {
             .map_or("experiment finished".to_string(), |f| {
                 format!("experiment ended by a fault: {f}")
             });
+        if report.recording_salvaged {
+            bail!(
+                "{ended}; the recording was cut short ({e}): {} holds what was flushed before the failure and the fault and stop events",
+                report.output.display()
+            );
+        }
         bail!(
             "{ended}; the recording is incomplete ({e}): what was written is kept in {}, restore it with `{}`",
             tmp.display(),

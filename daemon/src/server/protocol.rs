@@ -196,18 +196,23 @@ pub struct SessionSummary {
     pub filter_cost_us: Option<HistogramSummary>,
     /// Wall time of the control loop [s].
     pub wall_s: f64,
-    /// Why the recording could not be written (`None`: it was finished). The recording is then
-    /// incomplete, at `output` + `.tmp`, for `leg recover`.
+    /// Why the recording could not be written (`None`: it was finished).
     #[serde(default)]
     pub recording_error: Option<String>,
+    /// After a write failure: true when the recording was salvaged (cut back to its last flush,
+    /// the fault and stop events appended) under `output`; false when it is incomplete at
+    /// `output` + `.tmp`, for `leg recover`.
+    #[serde(default)]
+    pub recording_salvaged: bool,
     /// The report as text.
     pub summary: String,
 }
 
 impl SessionSummary {
-    /// The file the recording is in: `output`, or its temporary name when writing it failed.
+    /// The file the recording is in: `output`, or its temporary name when writing it failed and
+    /// it was not salvaged.
     pub fn recording_file(&self) -> PathBuf {
-        if self.recording_error.is_some() {
+        if self.recording_error.is_some() && !self.recording_salvaged {
             leg_recorder::writer::temp_path(&self.output)
         } else {
             self.output.clone()
@@ -251,6 +256,7 @@ impl From<&SessionReport> for SessionSummary {
             filter_cost_us: r.filter_cost.as_ref().map(DurationHistogram::summary_us),
             wall_s: r.wall_s,
             recording_error: r.recording_error.clone(),
+            recording_salvaged: r.recording_salvaged(),
             summary: r.summary(),
         }
     }
@@ -382,6 +388,7 @@ mod tests {
             filter_cost_us: None,
             wall_s: 1.0,
             recording_error: Some("a.mcap.tmp: MCAP: I/O error".into()),
+            recording_salvaged: false,
             summary: "recording: a.mcap".into(),
         })));
         // The wire format keeps the documented tags.

@@ -569,19 +569,28 @@ impl<'a> Session<'a> {
         };
         // A recording that could not be written (during the experiment, which the cycle then ended
         // through the fault path, or at its finish) is part of the report, not an error that would
-        // hide it: the experiment ran, the drive was stopped, and what was written is kept in the
-        // temporary file for `leg recover`.
+        // hide it: the experiment ran, the drive was stopped, and what was written is kept —
+        // salvaged under its final name with the fault and stop events, or in the temporary file
+        // for `leg recover`.
         let (messages, recording_error) = match self.guard.end_recording(&what) {
             Ok(n) => (n, None),
             Err(SessionError::Recorder(e)) => {
                 tracing::error!("the recording failed: {e}");
+                let salvaged = health
+                    .as_ref()
+                    .and_then(|h| h.salvage())
+                    .and_then(|s| s.as_ref().ok())
+                    .map(|s| s.messages);
                 (
-                    health.as_ref().map_or(0, |h| h.flushed_messages()),
+                    salvaged
+                        .or(health.as_ref().map(|h| h.flushed_messages()))
+                        .unwrap_or(0),
                     Some(e.to_string()),
                 )
             }
             Err(e) => return Err(e),
         };
+        let recording_salvage = health.as_ref().and_then(|h| h.salvage()).cloned();
         self.guard.sim = None;
         rt_warnings.extend(self.cpu_latency.warning().map(str::to_string));
         let o = self.o;
@@ -605,6 +614,7 @@ impl<'a> Session<'a> {
             wall_s,
             filter_cost: end.filter_cost,
             recording_error,
+            recording_salvage,
             outcome,
         })
     }

@@ -37,8 +37,8 @@ pub struct SessionReport {
     pub dropped_cycle_records: u64,
     /// Messages dropped by the recorder.
     pub recorder_dropped: u64,
-    /// Messages in the recording (after a write failure: those written before its last successful
-    /// flush, about what `leg recover` restores).
+    /// Messages in the recording (after a write failure: those of the salvaged file, or those
+    /// written before its last successful flush, about what `leg recover` restores).
     pub messages: u64,
     /// Sensor-board samples recorded.
     pub sensor_samples: u64,
@@ -65,15 +65,24 @@ pub struct SessionReport {
     pub wall_s: f64,
     /// Cost of the online filter's steps on the control thread (None: no filter ran).
     pub filter_cost: Option<crate::rt::timing::DurationHistogram>,
-    /// Why the recording could not be written, if it could not: it was then left incomplete at its
-    /// temporary name ([`recording_file`](Self::recording_file)), for `leg recover`.
+    /// Why the recording could not be written, if it could not.
     pub recording_error: Option<String>,
+    /// After a write failure, what became of the file: salvaged (cut back to its last flush, the
+    /// fault and stop events appended, closed under its final name), or why even that could not
+    /// be written (it is then at its temporary name, for `leg recover`).
+    pub recording_salvage: Option<Result<leg_recorder::writer::Salvage, String>>,
 }
 
 impl SessionReport {
-    /// The file the recording is in: its final name, or its temporary one when writing it failed.
+    /// Whether writing the recording failed and it was salvaged under its final name.
+    pub fn recording_salvaged(&self) -> bool {
+        matches!(self.recording_salvage, Some(Ok(_)))
+    }
+
+    /// The file the recording is in: its final name, or its temporary one when writing it failed
+    /// and it could not be salvaged.
     pub fn recording_file(&self) -> PathBuf {
-        if self.recording_error.is_some() {
+        if self.recording_error.is_some() && !self.recording_salvaged() {
             leg_recorder::writer::temp_path(&self.output)
         } else {
             self.output.clone()
@@ -85,17 +94,35 @@ impl SessionReport {
         use std::fmt::Write;
         let o = &self.outcome;
         let mut s = String::new();
-        match &self.recording_error {
-            None => {
+        match (&self.recording_error, &self.recording_salvage) {
+            (None, _) => {
                 let _ = writeln!(s, "recording: {}", self.output.display());
             }
-            Some(e) => {
+            (Some(e), Some(Ok(salvage))) => {
+                let _ = writeln!(
+                    s,
+                    "recording: {} CUT SHORT: writing it failed: {e}",
+                    self.output.display()
+                );
+                let _ = writeln!(
+                    s,
+                    "  it holds what was flushed before the failure and the {} events and faults that followed; {} messages were lost",
+                    salvage.appended, salvage.lost
+                );
+            }
+            (Some(e), salvage) => {
                 let tmp = self.recording_file();
                 let _ = writeln!(
                     s,
                     "recording: {} INCOMPLETE: writing it failed: {e}",
                     tmp.display()
                 );
+                if let Some(Err(why)) = salvage {
+                    let _ = writeln!(
+                        s,
+                        "  the fault and stop events could not be added to it either: {why}"
+                    );
+                }
                 let _ = writeln!(
                     s,
                     "  what was written before the failure is kept there: restore it with `{}`",
@@ -126,10 +153,10 @@ impl SessionReport {
             s,
             "recorded {} messages{} ({} sensor samples, {} bad sensor frames); dropped: {} cycle records, {} messages",
             self.messages,
-            if self.recording_error.is_some() {
-                " up to the last flush before the failure"
-            } else {
-                ""
+            match (&self.recording_error, self.recording_salvaged()) {
+                (None, _) => "",
+                (Some(_), true) => " (cut short by the failure)",
+                (Some(_), false) => " up to the last flush before the failure",
             },
             self.sensor_samples,
             self.sensor_errors,
