@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Installs what the test suite needs, idempotently: Debian packages (socat) and a Python venv with the
+# Installs what the test suite needs, idempotently: Debian packages (socat, systemd) and a Python venv with the
 # pinned peers of tests/python/requirements.txt. Fast when everything is already present.
 # Prints the venv's python path as its last line.
 set -euo pipefail
@@ -9,11 +9,15 @@ venv="${LEG_VENV:-$HOME/.cache/leg/venv}"
 stamp="$venv/.requirements.sha256"
 want="$(sha256sum "$req" | cut -d' ' -f1)"
 
-if ! command -v socat >/dev/null 2>&1; then
-  echo "setup: installing Debian package socat" >&2
+# Debian packages: socat (pseudo-terminal peers), systemd (systemd-analyze verifies the service unit).
+missing=()
+command -v socat >/dev/null 2>&1 || missing+=(socat)
+command -v systemd-analyze >/dev/null 2>&1 || missing+=(systemd)
+if [ ${#missing[@]} -gt 0 ]; then
+  echo "setup: installing Debian packages ${missing[*]}" >&2
   export DEBIAN_FRONTEND=noninteractive
   apt-get update -qq >&2 || true
-  apt-get install -y -qq socat >&2
+  apt-get install -y -qq --no-install-recommends "${missing[@]}" >&2
 fi
 
 if [ ! -x "$venv/bin/python" ] || [ "$(cat "$stamp" 2>/dev/null)" != "$want" ]; then

@@ -8,6 +8,7 @@ pub mod control;
 pub mod devices;
 pub mod experiment;
 pub mod live;
+pub mod logging;
 pub mod rt;
 pub mod safety;
 pub mod server;

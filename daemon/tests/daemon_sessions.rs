@@ -818,3 +818,55 @@ fn a_write_error_mid_experiment_ends_through_the_fault_path() {
         Kept::Temporary,
     );
 }
+
+/// A daemon session's MCAP log times are Unix times (what viewers put on their timeline): each is
+/// the message's monotonic host time plus one offset taken at the session's start, recorded in the
+/// `session` metadata, so that they never jump within the session.
+#[test]
+fn daemon_recordings_carry_unix_log_times_that_never_jump() {
+    let _serial = serial();
+    let dir = tempfile::tempdir().unwrap();
+    let exp = experiment(dir.path(), "clock", 1.0, 1.0);
+    let out = dir.path().join("clock.mcap");
+    let before = leg_recorder::writer::unix_now_ns();
+    let r = run_sim(&exp, &out, &[]);
+    let after = leg_recorder::writer::unix_now_ns();
+    assert!(r.status.success(), "{}", r.stderr);
+    let s = Session::load(&out).unwrap();
+    assert_eq!(s.metadata["session"]["log_time"], "unix");
+    let offset: i64 = s.metadata["session"]["log_time_offset_ns"].parse().unwrap();
+    let scan = leg_recorder::scan::Scan::of(&std::fs::read(&out).unwrap());
+    let id = *scan
+        .channels
+        .iter()
+        .find(|(_, c)| c.topic == "/sensors/board")
+        .unwrap()
+        .0;
+    let log_times: Vec<u64> = scan
+        .messages
+        .iter()
+        .filter(|m| m.channel_id == id)
+        .map(|m| m.log_time)
+        .collect();
+    assert_eq!(log_times.len(), s.sensors.len());
+    assert!(s.sensors.len() > 500);
+    for (log, m) in log_times.iter().zip(&s.sensors) {
+        assert_eq!(
+            *log as i128 - m.host_time_ns as i128,
+            offset as i128,
+            "sample {}: the log time is not host time + the session's offset",
+            m.seq
+        );
+    }
+    // Unix times of this run, while the host times in the messages stay monotonic.
+    assert!(
+        log_times[0] >= before && *log_times.last().unwrap() <= after,
+        "log times {}…{} outside the run {before}…{after}",
+        log_times[0],
+        log_times.last().unwrap()
+    );
+    assert!(
+        s.sensors[0].host_time_ns < before / 2,
+        "host times are not monotonic ones"
+    );
+}

@@ -39,7 +39,7 @@ pub enum Topic {
     ExperimentEvents,
     /// Faults, [`pb::Fault`].
     Faults,
-    /// Live state estimate (reserved), [`pb::LiveEstimate`].
+    /// The online estimate of each control cycle (daemon sessions with a filter), [`pb::LiveEstimate`].
     LiveEstimate,
     /// Recorder statistics (queue overflow), [`pb::RecorderStats`].
     RecorderStats,

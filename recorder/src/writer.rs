@@ -10,9 +10,10 @@
 //! start, so they survive a crash too. A writer whose write failed can still end its file with the
 //! records that came after the failure ([`SessionWriter::salvage`], module `salvage`).
 
-mod salvage;
+mod tail;
 
-pub use salvage::Salvage;
+pub use tail::Salvage;
+use tail::Tail;
 
 use std::borrow::Cow;
 use std::collections::BTreeMap;
@@ -56,6 +57,11 @@ pub struct WriterOptions {
     /// Replace an existing file of the final name (`--overwrite`); without it an existing file is
     /// refused at the start and never replaced at the end.
     pub overwrite: bool,
+    /// Added to each record's host time to give its MCAP log time [ns]. 0 (the default) keeps the
+    /// host time; a daemon session gives CLOCK_REALTIME − CLOCK_MONOTONIC taken once at its
+    /// start, so that its log times are Unix times that never jump while the messages keep their
+    /// monotonic host times.
+    pub log_time_offset_ns: i64,
 }
 
 impl Default for WriterOptions {
@@ -68,6 +74,7 @@ impl Default for WriterOptions {
             flush_interval: Duration::from_millis(500),
             batch_interval: Duration::from_millis(20),
             overwrite: false,
+            log_time_offset_ns: 0,
         }
     }
 }
@@ -178,6 +185,8 @@ pub struct SessionWriter {
     channel_ids: [u16; 8],
     sequence: [u32; 8],
     per_topic: [u64; 8],
+    /// [`WriterOptions::log_time_offset_ns`].
+    log_time_offset_ns: i64,
     /// The file's written extent, shared with its [`SessionFile`].
     written_end: Arc<AtomicU64>,
     /// Where the file ended, and the messages per topic it held, at the last successful flush.
@@ -260,6 +269,7 @@ impl SessionWriter {
             sequence: [0; 8],
             per_topic: [0; 8],
             flushed: (written_end.load(Ordering::Relaxed), [0; 8]),
+            log_time_offset_ns: opts.log_time_offset_ns,
             written_end,
             buf: Vec::with_capacity(512),
             flush_interval: opts.flush_interval,
@@ -290,7 +300,7 @@ impl SessionWriter {
         let header = mcap::records::MessageHeader {
             channel_id: self.channel_ids[t],
             sequence: self.sequence[t],
-            log_time: record.host_time_ns(),
+            log_time: self.log_time(record),
             publish_time: record.device_time_ns(),
         };
         self.mcap
@@ -299,6 +309,13 @@ impl SessionWriter {
         self.sequence[t] = self.sequence[t].wrapping_add(1);
         self.per_topic[t] += 1;
         Ok(())
+    }
+
+    /// The MCAP log time of `record`: its host time plus [`WriterOptions::log_time_offset_ns`].
+    fn log_time(&self, record: &Record) -> u64 {
+        record
+            .host_time_ns()
+            .saturating_add_signed(self.log_time_offset_ns)
     }
 
     /// Close the open chunk and hand it to the OS if the flush interval has elapsed; true if it did.
@@ -367,14 +384,109 @@ impl SessionWriter {
         })
     }
 
-    /// A statistics message for the given counters (host time = now).
+    /// A statistics message for the given counters (host time = now, on the clock whose log time
+    /// is the Unix time: `unix_now_ns() − log_time_offset_ns`).
     pub fn stats_record(&self, dropped: u64, high_water: u64, capacity: u64) -> Record {
         Record::Stats(pb::RecorderStats {
-            host_time_ns: unix_now_ns(),
+            host_time_ns: unix_now_ns()
+                .saturating_add_signed(self.log_time_offset_ns.saturating_neg()),
             messages_written: self.messages_written(),
             messages_dropped: dropped,
             queue_high_water: high_water,
             queue_capacity: capacity,
+        })
+    }
+}
+
+impl SessionWriter {
+    /// End a recording whose writing failed with `failure`: cut the temporary file back to its
+    /// last successful flush, append `tail` (the records that came after the failure, in order),
+    /// a `recorder` metadata record with `clean_finish = false`, the failure and the messages lost
+    /// (`discarded` of them after the failure, besides those after the last flush), and the closing
+    /// records; sync it and give it its final name (never replacing a file, as
+    /// [`finish`](Self::finish)).
+    ///
+    /// The appended bytes go through the same [`WriteErrorSwitch`] as
+    /// every other write. When they cannot be written (the disk is still full, the device still
+    /// fails) the file is cut back to the last flush again and stays at its temporary name, whole
+    /// records only, for `leg recover`; the error is returned.
+    pub fn salvage(
+        self,
+        tail: &[Record],
+        discarded: u64,
+        dropped: u64,
+        failure: &str,
+    ) -> Result<Salvage, RecorderError> {
+        let written_before = self.messages_written();
+        let SessionWriter {
+            path,
+            tmp,
+            overwrite,
+            mcap,
+            channel_ids,
+            log_time_offset_ns,
+            mut sequence,
+            flushed: (flushed_end, flushed_per_topic),
+            ..
+        } = self;
+        // The file without the `mcap` writer: neither its finish (which its drop would attempt)
+        // nor the bytes still in its buffer reach the file.
+        let (mut file, _unwritten) = mcap.into_inner().into_parts();
+        let io = |e| RecorderError::io(&tmp, e);
+        file.file.set_len(flushed_end).map_err(io)?;
+        let mut buf = Vec::new();
+        let mut appended = Tail::default();
+        let mut per_topic = flushed_per_topic;
+        for record in tail {
+            let t = record.topic().index();
+            buf.clear();
+            record.encode_into(&mut buf);
+            let header = mcap::records::MessageHeader {
+                channel_id: channel_ids[t],
+                sequence: sequence[t],
+                log_time: record
+                    .host_time_ns()
+                    .saturating_add_signed(log_time_offset_ns),
+                publish_time: record.device_time_ns(),
+            };
+            appended.message(&header, &buf);
+            sequence[t] = sequence[t].wrapping_add(1);
+            per_topic[t] += 1;
+        }
+        let flushed: u64 = flushed_per_topic.iter().sum();
+        let messages: u64 = per_topic.iter().sum();
+        let lost = written_before.saturating_sub(flushed) + discarded;
+        let mut meta = BTreeMap::new();
+        meta.insert("messages_written".into(), messages.to_string());
+        meta.insert("messages_dropped".into(), dropped.to_string());
+        meta.insert("clean_finish".into(), "false".into());
+        meta.insert("write_failure".into(), failure.to_string());
+        meta.insert("messages_lost_in_failure".into(), lost.to_string());
+        for t in Topic::ALL {
+            meta.insert(
+                format!("count:{}", t.name()),
+                per_topic[t.index()].to_string(),
+            );
+        }
+        let bytes = appended.close(META_RECORDER, &meta);
+
+        let written = file
+            .seek(SeekFrom::Start(flushed_end))
+            .and_then(|_| file.write_all(&bytes))
+            .and_then(|()| file.flush())
+            .and_then(|()| file.file.sync_all());
+        if let Err(e) = written {
+            // Back to whole records only: what `leg recover` then restores.
+            let _ = file.file.set_len(flushed_end);
+            return Err(io(e));
+        }
+        drop(file);
+        persist(&tmp, &path, overwrite)?;
+        Ok(Salvage {
+            path,
+            messages,
+            appended: tail.len() as u64,
+            lost,
         })
     }
 }

@@ -12,6 +12,8 @@ use leg_daemon::cli;
 struct Cli {
     #[command(subcommand)]
     command: Command,
+    #[command(flatten)]
+    verbosity: leg_daemon::logging::Verbosity,
 }
 
 #[derive(Debug, Subcommand)]
@@ -64,11 +66,14 @@ enum Command {
 fn main() -> ExitCode {
     // A file-size limit must fail the recording's writes, not kill the process (see there).
     leg_daemon::rt::sched::ignore_file_size_signal();
-    tracing_subscriber::fmt()
-        .with_env_filter(tracing_subscriber::EnvFilter::from_default_env())
-        .with_writer(std::io::stderr)
-        .init();
-    let cli = Cli::parse();
+    let mut cli = Cli::parse();
+    leg_daemon::logging::init(
+        tracing_subscriber::filter::LevelFilter::WARN,
+        &cli.verbosity,
+    );
+    if let Command::Run(a) = &mut cli.command {
+        a.quiet = cli.verbosity.quiet > 0;
+    }
     match dispatch(&cli) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {

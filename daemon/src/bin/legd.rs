@@ -32,19 +32,15 @@ struct Args {
     /// Devices and session options.
     #[command(flatten)]
     devices: DeviceArgs,
+    #[command(flatten)]
+    verbosity: leg_daemon::logging::Verbosity,
 }
 
 fn main() -> ExitCode {
     // A file-size limit must fail the recording's writes, not kill the process (see there).
     leg_daemon::rt::sched::ignore_file_size_signal();
-    tracing_subscriber::fmt()
-        .with_env_filter(
-            tracing_subscriber::EnvFilter::try_from_default_env()
-                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")),
-        )
-        .with_writer(std::io::stderr)
-        .init();
     let a = Args::parse();
+    leg_daemon::logging::init(tracing_subscriber::filter::LevelFilter::INFO, &a.verbosity);
     let limits = ClientLimits {
         max_request_bytes: a.max_request_kib.saturating_mul(1024),
         idle_timeout: match Duration::try_from_secs_f64(a.client_idle_s) {

@@ -252,8 +252,8 @@ pub struct RunArgs {
     /// Print the final report as JSON instead of the summary.
     #[arg(long)]
     pub json: bool,
-    /// No progress bar.
-    #[arg(long)]
+    /// No progress bar: set from the global `-q` (see [`crate::logging::Verbosity`]).
+    #[arg(skip)]
     pub quiet: bool,
     /// Inject a fault on the simulated bench: `KIND@SECONDS[:ARG]` with KIND board-close,
     /// board-garbage, heartbeat-stop, emcy (ARG: hex code), stall (ARG: ms), record-error (every
@@ -577,6 +577,15 @@ pub fn daemon(
                     l.prefix
                 ))
         );
+        // Under systemd (`Type=notify`, packaging/legd@.service): ready once the socket listens
+        // (a no-op without NOTIFY_SOCKET).
+        let status = format!("listening on {}", path.display());
+        if let Err(e) = sd_notify::notify(&[
+            sd_notify::NotifyState::Ready,
+            sd_notify::NotifyState::Status(&status),
+        ]) {
+            tracing::warn!("telling systemd that legd is ready: {e}");
+        }
         crate::server::run_daemon(listener, &path, daemon).await?;
         Ok(())
     })

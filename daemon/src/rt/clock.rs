@@ -14,6 +14,19 @@ pub fn now_ns() -> u64 {
     (ts.tv_sec as u64) * 1_000_000_000 + ts.tv_nsec as u64
 }
 
+/// CLOCK_REALTIME − CLOCK_MONOTONIC [ns], now: added to a monotonic time it gives the Unix time
+/// that time had when this was taken. The real-time clock is read between two monotonic readings
+/// and paired with their midpoint.
+pub fn unix_minus_monotonic_ns() -> i64 {
+    let before = now_ns();
+    let unix = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_nanos());
+    let after = now_ns();
+    let mono = u128::from(before) + u128::from(after.saturating_sub(before)) / 2;
+    i64::try_from(unix as i128 - mono as i128).unwrap_or(0)
+}
+
 /// Sleep until CLOCK_MONOTONIC reaches `deadline_ns` (returns at once if it has passed). Interrupted sleeps
 /// are resumed, so the call returns only at or after the deadline.
 pub fn sleep_until_ns(deadline_ns: u64) {

@@ -219,6 +219,10 @@ pub async fn run_daemon(
         _ = int.recv() => StopReason::Interrupt,
     };
     eprintln!("legd: {reason:?}: stopping");
+    // Under systemd (`Type=notify`): the service is stopping (a no-op without NOTIFY_SOCKET).
+    if let Err(e) = sd_notify::notify(&[sd_notify::NotifyState::Stopping]) {
+        tracing::warn!("telling systemd that legd stops: {e}");
+    }
     if daemon.stop(reason) {
         // The session ends through the fault path and finalizes its recording.
         while daemon.busy() {

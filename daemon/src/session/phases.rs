@@ -103,6 +103,8 @@ pub(super) struct Session<'a> {
     filter: Option<OnlineFilter>,
     cpus: Vec<usize>,
     cpu_latency: SessionLatency,
+    /// Conditions the user must know of (also logged as warnings), for the report's summary.
+    warnings: Vec<String>,
 }
 
 impl<'a> Session<'a> {
@@ -135,10 +137,11 @@ impl<'a> Session<'a> {
             u64::from(w.sensor_timeout_ms) * 1_000_000,
             u64::from(timing.stall_ms) * 1_000_000,
         );
+        let mut warnings = Vec::new();
         if o.devices.any_sim() && !o.devices.all_simulated() {
-            tracing::warn!(
-                "one device is simulated and one real: the optical-vs-Hall encoder cross-check is off"
-            );
+            let w = "one device is simulated and one real: the optical-vs-Hall encoder cross-check is off";
+            tracing::warn!("{w}");
+            warnings.push(w.to_string());
             safety.encoder_disagreement_rad = f64::INFINITY;
         }
         let (fb_in, fb_out) = crate::devices::rt_links::feedback_channel();
@@ -188,6 +191,7 @@ impl<'a> Session<'a> {
             filter: None,
             cpus,
             cpu_latency,
+            warnings,
         })
     }
 
@@ -195,13 +199,20 @@ impl<'a> Session<'a> {
     /// in it, beginning with the session's set-up.
     pub fn start_recording(&mut self) -> Result<(), SessionError> {
         let o = self.o;
-        let info = session_info(o);
+        let mut info = session_info(o);
+        // Log times are Unix times (what viewers show), taken once so that they never jump within
+        // the session; the messages keep their monotonic host times.
+        let log_time_offset_ns = crate::rt::clock::unix_minus_monotonic_ns();
+        info.session.insert("log_time".into(), "unix".into());
+        info.session
+            .insert("log_time_offset_ns".into(), log_time_offset_ns.to_string());
         let recorder = crate::rt::sched::with_normal_policy(|| {
             Recorder::start(
                 &o.output,
                 &info,
                 &WriterOptions {
                     overwrite: o.overwrite,
+                    log_time_offset_ns,
                     ..WriterOptions::default()
                 },
                 DEFAULT_QUEUE_CAPACITY,
@@ -307,13 +318,14 @@ impl<'a> Session<'a> {
     }
 
     /// The online estimator asked for (recorded with its parameters), `None` when off or unusable.
-    fn online_filter(&self) -> Option<OnlineFilter> {
+    fn online_filter(&mut self) -> Option<OnlineFilter> {
         use leg_estimator::online::{FilterParams, FilterSettings};
         let e = self.o.estimator.as_ref()?;
         let rig = &self.o.rig;
         let (params, warning) = FilterParams::load_or_nominal(e.params.as_deref(), rig, None);
         if let Some(w) = &warning {
             tracing::warn!("online estimator: {w}");
+            self.warnings.push(format!("online estimator: {w}"));
         }
         let settings = FilterSettings::new(e.kind, e.sensors, rig);
         self.guard.record(event(
@@ -336,6 +348,7 @@ impl<'a> Session<'a> {
             Ok(f) => Some(f),
             Err(err) => {
                 tracing::warn!("online estimator off: {err}");
+                self.warnings.push(format!("online estimator off: {err}"));
                 None
             }
         }
@@ -522,7 +535,8 @@ impl<'a> Session<'a> {
         };
         let drive_state = safe_stop.and_then(|s| s.state);
         let outcome = end.outcome;
-        let mut rt_warnings = end.rt_warnings;
+        let mut rt_warnings = std::mem::take(&mut self.warnings);
+        rt_warnings.extend(end.rt_warnings);
         let g = &self.guard;
         let sensor_samples = log.sensor_samples;
         let board_stats = log.board_stats.clone().unwrap_or_default();

@@ -163,6 +163,9 @@ impl SessionReport {
             self.dropped_cycle_records,
             self.recorder_dropped
         );
+        for w in &self.rt_warnings {
+            let _ = writeln!(s, "warning: {w}");
+        }
         let _ = write!(
             s,
             "drive after stop: {}",

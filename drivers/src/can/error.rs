@@ -35,6 +35,14 @@ pub enum CanError {
     /// A frame that cannot be represented on this transport.
     #[error("frame not representable: {0}")]
     Frame(#[from] FrameError),
+    /// The CAN controller reported a condition that ends the link (bus-off, error-passive).
+    #[error("{link}: CAN controller {condition}")]
+    Bus {
+        /// The link.
+        link: String,
+        /// What the controller reported.
+        condition: String,
+    },
 }
 
 impl CanError {

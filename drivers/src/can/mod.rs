@@ -4,6 +4,7 @@
 //! or `virtual:NAME`, and opened with [`open`]. Every transport implements [`CanTransport`], whose
 //! `send` and `recv` take `&self` so one task can receive while others send.
 
+pub mod bus_error;
 mod error;
 pub mod fd_stream;
 pub mod frame;

@@ -113,6 +113,19 @@ fn no_declared_length_is_allocated_beyond_the_record_limit() {
     huge.extend_from_slice(&[0; 22]);
     let scan = scan_within_limit("1 TiB message in a chunk", &file(&[chunk(&huge)]));
     assert!(scan.damage.is_some());
+    // A record inside an uncompressed chunk that declares more than the chunk holds (the `mcap`
+    // reader's own walk overflows on this one).
+    let mut overrun = channel(6);
+    overrun[1..9].copy_from_slice(&100u64.to_le_bytes());
+    let scan = scan_within_limit("record past its chunk", &file(&[chunk(&overrun)]));
+    assert!(
+        scan.damage
+            .as_deref()
+            .is_some_and(|d| d.contains("the chunk holds")),
+        "{:?}",
+        scan.damage
+    );
+    assert_eq!(scan.intact_bytes, MAGIC.len() as u64);
     // The same records whole are read.
     let whole = file(&[chunk(&channel(6)), channel(6)]);
     let scan = scan_within_limit("whole", &whole);
