@@ -26,6 +26,11 @@ for t in "${targets[@]}"; do
     exit 1
   fi
   grep -E "^(stat::number_of_executed_units|stat::average_exec_per_sec|stat::new_units_added|stat::peak_rss_mb)|^#[0-9]+ +DONE" "$log" || true
+  # Minimize, keeping the named regressions (inputs of fixed findings) whatever their coverage.
+  keep="$(mktemp -d)"
+  cp ../corpus/"$t"/regression-* "$keep"/ 2>/dev/null || true
   cargo fuzz cmin --fuzz-dir . "$t" "../corpus/$t" > /dev/null 2>&1
+  cp "$keep"/regression-* ../corpus/"$t"/ 2>/dev/null || true
+  rm -rf "$keep"
   echo "fuzz: $t corpus now $(ls "../corpus/$t" | wc -l) inputs"
 done

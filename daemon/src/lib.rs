@@ -3,6 +3,7 @@
 
 #![warn(missing_docs)]
 
+pub mod board_check;
 pub mod cli;
 pub mod control;
 pub mod devices;

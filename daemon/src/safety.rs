@@ -37,6 +37,9 @@ pub struct SafetyConfig {
     pub feedback_timeout_ns: u64,
     /// A control-thread wake-up later than this is a stall [ns].
     pub stall_limit_ns: u64,
+    /// This many consecutive feedback sets whose 0x606C disagrees with the change of 0x6064 are a
+    /// fault: the rig's `[drive]` velocity unit is wrong (0: no check).
+    pub velocity_mismatch_sets: u32,
 }
 
 impl SafetyConfig {
@@ -60,9 +63,14 @@ impl SafetyConfig {
             sensor_timeout_ns,
             feedback_timeout_ns: sensor_timeout_ns,
             stall_limit_ns,
+            velocity_mismatch_sets: VELOCITY_MISMATCH_SETS,
         }
     }
 }
+
+/// Consecutive disagreeing feedback sets that make a velocity-unit fault: 50 SYNC periods, 50 ms
+/// at 1 kHz — longer than any transient in which a drive's filtered speed lags its position.
+pub const VELOCITY_MISMATCH_SETS: u32 = 50;
 
 /// Why an experiment was asked to stop from outside the cycle.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -108,6 +116,11 @@ pub struct Observation {
     /// The recording failed: its writer could not write (disk full, a file-size limit, an I/O
     /// error). What the experiment does from then on would not be recorded.
     pub recording_failed: bool,
+    /// Knee speed from the change of the optical angle over the last feedback sets [rad/s] (NaN
+    /// until known).
+    pub qd2_from_position_rad_s: f64,
+    /// Consecutive feedback sets in which the drive's speed and the change of its position disagree.
+    pub velocity_mismatch_sets: u32,
 }
 
 /// The cause of a fault. `Copy` and allocation-free, so it can be built inside the cycle.
@@ -147,6 +160,14 @@ pub enum FaultCause {
     },
     /// The recording could not be written (the writer's error is in the session report).
     Recording,
+    /// The drive's velocity (0x606C) and the change of its position (0x6064) disagree: the rig's
+    /// `[drive]` velocity unit is not the one the drive reports in.
+    VelocityMismatch {
+        /// The drive's knee speed, in the rig's unit [rad/s].
+        reported_rad_s: f64,
+        /// The knee speed from the change of position [rad/s].
+        derived_rad_s: f64,
+    },
     /// A measured or requested quantity is NaN or infinite.
     NonFinite {
         /// Which quantity.
@@ -175,6 +196,7 @@ impl FaultCause {
             Self::FeedbackStale { .. } => "feedback_stale",
             Self::Stall { .. } => "stall",
             Self::Recording => "recording",
+            Self::VelocityMismatch { .. } => "velocity_unit",
             Self::NonFinite { .. } => "non_finite",
             Self::Limit { .. } => "limit",
         }
@@ -192,6 +214,7 @@ impl FaultCause {
             Self::FeedbackStale { .. } => fault::DRIVE_FEEDBACK,
             Self::Stall { .. } => fault::CYCLE_STALL,
             Self::Recording => fault::RECORDING,
+            Self::VelocityMismatch { .. } => fault::VELOCITY_UNIT,
             Self::Limit { what, .. } if what.starts_with("knee angle") => fault::KNEE_ANGLE_LIMIT,
             Self::Limit { what, .. } if what.starts_with("knee speed") => fault::KNEE_SPEED_LIMIT,
             Self::NonFinite { .. } | Self::Limit { .. } => fault::OTHER,
@@ -236,6 +259,13 @@ impl fmt::Display for FaultCause {
                 )
             }
             Self::Recording => write!(f, "the recording failed (its file could not be written)"),
+            Self::VelocityMismatch {
+                reported_rad_s,
+                derived_rad_s,
+            } => write!(
+                f,
+                "the drive's knee speed {reported_rad_s:.3} rad/s (0x606C in the rig's [drive] unit) disagrees with the change of its position, {derived_rad_s:.3} rad/s: check [drive] velocity_unit against the drive"
+            ),
             Self::NonFinite { what } => write!(f, "{what} is not a finite number"),
             Self::Limit { what, value, limit } => {
                 write!(f, "{what} {value:.4} beyond limit {limit:.4}")
@@ -366,6 +396,12 @@ impl SafetyLayer {
         // An experiment that can no longer be recorded is not worth the risk of running on.
         if o.recording_failed {
             return Some(FaultCause::Recording);
+        }
+        if c.velocity_mismatch_sets > 0 && o.velocity_mismatch_sets >= c.velocity_mismatch_sets {
+            return Some(FaultCause::VelocityMismatch {
+                reported_rad_s: o.qd2_rad_s,
+                derived_rad_s: o.qd2_from_position_rad_s,
+            });
         }
         let finite: [(&'static str, f64); 6] = [
             ("requested knee torque", requested_nm),

@@ -21,6 +21,11 @@ struct Setup {
 }
 
 fn setup() -> Setup {
+    setup_with(|_| {})
+}
+
+/// A mock drive whose configuration `adjust` changes (its units, its object dictionary).
+fn setup_with(adjust: impl FnOnce(&mut MockDriveConfig)) -> Setup {
     let PtyPair {
         controller,
         device,
@@ -30,12 +35,11 @@ fn setup() -> Setup {
     let node = NodeId::new(3).unwrap();
     let link =
         SlcanTransport::without_setup(FdStream::new(controller).unwrap(), "mock-drive-pty".into());
+    let mut cfg = MockDriveConfig::for_rig(node, &rig);
+    adjust(&mut cfg);
     let mock = spawn_mock_drive(
         Arc::new(link),
-        MockDrive::new(
-            MockDriveConfig::for_rig(node, &rig),
-            Bench::with_noise(&rig, 7, false),
-        ),
+        MockDrive::new(cfg, Bench::with_noise(&rig, 7, false)),
     );
     Setup {
         mock: Arc::new(mock),
@@ -100,6 +104,19 @@ async fn clean_run_exits_zero_after_the_cycles_and_leaves_the_drive_disabled() {
         "{stdout}"
     );
     assert!(stdout.contains("done: 60 cycles"), "{stdout}");
+    // The units: what the rig expects, what the drive says, and the two velocities agreeing.
+    assert!(
+        stdout.contains(
+            "drive units: 0x60A9 = 0x00b44700 (rpm); 0x608F: 4096 increments per motor revolution; 0x6091: gear ratio 51000:1000; agree with the rig"
+        ),
+        "{stdout}"
+    );
+    assert!(
+        stdout
+            .lines()
+            .any(|l| l.starts_with("velocity check:") && l.contains("agree within")),
+        "{stdout}"
+    );
     let (syncs, log, state, tr) = s.mock.with(|d| {
         (
             d.syncs(),
@@ -202,4 +219,54 @@ async fn a_silent_link_fails_with_an_sdo_timeout() {
         stderr.contains("SDO protocol timed out") && stderr.contains("0x1018"),
         "{stderr}"
     );
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_drive_whose_0x60a9_contradicts_the_rig_is_never_enabled() {
+    let s = setup_with(|c| {
+        c.velocity.velocity_unit = leg_estimator::config::VelocityUnit::IncrementsPerS
+    });
+    let out = run_check(&s.spec, 60).await;
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success());
+    assert!(
+        stderr.contains("a unit that is not rpm") && stderr.contains("the rig says motor rpm"),
+        "{stderr}"
+    );
+    assert!(stderr.contains("the drive was not enabled"), "{stderr}");
+    let (syncs, state) = s.mock.with(|d| (d.syncs(), d.state()));
+    assert_eq!(syncs, 0, "cycles were run");
+    assert_ne!(state, State::OperationEnabled);
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_wrong_velocity_unit_without_0x60a9_fails_the_velocity_check() {
+    let s = setup_with(|c| {
+        c.velocity.velocity_unit = leg_estimator::config::VelocityUnit::IncrementsPerS;
+        c.has_si_unit_velocity = false;
+    });
+    let out = run_check(&s.spec, 60).await;
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success(), "{stdout}");
+    assert!(stdout.contains("no 0x60A9"), "{stdout}");
+    assert!(
+        stderr.contains("velocity check:") && stderr.contains("disagree"),
+        "{stderr}"
+    );
+    // Stopped like any other fault: without torque.
+    assert_ne!(s.mock.with(|d| d.state()), State::OperationEnabled);
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_factor_group_that_contradicts_the_rig_is_refused() {
+    let s = setup_with(|c| c.factor_group = Some((4096, (100, 1))));
+    let out = run_check(&s.spec, 20).await;
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success());
+    assert!(
+        stderr.contains("0x6091 = 100:1") && stderr.contains("motor.gear_ratio"),
+        "{stderr}"
+    );
+    assert_eq!(s.mock.with(|d| d.syncs()), 0, "cycles were run");
 }

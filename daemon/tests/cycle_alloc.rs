@@ -90,6 +90,8 @@ components = [{{ freq_hz = 1.0, amplitude = 0.2, phase_rad = 0.0 }}]
         cpu: None,
         // Not what this test is about: the machine is left to sleep when idle.
         cpu_latency_us: Some(CpuLatency::Off),
+        sim_drive_velocity_unit: None,
+        sim_drive_no_si_unit: false,
     };
     let mut opts = devices.template(spec, text).unwrap();
     opts.output = dir.path().join(format!("{name}.mcap"));

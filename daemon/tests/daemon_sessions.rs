@@ -870,3 +870,92 @@ fn daemon_recordings_carry_unix_log_times_that_never_jump() {
         "host times are not monotonic ones"
     );
 }
+
+/// A rig file: the shipped one with `from` replaced by `to`.
+fn rig_with(dir: &Path, name: &str, from: &str, to: &str) -> PathBuf {
+    let text =
+        std::fs::read_to_string(leg_tests::workspace_root().join("configs/rig.toml")).unwrap();
+    assert!(text.contains(from), "the shipped rig has no {from:?}");
+    let p = dir.join(name);
+    std::fs::write(&p, text.replacen(from, to, 1)).unwrap();
+    p
+}
+
+/// The drive profile: a drive whose 0x60A9 contradicts the rig is refused before it is enabled
+/// (nothing recorded, nothing moved); a drive without 0x60A9 whose velocity unit the rig gets
+/// wrong ends the experiment through the fault path (code `velocity_unit`) as soon as the knee
+/// moves; a rig that states the drive's unit runs clean.
+#[test]
+fn the_drive_s_velocity_unit_is_checked_before_and_during_the_experiment() {
+    let _serial = serial();
+    let dir = tempfile::tempdir().unwrap();
+    let exp = experiment(dir.path(), "units", 3.0, 1.0);
+
+    // 0x60A9 says increments per second, the rig says rpm: refused, not enabled.
+    let out = dir.path().join("refused.mcap");
+    let o = leg()
+        .args(["run", "--sim", "--quiet", "--no-live", "-o"])
+        .arg(&out)
+        .arg(&exp)
+        .args(["--sim-drive-velocity-unit", "increments-per-s"])
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success());
+    assert!(
+        stderr.contains("drive profile:") && stderr.contains("the rig says motor rpm"),
+        "{stderr}"
+    );
+    assert!(stderr.contains("the drive was not enabled"), "{stderr}");
+    assert!(!out.exists() && !leg_recorder::writer::temp_path(&out).exists());
+
+    // The rig says increments per second; the drive reports rpm and has no 0x60A9.
+    let rig = rig_with(
+        dir.path(),
+        "inc.toml",
+        "velocity_unit = \"rpm\"",
+        "velocity_unit = \"increments_per_s\"",
+    );
+    let out = dir.path().join("mismatch.mcap");
+    let r = run_sim(
+        &exp,
+        &out,
+        &[
+            "--rig",
+            rig.to_str().unwrap(),
+            "--sim-drive-velocity-unit",
+            "rpm",
+            "--sim-drive-no-si-unit",
+        ],
+    );
+    assert_fault_path(&r, &out, "velocity_unit");
+    assert!(
+        r.report["fault"]
+            .as_str()
+            .is_some_and(|f| f.contains("check [drive] velocity_unit")),
+        "{}",
+        r.report
+    );
+    let s = Session::load(&out).unwrap();
+    let profile = s.events.iter().find(|e| e.kind == "drive_profile").unwrap();
+    assert!(
+        profile.detail.contains("no 0x60A9"),
+        "{}",
+        profile.detail
+    );
+
+    // Both say increments per second: the experiment runs to its end.
+    let out = dir.path().join("agree.mcap");
+    let r = run_sim(
+        &exp,
+        &out,
+        &[
+            "--rig",
+            rig.to_str().unwrap(),
+            "--sim-drive-velocity-unit",
+            "increments-per-s",
+        ],
+    );
+    assert!(r.status.success(), "{}\n{}", r.stderr, r.report);
+    assert!(r.report["fault"].is_null(), "{}", r.report);
+}

@@ -42,6 +42,8 @@ validation_s = [1.2, 2.0]
         cpu: None,
         // Not what this test is about: the machine is left to sleep when idle.
         cpu_latency_us: Some(CpuLatency::Off),
+        sim_drive_velocity_unit: None,
+        sim_drive_no_si_unit: false,
     };
     let mut opts = devices.template(spec, text.into()).unwrap();
     opts.output = dir.path().join("live.mcap");

@@ -54,7 +54,7 @@ pub fn report(session: &Session) -> String {
     };
     let _ = writeln!(
         o,
-        "duration: {duration:.3} s (host time {} … {} ns)",
+        "duration: {duration:.3} s (log time {} … {} ns)",
         first.unwrap_or(0),
         last.unwrap_or(0)
     );

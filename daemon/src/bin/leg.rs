@@ -58,6 +58,8 @@ enum Command {
     Status(cli::run::ClientArgs),
     /// Commission and check a CiA 402 drive over CAN (`leg drive check`).
     Drive(cli::drive::DriveArgs),
+    /// Commission and check the sensor board (`leg board check`).
+    Board(cli::board::BoardArgs),
     /// Publish deterministic demo live state and events (for tests and client development).
     #[command(hide = true)]
     LiveDemo(cli::live_demo::LiveDemoArgs),
@@ -101,6 +103,7 @@ fn dispatch(cli: &Cli) -> Result<()> {
         Command::PerfDaemon(a) => cli::perf_daemon::run(a),
         Command::LiveDemo(a) => cli::live_demo::run(a),
         Command::Drive(a) => cli::drive::run(a),
+        Command::Board(a) => cli::board::run(a),
         Command::Run(a) => cli::run::run(a),
         Command::Study(a) => leg_analysis::study::run(a),
         Command::Stop(a) => cli::run::stop(a),

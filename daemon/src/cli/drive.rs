@@ -123,7 +123,7 @@ async fn check(a: &CheckArgs) -> Result<()> {
     let mut drive = Drive::new(master.clone(), cfg);
     println!("drive check on {spec}, node {node}");
 
-    let outcome = commission(a, &mut drive, &mut events).await;
+    let outcome = commission(a, &rig, &mut drive, &mut events).await;
     match outcome {
         Ok(()) => Ok(()),
         Err(cause) => {
@@ -145,6 +145,7 @@ async fn check(a: &CheckArgs) -> Result<()> {
 
 async fn commission(
     a: &CheckArgs,
+    rig: &RigConfig,
     drive: &mut Drive,
     events: &mut broadcast::Receiver<MasterEvent>,
 ) -> Result<()> {
@@ -155,6 +156,16 @@ async fn commission(
         "identity 0x1018: vendor {:#010x}, product {:#010x}, revision {:#010x}, serial {:#010x}",
         id.vendor_id, id.product_code, id.revision, id.serial
     );
+    // The units the rig expects, against what the drive says of its own (0x60A9), before enabling.
+    let profile = &rig.drive;
+    println!(
+        "drive profile (rig [drive]): velocity 0x606C in {}, position 0x6064 in optical increments, torque 0x6071/0x6077 in ‰ of 0x6076",
+        profile.describe_velocity()
+    );
+    match crate::devices::drive_units::check_drive_units(&master, node, rig).await {
+        Ok(found) => println!("drive units: {found}; agree with the rig"),
+        Err(e) => bail!("{e}; the drive was not enabled"),
+    }
     let rep = drive.start_up().await?;
     let scale = drive.scale();
     println!(
@@ -189,6 +200,8 @@ async fn commission(
     let mut missing = 0u32;
     let mut first = None;
     let mut last = None;
+    let mut velocity_sum = 0.0;
+    let mut velocity_n = 0u32;
     for k in 0..a.cycles {
         tick.tick().await;
         if let Some(f) = pending_fault(events, node) {
@@ -215,8 +228,12 @@ async fn commission(
                 fb.statusword
             );
         }
-        first.get_or_insert(fb);
-        last = Some(fb);
+        if first.is_some() {
+            velocity_sum += f64::from(fb.velocity);
+            velocity_n += 1;
+        }
+        first.get_or_insert((fb, k));
+        last = Some((fb, k));
         if k % print_every == 0 || k + 1 == a.cycles {
             println!(
                 "cycle {k:>6}: statusword {:#06x}, position {:>9} counts, velocity {:>6}, torque {:>5} ‰ ({:+.3} N·m), current {}",
@@ -243,7 +260,8 @@ async fn commission(
         .nmt(NmtCommand::EnterPreOperational, Some(node))
         .await?;
     master.unmonitor_heartbeat(node);
-    if let (Some(f), Some(l)) = (first, last) {
+    if let (Some((f, k0)), Some((l, k1))) = (first, last) {
+        velocity_verdict(rig, &f, k0, &l, k1, velocity_sum, velocity_n, a.period_ms)?;
         println!(
             "done: {} cycles, position {} → {} counts; drive disabled (\"Switch on disabled\")",
             a.cycles, f.position_counts, l.position_counts
@@ -251,5 +269,47 @@ async fn commission(
     } else {
         println!("done: {} cycles; drive disabled", a.cycles);
     }
+    Ok(())
+}
+
+/// The drive's mean velocity (0x606C in the rig's unit) against the change of its position (0x6064)
+/// between two feedback sets `k0` and `k1` SYNC periods into the run; an error on a disagreement
+/// beyond the rig's `[drive]` tolerance.
+#[allow(clippy::too_many_arguments)]
+fn velocity_verdict(
+    rig: &RigConfig,
+    first: &leg_drivers::cia402::drive::Feedback,
+    k0: u32,
+    last: &leg_drivers::cia402::drive::Feedback,
+    k1: u32,
+    velocity_sum: f64,
+    velocity_n: u32,
+    period_ms: u64,
+) -> Result<()> {
+    let cal = leg_estimator::sensors::calibration::Calibration::from_config(rig);
+    let per_unit = rig
+        .drive
+        .knee_rad_s_per_unit(rig.motor.gear_ratio, cal.optical_counts_per_rad);
+    let span_s = f64::from(k1.saturating_sub(k0)) * period_ms as f64 * 1e-3;
+    if velocity_n == 0 || span_s <= 0.0 {
+        println!("velocity check: too few feedback sets");
+        return Ok(());
+    }
+    let reported = velocity_sum / f64::from(velocity_n) * per_unit;
+    let derived = (f64::from(last.position_counts) - f64::from(first.position_counts))
+        / cal.optical_counts_per_rad
+        / span_s;
+    let allowed = (rig.drive.velocity_check_tolerance * reported.abs().max(derived.abs()))
+        .max(rig.drive.velocity_check_floor_rad_s);
+    let line = format!(
+        "velocity check: 0x606C mean {reported:+.3} rad/s at the knee ({}), change of 0x6064 {derived:+.3} rad/s",
+        rig.drive.describe_velocity()
+    );
+    if (reported - derived).abs() > allowed {
+        bail!(
+            "{line}: they disagree by more than {allowed:.3} rad/s; check [drive] velocity_unit against the drive"
+        );
+    }
+    println!("{line}: agree within {allowed:.3} rad/s");
     Ok(())
 }

@@ -1,5 +1,6 @@
 //! One module per `leg` subcommand.
 
+pub mod board;
 pub mod drive;
 pub mod excite;
 pub mod export;

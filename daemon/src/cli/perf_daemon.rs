@@ -268,6 +268,8 @@ components = [
         params: None,
         cpu: a.cpu.clone(),
         cpu_latency_us: a.cpu_latency_us,
+        sim_drive_velocity_unit: None,
+        sim_drive_no_si_unit: false,
     };
     let mut opts = devices.template(spec, text)?;
     opts.output = dir.join(format!("perf-{subs}.mcap"));

@@ -77,6 +77,23 @@ pub struct DeviceArgs {
     /// every CPU (`/dev/cpu_dma_latency`, as cyclictest does).
     #[arg(long, value_parser = parse_cpu_latency)]
     pub cpu_latency_us: Option<CpuLatency>,
+    /// The simulated drive reports 0x606C in this unit instead of the rig's `[drive]` one (tests of
+    /// the drive-profile checks).
+    #[arg(long, hide = true)]
+    pub sim_drive_velocity_unit: Option<SimVelocityUnit>,
+    /// The simulated drive has no 0x60A9 (SI unit velocity), as many drives without the factor
+    /// group (tests of the drive-profile checks).
+    #[arg(long, hide = true)]
+    pub sim_drive_no_si_unit: bool,
+}
+
+/// `--sim-drive-velocity-unit`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum SimVelocityUnit {
+    /// Motor rpm.
+    Rpm,
+    /// Encoder increments per second.
+    IncrementsPerS,
 }
 
 /// `--cpu`: which CPUs the daemon's threads may use.
@@ -199,6 +216,11 @@ impl DeviceArgs {
         let mut devices = DeviceOptions::from_rig(&rig)?;
         devices.seed = self.seed;
         devices.noise = !self.no_noise;
+        devices.sim_drive_velocity_unit = self.sim_drive_velocity_unit.map(|u| match u {
+            SimVelocityUnit::Rpm => leg_estimator::config::VelocityUnit::Rpm,
+            SimVelocityUnit::IncrementsPerS => leg_estimator::config::VelocityUnit::IncrementsPerS,
+        });
+        devices.sim_drive_si_unit = !self.sim_drive_no_si_unit;
         let live = (!self.no_live).then(|| match &self.live_prefix {
             Some(p) => LiveConfig::with_prefix(p.clone()),
             None => LiveConfig::default(),
@@ -577,15 +599,6 @@ pub fn daemon(
                     l.prefix
                 ))
         );
-        // Under systemd (`Type=notify`, packaging/legd@.service): ready once the socket listens
-        // (a no-op without NOTIFY_SOCKET).
-        let status = format!("listening on {}", path.display());
-        if let Err(e) = sd_notify::notify(&[
-            sd_notify::NotifyState::Ready,
-            sd_notify::NotifyState::Status(&status),
-        ]) {
-            tracing::warn!("telling systemd that legd is ready: {e}");
-        }
         crate::server::run_daemon(listener, &path, daemon).await?;
         Ok(())
     })

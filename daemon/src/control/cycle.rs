@@ -196,6 +196,8 @@ pub fn run_experiment(
             cycle_lateness_ns: wake.lateness_ns,
             stop: stop.get(),
             recording_failed: sink.recording_failed(),
+            qd2_from_position_rad_s: fb.qd2_from_position_rad_s,
+            velocity_mismatch_sets: fb.velocity_mismatch_sets,
         };
         let state = ControlState {
             q: [sample.map_or(0.0, |s| s.q1_hall_rad), fb.q2_rad],

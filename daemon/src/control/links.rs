@@ -27,6 +27,12 @@ pub struct DriveFeedback {
     pub velocity_raw: i32,
     /// Torque actual 0x6077 as received [‰ of rated torque].
     pub torque_permille: i16,
+    /// Knee speed from the change of 0x6064 over the last [`VELOCITY_WINDOW`](crate::devices::rt_links::VELOCITY_WINDOW)
+    /// SYNC periods [rad/s]; NaN until that many sets have arrived.
+    pub qd2_from_position_rad_s: f64,
+    /// Consecutive feedback sets in which 0x606C and the change of 0x6064 disagree beyond the
+    /// rig's `[drive]` tolerance (a velocity unit the rig gets wrong).
+    pub velocity_mismatch_sets: u32,
 }
 
 /// Latest sensor-board sample in SI units (project conventions).

@@ -8,6 +8,7 @@
 //! The settings are the config's enums ([`DriveSetting`], [`BoardSetting`], [`SimMode`]), parsed once
 //! by their `FromStr` for the rig file and the command line alike.
 
+pub mod drive_units;
 mod error;
 pub mod rt_links;
 pub mod sim;
@@ -55,6 +56,11 @@ pub struct DeviceOptions {
     pub seed: u64,
     /// Simulated sensor noise on.
     pub noise: bool,
+    /// The simulated drive's velocity unit when it is not the rig's (tests of the drive-profile
+    /// checks).
+    pub sim_drive_velocity_unit: Option<leg_estimator::config::VelocityUnit>,
+    /// Whether the simulated drive has 0x60A9.
+    pub sim_drive_si_unit: bool,
 }
 
 impl DeviceOptions {
@@ -78,6 +84,8 @@ impl DeviceOptions {
             sim_mode: d.sim_mode,
             seed: 1,
             noise: true,
+            sim_drive_velocity_unit: None,
+            sim_drive_si_unit: true,
         })
     }
 
@@ -91,6 +99,8 @@ impl DeviceOptions {
             sim_mode: mode,
             seed: 1,
             noise: true,
+            sim_drive_velocity_unit: None,
+            sim_drive_si_unit: true,
         }
     }
 
@@ -184,6 +194,8 @@ pub async fn open(
                 mode: opts.sim_mode,
                 seed: opts.seed,
                 noise: opts.noise,
+                velocity_unit: opts.sim_drive_velocity_unit,
+                si_unit: opts.sim_drive_si_unit,
             },
             cells,
         )?)

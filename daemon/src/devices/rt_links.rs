@@ -106,8 +106,87 @@ pub struct BridgeConfig {
     pub tpdo_last_cob: u16,
     /// Optical encoder counts per knee radian.
     pub optical_counts_per_rad: f64,
-    /// Gear ratio (motor rpm → knee rad/s).
-    pub gear_ratio: f64,
+    /// Knee rad/s per unit of velocity actual 0x606C (the rig's `[drive]` profile).
+    pub knee_rad_s_per_velocity_unit: f64,
+    /// The SYNC period [s]: TPDOs are sampled once per SYNC, so consecutive feedback sets are this
+    /// far apart in the drive's time, whenever they arrive.
+    pub sync_period_s: f64,
+    /// The velocity check's tolerance: a fraction of the larger speed, and a floor [rad/s].
+    pub velocity_tolerance: (f64, f64),
+}
+
+/// Feedback sets over which the knee speed is derived from the change of position (20 SYNC
+/// periods: 20 ms at 1 kHz, long enough that one increment of the optical encoder is a small
+/// fraction of any speed the check is meant for).
+pub const VELOCITY_WINDOW: usize = 20;
+
+/// Velocity actual (0x606C) against the change of position actual (0x6064) over the last
+/// [`VELOCITY_WINDOW`] feedback sets: a fixed ring, no allocation.
+#[derive(Debug, Clone)]
+struct VelocityCheck {
+    positions: [i32; VELOCITY_WINDOW + 1],
+    speeds: [f64; VELOCITY_WINDOW + 1],
+    sets: [u64; VELOCITY_WINDOW + 1],
+    filled: usize,
+    next: usize,
+    mismatches: u32,
+}
+
+impl VelocityCheck {
+    fn new() -> Self {
+        Self {
+            positions: [0; VELOCITY_WINDOW + 1],
+            speeds: [0.0; VELOCITY_WINDOW + 1],
+            sets: [0; VELOCITY_WINDOW + 1],
+            filled: 0,
+            next: 0,
+            mismatches: 0,
+        }
+    }
+
+    /// Add feedback set `n` (position counts, reported knee speed); returns the speed derived from
+    /// the positions and the consecutive mismatches so far.
+    fn push(
+        &mut self,
+        n: u64,
+        position: i32,
+        reported_rad_s: f64,
+        cfg: &BridgeConfig,
+    ) -> (f64, u32) {
+        let len = VELOCITY_WINDOW + 1;
+        self.positions[self.next] = position;
+        self.speeds[self.next] = reported_rad_s;
+        self.sets[self.next] = n;
+        let newest = self.next;
+        self.next = (self.next + 1) % len;
+        self.filled = (self.filled + 1).min(len);
+        if self.filled < len {
+            return (f64::NAN, 0);
+        }
+        let oldest = self.next;
+        let periods = self.sets[newest].saturating_sub(self.sets[oldest]) as f64;
+        if periods <= 0.0 {
+            return (f64::NAN, self.mismatches);
+        }
+        let counts = f64::from(self.positions[newest]) - f64::from(self.positions[oldest]);
+        let derived = counts / cfg.optical_counts_per_rad / (periods * cfg.sync_period_s);
+        // The drive's speeds over the same interval, averaged like the secant averages.
+        let mut sum = 0.0;
+        for (i, v) in self.speeds.iter().enumerate() {
+            if i != oldest {
+                sum += v;
+            }
+        }
+        let reported = sum / VELOCITY_WINDOW as f64;
+        let (fraction, floor) = cfg.velocity_tolerance;
+        let allowed = (fraction * reported.abs().max(derived.abs())).max(floor);
+        if (reported - derived).abs() > allowed {
+            self.mismatches = self.mismatches.saturating_add(1);
+        } else {
+            self.mismatches = 0;
+        }
+        (derived, self.mismatches)
+    }
 }
 
 /// Keep `cells` and `feedback` up to date from the master: TPDO feedback (decoded by a hook on the
@@ -127,8 +206,10 @@ pub fn spawn_drive_bridge(
         node,
         tpdo_last_cob,
         optical_counts_per_rad,
-        gear_ratio,
+        knee_rad_s_per_velocity_unit,
+        ..
     } = cfg;
+    let mut velocity_check = VelocityCheck::new();
     // Feedback: decoded on the master's receive task when the last TPDO of a SYNC arrives (no task
     // of our own to wake per frame).
     {
@@ -142,9 +223,13 @@ pub fn spawn_drive_bridge(
                 return;
             };
             let fault = matches!(fb.state, State::Fault | State::FaultReactionActive);
+            let qd2_rad_s = f64::from(fb.velocity) * knee_rad_s_per_velocity_unit;
+            let set = cells.feedback_count.load(Ordering::Acquire);
+            let (qd2_from_position_rad_s, velocity_mismatch_sets) =
+                velocity_check.push(set, fb.position_counts, qd2_rad_s, &cfg);
             let d = DriveFeedback {
                 q2_rad: f64::from(fb.position_counts) / optical_counts_per_rad,
-                qd2_rad_s: f64::from(fb.velocity) * std::f64::consts::TAU / 60.0 / gear_ratio,
+                qd2_rad_s,
                 torque_actual_nm: fb.torque_nm,
                 statusword: fb.statusword,
                 fault,
@@ -154,6 +239,8 @@ pub fn spawn_drive_bridge(
                 position_counts: fb.position_counts,
                 velocity_raw: fb.velocity,
                 torque_permille: fb.torque_permille,
+                qd2_from_position_rad_s,
+                velocity_mismatch_sets,
             };
             feedback.write(Some(d));
             // The index of this TPDO set (one per SYNC): recorded with it, so a set lost on the

@@ -128,6 +128,10 @@ pub struct SimOptions {
     pub seed: u64,
     /// Sensor noise on.
     pub noise: bool,
+    /// The drive's velocity unit when not the rig's.
+    pub velocity_unit: Option<leg_estimator::config::VelocityUnit>,
+    /// Whether the drive has 0x60A9.
+    pub si_unit: bool,
 }
 
 async fn board_writer(
@@ -266,8 +270,13 @@ impl SimBench {
         let drive = match opts.drive {
             None => None,
             Some(on_virtual_bus) => {
+                let mut cfg = MockDriveConfig::for_rig(opts.node, rig);
+                if let Some(u) = opts.velocity_unit {
+                    cfg.velocity.velocity_unit = u;
+                }
+                cfg.has_si_unit_velocity = opts.si_unit;
                 let mut mock = MockDrive::new(
-                    MockDriveConfig::for_rig(opts.node, rig),
+                    cfg,
                     bench
                         .take()
                         .ok_or(DeviceError::Sim("bench taken twice".into()))?,

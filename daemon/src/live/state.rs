@@ -222,11 +222,13 @@ pub mod fault {
     pub const DRIVE_FEEDBACK: u32 = 1 << 10;
     /// The recording could not be written (disk full, a file-size limit, an I/O error).
     pub const RECORDING: u32 = 1 << 11;
+    /// The drive's velocity disagrees with the change of its position (a wrong `[drive]` unit).
+    pub const VELOCITY_UNIT: u32 = 1 << 12;
     /// Any other fault; the event record's text says which.
     pub const OTHER: u32 = 1 << 31;
 
     /// Names of the known bits, for display.
-    pub const NAMES: [(u32, &str); 13] = [
+    pub const NAMES: [(u32, &str); 14] = [
         (TORQUE_LIMIT, "torque_limit"),
         (KNEE_ANGLE_LIMIT, "knee_angle_limit"),
         (KNEE_SPEED_LIMIT, "knee_speed_limit"),
@@ -239,6 +241,7 @@ pub mod fault {
         (DRIVE_FAULT, "drive_fault"),
         (DRIVE_FEEDBACK, "drive_feedback"),
         (RECORDING, "recording"),
+        (VELOCITY_UNIT, "velocity_unit"),
         (OTHER, "other"),
     ];
 

@@ -214,6 +214,15 @@ pub async fn run_daemon(
     let mut term = handler(SignalKind::terminate(), "SIGTERM")?;
     let mut int = handler(SignalKind::interrupt(), "SIGINT")?;
     let server = tokio::spawn(serve(listener, daemon.clone()));
+    // Under systemd (`Type=notify`, packaging/legd@.service): ready once the socket listens and a
+    // SIGTERM would be handled (a no-op without NOTIFY_SOCKET).
+    let status = format!("listening on {}", path.display());
+    if let Err(e) = sd_notify::notify(&[
+        sd_notify::NotifyState::Ready,
+        sd_notify::NotifyState::Status(&status),
+    ]) {
+        tracing::warn!("telling systemd that legd is ready: {e}");
+    }
     let reason = tokio::select! {
         _ = term.recv() => StopReason::Terminate,
         _ = int.recv() => StopReason::Interrupt,

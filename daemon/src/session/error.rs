@@ -36,6 +36,10 @@ pub enum SessionError {
     /// The sensor board's real-time reader was already taken: nothing was enabled.
     #[error("sensor-board link already in use")]
     BoardLinkInUse,
+    /// The drive reports its velocity in another unit than the rig's `[drive]` section says: the
+    /// drive was not enabled.
+    #[error("drive profile: {0} (the drive was not enabled)")]
+    DriveProfile(String),
     /// Enabling the drive failed; it got the safe stop. (The message is the one the drive's other
     /// bring-up errors have.)
     #[error("drive start-up: {cause}")]

@@ -105,6 +105,8 @@ pub(super) struct Session<'a> {
     cpu_latency: SessionLatency,
     /// Conditions the user must know of (also logged as warnings), for the report's summary.
     warnings: Vec<String>,
+    /// What the drive said about its units and what was checked (recorded at the start).
+    drive_profile: String,
 }
 
 impl<'a> Session<'a> {
@@ -124,6 +126,14 @@ impl<'a> Session<'a> {
         let clock = MonoClock::new();
         let cells = Arc::new(DriveCells::default());
         let devs = rt.block_on(devices::open(rig, &o.devices, cells.clone()))?;
+        // The drive's own word on its units, before anything is enabled.
+        let drive_profile = rt
+            .block_on(devices::drive_units::check_drive_units(
+                &devs.master,
+                o.devices.node,
+                rig,
+            ))
+            .map_err(SessionError::DriveProfile)?;
         let cal = Calibration::from_config(rig);
         let w = &devices::effective_watchdogs(rig, &o.devices);
         let timing = Timing {
@@ -138,6 +148,10 @@ impl<'a> Session<'a> {
             u64::from(timing.stall_ms) * 1_000_000,
         );
         let mut warnings = Vec::new();
+        let drive_profile = format!(
+            "velocity {} (rig), drive: {drive_profile}; position increments, torque ‰ of rated",
+            rig.drive.describe_velocity()
+        );
         if o.devices.any_sim() && !o.devices.all_simulated() {
             let w = "one device is simulated and one real: the optical-vs-Hall encoder cross-check is off";
             tracing::warn!("{w}");
@@ -156,7 +170,14 @@ impl<'a> Session<'a> {
                     node: o.devices.node,
                     tpdo_last_cob: pdos.tpdo2.cob_id,
                     optical_counts_per_rad: cal.optical_counts_per_rad,
-                    gear_ratio: rig.motor.gear_ratio,
+                    knee_rad_s_per_velocity_unit: rig
+                        .drive
+                        .knee_rad_s_per_unit(rig.motor.gear_ratio, cal.optical_counts_per_rad),
+                    sync_period_s: f64::from(w.period_us) * 1e-6,
+                    velocity_tolerance: (
+                        rig.drive.velocity_check_tolerance,
+                        rig.drive.velocity_check_floor_rad_s,
+                    ),
                 },
                 cells.clone(),
                 fb_in,
@@ -192,6 +213,7 @@ impl<'a> Session<'a> {
             cpus,
             cpu_latency,
             warnings,
+            drive_profile,
         })
     }
 
@@ -232,6 +254,7 @@ impl<'a> Session<'a> {
             "cpu_latency",
             &self.cpu_latency.note(),
         ));
+        g.record(event(now_ns(), 0.0, "drive_profile", &self.drive_profile));
         g.record(event(
             now_ns(),
             0.0,

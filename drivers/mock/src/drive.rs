@@ -78,6 +78,24 @@ pub struct MockDriveConfig {
     pub device_name: String,
     /// Heartbeat period before the master configures 0x1017 [ms] (0: none).
     pub initial_heartbeat_ms: u16,
+    /// The units this drive reports velocity actual 0x606C in.
+    pub velocity: leg_estimator::config::DriveProfile,
+    /// Whether the drive has 0x60A9 (SI unit velocity) saying so; many drives without the factor
+    /// group have none.
+    pub has_si_unit_velocity: bool,
+    /// The factor group the drive reports, if any: encoder increments per motor revolution
+    /// (0x608F:1 with 0x608F:2 = 1) and the gear ratio as motor : shaft revolutions (0x6091).
+    pub factor_group: Option<(u32, (u32, u32))>,
+}
+
+/// The SI unit code (0x60A9) the mocked drive gives for `profile`: rpm with its exponent
+/// (`EE B4 47 00`), or for increments per second `EE B5 03 00`, a code that is not rpm.
+pub fn si_unit_velocity_code(profile: &leg_estimator::config::DriveProfile) -> u32 {
+    let exponent = u32::from(profile.velocity_exponent as u8) << 24;
+    match profile.velocity_unit {
+        leg_estimator::config::VelocityUnit::Rpm => exponent | 0x00B4_4700,
+        leg_estimator::config::VelocityUnit::IncrementsPerS => exponent | 0x00B5_0300,
+    }
 }
 
 impl MockDriveConfig {
@@ -90,6 +108,12 @@ impl MockDriveConfig {
             identity: [0x0000_00FB, 0x0402_0001, 0x0001_0000, 0x1234_5678],
             device_name: "leg mock CiA 402 drive".into(),
             initial_heartbeat_ms: 0,
+            velocity: rig.drive.clone(),
+            has_si_unit_velocity: true,
+            factor_group: Some((
+                rig.sensors.optical.counts_per_rev,
+                ((rig.motor.gear_ratio * 1000.0).round() as u32, 1000),
+            )),
         }
     }
 }
@@ -214,6 +238,41 @@ impl MockDrive {
         put(od::MODES_DISPLAY, 0, entry(vec![0], Ro, true));
         put(od::POSITION_ACTUAL, 0, entry(vec![0; 4], Ro, true));
         put(od::VELOCITY_ACTUAL, 0, entry(vec![0; 4], Ro, true));
+        if let Some((increments, (motor, shaft))) = cfg.factor_group {
+            put(od::ENCODER_RESOLUTION, 0, entry(vec![2], Ro, false));
+            put(
+                od::ENCODER_RESOLUTION,
+                1,
+                entry(increments.to_le_bytes().to_vec(), Ro, false),
+            );
+            put(
+                od::ENCODER_RESOLUTION,
+                2,
+                entry(1u32.to_le_bytes().to_vec(), Ro, false),
+            );
+            put(od::GEAR_RATIO, 0, entry(vec![2], Ro, false));
+            put(
+                od::GEAR_RATIO,
+                1,
+                entry(motor.to_le_bytes().to_vec(), Ro, false),
+            );
+            put(
+                od::GEAR_RATIO,
+                2,
+                entry(shaft.to_le_bytes().to_vec(), Ro, false),
+            );
+        }
+        if cfg.has_si_unit_velocity {
+            put(
+                od::SI_UNIT_VELOCITY,
+                0,
+                entry(
+                    si_unit_velocity_code(&cfg.velocity).to_le_bytes().to_vec(),
+                    Ro,
+                    false,
+                ),
+            );
+        }
         put(od::TARGET_TORQUE, 0, entry(vec![0; 2], Rw, true));
         put(
             od::MAX_TORQUE,
@@ -422,8 +481,13 @@ impl MockDrive {
             .raw
             .optical_counts
             .clamp(i64::from(i32::MIN), i64::from(i32::MAX)) as i32;
-        let rpm = (sample.truth.qd[1] * self.cfg.gear_ratio * 60.0 / std::f64::consts::TAU).round()
-            as i32;
+        let per_unit = self.cfg.velocity.knee_rad_s_per_unit(
+            self.cfg.gear_ratio,
+            self.bench.calibration().optical_counts_per_rad,
+        );
+        let velocity = (sample.truth.qd[1] / per_unit)
+            .round()
+            .clamp(f64::from(i32::MIN), f64::from(i32::MAX)) as i32;
         let torque = (sample.si.tau2_meas_nm / rated_knee * 1000.0)
             .round()
             .clamp(-32767.0, 32767.0) as i16;
@@ -431,7 +495,7 @@ impl MockDrive {
             .round()
             .clamp(-32767.0, 32767.0) as i16;
         self.set(od::POSITION_ACTUAL, 0, &pos.to_le_bytes());
-        self.set(od::VELOCITY_ACTUAL, 0, &rpm.to_le_bytes());
+        self.set(od::VELOCITY_ACTUAL, 0, &velocity.to_le_bytes());
         self.set(od::TORQUE_ACTUAL, 0, &torque.to_le_bytes());
         self.set(od::CURRENT_ACTUAL, 0, &ma.to_le_bytes());
         self.last_sample = Some(sample);

@@ -233,6 +233,18 @@ impl MockSensorBoard {
         Ok(sent)
     }
 
+    /// Consume the frame of `s` (its sequence number) without sending it, as a board whose frame
+    /// was lost on the line. Returns the frame.
+    pub fn drop_frame(&mut self, s: &BenchSample) -> SensorFrame {
+        self.board.frame(s)
+    }
+
+    /// Step the board clock by `delta_us` from now on (a firmware clock fault).
+    pub fn shift_clock(&mut self, delta_us: i64) {
+        let c = &mut self.board.clock;
+        c.offset_us = c.offset_us.saturating_add_signed(delta_us);
+    }
+
     /// Close the line (the client then sees end of stream / EIO).
     pub fn close(&mut self) {
         self.out = None;

@@ -22,6 +22,12 @@ pub const MODES_DISPLAY: u16 = 0x6061;
 pub const POSITION_ACTUAL: u16 = 0x6064;
 /// Velocity actual value (INTEGER32).
 pub const VELOCITY_ACTUAL: u16 = 0x606C;
+/// SI unit velocity (UNSIGNED32): exponent, numerator unit, denominator unit, reserved (high to low byte).
+pub const SI_UNIT_VELOCITY: u16 = 0x60A9;
+/// Position encoder resolution (factor group): 1 = encoder increments, 2 = motor revolutions (UNSIGNED32).
+pub const ENCODER_RESOLUTION: u16 = 0x608F;
+/// Gear ratio (factor group): 1 = motor revolutions, 2 = shaft revolutions (UNSIGNED32).
+pub const GEAR_RATIO: u16 = 0x6091;
 /// Target torque, per mille of rated torque (INTEGER16).
 pub const TARGET_TORQUE: u16 = 0x6071;
 /// Max torque, per mille of rated torque (UNSIGNED16).

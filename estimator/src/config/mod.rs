@@ -5,8 +5,8 @@
 //! [`effects`](EffectsConfig) (the optional unmodelled effects of the simulated bench).
 //! [`limits`](LimitsConfig) are shared: the daemon enforces them and experiments are checked
 //! against them before they run. The daemon's own sections are [`devices`](DevicesConfig) (which
-//! device is real, which simulated) and [`watchdogs`](WatchdogConfig) (the cycle period and the
-//! watchdogs' timing).
+//! device is real, which simulated), [`watchdogs`](WatchdogConfig) (the cycle period and the
+//! watchdogs' timing) and [`drive`](DriveProfile) (the units the knee drive reports in).
 //!
 //! They share one file, and so one type, because a rig is described once: a recording keeps the one
 //! rig file it ran with, and the daemon and the physics read the same parse. That parse names the
@@ -20,6 +20,7 @@
 //! file, the key and what is wrong.
 
 mod devices;
+mod drive;
 mod effects;
 mod error;
 mod leg;
@@ -34,6 +35,7 @@ use std::path::Path;
 use serde::{Deserialize, Serialize};
 
 pub use devices::{BoardSetting, DevicesConfig, DriveSetting, SettingError, SimMode};
+pub use drive::{DriveProfile, PositionUnit, Shaft, TorqueUnit, VelocityUnit};
 pub use effects::{
     AccelMisalignmentEffect, AsymmetricCoulombEffect, BacklashEffect, CoggingEffect,
     CurrentOffsetEffect, EffectsConfig, GyroBiasEffect, ImuDelayEffect, KneeSpringEffect,
@@ -72,6 +74,8 @@ pub struct RigConfig {
     pub devices: DevicesConfig,
     /// The daemon's cycle and watchdog timing.
     pub watchdogs: WatchdogConfig,
+    /// The units the knee drive reports in, and the velocity plausibility check.
+    pub drive: DriveProfile,
 }
 
 impl Default for RigConfig {
@@ -86,6 +90,7 @@ impl Default for RigConfig {
             effects: EffectsConfig::default(),
             devices: DevicesConfig::default(),
             watchdogs: WatchdogConfig::default(),
+            drive: DriveProfile::default(),
         }
     }
 }
@@ -147,6 +152,7 @@ impl RigConfig {
         self.effects.validate()?;
         self.devices.validate()?;
         self.watchdogs.validate()?;
+        self.drive.validate()?;
         // Across sections: the IMU's samples are held between bench steps.
         let ratio = self.simulation.rate_hz / self.sensors.imu.rate_hz;
         if !(self.sensors.imu.rate_hz > 0.0 && ratio >= 1.0 && (ratio - ratio.round()).abs() < 1e-9)
