@@ -938,11 +938,7 @@ fn the_drive_s_velocity_unit_is_checked_before_and_during_the_experiment() {
     );
     let s = Session::load(&out).unwrap();
     let profile = s.events.iter().find(|e| e.kind == "drive_profile").unwrap();
-    assert!(
-        profile.detail.contains("no 0x60A9"),
-        "{}",
-        profile.detail
-    );
+    assert!(profile.detail.contains("no 0x60A9"), "{}", profile.detail);
 
     // Both say increments per second: the experiment runs to its end.
     let out = dir.path().join("agree.mcap");

@@ -1,6 +1,8 @@
 //! The daemon's session against an independent CiA 402 drive: Python `canopen` (tests/python/
 //! can_cia402_peer.py) behind SLCAN on a socat-linked pty pair, with the simulated sensor board. The
-//! peer has no RPDO deadline (0x1400:05), so the session must say so and run without it.
+//! peer has no RPDO deadline (0x1400:05), so the session must say so and run without it. It reports
+//! velocity in motor rpm and has no 0x60A9: a rig that says increments per second is caught by the
+//! velocity check alone.
 
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
@@ -14,12 +16,18 @@ impl Drop for Kill {
     }
 }
 
-#[test]
-fn session_runs_against_the_python_canopen_drive() {
+/// The Python peer on one end of a socat pty pair; the other end's path (what `--drive slcan:` opens)
+/// and the processes, which end when dropped.
+struct Peer {
+    host_port: std::path::PathBuf,
+    _peer: Kill,
+    _socat: Kill,
+}
+
+fn start_peer(dir: &std::path::Path) -> Peer {
     let python = leg_tests::python();
-    let dir = tempfile::tempdir().unwrap();
-    let (a, b) = (dir.path().join("peer"), dir.path().join("host"));
-    let _socat = Kill(
+    let (a, b) = (dir.join("peer"), dir.join("host"));
+    let socat = Kill(
         Command::new("socat")
             .arg(format!("pty,raw,echo=0,link={}", a.display()))
             .arg(format!("pty,raw,echo=0,link={}", b.display()))
@@ -51,6 +59,18 @@ fn session_runs_against_the_python_canopen_drive() {
         std::io::BufReader::new(err).read_line(&mut line).unwrap();
         assert!(line.contains("peer ready"), "peer: {line}");
     }
+    Peer {
+        host_port: b,
+        _peer: peer,
+        _socat: socat,
+    }
+}
+
+#[test]
+fn session_runs_against_the_python_canopen_drive() {
+    let dir = tempfile::tempdir().unwrap();
+    let peer = start_peer(dir.path());
+    let b = peer.host_port.clone();
     let exp = dir.path().join("gentle.toml");
     std::fs::write(
         &exp,
@@ -125,4 +145,60 @@ components = [{ freq_hz = 0.7, amplitude = 0.05, phase_rad = 0.0 }]
         .map(|d| d.q2_opt_rad.abs())
         .fold(0.0, f64::max);
     assert!(moved > 1e-4, "knee did not move: {moved}");
+}
+
+#[test]
+fn a_rig_that_gets_the_peer_s_velocity_unit_wrong_ends_the_session_through_the_fault_path() {
+    let dir = tempfile::tempdir().unwrap();
+    let peer = start_peer(dir.path());
+    let exp = dir.path().join("swing.toml");
+    std::fs::write(
+        &exp,
+        r#"name = "swing"
+duration_s = 4.0
+ramp_s = 0.3
+mode = "torque"
+[excitation]
+kind = "multisine"
+components = [{ freq_hz = 0.7, amplitude = 0.05, phase_rad = 0.0 }]
+"#,
+    )
+    .unwrap();
+    // The peer reports motor rpm; this rig says increments per second, which reads the peer's
+    // speed 68× too low — a unit under which the speed limit would never trip.
+    let rig = dir.path().join("rig.toml");
+    let rig_text = std::fs::read_to_string(leg_tests::workspace_root().join("configs/rig.toml"))
+        .unwrap()
+        .replace("heartbeat_timeout_ms = 150", "heartbeat_timeout_ms = 1000")
+        .replace("sensor_timeout_ms = 100", "sensor_timeout_ms = 1000")
+        .replace("\nstall_limit_ms = 40 ", "\nstall_limit_ms = 1000 ")
+        .replace(
+            "velocity_unit = \"rpm\"",
+            "velocity_unit = \"increments_per_s\"",
+        );
+    assert!(rig_text.contains("velocity_unit = \"increments_per_s\""));
+    std::fs::write(&rig, rig_text).unwrap();
+    let out = dir.path().join("wrong-unit.mcap");
+    let o = Command::new(env!("CARGO_BIN_EXE_leg"))
+        .args(["run", "--quiet", "--json", "--no-live", "--board", "sim"])
+        .arg("--rig")
+        .arg(&rig)
+        .arg("--drive")
+        .arg(format!("slcan:{}", peer.host_port.display()))
+        .arg("-o")
+        .arg(&out)
+        .arg(&exp)
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        !o.status.success(),
+        "the wrong unit went unnoticed: {stdout}"
+    );
+    let report: serde_json::Value = serde_json::from_str(stdout.trim()).unwrap();
+    assert_eq!(report["fault_code"], "velocity_unit", "{report}");
+    assert_eq!(report["drive_state"], "Switch on disabled", "{report}");
+    let s = leg_recorder::Session::load(&out).unwrap();
+    let profile = s.event("drive_profile").expect("drive profile recorded");
+    assert!(profile.detail.contains("no 0x60A9"), "{}", profile.detail);
 }
