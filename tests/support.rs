@@ -3,6 +3,7 @@
 //! [`python`] returns the interpreter of the pinned test venv. It uses `$LEG_PYTHON` when set (the test
 //! script sets it), otherwise runs `scripts/setup-test-env.sh`, which installs the venv idempotently.
 //! It panics — failing the test — when the peer cannot be set up: such tests never skip silently.
+//! [`Tmpfs`] mounts a small file system for the disk-full tests.
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -14,6 +15,35 @@ pub fn workspace_root() -> PathBuf {
         .parent()
         .map(Path::to_path_buf)
         .unwrap_or_else(|| PathBuf::from("."))
+}
+
+/// A small tmpfs mounted for one test on a directory (its field), unmounted when dropped.
+pub struct Tmpfs(pub PathBuf);
+
+impl Tmpfs {
+    /// Mount a tmpfs of `size` (e.g. `1m`) on `dir`. Fails, never skips: the tests run as root
+    /// here and in CI.
+    pub fn mount(dir: &Path, size: &str) -> Self {
+        std::fs::create_dir_all(dir).unwrap_or_else(|e| panic!("{}: {e}", dir.display()));
+        let o = Command::new("mount")
+            .args(["-t", "tmpfs", "-o", &format!("size={size}"), "tmpfs"])
+            .arg(dir)
+            .output()
+            .unwrap_or_else(|e| panic!("running mount: {e}"));
+        assert!(
+            o.status.success(),
+            "mounting a {size} tmpfs on {} failed (the test needs root): {}",
+            dir.display(),
+            String::from_utf8_lossy(&o.stderr)
+        );
+        Self(dir.to_path_buf())
+    }
+}
+
+impl Drop for Tmpfs {
+    fn drop(&mut self) {
+        let _ = Command::new("umount").arg(&self.0).status();
+    }
 }
 
 /// Path of the test venv's Python interpreter, setting the venv up if needed.

@@ -684,34 +684,7 @@ fn assert_recording_fault_path(
     );
 }
 
-/// A small tmpfs mounted for one test, unmounted when dropped.
-struct Tmpfs(PathBuf);
-
-impl Tmpfs {
-    /// Mount a tmpfs of `size` (e.g. `1m`) on `dir`. Fails, never skips: the tests run as root
-    /// here and in CI.
-    fn mount(dir: &Path, size: &str) -> Self {
-        std::fs::create_dir_all(dir).unwrap();
-        let o = Command::new("mount")
-            .args(["-t", "tmpfs", "-o", &format!("size={size}"), "tmpfs"])
-            .arg(dir)
-            .output()
-            .expect("running mount");
-        assert!(
-            o.status.success(),
-            "mounting a {size} tmpfs on {} failed (the test needs root): {}",
-            dir.display(),
-            String::from_utf8_lossy(&o.stderr)
-        );
-        Self(dir.to_path_buf())
-    }
-}
-
-impl Drop for Tmpfs {
-    fn drop(&mut self) {
-        let _ = Command::new("umount").arg(&self.0).status();
-    }
-}
+use leg_tests::Tmpfs;
 
 #[test]
 fn disk_full_mid_experiment_ends_through_the_fault_path() {

@@ -351,3 +351,43 @@ fn legd_writes_only_new_files_inside_its_output_directory() {
     assert!(!std::fs::read(&prev).unwrap().starts_with(b"precious"));
     assert_eq!(std::fs::read_to_string(&system_file).unwrap(), "precious");
 }
+
+/// A write failure under legd is a fault like any other: its 1 MiB output directory fills during
+/// the experiment; the client's `done` answer says `recording` with the drive stopped, the recording
+/// is salvaged under its name (the fault and the stop event in it), and legd stays up for the next
+/// client.
+#[test]
+fn legd_ends_a_session_whose_disk_fills_through_the_fault_path() {
+    let _serial = serial();
+    let dir = tempfile::tempdir().unwrap();
+    let disk = leg_tests::Tmpfs::mount(&dir.path().join("disk"), "1m");
+    let sock = dir.path().join("run").join("legd.sock");
+    let daemon = start_legd(&sock, &disk.0);
+    let exp = experiment(dir.path(), "full", 8.0);
+    let o = leg()
+        .args(["run", "--quiet", "--json", "--socket"])
+        .arg(&sock)
+        .args(["-o", "full.mcap"])
+        .arg(&exp)
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        !o.status.success(),
+        "a write failure must fail the run: {stdout}"
+    );
+    let report: serde_json::Value = stdout
+        .lines()
+        .rev()
+        .find_map(|l| serde_json::from_str(l).ok())
+        .unwrap_or_else(|| panic!("no JSON report: {stdout}"));
+    assert_eq!(report["fault_code"], "recording", "{report}");
+    assert_eq!(report["recording_salvaged"], true, "{report}");
+    assert_eq!(report["sim_drive"]["quick_stop_seen"], true, "{report}");
+    assert_eq!(report["drive_state"], "Switch on disabled", "{report}");
+    let s = leg_recorder::Session::load(&disk.0.join("full.mcap")).unwrap();
+    assert_eq!(s.events.last().map(|e| e.kind.as_str()), Some("stop"));
+    assert!(s.faults.iter().any(|f| f.message.starts_with("recording")));
+    assert!(status(&sock).contains("idle"));
+    drop(daemon);
+}
