@@ -66,41 +66,53 @@ fn start_peer(dir: &std::path::Path) -> Peer {
     }
 }
 
+/// A gentle torque experiment of `seconds` (one 0.7 Hz sine of 0.05 N·m).
+fn gentle_experiment(dir: &std::path::Path, name: &str, seconds: f64) -> std::path::PathBuf {
+    let exp = dir.join(format!("{name}.toml"));
+    std::fs::write(
+        &exp,
+        format!(
+            r#"name = "{name}"
+duration_s = {seconds}
+ramp_s = 0.5
+mode = "torque"
+[excitation]
+kind = "multisine"
+components = [{{ freq_hz = 0.7, amplitude = 0.05, phase_rad = 0.0 }}]
+"#
+        ),
+    )
+    .unwrap();
+    exp
+}
+
+/// The repository's rig with watchdogs relaxed to 1 s and each `(from, to)` of `changes` applied:
+/// the peer is real, so the session runs on the wall clock, and a stall of this VM (or of the Python
+/// peer's threads) must not end the test run; what is tested here is the protocol, not the watchdogs.
+fn relaxed_rig(dir: &std::path::Path, changes: &[(&str, &str)]) -> std::path::PathBuf {
+    let relax = [
+        ("heartbeat_timeout_ms = 150", "heartbeat_timeout_ms = 1000"),
+        ("sensor_timeout_ms = 100", "sensor_timeout_ms = 1000"),
+        ("\nstall_limit_ms = 40 ", "\nstall_limit_ms = 1000 "),
+    ];
+    let mut text =
+        std::fs::read_to_string(leg_tests::workspace_root().join("configs/rig.toml")).unwrap();
+    for (from, to) in relax.iter().chain(changes) {
+        assert!(text.contains(from), "the shipped rig has no {from:?}");
+        text = text.replacen(from, to, 1);
+    }
+    let rig = dir.join("rig.toml");
+    std::fs::write(&rig, text).unwrap();
+    rig
+}
+
 #[test]
 fn session_runs_against_the_python_canopen_drive() {
     let dir = tempfile::tempdir().unwrap();
     let peer = start_peer(dir.path());
     let b = peer.host_port.clone();
-    let exp = dir.path().join("gentle.toml");
-    std::fs::write(
-        &exp,
-        r#"name = "gentle"
-duration_s = 3.0
-ramp_s = 0.5
-mode = "torque"
-[excitation]
-kind = "multisine"
-components = [{ freq_hz = 0.7, amplitude = 0.05, phase_rad = 0.0 }]
-"#,
-    )
-    .unwrap();
-    // The peer is real, so the session runs on the wall clock: the repository's rig with watchdogs
-    // relaxed to 1 s, so that a stall of this VM (or of the Python peer's threads) does not end the
-    // test run; what is tested here is the protocol, not the watchdogs.
-    let rig = dir.path().join("rig.toml");
-    let rig_text = std::fs::read_to_string(leg_tests::workspace_root().join("configs/rig.toml"))
-        .unwrap()
-        .replace("heartbeat_timeout_ms = 150", "heartbeat_timeout_ms = 1000")
-        .replace("sensor_timeout_ms = 100", "sensor_timeout_ms = 1000")
-        .replace("\nstall_limit_ms = 40 ", "\nstall_limit_ms = 1000 ");
-    for relaxed in [
-        "heartbeat_timeout_ms = 1000",
-        "sensor_timeout_ms = 1000",
-        "\nstall_limit_ms = 1000",
-    ] {
-        assert!(rig_text.contains(relaxed), "{relaxed}: {rig_text}");
-    }
-    std::fs::write(&rig, rig_text).unwrap();
+    let exp = gentle_experiment(dir.path(), "gentle", 3.0);
+    let rig = relaxed_rig(dir.path(), &[]);
     let out = dir.path().join("py.mcap");
     let o = Command::new(env!("CARGO_BIN_EXE_leg"))
         .args(["run", "--quiet", "--json", "--no-live", "--board", "sim"])
@@ -151,33 +163,16 @@ components = [{ freq_hz = 0.7, amplitude = 0.05, phase_rad = 0.0 }]
 fn a_rig_that_gets_the_peer_s_velocity_unit_wrong_ends_the_session_through_the_fault_path() {
     let dir = tempfile::tempdir().unwrap();
     let peer = start_peer(dir.path());
-    let exp = dir.path().join("swing.toml");
-    std::fs::write(
-        &exp,
-        r#"name = "swing"
-duration_s = 4.0
-ramp_s = 0.3
-mode = "torque"
-[excitation]
-kind = "multisine"
-components = [{ freq_hz = 0.7, amplitude = 0.05, phase_rad = 0.0 }]
-"#,
-    )
-    .unwrap();
+    let exp = gentle_experiment(dir.path(), "swing", 4.0);
     // The peer reports motor rpm; this rig says increments per second, which reads the peer's
     // speed 68× too low — a unit under which the speed limit would never trip.
-    let rig = dir.path().join("rig.toml");
-    let rig_text = std::fs::read_to_string(leg_tests::workspace_root().join("configs/rig.toml"))
-        .unwrap()
-        .replace("heartbeat_timeout_ms = 150", "heartbeat_timeout_ms = 1000")
-        .replace("sensor_timeout_ms = 100", "sensor_timeout_ms = 1000")
-        .replace("\nstall_limit_ms = 40 ", "\nstall_limit_ms = 1000 ")
-        .replace(
+    let rig = relaxed_rig(
+        dir.path(),
+        &[(
             "velocity_unit = \"rpm\"",
             "velocity_unit = \"increments_per_s\"",
-        );
-    assert!(rig_text.contains("velocity_unit = \"increments_per_s\""));
-    std::fs::write(&rig, rig_text).unwrap();
+        )],
+    );
     let out = dir.path().join("wrong-unit.mcap");
     let o = Command::new(env!("CARGO_BIN_EXE_leg"))
         .args(["run", "--quiet", "--json", "--no-live", "--board", "sim"])
