@@ -29,5 +29,5 @@ if [ ! -x "$venv/bin/python" ] || [ "$(cat "$stamp" 2>/dev/null)" != "$want" ]; 
   echo "$want" > "$stamp"
 fi
 # Fail loudly if a peer cannot be imported: tests that need it must not silently skip.
-"$venv/bin/python" -c "import numpy, mujoco, pinocchio, canopen, can, serial, mcap, mcap_protobuf, google.protobuf, iceoryx2" >&2
+"$venv/bin/python" -c "import numpy, mujoco, pinocchio, canopen, can, serial, mcap, mcap_protobuf, google.protobuf, iceoryx2, websockets, foxglove_schemas_protobuf" >&2
 echo "$venv/bin/python"

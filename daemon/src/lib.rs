@@ -14,6 +14,7 @@ pub mod rt;
 pub mod safety;
 pub mod server;
 pub mod session;
+pub mod viewer;
 
 pub use safety::{SafetyConfig, SafetyLayer};
 pub use server::protocol::{Request, Response, SessionSummary};

@@ -46,12 +46,31 @@ pub fn stderr_wants_colour() -> bool {
     std::io::stderr().is_terminal() && std::env::var_os("NO_COLOR").is_none()
 }
 
+/// Where the Foxglove SDK reports a viewer's connection ending without a close handshake (a
+/// viewer closed, a laptop gone to sleep), at ERROR: routine for the live view, so shown only from
+/// DEBUG on.
+const VIEWER_DISCONNECTS: &str = "foxglove::websocket::connected_client::poller";
+
+/// The filter at `default` moved by `v` (without `RUST_LOG`).
+pub fn filter(default: LevelFilter, v: &Verbosity) -> EnvFilter {
+    let level = v.level(default);
+    let f = EnvFilter::default().add_directive(level.into());
+    if level < LevelFilter::DEBUG {
+        match format!("{VIEWER_DISCONNECTS}=off").parse() {
+            Ok(d) => f.add_directive(d),
+            Err(_) => f,
+        }
+    } else {
+        f
+    }
+}
+
 /// Install the process's log subscriber (stderr), at `default` moved by `v`, unless `RUST_LOG`
 /// says otherwise.
 pub fn init(default: LevelFilter, v: &Verbosity) {
     let filter = match std::env::var("RUST_LOG") {
         Ok(spec) if !spec.trim().is_empty() => EnvFilter::new(spec),
-        _ => EnvFilter::default().add_directive(v.level(default).into()),
+        _ => filter(default, v),
     };
     tracing_subscriber::fmt()
         .with_env_filter(filter)
@@ -66,6 +85,17 @@ mod tests {
 
     fn v(quiet: u8, verbose: u8) -> Verbosity {
         Verbosity { quiet, verbose }
+    }
+
+    #[test]
+    fn viewer_disconnects_are_quiet_below_debug() {
+        let info = filter(LevelFilter::INFO, &v(0, 0)).to_string();
+        assert!(
+            info.contains(&format!("{VIEWER_DISCONNECTS}=off")),
+            "{info}"
+        );
+        let debug = filter(LevelFilter::INFO, &v(0, 1)).to_string();
+        assert!(!debug.contains(VIEWER_DISCONNECTS), "{debug}");
     }
 
     #[test]

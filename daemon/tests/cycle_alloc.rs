@@ -4,12 +4,14 @@
 //! through the fault paths that can be injected: an EMCY and a closed sensor-board line in
 //! lock-step, and a recording whose writes fail; a stall and a lost drive heartbeat in real time
 //! (each checked to end by its own fault,
-//! with the drive stopped and the fault recorded once; daemon_sessions.rs checks the torque). Not
+//! with the drive stopped and the fault recorded once; daemon_sessions.rs checks the torque). Every
+//! session also serves the Foxglove live view to a viewer that reads and one that hangs. Not
 //! covered: a CAN link that fails under the master (no injection for it).
 
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::sync::atomic::{AtomicUsize, Ordering};
 
+use leg_daemon::cli::perf_viewer::Viewers;
 use leg_daemon::cli::run::{CpuLatency, DeviceArgs, io_runtime};
 use leg_daemon::experiment::ExperimentSpec;
 use leg_daemon::session::{SessionControl, run_session};
@@ -84,6 +86,7 @@ components = [{{ freq_hz = 1.0, amplitude = 0.2, phase_rad = 0.0 }}]
         stall_limit_ms: None,
         no_live: false,
         live_prefix: Some(format!("leg-test-{}-alloc-{name}", std::process::id())),
+        foxglove: Some("127.0.0.1:0".parse().unwrap()),
         rt_priority: 80,
         estimator: estimator.into(),
         params: None,
@@ -94,10 +97,21 @@ components = [{{ freq_hz = 1.0, amplitude = 0.2, phase_rad = 0.0 }}]
         sim_drive_no_si_unit: false,
     };
     let mut opts = devices.template(spec, text).unwrap();
+    opts.viewer = devices.start_viewer().unwrap();
     opts.output = dir.path().join(format!("{name}.mcap"));
     opts.injections = inject.iter().map(|s| s.parse().unwrap()).collect();
+    // A viewer reading everything and one that stops reading after subscribing.
+    let endpoint = opts.viewer.clone().unwrap();
+    let viewers = Viewers::spawn(&format!("ws://{}", endpoint.local_addr()), 1, 1, &[]).unwrap();
+    let t0 = std::time::Instant::now();
+    while endpoint.client_count() < 2 {
+        assert!(t0.elapsed().as_secs() < 10, "the viewers did not connect");
+        std::thread::sleep(std::time::Duration::from_millis(10));
+    }
     let rt = io_runtime(80).unwrap();
     let report = run_session(&opts, rt.handle(), &SessionControl::default()).unwrap();
+    let seen = viewers.finish().unwrap();
+    assert!(seen.iter().any(|v| !v.hung && v.messages > 100), "{seen:?}");
     // The recording is complete and readable, with every stream the logger writes — or, when
     // writing it failed, recoverable up to the failure.
     let file = match &report.recording_error {

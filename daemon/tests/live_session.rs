@@ -36,6 +36,7 @@ validation_s = [1.2, 2.0]
         stall_limit_ms: None,
         no_live: false,
         live_prefix: Some(prefix.clone()),
+        foxglove: None,
         rt_priority: 80,
         estimator: "ukf".into(),
         params: None,

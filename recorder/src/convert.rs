@@ -199,6 +199,7 @@ pub fn import_rows(
 ) -> Result<WriteSummary, RecorderError> {
     let opts = WriterOptions {
         overwrite,
+        viewer: Some(crate::viewer::LegGeometry::of(rig)),
         ..WriterOptions::default()
     };
     let mut w = SessionWriter::create(path, info, &opts)?;

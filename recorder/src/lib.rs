@@ -20,6 +20,8 @@
 //! * [`convert`] — simulated bench samples and interchange CSV rows to records, and back.
 //! * [`inspect`] — the summary printed by `leg inspect`.
 //! * [`perf`] — the recorder throughput benchmark and a paced synthetic recording.
+//! * [`viewer`] — the channels a viewer draws without project code (the leg's frames and scene,
+//!   events and faults as log lines, Foxglove schemas), derived from the records.
 
 #![warn(missing_docs)]
 
@@ -38,6 +40,7 @@ pub mod recorder;
 pub mod recover;
 pub mod scan;
 pub mod schema;
+pub mod viewer;
 pub mod writer;
 
 pub use error::RecorderError;

@@ -119,6 +119,11 @@ impl Session {
             };
             let idx = index_on_topic.entry(m.channel_id).or_insert(0);
             let Some(topic) = Topic::from_name(&ch.topic) else {
+                // The viewer channels are derived from the others: nothing to decode (they are
+                // listed in `channels`).
+                if crate::viewer::ViewerTopic::from_name(&ch.topic).is_some() {
+                    continue;
+                }
                 *s.unknown_topics.entry(ch.topic.clone()).or_insert(0) += 1;
                 continue;
             };

@@ -80,10 +80,17 @@ impl WriterHealth {
     }
 }
 
+/// Sees every record queued with [`Recorder::try_record`] (a live viewer endpoint, for one): called
+/// on the producer's thread before the record is queued, so it must not block.
+pub trait RecordTap: Send + Sync {
+    /// One record as it is queued.
+    fn record(&self, record: &Record);
+}
+
 /// A session recorder running its writer on a dedicated thread.
-#[derive(Debug)]
 pub struct Recorder {
     tx: Option<Sender<Record>>,
+    tap: Option<Arc<dyn RecordTap>>,
     counters: Arc<Counters>,
     health: Arc<WriterHealth>,
     write_error: WriteErrorSwitch,
@@ -91,7 +98,23 @@ pub struct Recorder {
     handle: Option<JoinHandle<Result<WriteSummary, RecorderError>>>,
 }
 
+impl std::fmt::Debug for Recorder {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Recorder")
+            .field("capacity", &self.capacity)
+            .field("tapped", &self.tap.is_some())
+            .field("dropped", &self.dropped())
+            .finish_non_exhaustive()
+    }
+}
+
 impl Recorder {
+    /// Show every record [`try_record`](Self::try_record) queues to `tap` as well.
+    pub fn with_tap(mut self, tap: Arc<dyn RecordTap>) -> Self {
+        self.tap = Some(tap);
+        self
+    }
+
     /// Create the file (as `path.tmp`) and start the writer thread with a queue of `capacity` records.
     pub fn start(
         path: &Path,
@@ -114,6 +137,7 @@ impl Recorder {
             .map_err(|e| RecorderError::io(path, e))?;
         Ok(Self {
             tx: Some(tx),
+            tap: None,
             counters,
             health,
             write_error,
@@ -125,6 +149,9 @@ impl Recorder {
     /// Queue a record without ever blocking. Returns false (and counts the drop) if the queue is full
     /// or the writer thread has stopped.
     pub fn try_record(&self, record: Record) -> bool {
+        if let Some(tap) = &self.tap {
+            tap.record(&record);
+        }
         let Some(tx) = &self.tx else {
             self.counters.dropped.fetch_add(1, Ordering::Relaxed);
             return false;

@@ -29,6 +29,7 @@ use crate::info::{META_RECORDER, SessionInfo};
 use crate::output::{check_new_output, create_exclusive, persist};
 use crate::record::Record;
 use crate::schema::{FILE_DESCRIPTOR_SET, MESSAGE_ENCODING, SCHEMA_ENCODING, Topic, pb};
+use crate::viewer::{LegGeometry, LegPicture, ViewerRecord, ViewerTopic};
 
 /// Chunk compression.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -62,6 +63,10 @@ pub struct WriterOptions {
     /// start, so that its log times are Unix times that never jump while the messages keep their
     /// monotonic host times.
     pub log_time_offset_ns: i64,
+    /// The viewer channels ([`crate::viewer`]: the leg's frames and scene, events and faults as
+    /// log lines), derived from the records as they are written, for a leg of this geometry;
+    /// `None` writes the project's channels only.
+    pub viewer: Option<LegGeometry>,
 }
 
 impl Default for WriterOptions {
@@ -75,6 +80,7 @@ impl Default for WriterOptions {
             batch_interval: Duration::from_millis(20),
             overwrite: false,
             log_time_offset_ns: 0,
+            viewer: None,
         }
     }
 }
@@ -194,6 +200,18 @@ pub struct SessionWriter {
     buf: Vec<u8>,
     flush_interval: Duration,
     last_flush: Instant,
+    /// The viewer channels, when written.
+    viewer: Option<ViewerChannels>,
+}
+
+/// The viewer channels of a recording: their derivation and MCAP channel state.
+struct ViewerChannels {
+    picture: LegPicture,
+    channel_ids: [u16; 3],
+    sequence: [u32; 3],
+    written: [u64; 3],
+    /// Whether the scene has been written (before the first derived message).
+    scene_written: bool,
 }
 
 impl std::fmt::Debug for SessionWriter {
@@ -243,6 +261,28 @@ impl SessionWriter {
                 .add_channel(schema, t.name(), MESSAGE_ENCODING, &no_meta)
                 .map_err(mcap_err)?;
         }
+        let viewer = match opts.viewer {
+            Some(geometry) => {
+                let mut ids = [0u16; 3];
+                for t in ViewerTopic::ALL {
+                    let (name, data) = t.schema();
+                    let schema = mcap
+                        .add_schema(&name, SCHEMA_ENCODING, &data)
+                        .map_err(mcap_err)?;
+                    ids[t.index()] = mcap
+                        .add_channel(schema, t.name(), MESSAGE_ENCODING, &no_meta)
+                        .map_err(mcap_err)?;
+                }
+                Some(ViewerChannels {
+                    picture: LegPicture::new(geometry, opts.log_time_offset_ns),
+                    channel_ids: ids,
+                    sequence: [0; 3],
+                    written: [0; 3],
+                    scene_written: false,
+                })
+            }
+            None => None,
+        };
         for (name, metadata) in info.metadata_records() {
             mcap.write_metadata(&mcap::records::Metadata { name, metadata })
                 .map_err(mcap_err)?;
@@ -274,6 +314,7 @@ impl SessionWriter {
             buf: Vec::with_capacity(512),
             flush_interval: opts.flush_interval,
             last_flush: Instant::now(),
+            viewer,
         })
     }
 
@@ -308,7 +349,51 @@ impl SessionWriter {
             .map_err(|e| RecorderError::mcap(&self.tmp, e))?;
         self.sequence[t] = self.sequence[t].wrapping_add(1);
         self.per_topic[t] += 1;
+        self.write_derived(record)
+    }
+
+    /// The viewer messages `record` brings about (the scene before the first of them).
+    fn write_derived(&mut self, record: &Record) -> Result<(), RecorderError> {
+        let Some(v) = &mut self.viewer else {
+            return Ok(());
+        };
+        let scene = (!v.scene_written).then(|| v.picture.scene(record.host_time_ns()));
+        v.scene_written = true;
+        let derived = v.picture.observe(record);
+        for r in scene.iter().chain(derived.iter()) {
+            self.write_viewer(r)?;
+        }
         Ok(())
+    }
+
+    /// Write one viewer message (nothing when the recording has no viewer channels).
+    pub fn write_viewer(&mut self, record: &ViewerRecord) -> Result<(), RecorderError> {
+        let Some(v) = &mut self.viewer else {
+            return Ok(());
+        };
+        let t = record.topic().index();
+        self.buf.clear();
+        record.encode_into(&mut self.buf);
+        let log_time = record
+            .host_time_ns
+            .saturating_add_signed(self.log_time_offset_ns);
+        let header = mcap::records::MessageHeader {
+            channel_id: v.channel_ids[t],
+            sequence: v.sequence[t],
+            log_time,
+            publish_time: log_time,
+        };
+        self.mcap
+            .write_to_known_channel(&header, &self.buf)
+            .map_err(|e| RecorderError::mcap(&self.tmp, e))?;
+        v.sequence[t] = v.sequence[t].wrapping_add(1);
+        v.written[t] += 1;
+        Ok(())
+    }
+
+    /// Viewer messages written so far, per channel in [`ViewerTopic::ALL`] order.
+    pub fn viewer_messages_written(&self) -> [u64; 3] {
+        self.viewer.as_ref().map_or([0; 3], |v| v.written)
     }
 
     /// The MCAP log time of `record`: its host time plus [`WriterOptions::log_time_offset_ns`].
@@ -352,6 +437,14 @@ impl SessionWriter {
                 format!("count:{}", t.name()),
                 self.per_topic[t.index()].to_string(),
             );
+        }
+        if let Some(v) = &self.viewer {
+            for t in ViewerTopic::ALL {
+                meta.insert(
+                    format!("count:{}", t.name()),
+                    v.written[t.index()].to_string(),
+                );
+            }
         }
         let mcap_err = |e| RecorderError::mcap(&self.tmp, e);
         self.mcap
@@ -427,6 +520,7 @@ impl SessionWriter {
             log_time_offset_ns,
             mut sequence,
             flushed: (flushed_end, flushed_per_topic),
+            mut viewer,
             ..
         } = self;
         // The file without the `mcap` writer: neither its finish (which its drop would attempt)
@@ -452,6 +546,26 @@ impl SessionWriter {
             appended.message(&header, &buf);
             sequence[t] = sequence[t].wrapping_add(1);
             per_topic[t] += 1;
+            // The log line of an event or a fault, as the writer would have written it.
+            if let Some(v) = &mut viewer
+                && let Some(derived) = v.picture.observe(record)
+                && derived.topic() == ViewerTopic::Log
+            {
+                let t = derived.topic().index();
+                buf.clear();
+                derived.encode_into(&mut buf);
+                let log_time = derived
+                    .host_time_ns
+                    .saturating_add_signed(log_time_offset_ns);
+                let header = mcap::records::MessageHeader {
+                    channel_id: v.channel_ids[t],
+                    sequence: v.sequence[t],
+                    log_time,
+                    publish_time: log_time,
+                };
+                appended.message(&header, &buf);
+                v.sequence[t] = v.sequence[t].wrapping_add(1);
+            }
         }
         let flushed: u64 = flushed_per_topic.iter().sum();
         let messages: u64 = per_topic.iter().sum();

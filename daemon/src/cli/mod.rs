@@ -10,6 +10,7 @@ pub mod live_demo;
 pub mod perf_daemon;
 pub mod perf_live;
 pub mod perf_recorder;
+pub mod perf_viewer;
 pub mod recover;
 pub mod run;
 pub mod sim;

@@ -2,7 +2,9 @@
 //! simulated bench in real-time mode, with 0, 1 and 8 live-state subscribers. Prints what it measured:
 //! lateness percentiles and missed deadlines of both loops, the daemon's work per cycle, the live
 //! latency, CPU per thread group and per wake-up (against the bare loop's, the machine's floor), RSS,
-//! CAN frames per cycle and the bus load they make at 1 Mbit/s.
+//! CAN frames per cycle and the bus load they make at 1 Mbit/s. With `--viewers`, each configuration
+//! also runs with the Foxglove endpoint off or on with reading and hung viewers
+//! ([`super::perf_viewer`]), and prints the endpoint's own CPU and what the viewers received.
 
 use std::collections::BTreeMap;
 use std::sync::Arc;
@@ -13,6 +15,7 @@ use anyhow::{Context, Result, anyhow};
 use clap::Args;
 use serde_json::json;
 
+use crate::cli::perf_viewer::{ViewerReport, ViewerSetting, Viewers};
 use crate::cli::run::{CpuLatency, DeviceArgs, io_runtime};
 use crate::experiment::ExperimentSpec;
 use crate::live::{LiveConfig, LiveSubscriber, monotonic_ns};
@@ -29,6 +32,11 @@ pub struct PerfDaemonArgs {
     /// Subscriber counts to run, one session each.
     #[arg(long, value_delimiter = ',', default_value = "0,1,8")]
     pub subscribers: Vec<usize>,
+    /// Foxglove live-view settings to run, one session each per subscriber count: `off` (no
+    /// endpoint), `R` (the endpoint with R viewers reading everything) or `R+H` (and H viewers that
+    /// subscribe and then stop reading), e.g. `off,0,1,1+1`.
+    #[arg(long, value_delimiter = ',', default_value = "off", value_parser = super::perf_viewer::parse_viewer_setting)]
+    pub viewers: Vec<super::perf_viewer::ViewerSetting>,
     /// Stall limit for the benchmark sessions [ms] (large, so host stalls are counted, not fatal).
     #[arg(long, default_value_t = 1000)]
     pub stall_limit_ms: u32,
@@ -129,6 +137,9 @@ fn thread_cpu_ns() -> BTreeMap<u64, (String, u64, u64)> {
             c if c.starts_with("leg-sim") => "sim",
             "bare-loop" => "bare-loop",
             "live-sub" => "subscribers",
+            "leg-viewer" => "endpoint",
+            c if c.starts_with("leg-foxglove") => "endpoint",
+            "fg-viewer" => "viewers",
             _ => "other",
         };
         let wakes = std::fs::read_to_string(e.path().join("status"))
@@ -232,6 +243,7 @@ fn pct(v: &mut [u64], p: f64) -> f64 {
 fn one(
     a: &PerfDaemonArgs,
     subs: usize,
+    viewers: ViewerSetting,
     dir: &std::path::Path,
     initial_cpus: &[usize],
 ) -> Result<serde_json::Value> {
@@ -263,6 +275,10 @@ components = [
         stall_limit_ms: Some(a.stall_limit_ms),
         no_live: false,
         live_prefix: Some(prefix.clone()),
+        foxglove: match viewers {
+            ViewerSetting::Off => None,
+            ViewerSetting::On { .. } => Some(std::net::SocketAddr::from(([127, 0, 0, 1], 0))),
+        },
         rt_priority: 80,
         estimator: "ukf".into(),
         params: None,
@@ -272,7 +288,9 @@ components = [
         sim_drive_no_si_unit: false,
     };
     let mut opts = devices.template(spec, text)?;
-    opts.output = dir.join(format!("perf-{subs}.mcap"));
+    // Before the pinning, as legd does: the endpoint's threads keep the CPUs the process started with.
+    opts.viewer = devices.start_viewer()?;
+    opts.output = dir.join(format!("perf-{subs}-viewers-{viewers}.mcap"));
     opts.overwrite = a.overwrite;
     let period_ns = u64::from(opts.rig.watchdogs.period_us) * 1000;
     let pinned = devices.pin_cpus()?;
@@ -300,6 +318,22 @@ components = [
             })
         })
         .collect::<std::io::Result<_>>()?;
+    let viewer_clients = match (viewers, &opts.viewer) {
+        (ViewerSetting::On { reading, hung }, Some(endpoint)) => {
+            let url = format!("ws://{}", endpoint.local_addr());
+            let v = Viewers::spawn(&url, reading, hung, &client_cpus)?;
+            // Every viewer connected before the session starts.
+            let t0 = std::time::Instant::now();
+            while endpoint.client_count() < reading + hung {
+                if t0.elapsed() > Duration::from_secs(10) {
+                    return Err(anyhow!("the benchmark's viewers did not connect to {url}"));
+                }
+                std::thread::sleep(Duration::from_millis(10));
+            }
+            Some(v)
+        }
+        _ => None,
+    };
     let cpu_stop = Arc::new(AtomicBool::new(false));
     let sampler = {
         let s = cpu_stop.clone();
@@ -327,6 +361,28 @@ components = [
         .map_err(|_| anyhow!("CPU sampler panicked"))?;
     let rss_kib = leg_recorder::perf::rss_kib();
     stop.store(true, Ordering::Relaxed);
+    let seen = viewer_clients
+        .map(Viewers::finish)
+        .transpose()?
+        .unwrap_or_default();
+    let endpoint = opts.viewer.take().map(|e| {
+        let s = e.stats();
+        json!({
+            "published": s.published.load(Ordering::Relaxed),
+            "tap_dropped": s.dropped.load(Ordering::Relaxed),
+        })
+    });
+    let reading: Vec<&ViewerReport> = seen.iter().filter(|v| !v.hung).collect();
+    let mut viewer_age: Vec<u64> = reading
+        .iter()
+        .flat_map(|v| v.age_ns.iter().copied())
+        .collect();
+    let per_viewer_rate = if reading.is_empty() {
+        f64::NAN
+    } else {
+        reading.iter().map(|v| v.messages as f64).sum::<f64>() / reading.len() as f64 / wall
+    };
+    let hung_received: u64 = seen.iter().filter(|v| v.hung).map(|v| v.messages).sum();
     let (bare_h, bare_late, bare_skipped) =
         bare.join().map_err(|_| anyhow!("bare loop panicked"))?;
     let (mut lat, mut age) = (Vec::new(), Vec::new());
@@ -366,6 +422,13 @@ components = [
     };
     Ok(json!({
         "subscribers": subs,
+        "viewers": {
+            "setting": viewers.to_string(),
+            "endpoint": endpoint,
+            "messages_per_s_per_reading_viewer": per_viewer_rate,
+            "age_ms": {"p50": pct(&mut viewer_age, 0.5) * 1e-3, "p99": pct(&mut viewer_age, 0.99) * 1e-3},
+            "hung_viewers_received": hung_received,
+        },
         "drive": a.drive,
         "pinned": pinned,
         "cpus": cpus,
@@ -383,7 +446,8 @@ components = [
         "live_age_us": {"p50": pct(&mut age, 0.5), "p99": pct(&mut age, 0.99)},
         "cpu_percent": {"daemon": daemon_cpu, "control": cpu("leg-control"),
             "logger": cpu("leg-logger"), "recorder": cpu("leg-recorder"), "io": cpu("io"), "sim": cpu("sim"),
-            "bare_loop": cpu("bare-loop"), "subscribers": cpu("subscribers")},
+            "bare_loop": cpu("bare-loop"), "subscribers": cpu("subscribers"),
+            "endpoint": cpu("endpoint"), "viewers": cpu("viewers")},
         "wakeups_per_s": {"control": wakes("leg-control"), "io": wakes("io"),
             "logger": wakes("leg-logger"), "recorder": wakes("leg-recorder"), "sim": wakes("sim"),
             "bare_loop": wakes("bare-loop")},
@@ -415,8 +479,13 @@ pub fn run(a: &PerfDaemonArgs) -> Result<()> {
     let initial_cpus = crate::rt::sched::current_cpus();
     let mut all = Vec::new();
     for &n in &a.subscribers {
-        eprintln!("perf-daemon: {} s with {n} live subscriber(s) …", a.seconds);
-        all.push(one(a, n, &dir, &initial_cpus)?);
+        for &v in &a.viewers {
+            eprintln!(
+                "perf-daemon: {} s with {n} live subscriber(s), Foxglove viewers {v} …",
+                a.seconds
+            );
+            all.push(one(a, n, v, &dir, &initial_cpus)?);
+        }
     }
     if a.json {
         println!("{}", serde_json::to_string_pretty(&all)?);
@@ -433,8 +502,9 @@ pub fn run(a: &PerfDaemonArgs) -> Result<()> {
             cpus.push_str(&format!("; clients on CPUs {}", r["client_cpus"]));
         }
         println!(
-            "== {} subscriber(s), {:.1} s, {} cycles (drive {}, {cpus}){}",
+            "== {} subscriber(s), Foxglove viewers {}, {:.1} s, {} cycles (drive {}, {cpus}){}",
             r["subscribers"],
+            r["viewers"]["setting"].as_str().unwrap_or("?"),
             f(&r["seconds"]),
             r["cycles"],
             r["drive"].as_str().unwrap_or("?"),
@@ -487,6 +557,20 @@ pub fn run(a: &PerfDaemonArgs) -> Result<()> {
             );
         }
         let c = &r["cpu_percent"];
+        let v = &r["viewers"];
+        if !v["endpoint"].is_null() {
+            println!(
+                "  Foxglove endpoint   CPU {:.2} % of one core (publisher + server); {} messages published, {} records dropped by the tap; reading viewers got {:.0} msg/s each, data age p50 {:.2} ms  p99 {:.2} ms; hung viewers got {} messages; viewer clients CPU {:.1} %",
+                f(&c["endpoint"]),
+                v["endpoint"]["published"],
+                v["endpoint"]["tap_dropped"],
+                f(&v["messages_per_s_per_reading_viewer"]),
+                f(&v["age_ms"]["p50"]),
+                f(&v["age_ms"]["p99"]),
+                v["hung_viewers_received"],
+                f(&c["viewers"])
+            );
+        }
         println!(
             "  CPU % of one core: daemon {:.1} (control {:.1}, logger {:.1}, recorder {:.1}, I/O runtime {:.1}); simulated devices {:.1}; bare loop {:.1}; RSS {:.1} MiB",
             f(&c["daemon"]),

@@ -55,6 +55,11 @@ pub struct DeviceArgs {
     /// iceoryx2 service prefix of the live state.
     #[arg(long)]
     pub live_prefix: Option<String>,
+    /// Serve a live view to Foxglove (or Lichtblick) viewers on this WebSocket endpoint: `PORT`
+    /// (on 127.0.0.1) or `HOST:PORT` (`0.0.0.0:8765`: every interface, with a warning). Off by
+    /// default. Read-only and unauthenticated: see docs/foxglove.md.
+    #[arg(long, value_name = "[HOST:]PORT", value_parser = crate::viewer::parse_endpoint)]
+    pub foxglove: Option<std::net::SocketAddr>,
     /// SCHED_FIFO priority of the control thread (used when permitted).
     #[arg(long, default_value_t = 80)]
     pub rt_priority: i32,
@@ -210,6 +215,25 @@ impl DeviceArgs {
         Ok((rig, text))
     }
 
+    /// Start the live endpoint of `--foxglove` (None without it), warning when it listens beyond
+    /// this machine. Started before the threads are pinned, so its threads keep the CPUs the
+    /// process started with.
+    pub fn start_viewer(&self) -> Result<Option<Arc<crate::viewer::FoxgloveEndpoint>>> {
+        let Some(addr) = self.foxglove else {
+            return Ok(None);
+        };
+        let endpoint = crate::viewer::FoxgloveEndpoint::start(addr)?;
+        let bound = endpoint.local_addr();
+        if crate::viewer::address::reaches_beyond_machine(&bound) {
+            tracing::warn!(
+                "the Foxglove endpoint listens on {bound}, beyond this machine: anyone who reaches \
+                 it sees the experiment (read-only, unauthenticated; docs/foxglove.md)"
+            );
+        }
+        eprintln!("Foxglove live view on ws://{bound}");
+        Ok(Some(Arc::new(endpoint)))
+    }
+
     /// A session template (spec and output are filled in per run).
     pub fn template(&self, spec: ExperimentSpec, spec_text: String) -> Result<SessionOptions> {
         let (rig, rig_text) = self.rig()?;
@@ -234,6 +258,7 @@ impl DeviceArgs {
             output: PathBuf::new(),
             overwrite: false,
             live,
+            viewer: None,
             injections: Vec::new(),
             stall_limit_ms: self.stall_limit_ms,
             rt_priority: self.rt_priority,
@@ -421,6 +446,7 @@ fn quiet_iceoryx2() {
 fn run_in_process(a: &RunArgs, spec: ExperimentSpec, text: String) -> Result<SessionSummary> {
     quiet_iceoryx2();
     let mut opts = a.devices.template(spec, text)?;
+    opts.viewer = a.devices.start_viewer()?;
     opts.injections = a
         .inject
         .iter()
@@ -576,7 +602,8 @@ pub fn daemon(
         include_str!("../../../configs/experiments/multisine-torque.toml"),
         "<embedded experiment>",
     )?;
-    let template = devices.template(placeholder, String::new())?;
+    let mut template = devices.template(placeholder, String::new())?;
+    template.viewer = devices.start_viewer()?;
     devices.pin_cpus()?;
     let rt = io_runtime(devices.rt_priority)?;
     let path = socket.unwrap_or_else(default_socket_path);
@@ -588,7 +615,7 @@ pub fn daemon(
         daemon.limits = limits;
         let daemon = Arc::new(daemon);
         eprintln!(
-            "legd: listening on {} ({}); live state {}",
+            "legd: listening on {} ({}); live state {}; Foxglove {}",
             path.display(),
             template.devices.describe(),
             template
@@ -597,7 +624,11 @@ pub fn daemon(
                 .map_or("off".to_string(), |l| format!(
                     "on iceoryx2 prefix {:?}",
                     l.prefix
-                ))
+                )),
+            template
+                .viewer
+                .as_ref()
+                .map_or("off".to_string(), |v| format!("on ws://{}", v.local_addr()))
         );
         crate::server::run_daemon(listener, &path, daemon).await?;
         Ok(())

@@ -113,6 +113,7 @@ fn write_mcap(args: &SimArgs, rig: &RigConfig) -> Result<()> {
 
     let opts = WriterOptions {
         overwrite: args.overwrite,
+        viewer: Some(leg_recorder::viewer::LegGeometry::of(rig)),
         ..WriterOptions::default()
     };
     let mut w = SessionWriter::create(&args.output, &info, &opts)

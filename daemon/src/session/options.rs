@@ -32,6 +32,9 @@ pub struct SessionOptions {
     pub overwrite: bool,
     /// Live state over iceoryx2 (None: off).
     pub live: Option<LiveConfig>,
+    /// The live Foxglove endpoint the session is shown on (None: none). It outlives the session:
+    /// `legd` keeps one for all of its sessions.
+    pub viewer: Option<Arc<crate::viewer::FoxgloveEndpoint>>,
     /// Faults to inject (tests, demonstrations).
     pub injections: Vec<Injection>,
     /// Override of the stall limit [ms].

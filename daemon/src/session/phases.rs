@@ -228,18 +228,27 @@ impl<'a> Session<'a> {
         info.session.insert("log_time".into(), "unix".into());
         info.session
             .insert("log_time_offset_ns".into(), log_time_offset_ns.to_string());
-        let recorder = crate::rt::sched::with_normal_policy(|| {
+        let geometry = leg_recorder::viewer::LegGeometry::of(&o.rig);
+        let mut recorder = crate::rt::sched::with_normal_policy(|| {
             Recorder::start(
                 &o.output,
                 &info,
                 &WriterOptions {
                     overwrite: o.overwrite,
                     log_time_offset_ns,
+                    viewer: Some(geometry),
                     ..WriterOptions::default()
                 },
                 DEFAULT_QUEUE_CAPACITY,
             )
         })?;
+        if let Some(tap) = o
+            .viewer
+            .as_ref()
+            .and_then(|v| v.session_tap(geometry, log_time_offset_ns))
+        {
+            recorder = recorder.with_tap(tap);
+        }
         self.guard.set_recorder(recorder);
         let g = &self.guard;
         g.record(event(

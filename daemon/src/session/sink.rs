@@ -523,6 +523,8 @@ impl Publishing {
 /// Turns control-thread messages into recorder messages.
 struct Converter {
     s: LoggerSettings,
+    /// The phase of the latest cycle (a change is recorded as a `phase` event).
+    phase: Phase,
     prev_wake: Option<u64>,
     t_s: f64,
     late_cycles: u64,
@@ -532,6 +534,7 @@ impl Converter {
     fn new(s: LoggerSettings) -> Self {
         Self {
             s,
+            phase: Phase::Preparing,
             prev_wake: None,
             t_s: 0.0,
             late_cycles: 0,
@@ -563,8 +566,9 @@ impl Converter {
         }
     }
 
-    /// The cycle's records: an EMCY event if it took one, the torque command, the loop timing and
-    /// the online estimate.
+    /// The cycle's records: a `phase` event when the phase changed (not for an abort, which its
+    /// fault records), an EMCY event if it took one, the torque command, the loop timing and the
+    /// online estimate.
     fn cycle(
         &mut self,
         c: &CycleRecord,
@@ -572,6 +576,15 @@ impl Converter {
     ) -> impl Iterator<Item = Record> {
         let s = self.s;
         self.t_s = c.t_s;
+        let phase = (c.phase != self.phase && c.phase != Phase::Aborted).then(|| {
+            leg_recorder::convert::event(
+                c.wake_ns,
+                c.t_s,
+                "phase",
+                &format!("{} at t = {:.3} s", c.phase.name(), c.t_s),
+            )
+        });
+        self.phase = c.phase;
         // Every EMCY the cycle took from the drive, whatever the fault it caused (a stall is
         // reported first when both come together).
         let emcy = c
@@ -617,7 +630,11 @@ impl Converter {
                 q1_std_rad: e.sigma_q1_rad,
             })
         });
-        emcy.into_iter().chain([torque, timing]).chain(estimate)
+        phase
+            .into_iter()
+            .chain(emcy)
+            .chain([torque, timing])
+            .chain(estimate)
     }
 
     fn fault(&self, c: &CycleRecord, cause: &FaultCause) -> Record {

@@ -34,6 +34,7 @@ components = [{ freq_hz = 1.0, amplitude = 0.2, phase_rad = 0.0 }]
         output: dir.join("early.mcap"),
         overwrite: false,
         live: None,
+        viewer: None,
         injections: Vec::new(),
         stall_limit_ms: None,
         rt_priority: 20,
