@@ -169,13 +169,58 @@ pub fn load(path: &Path) -> Result<LoadedSession> {
 }
 
 /// The model's Coulomb smoothing v_s from a `--coulomb-smoothing` value: a number [rad/s], or `rig`
-/// for the rig's `simulation.coulomb_smoothing_rad_s`.
-pub fn coulomb_smoothing(spec: &str, rig: &RigConfig) -> Result<f64> {
-    if spec == "rig" {
-        Ok(rig.simulation.coulomb_smoothing_rad_s)
-    } else {
-        spec.parse()
-            .with_context(|| format!("--coulomb-smoothing `{spec}`: a number or `rig`"))
+/// for the rig's `simulation.coulomb_smoothing_rad_s`; `None` for `auto` (chosen from the session
+/// by [`resolve_coulomb`]).
+pub fn coulomb_smoothing(spec: &str, rig: &RigConfig) -> Result<Option<f64>> {
+    match spec {
+        "auto" => Ok(None),
+        "rig" => Ok(Some(rig.simulation.coulomb_smoothing_rad_s)),
+        _ => {
+            let v: f64 = spec.parse().with_context(|| {
+                format!("--coulomb-smoothing `{spec}`: `auto`, a number [rad/s] or `rig`")
+            })?;
+            if !(v >= 0.0) || !v.is_finite() {
+                anyhow::bail!("--coulomb-smoothing {v}: must be 0 (sign) or a positive width");
+            }
+            Ok(Some(v))
+        }
+    }
+}
+
+/// With `auto` (`fixed` is `None`): choose the Coulomb width of the model from the identification
+/// data `p` (`leg_estimator::discrepancy::friction`) and give it to `p` and `pv`; returns the
+/// choice. A fixed width is left as it is.
+pub fn resolve_coulomb(
+    fixed: Option<f64>,
+    p: &mut leg_estimator::identify::Prepared,
+    pv: &mut leg_estimator::identify::Prepared,
+    latent: &leg_estimator::identify::latent::LatentSettings,
+) -> Result<Option<leg_estimator::discrepancy::friction::CoulombChoice>> {
+    use leg_estimator::discrepancy::friction::{COULOMB_WIDTHS_RAD_S, choose_coulomb_width};
+    if fixed.is_some() {
+        return Ok(None);
+    }
+    let choice = choose_coulomb_width(p, latent, &COULOMB_WIDTHS_RAD_S)
+        .context("choosing the Coulomb friction law")?;
+    p.coulomb_vs = choice.coulomb_vs_rad_s;
+    pv.coulomb_vs = choice.coulomb_vs_rad_s;
+    Ok(Some(choice))
+}
+
+/// The line that says which Coulomb law the model used.
+pub fn coulomb_law_line(
+    vs: f64,
+    choice: Option<&leg_estimator::discrepancy::friction::CoulombChoice>,
+) -> String {
+    use leg_estimator::discrepancy::friction::{COULOMB_WIDTHS_RAD_S, law};
+    match choice {
+        Some(c) => format!(
+            "Coulomb friction law: {} (chosen by the fit among sign(q̇) and tanh(q̇/v_s), v_s in {:?} rad/s, refined: {} fits)",
+            law(c.coulomb_vs_rad_s),
+            &COULOMB_WIDTHS_RAD_S[1..],
+            c.scores.len()
+        ),
+        None => format!("Coulomb friction law: {} (as given)", law(vs)),
     }
 }
 

@@ -150,3 +150,116 @@ fn bad_input_is_rejected_with_a_clear_message() {
     let err = run(&[csv.as_os_str()]);
     assert!(err.contains("identification data is too short"), "{err}");
 }
+
+/// A leg of other parameters than the default rig (25–40 % away), simulated by MuJoCo
+/// (tests/python/mujoco_leg_session.py) with the Coulomb law −F_c·tanh(q̇/`vs`) and written as the
+/// interchange CSV `csv`.
+fn other_leg_csv(vs: f64, seconds: f64, seed: u64, csv: &Path) -> leg_estimator::RigConfig {
+    let mut rig = leg_estimator::RigConfig::default();
+    let l = &mut rig.leg;
+    l.m1_kg *= 1.3;
+    l.m2_kg *= 0.75;
+    l.i1_kg_m2 *= 1.35;
+    l.i2_kg_m2 *= 0.7;
+    l.lc1_m *= 0.8;
+    l.lc2_m *= 1.25;
+    l.viscous_pivot_nm_s_rad *= 1.4;
+    l.viscous_knee_nm_s_rad *= 0.65;
+    l.coulomb_pivot_nm *= 0.7;
+    l.coulomb_knee_nm *= 1.35;
+    rig.simulation.coulomb_smoothing_rad_s = vs;
+    let rows = leg_tests::mujoco_leg_session(&rig, seconds, seed, serde_json::json!({}));
+    let f = std::fs::File::create(csv).expect("csv");
+    leg_estimator::interchange::write_csv(std::io::BufWriter::new(f), &rows).expect("write csv");
+    rig
+}
+
+/// A rig file as a lab would write it for that leg: geometry, masses, IMU distance, g — and a
+/// simulated-bench setting `simulation.coulomb_smoothing_rad_s` the analysis must not depend on.
+fn sparse_rig(
+    dir: &Path,
+    name: &str,
+    rig: &leg_estimator::RigConfig,
+    bench_vs: f64,
+) -> std::path::PathBuf {
+    let l = &rig.leg;
+    let p = dir.join(name);
+    std::fs::write(
+        &p,
+        format!(
+            "[leg]\nl1_m = {}\nl2_m = {}\nm1_kg = {}\nm2_kg = {}\ngravity_m_s2 = {}\n\
+             [sensors.imu]\ndistance_m = {}\n[simulation]\ncoulomb_smoothing_rad_s = {bench_vs}\n",
+            l.l1_m, l.l2_m, l.m1_kg, l.m2_kg, l.gravity_m_s2, rig.sensors.imu.distance_m
+        ),
+    )
+    .unwrap();
+    p
+}
+
+fn import(csv: &Path, rig: &Path, out: &Path) {
+    let st = leg()
+        .arg("import")
+        .arg(csv)
+        .arg("--rig")
+        .arg(rig)
+        .arg("-o")
+        .arg(out)
+        .status()
+        .expect("run leg import");
+    assert!(st.success(), "leg import failed");
+}
+
+/// The baseline's Coulomb law is chosen from the data: on sessions from MuJoCo (another leg, a
+/// Coulomb law of width 0.02 or 0.004 rad/s), imported with rigs that differ only in
+/// `simulation.coulomb_smoothing_rad_s` (0.1 and 0.02), `leg discrepancy` chooses the same law and
+/// comes to the same verdict, and it never names an effect on these clean sessions.
+#[test]
+fn the_verdict_on_independent_data_owes_nothing_to_the_simulation_setting() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    for (vs, seed) in [(0.02, 31), (0.004, 32)] {
+        let csv = dir.path().join(format!("mujoco-{vs}.csv"));
+        let rig = other_leg_csv(vs, 40.0, seed, &csv);
+        let mut seen = Vec::new();
+        for bench_vs in [0.1, 0.02] {
+            let rig_file = sparse_rig(
+                dir.path(),
+                &format!("rig-{vs}-{bench_vs}.toml"),
+                &rig,
+                bench_vs,
+            );
+            let mcap = dir.path().join(format!("mujoco-{vs}-{bench_vs}.mcap"));
+            import(&csv, &rig_file, &mcap);
+            let json = dir.path().join(format!("out-{vs}-{bench_vs}.json"));
+            let out = discrepancy(&mcap, &["--split", "0.5", "--no-diagnostics"], &json, None);
+            let stdout = String::from_utf8_lossy(&out.stdout);
+            assert!(stdout.contains("Coulomb friction law: tanh(q̇/"), "{stdout}");
+            let v = read_json(&json);
+            let chosen = v["settings"]["coulomb_smoothing_rad_s"].as_f64().unwrap();
+            eprintln!(
+                "MuJoCo v_s {vs}, rig setting {bench_vs}: chose {chosen}; {}",
+                v["final_verdict"]
+            );
+            // Within a factor of two of MuJoCo's width.
+            assert!(
+                chosen > 0.5 * vs && chosen < 2.0 * vs,
+                "v_s {vs}: chose {chosen}"
+            );
+            assert_eq!(
+                v["effects"].as_array().map(Vec::len),
+                Some(0),
+                "{}",
+                v["final_verdict"]
+            );
+            assert_ne!(
+                v["final_verdict"]["kind"], "effect",
+                "{}",
+                v["final_verdict"]
+            );
+            seen.push((chosen, v["final_verdict"].clone(), v["gaps"].clone()));
+        }
+        assert_eq!(
+            seen[0], seen[1],
+            "the rig's simulation setting changed the outcome"
+        );
+    }
+}

@@ -19,7 +19,10 @@ use serde::{Deserialize, Serialize};
 
 use super::describe::{main_parameter, model_text, value_sigma, verdict_detail};
 use super::report::{ReportInput, render};
-use crate::input::{LoadedInput, SessionInput, coulomb_smoothing, window_s, write_output};
+use crate::input::{
+    LoadedInput, SessionInput, coulomb_law_line, coulomb_smoothing, resolve_coulomb, window_s,
+    write_output,
+};
 
 /// Shortest identification or held-out part accepted, as recorded [s].
 pub const MIN_PART_SECONDS: f64 = 3.0;
@@ -147,9 +150,11 @@ pub struct DiscrepancyArgs {
     /// Seed of the block bootstrap.
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
-    /// Coulomb shape v_s of the model [rad/s]: a number (0 = sign()), or `rig` for the rig's
-    /// `simulation.coulomb_smoothing_rad_s` (the simulated bench's value).
-    #[arg(long, default_value = "rig")]
+    /// Coulomb shape v_s of the baseline [rad/s]: `auto` (the default) chooses sign() or
+    /// tanh(q̇/v_s) by the fit of the identification data, so that the verdict owes nothing to a
+    /// setting; a number (0 = sign()) fixes it; `rig` takes the simulated bench's
+    /// `simulation.coulomb_smoothing_rad_s`.
+    #[arg(long, default_value = "auto")]
     pub coulomb_smoothing: String,
     /// Butterworth cut-off of the preprocessing [Hz].
     #[arg(long, default_value_t = 10.0)]
@@ -182,7 +187,7 @@ pub fn run(args: &DiscrepancyArgs) -> Result<()> {
     }
     let spinner = indicatif::ProgressBar::new_spinner();
     spinner.enable_steady_tick(Duration::from_millis(120));
-    let mut coulomb = 0.0;
+    let mut coulomb = None;
     let LoadedInput {
         rig,
         ident,
@@ -203,7 +208,7 @@ pub fn run(args: &DiscrepancyArgs) -> Result<()> {
         cutoff_hz: args.cutoff,
         order: args.order,
         n_cd: args.n_cd,
-        coulomb_smoothing_rad_s: coulomb,
+        coulomb_smoothing_rad_s: coulomb.unwrap_or(0.0),
         ..PrepSettings::default()
     };
     for (what, x) in [("identification", &ident), ("held-out", &valid)] {
@@ -216,8 +221,8 @@ pub fn run(args: &DiscrepancyArgs) -> Result<()> {
         }
     }
     spinner.set_message("preprocessing");
-    let p = Prepared::new(&ident, &prep).context("preprocessing the identification data")?;
-    let pv = Prepared::new(&valid, &prep).context("preprocessing the held-out data")?;
+    let mut p = Prepared::new(&ident, &prep).context("preprocessing the identification data")?;
+    let mut pv = Prepared::new(&valid, &prep).context("preprocessing the held-out data")?;
     for (what, x) in [("identification", &p), ("held-out", &pv)] {
         let secs = x.len() as f64 * x.ts;
         if secs < MIN_PREPARED_SECONDS {
@@ -234,7 +239,20 @@ pub fn run(args: &DiscrepancyArgs) -> Result<()> {
         ..DiscrepancySettings::default()
     };
     settings.validate.window_s = window_s(args.window);
-    settings.validate.coulomb_smoothing_rad_s = rig.simulation.coulomb_smoothing_rad_s;
+    spinner.set_message("choosing the baseline's Coulomb friction law");
+    let choice = resolve_coulomb(coulomb, &mut p, &mut pv, &settings.latent)?;
+    settings.rechoose_coulomb = choice.is_some();
+    let prep = PrepSettings {
+        coulomb_smoothing_rad_s: p.coulomb_vs,
+        ..prep
+    };
+    // The held-out simulation uses the baseline's law; sign() cannot be integrated, and then the
+    // rig's smoothing stands in for it.
+    settings.validate.coulomb_smoothing_rad_s = if p.coulomb_vs > 0.0 {
+        p.coulomb_vs
+    } else {
+        rig.simulation.coulomb_smoothing_rad_s
+    };
     spinner.set_message(format!(
         "searching for missing effects ({} identification, {} held-out samples)",
         p.len(),
@@ -244,6 +262,7 @@ pub fn run(args: &DiscrepancyArgs) -> Result<()> {
         .context("the discrepancy workflow failed")?;
     spinner.finish_and_clear();
 
+    println!("{}", coulomb_law_line(p.coulomb_vs, choice.as_ref()));
     print_summary(&report);
     let doc = DiscrepancyDocument {
         report,

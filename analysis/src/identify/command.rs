@@ -14,7 +14,10 @@ use leg_estimator::model::urdf::leg_urdf_with;
 
 use super::report::{ReportInput, render};
 use super::results::{MethodResult, PhysicalSummary, best_method};
-use crate::input::{LoadedInput, SessionInput, coulomb_smoothing, window_s, write_output};
+use crate::input::{
+    LoadedInput, SessionInput, coulomb_law_line, coulomb_smoothing, resolve_coulomb, window_s,
+    write_output,
+};
 
 /// Version tag of the JSON report (`schema` field).
 pub use leg_estimator::identify::report::SCHEMA as JSON_SCHEMA;
@@ -61,8 +64,9 @@ pub struct IdentifyArgs {
     /// Decimation factor after filtering.
     #[arg(long, default_value_t = 1)]
     pub decimate: usize,
-    /// Coulomb shape v_s of the model [rad/s]: 0 = sign() as in the thesis; the simulated bench uses
-    /// `simulation.coulomb_smoothing_rad_s` of the rig (pass `--coulomb-smoothing rig` for that).
+    /// Coulomb shape v_s of the model [rad/s]: 0 = sign() as in the thesis; `auto` chooses sign() or
+    /// tanh(q̇/v_s) by the latent-ML fit of the identification data (docs/discrepancy.md,
+    /// "Baseline"); `rig` takes the simulated bench's `simulation.coulomb_smoothing_rad_s`.
     #[arg(long, default_value = "0")]
     pub coulomb_smoothing: String,
     /// Do not estimate a gyro bias in ml_latent.
@@ -106,17 +110,27 @@ pub fn run(args: &IdentifyArgs) -> Result<()> {
     settings.prep.order = args.order;
     settings.prep.n_cd = args.n_cd;
     settings.prep.decimate = args.decimate.max(1);
-    settings.prep.coulomb_smoothing_rad_s = coulomb_smoothing(&args.coulomb_smoothing, &rig)?;
+    let fixed = coulomb_smoothing(&args.coulomb_smoothing, &rig)?;
+    settings.prep.coulomb_smoothing_rad_s = fixed.unwrap_or(0.0);
     settings.latent.gyro_bias = !args.no_gyro_bias;
+    let mut p_id =
+        Prepared::new(&ident, &settings.prep).context("preprocessing the identification data")?;
+    let mut p_val =
+        Prepared::new(&valid, &settings.prep).context("preprocessing the validation data")?;
+    let choice = resolve_coulomb(fixed, &mut p_id, &mut p_val, &settings.latent)?;
+    settings.prep.coulomb_smoothing_rad_s = p_id.coulomb_vs;
+    println!("{}", coulomb_law_line(p_id.coulomb_vs, choice.as_ref()));
     let vset = ValidateSettings {
         window_s: window_s(args.window),
-        coulomb_smoothing_rad_s: rig.simulation.coulomb_smoothing_rad_s,
+        // The validation simulates with the model's law; sign() cannot be integrated, and then
+        // the rig's smoothing stands in for it.
+        coulomb_smoothing_rad_s: if p_id.coulomb_vs > 0.0 {
+            p_id.coulomb_vs
+        } else {
+            rig.simulation.coulomb_smoothing_rad_s
+        },
         ..ValidateSettings::default()
     };
-    let p_id =
-        Prepared::new(&ident, &settings.prep).context("preprocessing the identification data")?;
-    let p_val =
-        Prepared::new(&valid, &settings.prep).context("preprocessing the validation data")?;
 
     let mut results: Vec<MethodResult> = Vec::new();
     let mut unconstrained: Vec<Option<leg_estimator::model::leg::Beta>> = Vec::new();

@@ -2,7 +2,8 @@
 //! the missing physical effect, add it to the model, re-identify, and show the gap shrink.
 //!
 //! Data flow ([`workflow::run`]): the baseline model — the textbook leg (3.86)–(3.90) identified by
-//! the latent-q1 ML without gyro bias — is fitted on the identification data ([`fit`]). Every
+//! the latent-q1 ML without gyro bias, its Coulomb transition width chosen by the fit
+//! ([`friction`], `leg discrepancy`'s default) — is fitted on the identification data ([`fit`]). Every
 //! candidate of the [`library`] is added to it in turn and re-fitted jointly with β and the latent
 //! q1 (grid-searched shape parameters included); [`evidence`] scores each against the model
 //! (ΔBIC/ΔAICc, held-out χ², block bootstrap, σ, plausibility, collinearity) with thresholds from
@@ -17,6 +18,7 @@ pub mod decide;
 pub mod diagnostics;
 pub mod evidence;
 pub mod fit;
+pub mod friction;
 pub mod json;
 pub mod library;
 pub mod locate;

@@ -35,6 +35,10 @@ pub struct DiscrepancySettings {
     pub validate: ValidateSettings,
     /// Compute the residual diagnostics (locate) for the report.
     pub diagnostics: bool,
+    /// Choose the Coulomb width of the model again after each effect added
+    /// ([`super::friction`]; `leg discrepancy` with `--coulomb-smoothing auto`), instead of keeping
+    /// the data's `coulomb_vs`.
+    pub rechoose_coulomb: bool,
 }
 
 impl Default for DiscrepancySettings {
@@ -48,6 +52,7 @@ impl Default for DiscrepancySettings {
             seed: 1,
             validate: ValidateSettings::default(),
             diagnostics: true,
+            rechoose_coulomb: false,
         }
     }
 }
@@ -205,6 +210,10 @@ pub struct DiscrepancyReport {
     /// Whole samples by which the IMU streams were shifted for an accepted IMU delay (included in
     /// the reported `imu_delay_s`).
     pub imu_shift_samples: i64,
+    /// Coulomb width v_s of the final model [rad/s] (0: sign()); it differs from the baseline's only
+    /// when the width is chosen again after each added effect.
+    #[serde(default, deserialize_with = "null_as_nan")]
+    pub coulomb_vs_final_rad_s: f64,
     /// Residual diagnostics of the baseline and of the final model (identification data).
     pub diagnostics: Option<DiagnosticsPair>,
     /// Wall-clock time [s].
@@ -465,6 +474,20 @@ pub fn run_with_traces(
                 fitted = fit_model(&pd, &s.latent, &list, fresh.beta(), Some(&fresh))?;
             }
         }
+        if s.rechoose_coulomb {
+            let c = super::friction::choose_coulomb_width_with(
+                &pd,
+                &s.latent,
+                &list,
+                fitted.beta(),
+                &super::friction::COULOMB_WIDTHS_RAD_S,
+            )?;
+            if c.coulomb_vs_rad_s != pd.coulomb_vs {
+                pd.coulomb_vs = c.coulomb_vs_rad_s;
+                pvd.coulomb_vs = c.coulomb_vs_rad_s;
+                fitted = fit_model(&pd, &s.latent, &list, fitted.beta(), Some(&fitted))?;
+            }
+        }
         effects.push(FittedEffect {
             effect,
             name: effect.info().name.to_string(),
@@ -578,6 +601,7 @@ pub fn run_with_traces(
         gaps,
         diagnostics,
         imu_shift_samples: imu_shift,
+        coulomb_vs_final_rad_s: pd.coulomb_vs,
         unidentifiable,
         runtime_s: start.elapsed().as_secs_f64(),
     };

@@ -1,0 +1,146 @@
+//! The baseline's Coulomb friction law, chosen from the session instead of taken from a setting.
+//!
+//! The thesis model writes Coulomb friction as F_c·sign(q̇); the simulated bench (and any model that
+//! must be differentiable at rest) uses F_c·tanh(q̇/v_s). How sharp a real joint's transition is
+//! depends on its bearings, seals, lubrication and the current loop's dither, and nothing in the rig
+//! states it — `simulation.coulomb_smoothing_rad_s` is a setting of the simulated bench, not a fact
+//! about a leg. The width is therefore part of the baseline, chosen by evidence: the textbook model
+//! is fitted (latent-q1 ML) once per width of a small fixed family spanning sign() to a broad
+//! transition, and the width whose fit explains the identification data best (the least weighted
+//! χ²: every member has the same parameters, so the likelihood alone decides) is the baseline's.
+//! A shape outside the family — a breakaway peak above the Coulomb level (Stribeck), an asymmetric
+//! level — stays a missing effect for the library to name.
+
+use serde::{Deserialize, Serialize};
+
+use super::fit::fit_model;
+use super::library::Candidate;
+use crate::identify::latent::LatentSettings;
+use crate::identify::{IdentifyError, Prepared};
+use crate::model::leg::Beta;
+
+/// The transition widths v_s [rad/s] the baseline chooses from: 0 (sign(), the thesis's law), and
+/// tanh(q̇/v_s) from a transition within the encoders' velocity resolution to one across a good
+/// part of a slow swing.
+pub const COULOMB_WIDTHS_RAD_S: [f64; 6] = [0.0, 0.003, 0.01, 0.03, 0.1, 0.3];
+
+/// One width and how well the baseline with it fits.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct WidthScore {
+    /// v_s [rad/s] (0: sign()).
+    pub coulomb_vs_rad_s: f64,
+    /// ½ weighted χ² of the baseline fit with it.
+    pub cost: f64,
+}
+
+/// The width chosen, and the scores it was chosen from.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct CoulombChoice {
+    /// The chosen v_s [rad/s] (0: sign()).
+    pub coulomb_vs_rad_s: f64,
+    /// Every width tried: the family in order, then the refinement's.
+    pub scores: Vec<WidthScore>,
+}
+
+impl CoulombChoice {
+    /// The law as text: `sign(q̇)` or `tanh(q̇/v_s)`.
+    pub fn law(&self) -> String {
+        law(self.coulomb_vs_rad_s)
+    }
+}
+
+/// A Coulomb law as text.
+pub fn law(vs: f64) -> String {
+    if vs > 0.0 {
+        format!("tanh(q̇/{vs} rad/s)")
+    } else {
+        "sign(q̇)".into()
+    }
+}
+
+/// Golden-section steps of the refinement between the best width's neighbours.
+const REFINE_STEPS: usize = 8;
+
+/// Fit the baseline on `p` with every width of `widths` (ascending), then refine the best one
+/// between its neighbours (golden-section search in log v_s, [`REFINE_STEPS`] fits; a best width of
+/// 0 is kept as sign()). Every fit is in the scores.
+pub fn choose_coulomb_width(
+    p: &Prepared,
+    latent: &LatentSettings,
+    widths: &[f64],
+) -> Result<CoulombChoice, IdentifyError> {
+    choose_coulomb_width_with(p, latent, &[], Beta::zeros(), widths)
+}
+
+/// [`choose_coulomb_width`] for the model with `effects` (β-dependent columns linearized at
+/// `beta_lin`): the workflow chooses the width again after each effect it adds, since a friction
+/// effect (Stribeck) changes which transition fits best.
+pub fn choose_coulomb_width_with(
+    p: &Prepared,
+    latent: &LatentSettings,
+    effects: &[Candidate],
+    beta_lin: Beta,
+    widths: &[f64],
+) -> Result<CoulombChoice, IdentifyError> {
+    let mut scores = Vec::with_capacity(widths.len() + REFINE_STEPS);
+    let score = |vs: f64, scores: &mut Vec<WidthScore>| -> Result<f64, IdentifyError> {
+        let mut pw = p.clone();
+        pw.coulomb_vs = vs;
+        let cost = fit_model(&pw, latent, effects, beta_lin, None)?.fit.cost();
+        scores.push(WidthScore {
+            coulomb_vs_rad_s: vs,
+            cost,
+        });
+        Ok(if cost.is_finite() {
+            cost
+        } else {
+            f64::INFINITY
+        })
+    };
+    for &vs in widths {
+        score(vs, &mut scores)?;
+    }
+    let best_index = (0..scores.len())
+        .filter(|&i| scores[i].cost.is_finite())
+        .min_by(|&a, &b| scores[a].cost.total_cmp(&scores[b].cost));
+    let Some(i) = best_index else {
+        return Ok(CoulombChoice {
+            coulomb_vs_rad_s: p.coulomb_vs,
+            scores,
+        });
+    };
+    let best = scores[i].coulomb_vs_rad_s;
+    if best > 0.0 {
+        // Between the neighbours (the smallest positive width's lower neighbour: a third of it).
+        let lo = if i > 0 && widths[i - 1] > 0.0 {
+            widths[i - 1]
+        } else {
+            best / 3.0
+        };
+        let hi = widths.get(i + 1).copied().unwrap_or(best * 3.0);
+        let (mut a, mut b) = (lo.ln(), hi.ln());
+        let g = (5f64.sqrt() - 1.0) / 2.0;
+        let (mut c, mut d) = (b - g * (b - a), a + g * (b - a));
+        let (mut fc, mut fd) = (score(c.exp(), &mut scores)?, score(d.exp(), &mut scores)?);
+        for _ in 2..REFINE_STEPS {
+            if fc < fd {
+                (b, d, fd) = (d, c, fc);
+                c = b - g * (b - a);
+                fc = score(c.exp(), &mut scores)?;
+            } else {
+                (a, c, fc) = (c, d, fd);
+                d = a + g * (b - a);
+                fd = score(d.exp(), &mut scores)?;
+            }
+        }
+    }
+    let chosen = scores
+        .iter()
+        .filter(|s| s.cost.is_finite())
+        .min_by(|a, b| a.cost.total_cmp(&b.cost))
+        .map_or(best, |s| s.coulomb_vs_rad_s);
+    Ok(CoulombChoice {
+        coulomb_vs_rad_s: chosen,
+        scores,
+    })
+}
