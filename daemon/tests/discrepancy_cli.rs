@@ -263,3 +263,44 @@ fn the_verdict_on_independent_data_owes_nothing_to_the_simulation_setting() {
         );
     }
 }
+
+/// Stribeck friction stays a missing effect although the baseline chooses its own Coulomb width:
+/// the width and the Stribeck velocity are searched jointly once it is added, after which nothing
+/// is left (with the width alone re-chosen the pair stuck at a poorer optimum and left a residual).
+#[test]
+fn hidden_stribeck_is_named_though_the_baseline_chooses_its_coulomb_width() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let base = include_str!("../../configs/rig.toml");
+    let on = base.replace(
+        "[effects.stribeck]\nenabled = false",
+        "[effects.stribeck]\nenabled = true",
+    );
+    assert_ne!(on, base, "the rig's Stribeck section moved");
+    let rig = dir.path().join("rig.toml");
+    std::fs::write(&rig, on).unwrap();
+    let mcap = dir.path().join("s.mcap");
+    sim(Some(&rig), "40", "1", &mcap);
+    let json = dir.path().join("out.json");
+    discrepancy(&mcap, &["--split", "0.5", "--no-diagnostics"], &json, None);
+    let v = read_json(&json);
+    let effects = v["effects"].as_array().unwrap();
+    assert_eq!(effects.len(), 1, "{}", v["conclusion"]);
+    assert_eq!(
+        effects[0]["effect"], "stribeck_friction",
+        "{}",
+        v["conclusion"]
+    );
+    assert_eq!(
+        v["final_verdict"]["kind"], "no_significant_missing_effect",
+        "{}",
+        v["conclusion"]
+    );
+    assert!(
+        v["gaps"]["gap"]["reduction_percent"].as_f64().unwrap() >= 50.0,
+        "{}",
+        v["gaps"]
+    );
+    // The final width moved back towards the bench's 0.1 rad/s once the peak had its own term.
+    let w = v["coulomb_vs_final_rad_s"].as_f64().unwrap();
+    assert!(w > 0.05 && w < 0.2, "final width {w}");
+}

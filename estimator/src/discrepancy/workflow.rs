@@ -474,7 +474,32 @@ pub fn run_with_traces(
                 fitted = fit_model(&pd, &s.latent, &list, fresh.beta(), Some(&fresh))?;
             }
         }
+        let mut grid = best.grid.clone();
         if s.rechoose_coulomb {
+            // The width and the new effect's shape parameter trade against each other (a sharper
+            // Coulomb transition takes part of a Stribeck peak), so they are searched jointly: every
+            // width of the family with every grid value, then the width refined at the best value.
+            let last = list.len() - 1;
+            if let Some(spec) = effect.info().grid {
+                let mut best_fit: Option<(f64, f64)> = None;
+                for &w in &super::friction::COULOMB_WIDTHS_RAD_S {
+                    let mut pw = pd.clone();
+                    pw.coulomb_vs = w;
+                    for &v in spec.values {
+                        let mut trial = list.clone();
+                        trial[last].setting = Some(v);
+                        let f = fit_model(&pw, &s.latent, &trial, fitted.beta(), Some(&fitted))?;
+                        let cost = f.fit.cost();
+                        if cost.is_finite() && best_fit.is_none_or(|(c, _)| cost < c) {
+                            best_fit = Some((cost, v));
+                        }
+                    }
+                }
+                if let Some((_, v)) = best_fit {
+                    list[last].setting = Some(v);
+                    grid = Some((spec.name.to_string(), v));
+                }
+            }
             let c = super::friction::choose_coulomb_width_with(
                 &pd,
                 &s.latent,
@@ -482,16 +507,15 @@ pub fn run_with_traces(
                 fitted.beta(),
                 &super::friction::COULOMB_WIDTHS_RAD_S,
             )?;
-            if c.coulomb_vs_rad_s != pd.coulomb_vs {
-                pd.coulomb_vs = c.coulomb_vs_rad_s;
-                pvd.coulomb_vs = c.coulomb_vs_rad_s;
-                fitted = fit_model(&pd, &s.latent, &list, fitted.beta(), Some(&fitted))?;
-            }
+            pd.coulomb_vs = c.coulomb_vs_rad_s;
+            pvd.coulomb_vs = c.coulomb_vs_rad_s;
+            let first = fit_model(&pd, &s.latent, &list, fitted.beta(), Some(&fitted))?;
+            fitted = fit_model(&pd, &s.latent, &list, first.beta(), Some(&first))?;
         }
         effects.push(FittedEffect {
             effect,
             name: effect.info().name.to_string(),
-            grid: best.grid.clone(),
+            grid,
             parameters: Vec::new(),
             iteration: index,
             confidence,
