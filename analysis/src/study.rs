@@ -64,6 +64,11 @@ pub enum StudyCommand {
         /// Only the clean case, and print the threshold calibration table.
         #[arg(long)]
         calibrate: bool,
+        /// The baseline's Coulomb width: `bench` (the simulated bench's
+        /// `simulation.coulomb_smoothing_rad_s`, the default) or `auto` (chosen from each session,
+        /// as `leg discrepancy` does by default).
+        #[arg(long, default_value = "bench", value_parser = ["bench", "auto"])]
+        coulomb_smoothing: String,
         /// Comma-separated case filter: effect ids, `clean`, `pairs`, `drag` (default: all).
         #[arg(long, value_delimiter = ',')]
         cases: Vec<String>,
@@ -127,6 +132,7 @@ pub fn run(a: &StudyArgs) -> Result<()> {
             clean_seeds,
             seconds,
             calibrate,
+            coulomb_smoothing,
             cases,
             rig,
             json,
@@ -136,6 +142,7 @@ pub fn run(a: &StudyArgs) -> Result<()> {
             *clean_seeds,
             *seconds,
             *calibrate,
+            coulomb_smoothing == "auto",
             cases,
             rig.as_deref(),
             JsonOutput {
@@ -180,11 +187,13 @@ struct JsonOutput<'a> {
     overwrite: bool,
 }
 
+#[allow(clippy::too_many_arguments)]
 fn discrepancy(
     seeds: usize,
     clean_seeds: usize,
     seconds: f64,
     calibrate: bool,
+    choose_coulomb: bool,
     filter: &[String],
     rig: Option<&Path>,
     json: JsonOutput<'_>,
@@ -216,6 +225,7 @@ fn discrepancy(
     let mut settings = DiscrepancyStudySettings {
         seconds,
         validation_seconds: seconds * 2.0 / 3.0,
+        choose_coulomb,
         ..DiscrepancyStudySettings::default()
     };
     if calibrate {

@@ -95,3 +95,32 @@ fn out_of_library_drag_is_never_named_with_high_confidence() {
         r.final_verdict.describe()
     );
 }
+
+/// The study as `leg discrepancy` runs by default (the baseline's Coulomb width chosen from each
+/// session): a clean session stays clean and a hidden Stribeck friction is still named first.
+#[test]
+fn with_the_coulomb_width_chosen_from_the_session_stribeck_is_named_and_clean_stays_clean() {
+    let rig = RigConfig::load_or_default(None).unwrap();
+    let s = StudySettings {
+        choose_coulomb: true,
+        ..StudySettings::default()
+    };
+    let clean = run_once(&rig, &Case { hidden: vec![] }, &s, SEED);
+    assert!(clean.error.is_none(), "{:?}", clean.error);
+    assert!(clean.named.is_empty(), "clean: named {:?}", clean.named);
+    assert_eq!(clean.final_verdict, Verdict::NoSignificantMissingEffect);
+    let hidden = vec![Hidden::Library(EffectId::StribeckFriction)];
+    let r = run_once(&rig, &Case { hidden }, &s, SEED);
+    assert!(r.error.is_none(), "{:?}", r.error);
+    assert_eq!(
+        r.named.first().map(|x| x.0),
+        Some(EffectId::StribeckFriction),
+        "{:?}",
+        r.named
+    );
+    assert!(
+        r.gap_reduction_percent >= 50.0,
+        "{}",
+        r.gap_reduction_percent
+    );
+}

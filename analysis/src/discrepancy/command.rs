@@ -438,6 +438,7 @@ mod tests {
             validation_seconds: 6.0,
             first_seed: 0,
             workflow,
+            choose_coulomb: false,
         };
         let case = Case {
             hidden: vec![Hidden::Library(EffectId::CurrentOffset)],

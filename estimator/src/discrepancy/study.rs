@@ -121,6 +121,9 @@ pub struct StudySettings {
     pub first_seed: u64,
     /// Workflow settings.
     pub workflow: DiscrepancySettings,
+    /// Choose the baseline's Coulomb width from each session ([`super::friction`], as `leg
+    /// discrepancy` does by default) instead of using the bench's `simulation.coulomb_smoothing_rad_s`.
+    pub choose_coulomb: bool,
 }
 
 impl Default for StudySettings {
@@ -133,6 +136,7 @@ impl Default for StudySettings {
                 diagnostics: false,
                 ..DiscrepancySettings::default()
             },
+            choose_coulomb: false,
         }
     }
 }
@@ -196,7 +200,24 @@ pub fn run_once(rig: &RigConfig, case: &Case, s: &StudySettings, seed: u64) -> R
     let mut wf = s.workflow.clone();
     wf.validate.coulomb_smoothing_rad_s = rig.simulation.coulomb_smoothing_rad_s;
     wf.seed = seed;
-    let result = simulate_case(rig, case, s, seed).and_then(|(p, pv)| run(&p, &pv, &wf));
+    let result = simulate_case(rig, case, s, seed).and_then(|(mut p, mut pv)| {
+        if s.choose_coulomb {
+            let mut latent = wf.latent.clone();
+            latent.gyro_bias = false;
+            let c = super::friction::choose_coulomb_width(
+                &p,
+                &latent,
+                &super::friction::COULOMB_WIDTHS_RAD_S,
+            )?;
+            p.coulomb_vs = c.coulomb_vs_rad_s;
+            pv.coulomb_vs = c.coulomb_vs_rad_s;
+            wf.rechoose_coulomb = true;
+            if c.coulomb_vs_rad_s > 0.0 {
+                wf.validate.coulomb_smoothing_rad_s = c.coulomb_vs_rad_s;
+            }
+        }
+        run(&p, &pv, &wf)
+    });
     match result {
         Ok(rep) => RunOutcome {
             case: case.label(),

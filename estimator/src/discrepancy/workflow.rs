@@ -810,6 +810,7 @@ mod tests {
                 diagnostics: true,
                 ..DiscrepancySettings::default()
             },
+            choose_coulomb: false,
         };
         let case = Case {
             hidden: vec![Hidden::Library(EffectId::Cogging)],
