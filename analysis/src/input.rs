@@ -196,15 +196,12 @@ pub fn resolve_coulomb(
     pv: &mut leg_estimator::identify::Prepared,
     latent: &leg_estimator::identify::latent::LatentSettings,
 ) -> Result<Option<leg_estimator::discrepancy::friction::CoulombChoice>> {
-    use leg_estimator::discrepancy::friction::{COULOMB_WIDTHS_RAD_S, choose_coulomb_width};
     if fixed.is_some() {
         return Ok(None);
     }
-    let choice = choose_coulomb_width(p, latent, &COULOMB_WIDTHS_RAD_S)
-        .context("choosing the Coulomb friction law")?;
-    p.coulomb_vs = choice.coulomb_vs_rad_s;
-    pv.coulomb_vs = choice.coulomb_vs_rad_s;
-    Ok(Some(choice))
+    leg_estimator::discrepancy::friction::choose_and_apply(p, pv, latent)
+        .map(Some)
+        .context("choosing the Coulomb friction law")
 }
 
 /// The line that says which Coulomb law the model used.

@@ -103,11 +103,10 @@ components = [{{ freq_hz = 1.0, amplitude = 0.2, phase_rad = 0.0 }}]
     // A viewer reading everything and one that stops reading after subscribing.
     let endpoint = opts.viewer.clone().unwrap();
     let viewers = Viewers::spawn(&format!("ws://{}", endpoint.local_addr()), 1, 1, &[]).unwrap();
-    let t0 = std::time::Instant::now();
-    while endpoint.client_count() < 2 {
-        assert!(t0.elapsed().as_secs() < 10, "the viewers did not connect");
-        std::thread::sleep(std::time::Duration::from_millis(10));
-    }
+    assert!(
+        endpoint.wait_for_clients(2, std::time::Duration::from_secs(10)),
+        "the viewers did not connect"
+    );
     let rt = io_runtime(80).unwrap();
     let report = run_session(&opts, rt.handle(), &SessionControl::default()).unwrap();
     let seen = viewers.finish().unwrap();

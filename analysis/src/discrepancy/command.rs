@@ -19,6 +19,8 @@ use serde::{Deserialize, Serialize};
 
 use super::describe::{main_parameter, model_text, value_sigma, verdict_detail};
 use super::report::{ReportInput, render};
+use leg_estimator::discrepancy::friction::simulation_width;
+
 use crate::input::{
     LoadedInput, SessionInput, coulomb_law_line, coulomb_smoothing, resolve_coulomb, window_s,
     write_output,
@@ -246,13 +248,8 @@ pub fn run(args: &DiscrepancyArgs) -> Result<()> {
         coulomb_smoothing_rad_s: p.coulomb_vs,
         ..prep
     };
-    // The held-out simulation uses the baseline's law; sign() cannot be integrated, and then the
-    // rig's smoothing stands in for it.
-    settings.validate.coulomb_smoothing_rad_s = if p.coulomb_vs > 0.0 {
-        p.coulomb_vs
-    } else {
-        rig.simulation.coulomb_smoothing_rad_s
-    };
+    settings.validate.coulomb_smoothing_rad_s =
+        simulation_width(p.coulomb_vs, rig.simulation.coulomb_smoothing_rad_s);
     spinner.set_message(format!(
         "searching for missing effects ({} identification, {} held-out samples)",
         p.len(),

@@ -14,6 +14,8 @@ use leg_estimator::model::urdf::leg_urdf_with;
 
 use super::report::{ReportInput, render};
 use super::results::{MethodResult, PhysicalSummary, best_method};
+use leg_estimator::discrepancy::friction::simulation_width;
+
 use crate::input::{
     LoadedInput, SessionInput, coulomb_law_line, coulomb_smoothing, resolve_coulomb, window_s,
     write_output,
@@ -122,13 +124,10 @@ pub fn run(args: &IdentifyArgs) -> Result<()> {
     println!("{}", coulomb_law_line(p_id.coulomb_vs, choice.as_ref()));
     let vset = ValidateSettings {
         window_s: window_s(args.window),
-        // The validation simulates with the model's law; sign() cannot be integrated, and then
-        // the rig's smoothing stands in for it.
-        coulomb_smoothing_rad_s: if p_id.coulomb_vs > 0.0 {
-            p_id.coulomb_vs
-        } else {
-            rig.simulation.coulomb_smoothing_rad_s
-        },
+        coulomb_smoothing_rad_s: simulation_width(
+            p_id.coulomb_vs,
+            rig.simulation.coulomb_smoothing_rad_s,
+        ),
         ..ValidateSettings::default()
     };
 

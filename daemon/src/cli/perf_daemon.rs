@@ -323,12 +323,8 @@ components = [
             let url = format!("ws://{}", endpoint.local_addr());
             let v = Viewers::spawn(&url, reading, hung, &client_cpus)?;
             // Every viewer connected before the session starts.
-            let t0 = std::time::Instant::now();
-            while endpoint.client_count() < reading + hung {
-                if t0.elapsed() > Duration::from_secs(10) {
-                    return Err(anyhow!("the benchmark's viewers did not connect to {url}"));
-                }
-                std::thread::sleep(Duration::from_millis(10));
+            if !endpoint.wait_for_clients(reading + hung, Duration::from_secs(10)) {
+                return Err(anyhow!("the benchmark's viewers did not connect to {url}"));
             }
             Some(v)
         }

@@ -129,6 +129,18 @@ impl FoxgloveEndpoint {
             .map_or(0, WebSocketServerHandle::client_count)
     }
 
+    /// Wait until at least `n` viewers are connected; false if they are not within `timeout`.
+    pub fn wait_for_clients(&self, n: usize, timeout: Duration) -> bool {
+        let t0 = Instant::now();
+        while self.client_count() < n {
+            if t0.elapsed() > timeout {
+                return false;
+            }
+            std::thread::sleep(Duration::from_millis(10));
+        }
+        true
+    }
+
     /// Its counters.
     pub fn stats(&self) -> &EndpointStats {
         &self.stats

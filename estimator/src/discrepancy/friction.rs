@@ -58,6 +58,27 @@ pub fn law(vs: f64) -> String {
     }
 }
 
+/// Choose the width on the identification data `p` and give it to `p` and `pv` (the held-out
+/// data); returns the choice. What `leg discrepancy --coulomb-smoothing auto`, `leg identify
+/// --coulomb-smoothing auto` and the study with `choose_coulomb` do.
+pub fn choose_and_apply(
+    p: &mut Prepared,
+    pv: &mut Prepared,
+    latent: &LatentSettings,
+) -> Result<CoulombChoice, IdentifyError> {
+    let choice = choose_coulomb_width(p, latent, &COULOMB_WIDTHS_RAD_S)?;
+    p.coulomb_vs = choice.coulomb_vs_rad_s;
+    pv.coulomb_vs = choice.coulomb_vs_rad_s;
+    Ok(choice)
+}
+
+/// The Coulomb width a validation simulation of a model with width `model_vs` integrates with: the
+/// model's own, or `fallback` (the rig's smoothing) when the model's law is sign(), which an
+/// open-loop integration cannot take.
+pub fn simulation_width(model_vs: f64, fallback: f64) -> f64 {
+    if model_vs > 0.0 { model_vs } else { fallback }
+}
+
 /// Golden-section steps of the refinement between the best width's neighbours.
 const REFINE_STEPS: usize = 8;
 

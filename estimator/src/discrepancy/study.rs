@@ -204,17 +204,12 @@ pub fn run_once(rig: &RigConfig, case: &Case, s: &StudySettings, seed: u64) -> R
         if s.choose_coulomb {
             let mut latent = wf.latent.clone();
             latent.gyro_bias = false;
-            let c = super::friction::choose_coulomb_width(
-                &p,
-                &latent,
-                &super::friction::COULOMB_WIDTHS_RAD_S,
-            )?;
-            p.coulomb_vs = c.coulomb_vs_rad_s;
-            pv.coulomb_vs = c.coulomb_vs_rad_s;
+            let c = super::friction::choose_and_apply(&mut p, &mut pv, &latent)?;
             wf.rechoose_coulomb = true;
-            if c.coulomb_vs_rad_s > 0.0 {
-                wf.validate.coulomb_smoothing_rad_s = c.coulomb_vs_rad_s;
-            }
+            wf.validate.coulomb_smoothing_rad_s = super::friction::simulation_width(
+                c.coulomb_vs_rad_s,
+                wf.validate.coulomb_smoothing_rad_s,
+            );
         }
         run(&p, &pv, &wf)
     });
