@@ -18,6 +18,7 @@
 
 pub mod discrepancy;
 pub mod estimate;
+pub mod families;
 pub mod html;
 pub mod identify;
 pub mod input;

@@ -35,6 +35,15 @@ pub enum StudyCommand {
         /// Number of simulated sessions.
         #[arg(long, default_value_t = 100)]
         runs: usize,
+        /// Instead of the project's bench: the IMU-only latent ML on the clean sessions of the
+        /// independent-family matrix (see `leg study discrepancy --families`), each 60 s, with the
+        /// Coulomb width chosen from the session; β errors against MuJoCo's truth and σ coverage.
+        /// `--runs`, `--seconds` and `--rig` do not apply.
+        #[arg(long, value_parser = ["fast", "full"])]
+        families: Option<String>,
+        /// Parallel sessions of `--families`.
+        #[arg(long, default_value_t = 2)]
+        jobs: usize,
         /// Length of each identification session [s].
         #[arg(long, default_value_t = 30.0)]
         seconds: f64,
@@ -72,6 +81,17 @@ pub enum StudyCommand {
         /// Comma-separated case filter: effect ids, `clean`, `pairs`, `drag` (default: all).
         #[arg(long, value_delimiter = ',')]
         cases: Vec<String>,
+        /// Instead of the project's bench: the independent-family matrix, sessions from MuJoCo
+        /// (tests/python/mujoco_leg_session.py, run by `LEG_PYTHON`) over a covering design of
+        /// friction laws, parameter sets, excitations, lengths, splits, noise and transients,
+        /// analysed as `leg discrepancy` does by default. `fast`: 8 rows of 30 s; `full`: the
+        /// whole design. `--seeds`, `--clean-seeds`, `--seconds`, `--cases`, `--rig` and
+        /// `--coulomb-smoothing` do not apply.
+        #[arg(long, value_parser = ["fast", "full"], conflicts_with_all = ["calibrate", "cases"])]
+        families: Option<String>,
+        /// Parallel sessions of `--families` (each also uses the shared worker pool).
+        #[arg(long, default_value_t = 2)]
+        jobs: usize,
         /// Rig configuration; defaults to the embedded `configs/rig.toml`.
         #[arg(long)]
         rig: Option<PathBuf>,
@@ -100,11 +120,26 @@ pub enum StudyCommand {
 pub fn run(a: &StudyArgs) -> Result<()> {
     match &a.command {
         StudyCommand::Identify {
+            families: Some(slice),
+            jobs,
+            json,
+            overwrite,
+            ..
+        } => identify_families(
+            slice,
+            *jobs,
+            JsonOutput {
+                path: json.as_deref(),
+                overwrite: *overwrite,
+            },
+        )?,
+        StudyCommand::Identify {
             runs,
             seconds,
             rig,
             json,
             overwrite,
+            ..
         } => {
             check_outputs(&[json.as_deref()], *overwrite)?;
             let rig = RigConfig::load_or_default(rig.as_deref())?;
@@ -128,6 +163,20 @@ pub fn run(a: &StudyArgs) -> Result<()> {
             }
         }
         StudyCommand::Discrepancy {
+            families: Some(slice),
+            jobs,
+            json,
+            overwrite,
+            ..
+        } => families(
+            slice,
+            *jobs,
+            JsonOutput {
+                path: json.as_deref(),
+                overwrite: *overwrite,
+            },
+        )?,
+        StudyCommand::Discrepancy {
             seeds,
             clean_seeds,
             seconds,
@@ -137,6 +186,7 @@ pub fn run(a: &StudyArgs) -> Result<()> {
             rig,
             json,
             overwrite,
+            ..
         } => discrepancy(
             *seeds,
             *clean_seeds,
@@ -173,6 +223,64 @@ pub fn run(a: &StudyArgs) -> Result<()> {
                 write_output(p, serde_json::to_string_pretty(&report)?, *overwrite)?;
             }
         }
+    }
+    Ok(())
+}
+
+/// The design slice named on the command line.
+fn slice_of(name: &str) -> crate::families::design::Slice {
+    if name == "full" {
+        crate::families::design::Slice::Full
+    } else {
+        crate::families::design::Slice::Fast
+    }
+}
+
+/// `leg study identify --families SLICE`.
+fn identify_families(slice: &str, jobs: usize, json: JsonOutput<'_>) -> Result<()> {
+    use crate::families::{generate::Generator, identify};
+    check_outputs(&[json.path], json.overwrite)?;
+    let slice = slice_of(slice);
+    let rows = identify::rows(slice).len();
+    let generator = Generator::from_env();
+    eprintln!(
+        "{rows} MuJoCo sessions of {} s on {jobs} jobs (generator {} run by {})",
+        identify::SECONDS,
+        generator.script.display(),
+        generator.python.display()
+    );
+    let bar = indicatif::ProgressBar::new(rows as u64);
+    let report = identify::run_identify(slice, jobs, &generator, &|done| {
+        bar.set_position(done as u64)
+    })?;
+    bar.finish_and_clear();
+    println!("{}", report.markdown());
+    if let Some(p) = json.path {
+        write_output(p, serde_json::to_string_pretty(&report)?, json.overwrite)?;
+    }
+    Ok(())
+}
+
+/// `leg study discrepancy --families SLICE`.
+fn families(slice: &str, jobs: usize, json: JsonOutput<'_>) -> Result<()> {
+    use crate::families::{design, generate::Generator, run_matrix};
+    check_outputs(&[json.path], json.overwrite)?;
+    let slice = slice_of(slice);
+    let rows = design::design(slice).len();
+    let generator = Generator::from_env();
+    eprintln!(
+        "{rows} MuJoCo sessions on {jobs} jobs (generator {} run by {})",
+        generator.script.display(),
+        generator.python.display()
+    );
+    let bar = indicatif::ProgressBar::new(rows as u64);
+    let report = run_matrix(slice, jobs, &generator, &|done| {
+        bar.set_position(done as u64)
+    })?;
+    bar.finish_and_clear();
+    println!("{}", report.markdown());
+    if let Some(p) = json.path {
+        write_output(p, serde_json::to_string_pretty(&report)?, json.overwrite)?;
     }
     Ok(())
 }

@@ -304,3 +304,60 @@ fn hidden_stribeck_is_named_though_the_baseline_chooses_its_coulomb_width() {
     let w = v["coulomb_vs_final_rad_s"].as_f64().unwrap();
     assert!(w > 0.05 && w < 0.2, "final width {w}");
 }
+
+/// The fast slice of the independent-family matrix (`leg study discrepancy --families fast`: eight
+/// MuJoCo sessions of 30 s from the covering design — four friction laws including MuJoCo's own
+/// `frictionloss`, three parameter sets, two excitations, both splits, three noise levels, with and
+/// without an initial transient — four with one hidden effect, four clean): the right effect first
+/// with no spurious follow-up and ≥ 50 % of the held-out gap closed; no clean session names an
+/// effect; a clean session whose friction law the baseline's family cannot follow
+/// (`frictionloss`, which sticks) is reported as an unexplained residual, never as a named effect.
+#[test]
+fn the_family_matrix_slice_names_what_is_hidden_and_nothing_else() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let json = dir.path().join("families.json");
+    let out = leg()
+        .env("LEG_PYTHON", leg_tests::python())
+        .args(["study", "discrepancy", "--families", "fast", "--json"])
+        .arg(&json)
+        .output()
+        .expect("run leg study");
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{stdout}\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    eprintln!("{stdout}");
+    assert!(stdout.contains("Hidden effect → first answer"), "{stdout}");
+    let v = read_json(&json);
+    let runs = v["runs"].as_array().expect("runs");
+    assert_eq!(runs.len(), 8);
+    for r in runs {
+        let o = &r["outcome"];
+        let hidden = &r["row"]["hidden"];
+        let named: Vec<&str> = o["named"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|n| n[0].as_str().unwrap())
+            .collect();
+        assert!(o["error"].is_null(), "{r}");
+        if hidden["kind"] == "clean" {
+            assert!(named.is_empty(), "a clean session named {named:?}: {r}");
+            let expected = if r["row"]["friction"]["law"] == "frictionloss" {
+                "unexplained_residual"
+            } else {
+                "no_significant_missing_effect"
+            };
+            assert_eq!(o["final_verdict"]["kind"], expected, "{r}");
+        } else {
+            let truth = hidden["effect"]["library"]
+                .as_str()
+                .expect("a library effect");
+            assert_eq!(named.first(), Some(&truth), "{r}");
+            assert_eq!(named.len(), 1, "a spurious follow-up: {r}");
+            assert!(o["gap_reduction_percent"].as_f64().unwrap() >= 50.0, "{r}");
+        }
+    }
+}

@@ -13,13 +13,32 @@ a symmetric anti-aliasing window sees of the jump of a held torque). Sensor mode
 accelerometer, gyroscope and current shunt, a 14-bit Hall encoder with noise on both joints, the
 optical encoder quantized to counts_per_rev * gear_ratio per knee turn.
 
+The dry-friction law ("coulomb_law"): "tanh" (the force above, default) or "frictionloss" (MuJoCo's
+own joint `frictionloss` = Fc on both joints, a soft constraint solved with the dynamics; vs unused).
+
 Optional hidden effects, in MuJoCo's own terms (for the discrepancy tests): "knee_armature" (rotor
-inertia added to the knee's diagonal inertia, MuJoCo joint `armature`) and "knee_stiffness" (a knee
-spring -k*q2, MuJoCo joint `stiffness` with springref 0); both 0 when absent.
+inertia added to the knee's diagonal inertia, MuJoCo joint `armature`), "knee_stiffness" (a knee
+spring -k*q2, MuJoCo joint `stiffness` with springref 0), "knee_stribeck": {"excess": Fs, "v": v}
+(a breakaway torque -Fs*exp(-|qd2/v|^delta)*tanh(qd2/vs) on the knee, with vs of the Coulomb law, or
+sign(qd2) under frictionloss; optional "delta", default 2), "knee_asymmetric": D (knee Coulomb level
+Fc + D moving forward, Fc - D backward), "knee_cogging": {"amplitude": A, "period": P, "phase": f} (a
+knee torque A*sin(2*pi*q2/P + f)), "knee_drag": c (a quadratic drag -c*qd2*|qd2| on the knee, an effect
+outside the project's library); all absent by default.
+
+Hidden sensor effects: "backlash": {"play": b, "transition": t} (the motor side, which the optical
+encoder reads, sits b/2*clip(u/t, -1, 1) ahead of the link in the direction of the knee torque u),
+"imu_delay_s": d (accelerometer and gyroscope report the values of d seconds earlier, linearly
+interpolated between samples), "gyro_bias": b (added to the gyro axis along the pivot, z),
+"accel_misalignment": a (accelerometer x, y turned by a about z), "current_offset": c (a constant
+added to the measured knee torque).
+
+Initial state: "q0" = [q1, q2] and "qd0" = [qd1, qd2] (default at rest hanging down): a non-zero
+pivot angle makes a transient that decays over the first seconds.
 
 Usage: mujoco_leg_session.py INPUT.json OUTPUT.csv
 INPUT: {"params": {l1, lc1, m1, i1, lc2, m2, i2, b1, b2, fc1, fc2, vs, l_s, g},
-        "knee_armature": J, "knee_stiffness": k,
+        "coulomb_law": "tanh"|"frictionloss", "knee_armature": J, "knee_stiffness": k,
+        "knee_stribeck": {"excess": Fs, "v": v}, "knee_drag": c, "q0": [q1, q2], "qd0": [qd1, qd2],
         "tau": [...], "rate_hz": 1000, "substeps": 10,
         "noise": {"accel": s, "gyro": s, "torque": s, "hall_counts": s, "hall_bits": b,
                   "optical_counts_per_rad": c}, "seed": k}
@@ -37,18 +56,25 @@ sub = int(cfg["substeps"])
 dt = 1.0 / (rate * sub)
 armature = float(cfg.get("knee_armature", 0.0))
 stiffness = float(cfg.get("knee_stiffness", 0.0))
+law = cfg.get("coulomb_law", "tanh")
+if law not in ("tanh", "frictionloss"):
+    sys.exit(f"unknown coulomb_law {law!r}")
+stribeck = cfg.get("knee_stribeck", {"excess": 0.0, "v": 1.0})
+fl = (p["fc1"], p["fc2"]) if law == "frictionloss" else (0.0, 0.0)
 xml = f"""
 <mujoco model="leg">
   <compiler angle="radian"/>
   <option gravity="0 0 {-p['g']!r}" timestep="{dt!r}" integrator="RK4"/>
   <worldbody>
     <body name="link1" pos="0 0 0">
-      <joint name="pivot" type="hinge" axis="0 -1 0" pos="0 0 0" damping="{p['b1']!r}"/>
+      <joint name="pivot" type="hinge" axis="0 -1 0" pos="0 0 0" damping="{p['b1']!r}"
+             frictionloss="{fl[0]!r}"/>
       <inertial pos="0 0 {-p['lc1']!r}" mass="{p['m1']!r}" diaginertia="{p['i1']!r} {p['i1']!r} {p['i1']!r}"/>
       <site name="imu" pos="0 0 {-p['l_s']!r}" xyaxes="1 0 0 0 0 1"/>
       <body name="link2" pos="0 0 {-p['l1']!r}">
         <joint name="knee" type="hinge" axis="0 -1 0" pos="0 0 0" damping="{p['b2']!r}"
-               armature="{armature!r}" stiffness="{stiffness!r}" springref="0"/>
+               armature="{armature!r}" stiffness="{stiffness!r}" springref="0"
+               frictionloss="{fl[1]!r}"/>
         <inertial pos="0 0 {-p['lc2']!r}" mass="{p['m2']!r}" diaginertia="{p['i2']!r} {p['i2']!r} {p['i2']!r}"/>
       </body>
     </body>
@@ -69,8 +95,47 @@ nz = cfg["noise"]
 rng = np.random.default_rng(int(cfg["seed"]))
 
 
+fs, v_st = float(stribeck["excess"]), float(stribeck["v"])
+delta = float(stribeck.get("delta", 2.0))
+asym = float(cfg.get("knee_asymmetric", 0.0))
+cog = cfg.get("knee_cogging", {"amplitude": 0.0, "period": 1.0, "phase": 0.0})
+drag = float(cfg.get("knee_drag", 0.0))
+backlash = cfg.get("backlash", {"play": 0.0, "transition": 1.0})
+imu_delay = float(cfg.get("imu_delay_s", 0.0))
+gyro_bias = float(cfg.get("gyro_bias", 0.0))
+mis = float(cfg.get("accel_misalignment", 0.0))
+current_offset = float(cfg.get("current_offset", 0.0))
+data.qpos[:] = cfg.get("q0", [0.0, 0.0])
+data.qvel[:] = cfg.get("qd0", [0.0, 0.0])
+
+
 def coulomb():
-    data.qfrc_applied[:] = -fc * np.tanh(data.qvel / vs)
+    v = data.qvel
+    shape = np.sign(v) if law == "frictionloss" else np.tanh(v / vs)
+    f = np.zeros(2) if law == "frictionloss" else -fc * shape
+    f[1] -= fs * np.exp(-(abs(v[1] / v_st) ** delta)) * shape[1] + drag * v[1] * abs(v[1])
+    f[1] -= asym * abs(shape[1])
+    f[1] += cog["amplitude"] * np.sin(2.0 * np.pi * data.qpos[1] / cog["period"] + cog["phase"])
+    data.qfrc_applied[:] = f
+
+
+clean_imu = []
+
+
+def delayed_imu(k, acc, gyr):
+    """The IMU reading at t_k with the delay: the clean values at t_k - imu_delay, interpolated."""
+    clean_imu.append((acc, gyr))
+    if imu_delay <= 0.0:
+        return acc, gyr
+    x = max(k - imu_delay * rate, 0.0)
+    i = int(np.floor(x))
+    w = x - i
+    j = min(i + 1, k)
+    return ((1 - w) * clean_imu[i][0] + w * clean_imu[j][0],
+            (1 - w) * clean_imu[i][1] + w * clean_imu[j][1])
+
+
+c_m, s_m = np.cos(mis), np.sin(mis)
 
 
 rows = []
@@ -84,14 +149,16 @@ for k, u in enumerate(tau):
     coulomb()
     data.ctrl[:] = [0.5 * (prev + u)]
     mujoco.mj_forward(model, data)
-    acc = data.sensor("acc").data.copy()
-    gyr = data.sensor("gyro").data.copy()
+    acc, gyr = delayed_imu(k, data.sensor("acc").data.copy(), data.sensor("gyro").data.copy())
+    acc = np.array([c_m * acc[0] - s_m * acc[1], s_m * acc[0] + c_m * acc[1], acc[2]])
+    gyr = gyr + np.array([0.0, 0.0, gyro_bias])
     acc += rng.normal(0.0, nz["accel"], 3)
     gyr += rng.normal(0.0, nz["gyro"], 3)
     h1 = np.round(q1 * hall_scale + rng.normal(0.0, nz["hall_counts"])) / hall_scale
     h2 = np.round(q2 * hall_scale + rng.normal(0.0, nz["hall_counts"])) / hall_scale
-    q2o = np.round(q2 * opt_scale) / opt_scale
-    tau_meas = u + rng.normal(0.0, nz["torque"])
+    q2m = q2 + 0.5 * backlash["play"] * np.clip(u / backlash["transition"], -1.0, 1.0)
+    q2o = np.round(q2m * opt_scale) / opt_scale
+    tau_meas = u + current_offset + rng.normal(0.0, nz["torque"])
     rows.append((t, tau_meas, q2o, h1, h2, acc[0], acc[1], acc[2], gyr[0], gyr[1], gyr[2]))
     # Advance to t_k+1 with u held.
     data.ctrl[:] = [u]

@@ -350,7 +350,7 @@ fn print_summary(r: &DiscrepancyReport) {
     println!();
     let g = &r.gaps;
     print_gaps(
-        "Held-out gap (χ² above the final model's noise floor)",
+        "Held-out gap (χ² above the final model refitted on the held-out part)",
         &g.residual_gap,
     );
     println!(

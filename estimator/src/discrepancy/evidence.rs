@@ -7,7 +7,7 @@ use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
 use super::calibration::threshold;
-use super::fit::{HeldOut, ModelFit};
+use super::fit::{HeldOut, HeldOutFloor, ModelFit};
 use super::json::null_as_nan;
 use super::library::{Candidate, EffectId};
 use crate::identify::latent::NR;
@@ -59,8 +59,8 @@ pub struct CandidateScore {
     /// Held-out χ² decrease (positive: the effect predicts the held-out data better).
     #[serde(deserialize_with = "null_as_nan")]
     pub heldout_delta_chi2: f64,
-    /// Fraction of the baseline's held-out gap the effect removes (gap measured against the
-    /// candidate model's own in-sample χ² per sample; 1 = all, negative = worse).
+    /// Fraction of the current model's held-out gap the effect removes (gap measured against the
+    /// candidate model's form refitted on the held-out data; 1 = all, negative = worse).
     #[serde(deserialize_with = "null_as_nan")]
     pub heldout_gain: f64,
     /// Block-bootstrap probability that ΔBIC exceeds the threshold.
@@ -96,6 +96,7 @@ pub fn score(
     with_res: &[[f64; NR]],
     base_held: &HeldOut,
     with_held: &HeldOut,
+    with_floor: &HeldOutFloor,
     seed: u64,
 ) -> CandidateScore {
     let info = c.effect.info();
@@ -111,7 +112,7 @@ pub fn score(
     let thr = threshold(c.effect);
     let parameters = parameters(c, &theta, &sigma);
     let (z, mut plausible, mut note) = plausibility(c, &theta, &sigma);
-    let base_gap: f64 = base_held.gap(with).iter().sum();
+    let base_gap: f64 = base_held.gap(&with_floor.held).iter().sum();
     let heldout_delta_chi2 = base_held.chi2() - with_held.chi2();
     let heldout_gain = if base_gap > 0.0 {
         heldout_delta_chi2 / base_gap
@@ -202,7 +203,7 @@ pub const MIN_Z: f64 = 4.0;
 
 /// Physical plausibility of the fitted θ: the main parameter significant (|θ|/σ ≥ [`MIN_Z`]) and
 /// within physical bounds. Returns (z, plausible, note).
-fn plausibility(c: &Candidate, theta: &[f64], sigma: &[f64]) -> (f64, bool, String) {
+pub fn plausibility(c: &Candidate, theta: &[f64], sigma: &[f64]) -> (f64, bool, String) {
     let z0 = theta[0].abs() / sigma[0].max(f64::MIN_POSITIVE);
     let mut z = z0;
     let check = |ok: bool, what: &str| if ok { String::new() } else { what.to_string() };

@@ -133,17 +133,92 @@ impl HeldOut {
         self.group_chi2.iter().sum()
     }
 
-    /// The gap between model and measurement per residual group: the held-out χ² in excess of
-    /// what `reference` (the model taken as the noise floor, usually the final one) reaches per
-    /// sample on its own identification data. A correct model leaves only noise, whose χ² per
-    /// sample is the same on both sessions, so its gap is ≈ 0; what a missing effect adds is gap.
-    pub fn gap(&self, reference: &ModelFit) -> [f64; NR] {
-        let n_in = reference.fit.samples.max(1) as f64;
-        std::array::from_fn(|g| {
-            let floor = reference.fit.group_sse[g] * reference.fit.weights[g] / n_in;
-            self.group_chi2[g] - self.samples as f64 * floor
-        })
+    /// The gap between model and measurement per residual group: this held-out χ² in excess of
+    /// the noise floor `floor` (see [`held_out_floor`]), scaled to this score's sample count. A
+    /// model that generalizes leaves only what refitting its parameters on the held-out data
+    /// would remove, a few χ² per parameter; what a missing effect adds is gap.
+    pub fn gap(&self, floor: &HeldOut) -> [f64; NR] {
+        let scale = self.samples as f64 / floor.samples.max(1) as f64;
+        std::array::from_fn(|g| self.group_chi2[g] - scale * floor.group_chi2[g])
     }
+}
+
+/// The noise floor of the held-out gap: what a model's form reaches on the held-out data itself.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct HeldOutFloor {
+    /// The form's χ² on the held-out data with every parameter refitted there.
+    pub held: HeldOut,
+    /// Parameters refitted (β and θ; the latent q1 is re-estimated in every held-out score).
+    pub parameters: usize,
+}
+
+impl HeldOutFloor {
+    /// The smallest total gap that counts as one: the BIC penalty k·ln n of the refitted
+    /// parameters. Below it, the held-out data do not ask for other parameters than the
+    /// identification data gave.
+    pub fn penalty(&self) -> f64 {
+        self.parameters as f64 * (self.held.samples.max(2) as f64).ln()
+    }
+}
+
+/// `model`'s form — its effects, their grid settings and its friction law — with β and θ refitted
+/// on `pv` (starting from the model's values, with the model's weights, so the χ² share one scale).
+///
+/// This is the floor of the held-out gap, taken from the held-out part itself: when the two parts
+/// of a session differ (a transient in one, other amplitudes, another noise level), the model's
+/// in-sample χ² per sample says nothing about the held-out part's, and a floor taken from it can
+/// leave the gap far negative. The refit reaches at most the held-out χ² of the fixed model, so
+/// the total gap of that model is ≥ 0.
+pub fn held_out_floor(
+    pv: &Prepared,
+    settings: &LatentSettings,
+    model: &ModelFit,
+) -> Result<HeldOutFloor, IdentifyError> {
+    let mut flags = vec![true; model.fit.globals.len()];
+    flags[N_BETA] = false;
+    Ok(HeldOutFloor {
+        held: score_on(pv, settings, model, &flags)?,
+        parameters: flags.iter().filter(|f| **f).count(),
+    })
+}
+
+/// `model` fitted on `pv` from the model's values with the globals of `estimate` free, the latent
+/// q1 re-estimated, with the model's weights.
+fn score_on(
+    pv: &Prepared,
+    settings: &LatentSettings,
+    model: &ModelFit,
+    estimate: &[bool],
+) -> Result<HeldOut, IdentifyError> {
+    let ctx = ColumnContext::new(pv, model.beta_lin);
+    let (extra, _) = build_columns(&ctx, &model.effects)?;
+    let st = LatentStart {
+        q1: imu_angle(pv),
+        globals: model.fit.globals.clone(),
+    };
+    // The identification weights, so held-out and in-sample χ² share one scale.
+    let fit = ml_latent_extended(
+        pv,
+        settings,
+        &extra,
+        estimate,
+        Some(&st),
+        Some(model.fit.weights),
+    )?;
+    Ok(HeldOut {
+        group_sse: fit.group_sse,
+        group_chi2: std::array::from_fn(|g| fit.group_sse[g] * fit.weights[g]),
+        samples: fit.samples,
+    })
+}
+
+/// The pivot angle from the accelerometer's direction: the latent q1's starting value.
+fn imu_angle(pv: &Prepared) -> Vec<f64> {
+    pv.s1_imu
+        .iter()
+        .zip(&pv.c1_imu)
+        .map(|(s, c)| s.atan2(*c))
+        .collect()
 }
 
 /// Score `model` on the held-out data `pv`: the model's β and θ fixed, q1 re-fitted.
@@ -152,27 +227,7 @@ pub fn held_out(
     settings: &LatentSettings,
     model: &ModelFit,
 ) -> Result<HeldOut, IdentifyError> {
-    let ctx = ColumnContext::new(pv, model.beta_lin);
-    let (extra, _) = build_columns(&ctx, &model.effects)?;
-    let flags = vec![false; model.fit.globals.len()];
-    let q0: Vec<f64> = pv
-        .s1_imu
-        .iter()
-        .zip(&pv.c1_imu)
-        .map(|(s, c)| s.atan2(*c))
-        .collect();
-    let st = LatentStart {
-        q1: q0,
-        globals: model.fit.globals.clone(),
-    };
-    // The identification weights, so held-out and in-sample χ² share one scale.
-    let w = model.fit.weights;
-    let fit = ml_latent_extended(pv, settings, &extra, &flags, Some(&st), Some(w))?;
-    Ok(HeldOut {
-        group_sse: fit.group_sse,
-        group_chi2: std::array::from_fn(|g| fit.group_sse[g] * fit.weights[g]),
-        samples: fit.samples,
-    })
+    score_on(pv, settings, model, &vec![false; model.fit.globals.len()])
 }
 
 /// Per-sample residuals of a fitted model on its own data.

@@ -156,6 +156,8 @@ pub struct RunOutcome {
     pub final_verdict: Verdict,
     /// Largest ΔBIC per candidate in the first iteration (for calibration).
     pub first_delta_bic: Vec<(EffectId, f64)>,
+    /// The baseline's held-out gap (χ² above the floor, see `workflow::Gaps`).
+    pub gap_before: f64,
     /// Held-out excess-χ² reduction, baseline → final [%].
     pub gap_reduction_percent: f64,
     /// Iterations run.
@@ -197,25 +199,43 @@ pub fn simulate_case(
 /// Run one case once.
 pub fn run_once(rig: &RigConfig, case: &Case, s: &StudySettings, seed: u64) -> RunOutcome {
     let start = Instant::now();
+    match simulate_case(rig, case, s, seed) {
+        Ok((p, pv)) => analyse(rig, p, pv, s, &case.label(), seed, start),
+        Err(e) => failed(&case.label(), seed, &e, start),
+    }
+}
+
+/// Run the workflow on one prepared session (identification `p`, held-out `pv`) as the study
+/// does: with `s.choose_coulomb` the baseline's Coulomb width is chosen from the session, as `leg
+/// discrepancy` does by default. `label` names the case in the outcome; `started` is when the run
+/// (including making its data) began.
+pub fn analyse(
+    rig: &RigConfig,
+    mut p: Prepared,
+    mut pv: Prepared,
+    s: &StudySettings,
+    label: &str,
+    seed: u64,
+    started: Instant,
+) -> RunOutcome {
     let mut wf = s.workflow.clone();
     wf.validate.coulomb_smoothing_rad_s = rig.simulation.coulomb_smoothing_rad_s;
     wf.seed = seed;
-    let result = simulate_case(rig, case, s, seed).and_then(|(mut p, mut pv)| {
-        if s.choose_coulomb {
-            let mut latent = wf.latent.clone();
-            latent.gyro_bias = false;
-            let c = super::friction::choose_and_apply(&mut p, &mut pv, &latent)?;
+    let mut result = Ok(());
+    if s.choose_coulomb {
+        let mut latent = wf.latent.clone();
+        latent.gyro_bias = false;
+        result = super::friction::choose_and_apply(&mut p, &mut pv, &latent).map(|c| {
             wf.rechoose_coulomb = true;
             wf.validate.coulomb_smoothing_rad_s = super::friction::simulation_width(
                 c.coulomb_vs_rad_s,
                 wf.validate.coulomb_smoothing_rad_s,
             );
-        }
-        run(&p, &pv, &wf)
-    });
-    match result {
+        });
+    }
+    match result.and_then(|()| run(&p, &pv, &wf)) {
         Ok(rep) => RunOutcome {
-            case: case.label(),
+            case: label.to_string(),
             seed,
             named: rep
                 .effects
@@ -238,23 +258,30 @@ pub fn run_once(rig: &RigConfig, case: &Case, s: &StudySettings, seed: u64) -> R
                         .collect()
                 })
                 .unwrap_or_default(),
+            gap_before: rep.gaps.gap.before,
             gap_reduction_percent: rep.gaps.gap.reduction_percent,
             iterations: rep.iterations.len(),
-            runtime_s: start.elapsed().as_secs_f64(),
+            runtime_s: started.elapsed().as_secs_f64(),
             error: None,
         },
-        Err(e) => RunOutcome {
-            case: case.label(),
-            seed,
-            named: vec![],
-            first_verdict: Verdict::NoSignificantMissingEffect,
-            final_verdict: Verdict::NoSignificantMissingEffect,
-            first_delta_bic: vec![],
-            gap_reduction_percent: f64::NAN,
-            iterations: 0,
-            runtime_s: start.elapsed().as_secs_f64(),
-            error: Some(e.to_string()),
-        },
+        Err(e) => failed(label, seed, &e, started),
+    }
+}
+
+/// The outcome of a run that failed with `e`.
+pub fn failed(label: &str, seed: u64, e: &dyn std::fmt::Display, started: Instant) -> RunOutcome {
+    RunOutcome {
+        case: label.to_string(),
+        seed,
+        named: vec![],
+        first_verdict: Verdict::NoSignificantMissingEffect,
+        final_verdict: Verdict::NoSignificantMissingEffect,
+        first_delta_bic: vec![],
+        gap_before: f64::NAN,
+        gap_reduction_percent: f64::NAN,
+        iterations: 0,
+        runtime_s: started.elapsed().as_secs_f64(),
+        error: Some(e.to_string()),
     }
 }
 

@@ -9,7 +9,9 @@ use serde::{Deserialize, Serialize};
 use super::decide::{Verdict, decide};
 use super::diagnostics::angle_periodogram;
 use super::evidence::{COLLINEAR, CandidateScore, Parameter, score};
-use super::fit::{HeldOut, ModelFit, contains, fit_model, held_out, model_residuals};
+use super::fit::{
+    HeldOut, ModelFit, contains, fit_model, held_out, held_out_floor, model_residuals,
+};
 use super::json::null_as_nan;
 use super::library::{Candidate, EffectId, G_KNEE, cogging_wavenumbers};
 use super::locate::{Diagnostics, locate};
@@ -108,10 +110,11 @@ pub struct SignalGap {
     /// Σe² with the final model.
     #[serde(deserialize_with = "null_as_nan")]
     pub after: f64,
-    /// 100 (before − after)/before; for the model-space gaps, whose "after" can fall below zero
-    /// (held-out χ² per sample under the model's own in-sample level: noise), `after` is taken
-    /// as ≥ 0, so 100 % means "closed to within the noise", and a gap that was not positive
-    /// before has no reduction (NaN, null in JSON).
+    /// 100 (before − after)/before; for the model-space gaps, whose "after" can fall slightly
+    /// below zero in one group (the floor's refit trades χ² between groups), `after` is taken as
+    /// ≥ 0, so 100 % means "closed to the floor", and a gap that was no gap before (not above
+    /// the floor's penalty for the total, not positive for a group) has no reduction (NaN, null
+    /// in JSON).
     #[serde(deserialize_with = "null_as_nan")]
     pub reduction_percent: f64,
 }
@@ -125,12 +128,13 @@ impl SignalGap {
         }
     }
 
-    fn gap(before: f64, after: f64) -> Self {
+    /// A gap closed from `before` to `after`; a gap of at most `penalty` before is no gap.
+    fn gap(before: f64, after: f64, penalty: f64) -> Self {
         Self {
             before,
             after,
             // No gap before (a clean session): nothing to reduce, no percentage (null in JSON).
-            reduction_percent: if before > 0.0 {
+            reduction_percent: if before > penalty.max(0.0) {
                 100.0 * (before - after.max(0.0)) / before
             } else {
                 f64::NAN
@@ -145,11 +149,18 @@ pub struct Gaps {
     /// Model space: Σe² of each residual group (gyro, accel_x, accel_y, pivot_torque, knee_torque)
     /// with q1 re-estimated on the held-out data and β, θ fixed.
     pub residual_sse: Vec<(String, SignalGap)>,
-    /// Per residual group: held-out χ² in excess of the final model's in-sample χ² per sample
-    /// (see [`HeldOut::gap`]).
+    /// Per residual group: held-out χ² in excess of the noise floor, the final model's form
+    /// refitted on the held-out data (see [`held_out_floor`]).
     pub residual_gap: Vec<(String, SignalGap)>,
-    /// The headline: the total of `residual_gap`.
+    /// The headline: the total of `residual_gap`; a reduction only when the baseline's total
+    /// exceeded [`Gaps::floor_penalty`].
     pub gap: SignalGap,
+    /// Parameters refitted for the floor.
+    #[serde(default)]
+    pub floor_parameters: usize,
+    /// k·ln n of the floor's refit: the smallest total that counts as a gap.
+    #[serde(default, deserialize_with = "null_as_nan")]
+    pub floor_penalty: f64,
     /// Simulation space: windowed open-loop simulation vs Hall, Σe² of q1, q2, q̇1, q̇2.
     pub simulation_sse: Vec<(String, SignalGap)>,
     /// Simulation window [s].
@@ -256,6 +267,7 @@ pub fn score_candidates(
             let c = with.effects[with.effects.len() - 1];
             let with_res = model_residuals(p, &with)?;
             let with_held = held_out(pv, &s.latent, &with)?;
+            let with_floor = held_out_floor(pv, &s.latent, &with)?;
             Ok(score(
                 &c,
                 model,
@@ -264,6 +276,7 @@ pub fn score_candidates(
                 &with_res,
                 held,
                 &with_held,
+                &with_floor,
                 seed.wrapping_add(j as u64),
             ))
         })
@@ -457,6 +470,7 @@ pub fn run_with_traces(
             effect,
             setting: best.grid.as_ref().map(|g| g.1),
         };
+        let model_vs = pd.coulomb_vs;
         let mut list = model.effects.clone();
         list.push(cand);
         let first = fit_model(&pd, &s.latent, &list, model.beta_lin, Some(&model))?;
@@ -511,6 +525,36 @@ pub fn run_with_traces(
             pvd.coulomb_vs = c.coulomb_vs_rad_s;
             let first = fit_model(&pd, &s.latent, &list, fitted.beta(), Some(&fitted))?;
             fitted = fit_model(&pd, &s.latent, &list, first.beta(), Some(&first))?;
+        }
+        // The effect is added only if it stays physical in the model it joins: once its shape
+        // parameter and the Coulomb width are searched with it (or β re-linearized), a fit that
+        // turns implausible (a Stribeck "excess" below the Coulomb level) was the friction law's
+        // shape, not the effect — a structured residual the library does not name. (An IMU delay's
+        // θ is only the remainder after the whole-sample shift; its size was checked before.)
+        let last = list.len() - 1;
+        let (z, plausible, note) = super::evidence::plausibility(
+            &list[last],
+            fitted.theta(last),
+            &fitted.theta_sigma(last),
+        );
+        if !plausible && effect != EffectId::ImuDelay {
+            pd.coulomb_vs = model_vs;
+            pvd.coulomb_vs = model_vs;
+            let detector = candidates
+                .iter()
+                .filter(|c| !c.named)
+                .max_by(|a, b| a.delta_chi2.total_cmp(&b.delta_chi2))
+                .map_or(EffectId::ResidualVsKneeVelocity, |c| c.effect);
+            final_verdict = Verdict::UnexplainedResidual {
+                detector,
+                best_named: Some(effect),
+                note: format!(
+                    "{} was supported, but in the model it would join (its shape parameter and the \
+                     Coulomb width refitted with it) it is not physical: {note} (|θ|/σ = {z:.1})",
+                    effect.id()
+                ),
+            };
+            break;
         }
         effects.push(FittedEffect {
             effect,
@@ -567,7 +611,7 @@ pub fn run_with_traces(
             .into(),
     }];
     unidentifiable.extend(absorbed(&iterations, &effects));
-    let gaps = gaps(pv, &pvd, s, &baseline, &baseline_held, &model, &held);
+    let gaps = gaps(pv, &pvd, s, &baseline, &baseline_held, &model, &held)?;
     let diagnostics = if s.diagnostics {
         Some(DiagnosticsPair {
             baseline: locate(p, &baseline)?,
@@ -685,15 +729,17 @@ fn gaps(
     base_held: &HeldOut,
     fin: &ModelFit,
     fin_held: &HeldOut,
-) -> Gaps {
-    let gb = base_held.gap(fin);
-    let gf = fin_held.gap(fin);
+) -> Result<Gaps, IdentifyError> {
+    // The floor: the final model's form refitted on the held-out part (with its IMU shift).
+    let floor = held_out_floor(pv_final, &s.latent, fin)?;
+    let gb = base_held.gap(&floor.held);
+    let gf = fin_held.gap(&floor.held);
     let vb = validate_model(base, pv, &s.validate);
     let vf = validate_model(fin, pv_final, &s.validate);
     let sim = |name: &str, a: ChannelScore, b: ChannelScore| {
         (name.to_string(), SignalGap::new(a.sse, b.sse))
     };
-    Gaps {
+    Ok(Gaps {
         residual_sse: (0..NR)
             .map(|g| {
                 (
@@ -703,9 +749,11 @@ fn gaps(
             })
             .collect(),
         residual_gap: (0..NR)
-            .map(|g| (GROUPS[g].to_string(), SignalGap::gap(gb[g], gf[g])))
+            .map(|g| (GROUPS[g].to_string(), SignalGap::gap(gb[g], gf[g], 0.0)))
             .collect(),
-        gap: SignalGap::gap(gb.iter().sum(), gf.iter().sum()),
+        gap: SignalGap::gap(gb.iter().sum(), gf.iter().sum(), floor.penalty()),
+        floor_parameters: floor.parameters,
+        floor_penalty: floor.penalty(),
         simulation_sse: vec![
             sim("q1", vb.q1, vf.q1),
             sim("q2", vb.q2, vf.q2),
@@ -713,7 +761,7 @@ fn gaps(
             sim("qd2", vb.qd2, vf.qd2),
         ],
         window_s: vb.window_s,
-    }
+    })
 }
 
 fn conclude(effects: &[FittedEffect], v: &Verdict, g: &Gaps) -> String {
@@ -732,7 +780,7 @@ fn conclude(effects: &[FittedEffect], v: &Verdict, g: &Gaps) -> String {
         "no gap to close".to_string()
     };
     format!(
-        "{head} Then: {}. Held-out gap (χ² above the final model's noise floor) {:.4e} → {:.4e} ({change}).",
+        "{head} Then: {}. Held-out gap (χ² above the final model refitted on the held-out part) {:.4e} → {:.4e} ({change}).",
         v.describe(),
         g.gap.before,
         g.gap.after,

@@ -1,0 +1,195 @@
+//! Identification on the independent families: the IMU-only latent-q1 ML (`ml_latent`, the method
+//! `leg identify` recommends) on the clean sessions of the matrix's design, each made 60 s long, with
+//! the Coulomb width chosen from the session as `leg identify --coulomb-smoothing auto` does. The
+//! error of every β against the generator's truth, and whether the stated σ covers it.
+
+use std::time::Instant;
+
+use anyhow::{Context, Result};
+use leg_estimator::discrepancy::friction::{COULOMB_WIDTHS_RAD_S, choose_coulomb_width};
+use leg_estimator::identify::latent::{LatentSettings, ml_latent};
+use leg_estimator::identify::{Dataset, PrepSettings, Prepared};
+use leg_estimator::model::leg::{BETA_NAMES, N_BETA};
+use serde::Serialize;
+
+use super::design::{Hidden, Row, Slice, design};
+use super::generate::{Generator, leg_of, sparse_rig};
+
+/// Length of every identification session [s].
+pub const SECONDS: f64 = 60.0;
+
+/// One identification.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct IdentifyRun {
+    /// Index of the row among the design's clean rows.
+    pub index: usize,
+    /// The row (its length set to [`SECONDS`]).
+    pub row: Row,
+    /// The chosen Coulomb width [rad/s] (0: sign()).
+    pub coulomb_vs_rad_s: f64,
+    /// The generator's β.
+    pub beta_true: Vec<f64>,
+    /// β̂.
+    pub beta: Vec<f64>,
+    /// σ(β̂) as stated by the estimator.
+    pub sigma: Vec<f64>,
+    /// Wall-clock time of the run, generation included [s].
+    pub runtime_s: f64,
+    /// Error, if the run failed.
+    pub error: Option<String>,
+}
+
+impl IdentifyRun {
+    /// 100 (β̂ − β)/β.
+    pub fn error_percent(&self, j: usize) -> f64 {
+        100.0 * (self.beta[j] - self.beta_true[j]) / self.beta_true[j]
+    }
+
+    /// |β̂ − β| / σ.
+    pub fn z(&self, j: usize) -> f64 {
+        (self.beta[j] - self.beta_true[j]).abs() / self.sigma[j]
+    }
+}
+
+/// The identification part of the matrix's result.
+#[derive(Debug, Clone, Serialize)]
+pub struct IdentifyReport {
+    /// Wall-clock time [s].
+    pub wall_time_s: f64,
+    /// Parallel jobs.
+    pub jobs: usize,
+    /// Every run.
+    pub runs: Vec<IdentifyRun>,
+}
+
+/// The clean rows of `slice`'s design, each [`SECONDS`] long.
+pub fn rows(slice: Slice) -> Vec<Row> {
+    design(slice)
+        .into_iter()
+        .filter(|r| r.hidden == Hidden::Clean)
+        .map(|r| Row {
+            seconds: SECONDS,
+            ..r
+        })
+        .collect()
+}
+
+fn identify_one(
+    generator: &Generator,
+    index: usize,
+    row: &Row,
+    dir: &std::path::Path,
+) -> IdentifyRun {
+    let started = Instant::now();
+    let truth = leg_of(row.params);
+    let beta_true: Vec<f64> = truth.leg.params().beta().iter().copied().collect();
+    let seed = super::FIRST_SEED + 500 + index as u64;
+    let result = (|| -> Result<(f64, Vec<f64>, Vec<f64>)> {
+        let rows = generator.session(row, seed, dir)?;
+        let ds = Dataset::from_rows(&rows, &sparse_rig(&truth)).context("reading the session")?;
+        let prep = PrepSettings {
+            coulomb_smoothing_rad_s: 0.0,
+            ..PrepSettings::default()
+        };
+        let mut p = Prepared::new(&ds, &prep)?;
+        let latent = LatentSettings::default();
+        let choice = choose_coulomb_width(&p, &latent, &COULOMB_WIDTHS_RAD_S)?;
+        p.coulomb_vs = choice.coulomb_vs_rad_s;
+        let e = ml_latent(&p, &latent)?;
+        Ok((
+            p.coulomb_vs,
+            e.beta.iter().copied().collect(),
+            e.sigma.iter().copied().collect(),
+        ))
+    })();
+    let (coulomb_vs_rad_s, beta, sigma, error) = match result {
+        Ok((v, b, s)) => (v, b, s, None),
+        Err(e) => (
+            f64::NAN,
+            vec![f64::NAN; N_BETA],
+            vec![f64::NAN; N_BETA],
+            Some(format!("{e:#}")),
+        ),
+    };
+    IdentifyRun {
+        index,
+        row: *row,
+        coulomb_vs_rad_s,
+        beta_true,
+        beta,
+        sigma,
+        runtime_s: started.elapsed().as_secs_f64(),
+        error,
+    }
+}
+
+/// Identify on every clean row of `slice` on `jobs` threads.
+pub fn run_identify(
+    slice: Slice,
+    jobs: usize,
+    generator: &Generator,
+    progress: &(dyn Fn(usize) + Sync),
+) -> Result<IdentifyReport> {
+    let start = Instant::now();
+    let rows = rows(slice);
+    let runs = super::in_parallel(&rows, jobs, progress, |i, r, dir| {
+        identify_one(generator, i, r, dir)
+    })?;
+    Ok(IdentifyReport {
+        wall_time_s: start.elapsed().as_secs_f64(),
+        jobs,
+        runs,
+    })
+}
+
+/// Target |error| per β [%] (β1–β5 0.3 %, β6–β7 2 %; none for the Coulomb levels β8–β9).
+pub const TARGET_PERCENT: [Option<f64>; N_BETA] = [
+    Some(0.3),
+    Some(0.3),
+    Some(0.3),
+    Some(0.3),
+    Some(0.3),
+    Some(2.0),
+    Some(2.0),
+    None,
+    None,
+];
+
+impl IdentifyReport {
+    /// Per β: median and largest |error|, runs within the target, runs with |error| ≤ 3σ.
+    pub fn markdown(&self) -> String {
+        let ok: Vec<&IdentifyRun> = self.runs.iter().filter(|r| r.error.is_none()).collect();
+        let mut s = String::from(
+            "| β | median \\|error\\| % | max \\|error\\| % | within target | \\|error\\| ≤ 3σ |\n|---|---|---|---|---|\n",
+        );
+        for j in 0..N_BETA {
+            let mut e: Vec<f64> = ok.iter().map(|r| r.error_percent(j).abs()).collect();
+            e.sort_by(f64::total_cmp);
+            let median = e.get(e.len() / 2).copied().unwrap_or(f64::NAN);
+            let max = e.last().copied().unwrap_or(f64::NAN);
+            let within = match TARGET_PERCENT[j] {
+                Some(t) => format!(
+                    "{}/{} (≤ {t} %)",
+                    e.iter().filter(|x| **x <= t).count(),
+                    e.len()
+                ),
+                None => "—".into(),
+            };
+            let covered = ok.iter().filter(|r| r.z(j) <= 3.0).count();
+            s.push_str(&format!(
+                "| β{} {} | {median:.3} | {max:.3} | {within} | {covered}/{} |\n",
+                j + 1,
+                BETA_NAMES[j],
+                ok.len()
+            ));
+        }
+        s.push_str(&format!(
+            "\n{} sessions of {SECONDS} s ({} failed) on {} jobs in {:.0} s\n",
+            self.runs.len(),
+            self.runs.len() - ok.len(),
+            self.jobs,
+            self.wall_time_s
+        ));
+        s
+    }
+}
