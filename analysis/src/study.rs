@@ -238,49 +238,63 @@ fn slice_of(name: &str) -> crate::families::design::Slice {
 
 /// `leg study identify --families SLICE`.
 fn identify_families(slice: &str, jobs: usize, json: JsonOutput<'_>) -> Result<()> {
-    use crate::families::{generate::Generator, identify};
-    check_outputs(&[json.path], json.overwrite)?;
+    use crate::families::identify;
     let slice = slice_of(slice);
-    let rows = identify::rows(slice).len();
-    let generator = Generator::from_env();
-    eprintln!(
-        "{rows} MuJoCo sessions of {} s on {jobs} jobs (generator {} run by {})",
-        identify::SECONDS,
-        generator.script.display(),
-        generator.python.display()
-    );
-    let bar = indicatif::ProgressBar::new(rows as u64);
-    let report = identify::run_identify(slice, jobs, &generator, &|done| {
-        bar.set_position(done as u64)
-    })?;
-    bar.finish_and_clear();
-    println!("{}", report.markdown());
-    if let Some(p) = json.path {
-        write_output(p, serde_json::to_string_pretty(&report)?, json.overwrite)?;
-    }
-    Ok(())
+    let what = format!("MuJoCo sessions of {} s", identify::SECONDS);
+    with_generator(
+        identify::rows(slice).len(),
+        &what,
+        jobs,
+        json,
+        |generator, progress| {
+            let r = identify::run_identify(slice, jobs, generator, progress)?;
+            Ok((r.markdown(), serde_json::to_string_pretty(&r)?))
+        },
+    )
 }
 
 /// `leg study discrepancy --families SLICE`.
 fn families(slice: &str, jobs: usize, json: JsonOutput<'_>) -> Result<()> {
-    use crate::families::{design, generate::Generator, run_matrix};
-    check_outputs(&[json.path], json.overwrite)?;
+    use crate::families::{design, run_matrix};
     let slice = slice_of(slice);
     let rows = design::design(slice).len();
-    let generator = Generator::from_env();
+    with_generator(
+        rows,
+        "MuJoCo sessions",
+        jobs,
+        json,
+        |generator, progress| {
+            let r = run_matrix(slice, jobs, generator, progress)?;
+            Ok((r.markdown(), serde_json::to_string_pretty(&r)?))
+        },
+    )
+}
+
+/// Run a family study `run` of `rows` `what` (it returns its printed tables and its JSON) with the
+/// MuJoCo generator of the environment and a progress bar.
+fn with_generator(
+    rows: usize,
+    what: &str,
+    jobs: usize,
+    json: JsonOutput<'_>,
+    run: impl FnOnce(
+        &crate::families::generate::Generator,
+        &(dyn Fn(usize) + Sync),
+    ) -> Result<(String, String)>,
+) -> Result<()> {
+    check_outputs(&[json.path], json.overwrite)?;
+    let generator = crate::families::generate::Generator::from_env();
     eprintln!(
-        "{rows} MuJoCo sessions on {jobs} jobs (generator {} run by {})",
+        "{rows} {what} on {jobs} jobs (generator {} run by {})",
         generator.script.display(),
         generator.python.display()
     );
     let bar = indicatif::ProgressBar::new(rows as u64);
-    let report = run_matrix(slice, jobs, &generator, &|done| {
-        bar.set_position(done as u64)
-    })?;
+    let (tables, doc) = run(&generator, &|done| bar.set_position(done as u64))?;
     bar.finish_and_clear();
-    println!("{}", report.markdown());
+    println!("{tables}");
     if let Some(p) = json.path {
-        write_output(p, serde_json::to_string_pretty(&report)?, json.overwrite)?;
+        write_output(p, doc, json.overwrite)?;
     }
     Ok(())
 }

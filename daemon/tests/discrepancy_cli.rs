@@ -361,3 +361,46 @@ fn the_family_matrix_slice_names_what_is_hidden_and_nothing_else() {
         }
     }
 }
+
+/// `leg study identify --families fast`: the IMU-only latent ML on the slice's clean sessions made
+/// 60 s long, against MuJoCo's truth. On the sessions with an applied tanh friction law β1–β5 are
+/// within 0.3 %, and the output names the friction law chosen for each session in the JSON.
+#[test]
+fn identification_on_the_family_slice_recovers_the_inertial_parameters() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let json = dir.path().join("identify.json");
+    let out = leg()
+        .env("LEG_PYTHON", leg_tests::python())
+        .args(["study", "identify", "--families", "fast", "--json"])
+        .arg(&json)
+        .output()
+        .expect("run leg study identify");
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{stdout}\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    eprintln!("{stdout}");
+    let v = read_json(&json);
+    let runs = v["runs"].as_array().expect("runs");
+    assert_eq!(runs.len(), 4, "the slice's clean rows");
+    let mut tanh = 0;
+    for r in runs {
+        assert!(r["error"].is_null(), "{r}");
+        assert!(r["coulomb_vs_rad_s"].as_f64().unwrap() >= 0.0, "{r}");
+        if r["row"]["friction"]["law"] != "tanh" {
+            continue;
+        }
+        tanh += 1;
+        for j in 0..5 {
+            let (b, t) = (
+                r["beta"][j].as_f64().unwrap(),
+                r["beta_true"][j].as_f64().unwrap(),
+            );
+            let e = 100.0 * (b - t) / t;
+            assert!(e.abs() < 0.3, "β{}: {e:+.3} % in {r}", j + 1);
+        }
+    }
+    assert!(tanh >= 2, "{tanh} tanh sessions");
+}
