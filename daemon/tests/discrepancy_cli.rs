@@ -314,23 +314,8 @@ fn hidden_stribeck_is_named_though_the_baseline_chooses_its_coulomb_width() {
 /// (`frictionloss`, which sticks) is reported as an unexplained residual, never as a named effect.
 #[test]
 fn the_family_matrix_slice_names_what_is_hidden_and_nothing_else() {
-    let dir = tempfile::tempdir().expect("tempdir");
-    let json = dir.path().join("families.json");
-    let out = leg()
-        .env("LEG_PYTHON", leg_tests::python())
-        .args(["study", "discrepancy", "--families", "fast", "--json"])
-        .arg(&json)
-        .output()
-        .expect("run leg study");
-    let stdout = String::from_utf8_lossy(&out.stdout);
-    assert!(
-        out.status.success(),
-        "{stdout}\n{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    eprintln!("{stdout}");
+    let (stdout, v) = family_study("discrepancy");
     assert!(stdout.contains("Hidden effect → first answer"), "{stdout}");
-    let v = read_json(&json);
     let runs = v["runs"].as_array().expect("runs");
     assert_eq!(runs.len(), 8);
     for r in runs {
@@ -367,22 +352,7 @@ fn the_family_matrix_slice_names_what_is_hidden_and_nothing_else() {
 /// within 0.3 %, and the output names the friction law chosen for each session in the JSON.
 #[test]
 fn identification_on_the_family_slice_recovers_the_inertial_parameters() {
-    let dir = tempfile::tempdir().expect("tempdir");
-    let json = dir.path().join("identify.json");
-    let out = leg()
-        .env("LEG_PYTHON", leg_tests::python())
-        .args(["study", "identify", "--families", "fast", "--json"])
-        .arg(&json)
-        .output()
-        .expect("run leg study identify");
-    let stdout = String::from_utf8_lossy(&out.stdout);
-    assert!(
-        out.status.success(),
-        "{stdout}\n{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    eprintln!("{stdout}");
-    let v = read_json(&json);
+    let (_, v) = family_study("identify");
     let runs = v["runs"].as_array().expect("runs");
     assert_eq!(runs.len(), 4, "the slice's clean rows");
     let mut tanh = 0;
@@ -403,4 +373,24 @@ fn identification_on_the_family_slice_recovers_the_inertial_parameters() {
         }
     }
     assert!(tanh >= 2, "{tanh} tanh sessions");
+}
+
+/// `leg study STUDY --families fast --json …` with the test venv's Python: its output and JSON.
+fn family_study(study: &str) -> (String, serde_json::Value) {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let json = dir.path().join("study.json");
+    let out = leg()
+        .env("LEG_PYTHON", leg_tests::python())
+        .args(["study", study, "--families", "fast", "--json"])
+        .arg(&json)
+        .output()
+        .expect("run leg study");
+    let stdout = String::from_utf8_lossy(&out.stdout).to_string();
+    assert!(
+        out.status.success(),
+        "{stdout}\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    eprintln!("{stdout}");
+    (stdout, read_json(&json))
 }
