@@ -95,6 +95,24 @@ impl Rates {
     }
 }
 
+impl Rates {
+    /// The seven rates of the tables, as "k/n": clean with nothing named, clean with a
+    /// high-confidence naming, single top-1, spurious second (of top-1), gap ≥ 50 % (of top-1),
+    /// pairs both within two iterations, drag with a high-confidence naming.
+    pub fn fractions(&self) -> [String; 7] {
+        let r = self;
+        [
+            frac(r.clean_ok, r.clean),
+            frac(r.clean_high, r.clean),
+            frac(r.single_top1, r.single),
+            frac(r.single_spurious, r.single_top1),
+            frac(r.single_gap_ok, r.single_top1),
+            frac(r.pair_both, r.pair),
+            frac(r.drag_high, r.drag),
+        ]
+    }
+}
+
 fn frac(k: usize, n: usize) -> String {
     if n == 0 {
         "—".into()
@@ -118,16 +136,7 @@ pub fn per_level_markdown(runs: &[FamilyRun]) -> String {
             for run in runs.iter().filter(|x| x.row.levels()[f] == l) {
                 r.add(run);
             }
-            s.push_str(&format!(
-                "| {label} | {} | {} | {} | {} | {} | {} | {} |\n",
-                frac(r.clean_ok, r.clean),
-                frac(r.clean_high, r.clean),
-                frac(r.single_top1, r.single),
-                frac(r.single_spurious, r.single_top1),
-                frac(r.single_gap_ok, r.single_top1),
-                frac(r.pair_both, r.pair),
-                frac(r.drag_high, r.drag),
-            ));
+            s.push_str(&format!("| {label} | {} |\n", r.fractions().join(" | ")));
         }
     }
     s
@@ -176,19 +185,13 @@ pub fn totals(runs: &[FamilyRun]) -> Rates {
 
 /// The totals as Markdown lines.
 pub fn totals_markdown(r: &Rates) -> String {
+    let f = r.fractions();
     format!(
         "- clean: nothing named {}, high-confidence naming {}\n\
          - one hidden effect: right effect first {}, spurious second effect {} (of those), held-out gap reduction ≥ 50 % {} (of those)\n\
          - two hidden effects: both named within two iterations {}\n\
          - out-of-library drag: high-confidence naming {}\n\
          - workflow errors: {}\n",
-        frac(r.clean_ok, r.clean),
-        frac(r.clean_high, r.clean),
-        frac(r.single_top1, r.single),
-        frac(r.single_spurious, r.single_top1),
-        frac(r.single_gap_ok, r.single_top1),
-        frac(r.pair_both, r.pair),
-        frac(r.drag_high, r.drag),
-        r.errors,
+        f[0], f[1], f[2], f[3], f[4], f[5], f[6], r.errors,
     )
 }
