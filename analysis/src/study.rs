@@ -92,6 +92,15 @@ pub enum StudyCommand {
         /// Parallel sessions of `--families` (each also uses the shared worker pool).
         #[arg(long, default_value_t = 2)]
         jobs: usize,
+        /// With `--families`: only these rows of the design (comma-separated indices, as in the
+        /// JSON's `index`); each keeps its noise seed, so a row of a full run is reproduced.
+        #[arg(long, value_delimiter = ',', requires = "families")]
+        rows: Vec<usize>,
+        /// With `--families`: also write every generated session and the rig it was analysed with
+        /// into this directory (`row-INDEX.csv`, `row-INDEX.rig.toml`; existing files are refused),
+        /// for `leg discrepancy row-INDEX.csv --rig row-INDEX.rig.toml`.
+        #[arg(long, requires = "families")]
+        keep: Option<PathBuf>,
         /// Rig configuration; defaults to the embedded `configs/rig.toml`.
         #[arg(long)]
         rig: Option<PathBuf>,
@@ -165,11 +174,17 @@ pub fn run(a: &StudyArgs) -> Result<()> {
         StudyCommand::Discrepancy {
             families: Some(slice),
             jobs,
+            rows,
+            keep,
             json,
             overwrite,
             ..
         } => families(
             slice,
+            &crate::families::Selection {
+                rows: rows.clone(),
+                keep: keep.clone(),
+            },
             *jobs,
             JsonOutput {
                 path: json.as_deref(),
@@ -254,17 +269,26 @@ fn identify_families(slice: &str, jobs: usize, json: JsonOutput<'_>) -> Result<(
 }
 
 /// `leg study discrepancy --families SLICE`.
-fn families(slice: &str, jobs: usize, json: JsonOutput<'_>) -> Result<()> {
+fn families(
+    slice: &str,
+    select: &crate::families::Selection,
+    jobs: usize,
+    json: JsonOutput<'_>,
+) -> Result<()> {
     use crate::families::{design, run_matrix};
     let slice = slice_of(slice);
-    let rows = design::design(slice).len();
+    let rows = if select.rows.is_empty() {
+        design::design(slice).len()
+    } else {
+        select.rows.len()
+    };
     with_generator(
         rows,
         "MuJoCo sessions",
         jobs,
         json,
         |generator, progress| {
-            let r = run_matrix(slice, jobs, generator, progress)?;
+            let r = run_matrix(slice, select, jobs, generator, progress)?;
             Ok((r.markdown(), serde_json::to_string_pretty(&r)?))
         },
     )

@@ -312,9 +312,12 @@ fn hidden_stribeck_is_named_though_the_baseline_chooses_its_coulomb_width() {
 /// with no spurious follow-up and ≥ 50 % of the held-out gap closed; no clean session names an
 /// effect; a clean session whose friction law the baseline's family cannot follow
 /// (`frictionloss`, which sticks) is reported as an unexplained residual, never as a named effect.
+/// With `--keep`, every row's session and rig are written, and `leg discrepancy` on one of them
+/// reaches the study's verdict.
 #[test]
 fn the_family_matrix_slice_names_what_is_hidden_and_nothing_else() {
-    let (stdout, v) = family_study("discrepancy");
+    let keep = tempfile::tempdir().expect("tempdir");
+    let (stdout, v) = family_study("discrepancy", &["--keep".as_ref(), keep.path().as_os_str()]);
     assert!(stdout.contains("Hidden effect → first answer"), "{stdout}");
     let runs = v["runs"].as_array().expect("runs");
     assert_eq!(runs.len(), 8);
@@ -345,6 +348,82 @@ fn the_family_matrix_slice_names_what_is_hidden_and_nothing_else() {
             assert!(o["gap_reduction_percent"].as_f64().unwrap() >= 50.0, "{r}");
         }
     }
+    // Row 0 again, from the kept files, as a user would run it.
+    let r0 = &runs[0];
+    let i = r0["index"].as_u64().unwrap();
+    let csv = keep.path().join(format!("row-{i}.csv"));
+    let rig = keep.path().join(format!("row-{i}.rig.toml"));
+    let json = keep.path().join("row.json");
+    let split = r0["row"]["split"].as_f64().unwrap().to_string();
+    let rig_arg = rig.display().to_string();
+    let seed = r0["outcome"]["seed"].as_u64().unwrap().to_string();
+    let out = discrepancy(
+        &csv,
+        &[
+            "--rig",
+            &rig_arg,
+            "--split",
+            &split,
+            "--seed",
+            &seed,
+            "--no-diagnostics",
+        ],
+        &json,
+        None,
+    );
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let again = read_json(&json);
+    assert_eq!(
+        again["final_verdict"]["kind"],
+        r0["outcome"]["final_verdict"]["kind"]
+    );
+    let named: Vec<&str> = again["effects"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|e| e["effect"].as_str().unwrap())
+        .collect();
+    let study_named: Vec<&str> = r0["outcome"]["named"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|n| n[0].as_str().unwrap())
+        .collect();
+    assert_eq!(named, study_named);
+}
+
+/// `--rows` outside the design and a `--keep` directory that already holds a row's file are refused
+/// before any session is generated.
+#[test]
+fn a_family_row_outside_the_design_or_an_existing_kept_file_is_refused() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let run = |extra: &[&std::ffi::OsStr]| {
+        let out = leg()
+            .env("LEG_PYTHON", "/nonexistent/python")
+            .args(["study", "discrepancy", "--families", "fast"])
+            .args(extra)
+            .output()
+            .expect("run leg study");
+        assert!(!out.status.success(), "{extra:?} should fail");
+        String::from_utf8_lossy(&out.stderr).into_owned()
+    };
+    let err = run(&["--rows".as_ref(), "3,99".as_ref()]);
+    assert!(err.contains("row 99 is not in the design"), "{err}");
+    let taken = dir.path().join("row-2.rig.toml");
+    std::fs::write(&taken, "kept before").unwrap();
+    let err = run(&[
+        "--rows".as_ref(),
+        "2".as_ref(),
+        "--keep".as_ref(),
+        dir.path().as_os_str(),
+    ]);
+    assert!(err.contains("row-2.rig.toml exists"), "{err}");
+    assert_eq!(std::fs::read_to_string(&taken).unwrap(), "kept before");
+    assert!(!dir.path().join("row-2.csv").exists());
 }
 
 /// `leg study identify --families fast`: the IMU-only latent ML on the slice's clean sessions made
@@ -352,7 +431,7 @@ fn the_family_matrix_slice_names_what_is_hidden_and_nothing_else() {
 /// within 0.3 %, and the output names the friction law chosen for each session in the JSON.
 #[test]
 fn identification_on_the_family_slice_recovers_the_inertial_parameters() {
-    let (_, v) = family_study("identify");
+    let (_, v) = family_study("identify", &[]);
     let runs = v["runs"].as_array().expect("runs");
     assert_eq!(runs.len(), 4, "the slice's clean rows");
     let mut tanh = 0;
@@ -375,14 +454,15 @@ fn identification_on_the_family_slice_recovers_the_inertial_parameters() {
     assert!(tanh >= 2, "{tanh} tanh sessions");
 }
 
-/// `leg study STUDY --families fast --json …` with the test venv's Python: its output and JSON.
-fn family_study(study: &str) -> (String, serde_json::Value) {
+/// `leg study STUDY --families fast --json … EXTRA` with the test venv's Python: its output and JSON.
+fn family_study(study: &str, extra: &[&std::ffi::OsStr]) -> (String, serde_json::Value) {
     let dir = tempfile::tempdir().expect("tempdir");
     let json = dir.path().join("study.json");
     let out = leg()
         .env("LEG_PYTHON", leg_tests::python())
         .args(["study", study, "--families", "fast", "--json"])
         .arg(&json)
+        .args(extra)
         .output()
         .expect("run leg study");
     let stdout = String::from_utf8_lossy(&out.stdout).to_string();

@@ -36,13 +36,27 @@ pub struct FamiliesReport {
     pub runs: Vec<FamilyRun>,
 }
 
-/// Run one row: generate its session, split it, analyse it.
-pub fn run_row(generator: &Generator, index: usize, row: &Row, dir: &std::path::Path) -> FamilyRun {
+/// Run one row: generate its session, split it, analyse it. With `keep`, the session (interchange
+/// CSV) and the sparse rig the analysis was given are also written there, as `row-INDEX.csv` and
+/// `row-INDEX.rig.toml`, so `leg discrepancy` can be run on them.
+pub fn run_row(
+    generator: &Generator,
+    index: usize,
+    row: &Row,
+    dir: &std::path::Path,
+    keep: Option<&std::path::Path>,
+) -> FamilyRun {
     let started = Instant::now();
     let seed = FIRST_SEED + index as u64;
     let label = row.hidden.label();
     let rig = sparse_rig(&leg_of(row.params));
-    let prepared = generator.session(row, seed, dir).and_then(|rows| {
+    let session = generator.session(row, seed, dir).and_then(|rows| {
+        if let Some(k) = keep {
+            keep_session(k, index, &rows, &rig)?;
+        }
+        Ok(rows)
+    });
+    let prepared = session.and_then(|rows| {
         let ds = Dataset::from_rows(&rows, &rig).context("reading the generated session")?;
         let (id, val) = ds.split(row.split);
         let prep = PrepSettings {
@@ -66,17 +80,51 @@ pub fn run_row(generator: &Generator, index: usize, row: &Row, dir: &std::path::
     }
 }
 
-/// Run the rows of `slice` on `jobs` threads; `progress` gets the number of rows done.
+/// Which rows of a slice to run, and where to keep their sessions.
+#[derive(Debug, Clone, Default)]
+pub struct Selection {
+    /// Row indices of the slice to run (empty: all). A row keeps its index, so its noise seed.
+    pub rows: Vec<usize>,
+    /// Directory that receives each row's session and rig (see [`run_row`]).
+    pub keep: Option<std::path::PathBuf>,
+}
+
+/// Run the rows of `slice` chosen by `select` on `jobs` threads; `progress` gets the number of
+/// rows done.
 pub fn run_matrix(
     slice: Slice,
+    select: &Selection,
     jobs: usize,
     generator: &Generator,
     progress: &(dyn Fn(usize) + Sync),
 ) -> Result<FamiliesReport> {
     let start = Instant::now();
-    let rows = design::design(slice);
+    let all = design::design(slice);
+    if let Some(bad) = select.rows.iter().find(|&&i| i >= all.len()) {
+        anyhow::bail!(
+            "row {bad} is not in the design (it has rows 0 to {})",
+            all.len() - 1
+        );
+    }
+    let chosen: Vec<(usize, Row)> = all
+        .into_iter()
+        .enumerate()
+        .filter(|(i, _)| select.rows.is_empty() || select.rows.contains(i))
+        .collect();
+    let rows: Vec<Row> = chosen.iter().map(|(_, r)| *r).collect();
+    let keep = select.keep.as_deref();
+    if let Some(dir) = keep {
+        // Refused before anything runs (a full design runs for most of an hour).
+        for (i, _) in &chosen {
+            for p in kept_files(dir, *i) {
+                if p.exists() {
+                    anyhow::bail!("{} exists; choose another --keep directory", p.display());
+                }
+            }
+        }
+    }
     let runs = in_parallel(&rows, jobs, progress, |i, r, dir| {
-        run_row(generator, i, r, dir)
+        run_row(generator, chosen[i].0, r, dir, keep)
     })?;
     Ok(FamiliesReport {
         rows: rows.len(),
@@ -112,6 +160,33 @@ pub fn in_parallel<T: Send>(
     });
     std::fs::remove_dir_all(&dir).ok();
     Ok(out)
+}
+
+/// Write one row's session and rig into `dir`, refusing to replace a file.
+fn keep_session(
+    dir: &std::path::Path,
+    index: usize,
+    rows: &[leg_estimator::interchange::InterchangeRow],
+    rig: &leg_estimator::RigConfig,
+) -> Result<()> {
+    std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    let [csv, toml_path] = kept_files(dir, index);
+    let file = std::fs::File::create_new(&csv)
+        .with_context(|| format!("creating {} (it must not exist)", csv.display()))?;
+    leg_estimator::interchange::write_csv(std::io::BufWriter::new(file), rows)
+        .with_context(|| format!("writing {}", csv.display()))?;
+    std::fs::File::create_new(&toml_path)
+        .and_then(|mut f| std::io::Write::write_all(&mut f, rig.to_toml_string().as_bytes()))
+        .with_context(|| format!("writing {} (it must not exist)", toml_path.display()))?;
+    Ok(())
+}
+
+/// The session and rig files `--keep` writes for row `index`.
+fn kept_files(dir: &std::path::Path, index: usize) -> [std::path::PathBuf; 2] {
+    [
+        dir.join(format!("row-{index}.csv")),
+        dir.join(format!("row-{index}.rig.toml")),
+    ]
 }
 
 /// A scratch directory of this process for the generator's files.

@@ -13,8 +13,9 @@
 //!    there, and the verdict is "unexplained residual" (naming the best partial candidate).
 //! 4. Confidence = (BIC posterior of the answer among the supported effects and "nothing") ×
 //!    (bootstrap inclusion probability) × (share of the generic detectors' gain it explains, ≤ 1).
-//!    If the runner-up holds a posterior above [`AMBIGUOUS_POSTERIOR`], the verdict is "ambiguous"
-//!    with an experiment that separates the two.
+//!    If the runner-up holds a posterior above [`AMBIGUOUS_POSTERIOR`], or the answer's lead over
+//!    it is not firm across the session (its [`preference_z`](super::evidence::preference_z) below
+//!    [`PREFERENCE_Z`]), the verdict is "ambiguous" with an experiment that separates the two.
 
 use serde::{Deserialize, Serialize};
 
@@ -24,6 +25,9 @@ use super::library::EffectId;
 
 /// Posterior of the runner-up above which the verdict is ambiguous.
 pub const AMBIGUOUS_POSTERIOR: f64 = 0.1;
+/// Lead of the answer over the runner-up, in standard errors estimated over blocks of the session
+/// (Vuong's statistic), below which the two are ambiguous: the two-sided 5 % point of the normal.
+pub const PREFERENCE_Z: f64 = 1.96;
 /// A named effect must explain at least this share of the best generic detector's χ² gain.
 pub const MIN_EXPLAINED: f64 = 0.5;
 /// Confidence from which a naming counts as high-confidence.
@@ -137,7 +141,8 @@ pub fn decide(candidates: &[CandidateScore]) -> Verdict {
         .collect();
     let z: f64 = weights.iter().sum::<f64>() + (-b0 / 2.0).exp();
     let post: Vec<f64> = weights.iter().map(|w| w / z).collect();
-    if supported.len() > 1 && post[1] > AMBIGUOUS_POSTERIOR {
+    let unfirm = top.preference_z.is_some_and(|z| z < PREFERENCE_Z);
+    if supported.len() > 1 && (post[1] > AMBIGUOUS_POSTERIOR || unfirm) {
         return Verdict::Ambiguous {
             effects: vec![top.effect, supported[1].effect],
             posteriors: vec![post[0], post[1]],
@@ -177,6 +182,8 @@ mod tests {
             plausible: true,
             plausibility_note: String::new(),
             significant,
+            coulomb_vs_rad_s: None,
+            preference_z: None,
         }
     }
 
@@ -234,6 +241,33 @@ mod tests {
             }
             v => panic!("{v:?}"),
         }
+    }
+
+    #[test]
+    fn a_lead_that_is_not_firm_across_the_session_is_ambiguous() {
+        let mut a = cand(EffectId::CurrentOffset, 3040.0, 1, true);
+        let b = cand(EffectId::AsymmetricCoulomb, 3000.0, 1, true);
+        // Decisive by BIC alone (posterior of b ≈ e⁻²⁰) ...
+        assert!(matches!(
+            decide(&sorted(vec![a.clone(), b.clone()])),
+            Verdict::Effect { .. }
+        ));
+        // ... but the 40 of χ² are within 1.5 standard errors over the session's blocks.
+        a.preference_z = Some(1.5);
+        match decide(&sorted(vec![a.clone(), b.clone()])) {
+            Verdict::Ambiguous { effects, .. } => {
+                assert_eq!(
+                    effects,
+                    vec![EffectId::CurrentOffset, EffectId::AsymmetricCoulomb]
+                )
+            }
+            v => panic!("{v:?}"),
+        }
+        a.preference_z = Some(6.0);
+        assert!(matches!(
+            decide(&sorted(vec![a, b])),
+            Verdict::Effect { .. }
+        ));
     }
 
     #[test]

@@ -78,6 +78,14 @@ pub struct CandidateScore {
     pub plausibility_note: String,
     /// ΔBIC above threshold, better on held-out data, and (named effects) plausible.
     pub significant: bool,
+    /// The Coulomb width [rad/s] the candidate was scored at when the width was re-optimized with
+    /// it (the leading candidates when the width is chosen from the session); None: the model's.
+    #[serde(default)]
+    pub coulomb_vs_rad_s: Option<f64>,
+    /// For the best supported named candidate: [`preference_z`] over the runner-up supported named
+    /// one (None for the others, or when there is no runner-up).
+    #[serde(default, deserialize_with = "null_as_nan")]
+    pub preference_z: Option<f64>,
 }
 
 /// Samples per bootstrap block (0.5 s at 1 kHz).
@@ -86,7 +94,8 @@ const BLOCK: usize = 500;
 const REPLICATES: usize = 200;
 
 /// Score candidate `c`, fitted as `with` (the model `base` plus `c` as its last effect), with the
-/// per-sample residuals of both fits and their held-out scores.
+/// per-sample residuals of both fits and their held-out scores. `profiled`: the Coulomb width was
+/// re-optimized with the candidate (to that width), which counts as one more parameter.
 #[allow(clippy::too_many_arguments)]
 pub fn score(
     c: &Candidate,
@@ -97,6 +106,7 @@ pub fn score(
     base_held: &HeldOut,
     with_held: &HeldOut,
     with_floor: &HeldOutFloor,
+    profiled: Option<f64>,
     seed: u64,
 ) -> CandidateScore {
     let info = c.effect.info();
@@ -104,7 +114,7 @@ pub fn score(
     let theta = with.theta(i).to_vec();
     let sigma = with.theta_sigma(i);
     let n = base.fit.samples.max(1) as f64;
-    let k = theta.len() + usize::from(info.grid.is_some());
+    let k = theta.len() + usize::from(info.grid.is_some()) + usize::from(profiled.is_some());
     let kf = k as f64;
     let delta_chi2 = 2.0 * (base.fit.cost() - with.fit.cost());
     let delta_bic = delta_chi2 - kf * n.ln();
@@ -149,6 +159,8 @@ pub fn score(
         plausible,
         plausibility_note: note,
         significant,
+        coulomb_vs_rad_s: profiled,
+        preference_z: None,
     }
 }
 
@@ -263,22 +275,10 @@ fn bootstrap(
     needed: f64,
     seed: u64,
 ) -> f64 {
-    let w = base.fit.weights;
-    let n = base_res.len().min(with_res.len());
-    if n == 0 {
+    let blocks = block_gains(&base.fit.weights, base_res, with_res);
+    if blocks.is_empty() {
         return f64::NAN;
     }
-    let blocks: Vec<f64> = (0..n.div_ceil(BLOCK))
-        .map(|b| {
-            (b * BLOCK..((b + 1) * BLOCK).min(n))
-                .map(|k| {
-                    (0..NR)
-                        .map(|g| w[g] * (base_res[k][g].powi(2) - with_res[k][g].powi(2)))
-                        .sum::<f64>()
-                })
-                .sum()
-        })
-        .collect();
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let hits = (0..REPLICATES)
         .filter(|_| {
@@ -289,4 +289,101 @@ fn bootstrap(
         })
         .count();
     hits as f64 / REPLICATES as f64
+}
+
+/// The weighted χ² gain of `with_res` over `base_res` per block of [`BLOCK`] samples.
+pub fn block_gains(
+    weights: &[f64; NR],
+    base_res: &[[f64; NR]],
+    with_res: &[[f64; NR]],
+) -> Vec<f64> {
+    let n = base_res.len().min(with_res.len());
+    (0..n.div_ceil(BLOCK))
+        .map(|b| {
+            (b * BLOCK..((b + 1) * BLOCK).min(n))
+                .map(|k| {
+                    (0..NR)
+                        .map(|g| weights[g] * (base_res[k][g].powi(2) - with_res[k][g].powi(2)))
+                        .sum::<f64>()
+                })
+                .sum()
+        })
+        .collect()
+}
+
+/// How firmly candidate `a` beats candidate `b` (both fitted on the same model and data): the
+/// difference of their ΔBIC over its standard error, estimated from the spread of the per-block
+/// difference of their χ² gains (`a_blocks`, `b_blocks`, see [`block_gains`]). This is Vuong's
+/// test for non-nested models with the variance taken over blocks, so that correlated residuals
+/// and a model that fits neither exactly do not make a small difference look decisive.
+pub fn preference_z(
+    a: &CandidateScore,
+    b: &CandidateScore,
+    a_blocks: &[f64],
+    b_blocks: &[f64],
+) -> f64 {
+    let d: Vec<f64> = a_blocks.iter().zip(b_blocks).map(|(x, y)| x - y).collect();
+    let m = d.len();
+    if m < 2 {
+        return f64::NAN;
+    }
+    let mean = d.iter().sum::<f64>() / m as f64;
+    let var = d.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (m - 1) as f64;
+    (a.delta_bic - b.delta_bic) / (m as f64 * var).sqrt().max(1e-12)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn with_bic(delta_bic: f64) -> CandidateScore {
+        CandidateScore {
+            effect: EffectId::CurrentOffset,
+            name: String::new(),
+            named: true,
+            grid: None,
+            parameters: vec![],
+            k: 1,
+            delta_chi2: delta_bic,
+            delta_bic,
+            delta_aicc: delta_bic,
+            threshold: 10.0,
+            heldout_delta_chi2: 1.0,
+            heldout_gain: 1.0,
+            bootstrap_inclusion: 1.0,
+            collinearity: 0.0,
+            z: 10.0,
+            plausible: true,
+            plausibility_note: String::new(),
+            significant: true,
+            coulomb_vs_rad_s: None,
+            preference_z: None,
+        }
+    }
+
+    #[test]
+    fn a_lead_spread_evenly_over_the_blocks_is_firm_and_one_from_a_single_block_is_not() {
+        let b_blocks = vec![10.0; 20];
+        // The same total lead of 40: 1.5 or 2.5 in every block, or all of it in one block.
+        let even: Vec<f64> = (0..20)
+            .map(|i| 10.0 + if i % 2 == 0 { 1.5 } else { 2.5 })
+            .collect();
+        let mut lumped = b_blocks.clone();
+        lumped[7] += 40.0;
+        let (a, b) = (with_bic(1040.0), with_bic(1000.0));
+        let z_even = preference_z(&a, &b, &even, &b_blocks);
+        let z_lumped = preference_z(&a, &b, &lumped, &b_blocks);
+        assert!((z_lumped - 1.0).abs() < 0.01, "{z_lumped}");
+        assert!(z_even > 15.0, "{z_even}");
+    }
+
+    #[test]
+    fn the_blocks_cover_every_sample_once() {
+        let w = [1.0, 2.0, 0.0, 0.0, 0.0];
+        let base = vec![[1.0, 1.0, 0.0, 0.0, 0.0]; 2 * BLOCK + 3];
+        let with = vec![[0.0; NR]; 2 * BLOCK + 3];
+        let g = block_gains(&w, &base, &with);
+        assert_eq!(g.len(), 3);
+        assert_eq!(g.iter().sum::<f64>(), 3.0 * (2 * BLOCK + 3) as f64);
+    }
 }

@@ -8,7 +8,7 @@ use serde::{Deserialize, Serialize};
 
 use super::decide::{Verdict, decide};
 use super::diagnostics::angle_periodogram;
-use super::evidence::{COLLINEAR, CandidateScore, Parameter, score};
+use super::evidence::{COLLINEAR, CandidateScore, Parameter, block_gains, preference_z, score};
 use super::fit::{
     HeldOut, ModelFit, contains, fit_model, held_out, held_out_floor, model_residuals,
 };
@@ -259,34 +259,122 @@ pub fn score_candidates(
                 .collect(),
         );
     }
-    let scored: Vec<Result<CandidateScore, IdentifyError>> = jobs
-        .par_iter()
-        .enumerate()
-        .map(|(j, grid)| {
-            let with = best_on_grid(p, s, model, grid)?;
+    let evaluate =
+        |p: &Prepared, pv: &Prepared, with: &ModelFit, profiled: Option<f64>, j: usize| {
             let c = with.effects[with.effects.len() - 1];
-            let with_res = model_residuals(p, &with)?;
-            let with_held = held_out(pv, &s.latent, &with)?;
-            let with_floor = held_out_floor(pv, &s.latent, &with)?;
-            Ok(score(
+            let with_res = model_residuals(p, with)?;
+            let with_held = held_out(pv, &s.latent, with)?;
+            let with_floor = held_out_floor(pv, &s.latent, with)?;
+            let blocks = block_gains(&model.fit.weights, &base_res, &with_res);
+            let sc = score(
                 &c,
                 model,
-                &with,
+                with,
                 &base_res,
                 &with_res,
                 held,
                 &with_held,
                 &with_floor,
+                profiled,
                 seed.wrapping_add(j as u64),
-            ))
+            );
+            Ok::<_, IdentifyError>((sc, blocks))
+        };
+    type Scored = (CandidateScore, Vec<f64>, ModelFit);
+    let scored: Vec<Result<Scored, IdentifyError>> = jobs
+        .par_iter()
+        .enumerate()
+        .map(|(j, grid)| {
+            let with = best_on_grid(p, s, model, grid)?;
+            let (sc, blocks) = evaluate(p, pv, &with, None, j)?;
+            Ok((sc, blocks, with))
         })
         .collect();
     let mut out = Vec::with_capacity(scored.len());
     for r in scored {
         out.push(r?);
     }
-    out.sort_by(|a, b| b.delta_bic.total_cmp(&a.delta_bic));
-    Ok(out)
+    out.sort_by(|a, b| b.0.delta_bic.total_cmp(&a.0.delta_bic));
+    if s.rechoose_coulomb {
+        // The Coulomb width is a nuisance of the baseline: with the width chosen for the model
+        // without the candidate, an effect that changes the friction near rest (an asymmetric
+        // level, a breakaway peak) is judged against a transition bent to stand in for it. The
+        // leading candidates are therefore scored again with the width re-optimized with them
+        // (a profile likelihood, one more parameter counted), so the decision compares each at
+        // its own best width.
+        let lead: Vec<usize> = (0..out.len())
+            .filter(|&i| out[i].0.named && out[i].0.significant)
+            .take(PROFILED_NAMED)
+            .chain((0..out.len()).find(|&i| !out[i].0.named && out[i].0.significant))
+            .collect();
+        let profiled: Vec<Result<(usize, Scored), IdentifyError>> = lead
+            .par_iter()
+            .map(|&i| {
+                let (with, vs) = profile_width(p, s, &out[i].2)?;
+                let mut pw = p.clone();
+                pw.coulomb_vs = vs;
+                let mut pvw = pv.clone();
+                pvw.coulomb_vs = vs;
+                let (sc, blocks) = evaluate(&pw, &pvw, &with, Some(vs), 100 + i)?;
+                Ok((i, (sc, blocks, with)))
+            })
+            .collect();
+        for r in profiled {
+            let (i, x) = r?;
+            out[i] = x;
+        }
+        out.sort_by(|a, b| b.0.delta_bic.total_cmp(&a.0.delta_bic));
+    }
+    let supported: Vec<usize> = (0..out.len())
+        .filter(|&i| out[i].0.named && out[i].0.significant)
+        .take(2)
+        .collect();
+    if let [a, b] = supported[..] {
+        let z = preference_z(&out[a].0, &out[b].0, &out[a].1, &out[b].1);
+        out[a].0.preference_z = Some(z);
+    }
+    Ok(out.into_iter().map(|(sc, ..)| sc).collect())
+}
+
+/// Named candidates (by ΔBIC) whose Coulomb width is profiled, besides the best generic detector.
+const PROFILED_NAMED: usize = 3;
+
+/// Re-fit `with` over the Coulomb width around its current one: a search in log v_s with steps of
+/// a factor 3, 3^½, 3^¼ (six warm-started fits; from sign() the first step tries the family's
+/// smallest width). Returns the best fit and its width.
+fn profile_width(
+    p: &Prepared,
+    s: &DiscrepancySettings,
+    with: &ModelFit,
+) -> Result<(ModelFit, f64), IdentifyError> {
+    let fit_at = |vs: f64| {
+        let mut pw = p.clone();
+        pw.coulomb_vs = vs;
+        fit_model(&pw, &s.latent, &with.effects, with.beta_lin, Some(with))
+    };
+    let mut best = (with.clone(), p.coulomb_vs);
+    let smallest = super::friction::COULOMB_WIDTHS_RAD_S
+        .iter()
+        .copied()
+        .find(|w| *w > 0.0)
+        .unwrap_or(0.003);
+    let mut step = 3f64.ln();
+    for _ in 0..3 {
+        let x = best.1;
+        let trials: Vec<f64> = if x > 0.0 {
+            vec![x * (-step).exp(), x * step.exp()]
+        } else {
+            vec![smallest]
+        };
+        for vs in trials {
+            let f = fit_at(vs)?;
+            if f.fit.cost().is_finite() && f.fit.cost() < best.0.fit.cost() {
+                best = (f, vs);
+            }
+        }
+        step *= 0.5;
+    }
+    Ok(best)
 }
 
 /// Fit `model` + each candidate of `grid` (one effect at several shape-parameter values) and
@@ -540,11 +628,18 @@ pub fn run_with_traces(
         if !plausible && effect != EffectId::ImuDelay {
             pd.coulomb_vs = model_vs;
             pvd.coulomb_vs = model_vs;
-            let detector = candidates
+            // Without a significant generic detector the candidate was the only evidence of a
+            // missing effect, and it turned out to be the friction law's shape, which is the
+            // baseline's: nothing is missing.
+            let Some(detector) = candidates
                 .iter()
-                .filter(|c| !c.named)
+                .filter(|c| !c.named && c.significant)
                 .max_by(|a, b| a.delta_chi2.total_cmp(&b.delta_chi2))
-                .map_or(EffectId::ResidualVsKneeVelocity, |c| c.effect);
+                .map(|c| c.effect)
+            else {
+                final_verdict = Verdict::NoSignificantMissingEffect;
+                break;
+            };
             final_verdict = Verdict::UnexplainedResidual {
                 detector,
                 best_named: Some(effect),
