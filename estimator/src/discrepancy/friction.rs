@@ -105,9 +105,9 @@ pub fn choose_coulomb_width_with(
 ) -> Result<CoulombChoice, IdentifyError> {
     let mut scores = Vec::with_capacity(widths.len() + REFINE_STEPS);
     let score = |vs: f64, scores: &mut Vec<WidthScore>| -> Result<f64, IdentifyError> {
-        let mut pw = p.clone();
-        pw.coulomb_vs = vs;
-        let cost = fit_model(&pw, latent, effects, beta_lin, None)?.fit.cost();
+        let cost = fit_model(&p.with_coulomb_vs(vs), latent, effects, beta_lin, None)?
+            .fit
+            .cost();
         scores.push(WidthScore {
             coulomb_vs_rad_s: vs,
             cost,

@@ -311,10 +311,7 @@ pub fn score_candidates(
             .par_iter()
             .map(|&i| {
                 let (with, vs) = profile_width(p, s, &out[i].2)?;
-                let mut pw = p.clone();
-                pw.coulomb_vs = vs;
-                let mut pvw = pv.clone();
-                pvw.coulomb_vs = vs;
+                let (pw, pvw) = (p.with_coulomb_vs(vs), pv.with_coulomb_vs(vs));
                 let (sc, blocks) = evaluate(&pw, &pvw, &with, Some(vs), 100 + i)?;
                 Ok((i, (sc, blocks, with)))
             })
@@ -340,17 +337,21 @@ pub fn score_candidates(
 const PROFILED_NAMED: usize = 3;
 
 /// Re-fit `with` over the Coulomb width around its current one: a search in log v_s with steps of
-/// a factor 3, 3^½, 3^¼ (six warm-started fits; from sign() the first step tries the family's
-/// smallest width). Returns the best fit and its width.
+/// a factor 3, 3^½, 3^¼ (up to six warm-started fits; from sign() a step tries the family's
+/// smallest width instead). Returns the best fit and its width.
 fn profile_width(
     p: &Prepared,
     s: &DiscrepancySettings,
     with: &ModelFit,
 ) -> Result<(ModelFit, f64), IdentifyError> {
     let fit_at = |vs: f64| {
-        let mut pw = p.clone();
-        pw.coulomb_vs = vs;
-        fit_model(&pw, &s.latent, &with.effects, with.beta_lin, Some(with))
+        fit_model(
+            &p.with_coulomb_vs(vs),
+            &s.latent,
+            &with.effects,
+            with.beta_lin,
+            Some(with),
+        )
     };
     let mut best = (with.clone(), p.coulomb_vs);
     let smallest = super::friction::COULOMB_WIDTHS_RAD_S
@@ -585,8 +586,7 @@ pub fn run_with_traces(
             if let Some(spec) = effect.info().grid {
                 let mut best_fit: Option<(f64, f64)> = None;
                 for &w in &super::friction::COULOMB_WIDTHS_RAD_S {
-                    let mut pw = pd.clone();
-                    pw.coulomb_vs = w;
+                    let pw = pd.with_coulomb_vs(w);
                     for &v in spec.values {
                         let mut trial = list.clone();
                         trial[last].setting = Some(v);

@@ -105,6 +105,14 @@ pub struct Prepared {
 }
 
 impl Prepared {
+    /// The same data with the model's Coulomb shape v_s set to `vs` (0 = sign()) [rad/s].
+    pub fn with_coulomb_vs(&self, vs: f64) -> Self {
+        Self {
+            coulomb_vs: vs,
+            ..self.clone()
+        }
+    }
+
     /// Filter, decimate, differentiate and trim `data`.
     pub fn new(data: &Dataset, s: &PrepSettings) -> Result<Self, IdentifyError> {
         let fs = 1.0 / data.ts;
