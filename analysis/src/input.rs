@@ -192,6 +192,7 @@ pub fn coulomb_smoothing(spec: &str, rig: &RigConfig) -> Result<Option<f64>> {
 /// choice. A fixed width is left as it is.
 pub fn resolve_coulomb(
     fixed: Option<f64>,
+    stick_phase: bool,
     p: &mut leg_estimator::identify::Prepared,
     pv: &mut leg_estimator::identify::Prepared,
     latent: &leg_estimator::identify::latent::LatentSettings,
@@ -199,7 +200,9 @@ pub fn resolve_coulomb(
     if fixed.is_some() {
         return Ok(None);
     }
-    leg_estimator::discrepancy::friction::choose_and_apply(p, pv, latent)
+    use leg_estimator::discrepancy::friction::{STICK_BANDS_RAD_S, choose_and_apply};
+    let bands: &[f64] = if stick_phase { &STICK_BANDS_RAD_S } else { &[] };
+    choose_and_apply(p, pv, latent, bands)
         .map(Some)
         .context("choosing the Coulomb friction law")
 }
@@ -209,12 +212,17 @@ pub fn coulomb_law_line(
     vs: f64,
     choice: Option<&leg_estimator::discrepancy::friction::CoulombChoice>,
 ) -> String {
-    use leg_estimator::discrepancy::friction::{COULOMB_WIDTHS_RAD_S, law};
+    use leg_estimator::discrepancy::friction::{COULOMB_WIDTHS_RAD_S, STICK_BANDS_RAD_S, law};
     match choice {
         Some(c) => format!(
-            "Coulomb friction law: {} (chosen by the fit among sign(q̇) and tanh(q̇/v_s), v_s in {:?} rad/s, refined: {} fits)",
-            law(c.coulomb_vs_rad_s),
+            "Coulomb friction law: {} (chosen by the fit among sign(q̇) and tanh(q̇/v_s), v_s in {:?} rad/s, refined{}: {} fits)",
+            c.law(),
             &COULOMB_WIDTHS_RAD_S[1..],
+            if c.scores.iter().any(|s| s.stick_band_rad_s > 0.0) {
+                format!(", and stick bands {:?} rad/s", &STICK_BANDS_RAD_S[1..])
+            } else {
+                String::new()
+            },
             c.scores.len()
         ),
         None => format!("Coulomb friction law: {} (as given)", law(vs)),

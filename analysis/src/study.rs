@@ -101,6 +101,10 @@ pub enum StudyCommand {
         /// for `leg discrepancy row-INDEX.csv --rig row-INDEX.rig.toml`.
         #[arg(long, requires = "families")]
         keep: Option<PathBuf>,
+        /// With `--families`: let the baseline also choose a stick phase, as `leg discrepancy
+        /// --stick-phase` does.
+        #[arg(long, requires = "families")]
+        stick_phase: bool,
         /// Rig configuration; defaults to the embedded `configs/rig.toml`.
         #[arg(long)]
         rig: Option<PathBuf>,
@@ -176,6 +180,7 @@ pub fn run(a: &StudyArgs) -> Result<()> {
             jobs,
             rows,
             keep,
+            stick_phase,
             json,
             overwrite,
             ..
@@ -184,6 +189,7 @@ pub fn run(a: &StudyArgs) -> Result<()> {
             &crate::families::Selection {
                 rows: rows.clone(),
                 keep: keep.clone(),
+                stick_phase: *stick_phase,
             },
             *jobs,
             JsonOutput {

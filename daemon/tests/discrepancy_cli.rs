@@ -312,8 +312,11 @@ fn hidden_stribeck_is_named_though_the_baseline_chooses_its_coulomb_width() {
 /// mistaken for another: the workflow names it first (in at least three of the four, with no
 /// spurious follow-up and ≥ 50 % of the held-out gap closed) or calls it ambiguous between it and
 /// one other. No clean session names an effect; the clean sessions with an applied tanh law end in
-/// "no significant missing effect", the `frictionloss` one (a law that sticks, which the baseline's
-/// family cannot follow) in that or "unexplained residual".
+/// "no significant missing effect", the `frictionloss` one (a law that sticks, which the default
+/// baseline cannot follow) in that or "unexplained residual". With `--stick-phase`, `leg
+/// discrepancy` on the kept clean sessions takes a stick band on the `frictionloss` one (a law that
+/// holds the joint at rest) and none on the applied tanh law, and both end in "no significant
+/// missing effect".
 /// With `--keep`, every row's session and rig are written, and `leg discrepancy` on one of them
 /// reaches the study's verdict.
 #[test]
@@ -334,6 +337,8 @@ fn the_family_matrix_slice_names_what_is_hidden_and_nothing_else() {
             .map(|n| n[0].as_str().unwrap())
             .collect();
         assert!(o["error"].is_null(), "{r}");
+        // Without `--stick-phase` the baseline has none.
+        assert_eq!(o["stick_band_rad_s"].as_f64(), Some(0.0), "{r}");
         if hidden["kind"] == "clean" {
             assert!(named.is_empty(), "a clean session named {named:?}: {r}");
             let kind = o["final_verdict"]["kind"].as_str().unwrap();
@@ -377,33 +382,7 @@ fn the_family_matrix_slice_names_what_is_hidden_and_nothing_else() {
     );
     // Row 0 again, from the kept files, as a user would run it.
     let r0 = &runs[0];
-    let i = r0["index"].as_u64().unwrap();
-    let csv = keep.path().join(format!("row-{i}.csv"));
-    let rig = keep.path().join(format!("row-{i}.rig.toml"));
-    let json = keep.path().join("row.json");
-    let split = r0["row"]["split"].as_f64().unwrap().to_string();
-    let rig_arg = rig.display().to_string();
-    let seed = r0["outcome"]["seed"].as_u64().unwrap().to_string();
-    let out = discrepancy(
-        &csv,
-        &[
-            "--rig",
-            &rig_arg,
-            "--split",
-            &split,
-            "--seed",
-            &seed,
-            "--no-diagnostics",
-        ],
-        &json,
-        None,
-    );
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let again = read_json(&json);
+    let again = rerun_kept(keep.path(), r0, &[]);
     assert_eq!(
         again["final_verdict"]["kind"],
         r0["outcome"]["final_verdict"]["kind"]
@@ -421,6 +400,68 @@ fn the_family_matrix_slice_names_what_is_hidden_and_nothing_else() {
         .map(|n| n[0].as_str().unwrap())
         .collect();
     assert_eq!(named, study_named);
+    // The clean sessions again with `--stick-phase`: MuJoCo's `frictionloss` (a constraint) holds a
+    // joint at rest, an applied tanh law never does.
+    let mut seen = 0;
+    for r in runs
+        .iter()
+        .filter(|r| r["row"]["hidden"]["kind"] == "clean")
+    {
+        let law = r["row"]["friction"]["law"].as_str().unwrap();
+        if law == "tanh" && seen & 1 != 0 || law == "frictionloss" && seen & 2 != 0 {
+            continue;
+        }
+        seen |= if law == "tanh" { 1 } else { 2 };
+        let v = rerun_kept(keep.path(), r, &["--stick-phase"]);
+        let band = v["settings"]["stick_band_rad_s"].as_f64().unwrap();
+        eprintln!(
+            "{law} clean, --stick-phase: band {band}; {}",
+            v["final_verdict"]
+        );
+        if law == "frictionloss" {
+            assert!(
+                band > 0.0,
+                "no stick band on frictionloss: {}",
+                v["settings"]
+            );
+        } else {
+            assert_eq!(band, 0.0, "a stick band on a tanh law: {}", v["settings"]);
+        }
+        assert_eq!(
+            v["final_verdict"]["kind"], "no_significant_missing_effect",
+            "{law}: {}",
+            v["conclusion"]
+        );
+    }
+    assert_eq!(seen, 3, "the slice has clean sessions of both kinds");
+}
+
+/// `leg discrepancy` on the session and rig a family study kept for run `r` (its split and seed),
+/// with `extra` arguments; returns the JSON.
+fn rerun_kept(keep: &Path, r: &serde_json::Value, extra: &[&str]) -> serde_json::Value {
+    let i = r["index"].as_u64().unwrap();
+    let csv = keep.join(format!("row-{i}.csv"));
+    let rig = keep.join(format!("row-{i}.rig.toml")).display().to_string();
+    let json = keep.join(format!("rerun-{i}-{}.json", extra.join("")));
+    let split = r["row"]["split"].as_f64().unwrap().to_string();
+    let seed = r["outcome"]["seed"].as_u64().unwrap().to_string();
+    let mut args = vec![
+        "--rig",
+        &rig,
+        "--split",
+        &split,
+        "--seed",
+        &seed,
+        "--no-diagnostics",
+    ];
+    args.extend_from_slice(extra);
+    let out = discrepancy(&csv, &args, &json, None);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    read_json(&json)
 }
 
 /// `--rows` outside the design and a `--keep` directory that already holds a row's file are refused
@@ -455,16 +496,26 @@ fn a_family_row_outside_the_design_or_an_existing_kept_file_is_refused() {
 
 /// `leg study identify --families fast`: the IMU-only latent ML on the slice's clean sessions made
 /// 60 s long, against MuJoCo's truth. On the sessions with an applied tanh friction law β1–β5 are
-/// within 0.3 %, and the output names the friction law chosen for each session in the JSON.
+/// within 0.3 %, the output names the friction law chosen for each session in the JSON, and the
+/// stated σ covers at least 80 % of the β errors, more than the Cramér–Rao σ does.
 #[test]
 fn identification_on_the_family_slice_recovers_the_inertial_parameters() {
     let (_, v) = family_study("identify", &[]);
     let runs = v["runs"].as_array().expect("runs");
     assert_eq!(runs.len(), 4, "the slice's clean rows");
     let mut tanh = 0;
+    // β errors within 3 σ: with the stated (robust) σ, with the Cramér–Rao σ, and in all.
+    let (mut covered, mut covered_model, mut all) = (0, 0, 0);
     for r in runs {
         assert!(r["error"].is_null(), "{r}");
         assert!(r["coulomb_vs_rad_s"].as_f64().unwrap() >= 0.0, "{r}");
+        for j in 0..9 {
+            let f = |k: &str| r[k][j].as_f64().unwrap();
+            let e = (f("beta") - f("beta_true")).abs();
+            covered += usize::from(e <= 3.0 * f("sigma"));
+            covered_model += usize::from(e <= 3.0 * f("sigma_model"));
+            all += 1;
+        }
         if r["row"]["friction"]["law"] != "tanh" {
             continue;
         }
@@ -479,6 +530,12 @@ fn identification_on_the_family_slice_recovers_the_inertial_parameters() {
         }
     }
     assert!(tanh >= 2, "{tanh} tanh sessions");
+    // The friction laws of the slice are not the model's: the Cramér–Rao σ, which assumes the model,
+    // covers fewer of the errors than the robust σ the estimator states.
+    assert!(
+        covered > covered_model && 5 * covered >= 4 * all,
+        "within 3σ: {covered}/{all} (Cramér–Rao σ: {covered_model}/{all})"
+    );
 }
 
 /// `leg study STUDY --families fast --json … EXTRA` with the test venv's Python: its output and JSON.

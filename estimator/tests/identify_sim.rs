@@ -68,13 +68,24 @@ fn ml_latent_recovers_beta_from_noisy_sensors() {
         "{c:?}"
     );
     assert!(e.iterations >= 1);
-    // The CRB spread is reported and is small for the well-excited inertial parameters.
+    // The stated (robust) σ is small for the well-excited inertial parameters, and with the
+    // bench's own model it agrees with the Cramér–Rao σ: the sandwich widens σ only for what the
+    // model lacks.
+    let model = e
+        .sigma_model
+        .expect("ml_latent states its Cramér–Rao σ too");
     for i in 0..5 {
         assert!(
             e.sigma[i] > 0.0 && e.sigma[i] < 0.01 * truth[i],
             "σ(β{}) = {}",
             i + 1,
             e.sigma[i]
+        );
+        let ratio = e.sigma[i] / model[i];
+        assert!(
+            (0.5..2.0).contains(&ratio),
+            "σ(β{}) robust/Cramér–Rao = {ratio}",
+            i + 1
         );
     }
     // The implied link length β3/β5 is l1.

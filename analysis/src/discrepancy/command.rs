@@ -87,6 +87,12 @@ pub struct DocumentSettings {
     /// Coulomb smoothing v_s of the model [rad/s] (0: sign()).
     #[serde(deserialize_with = "null_as_nan")]
     pub coulomb_smoothing_rad_s: f64,
+    /// The baseline's stick band [rad/s] (0: none; `discrepancy::friction::STICK_BANDS_RAD_S`).
+    #[serde(default, deserialize_with = "null_as_nan")]
+    pub stick_band_rad_s: f64,
+    /// The baseline's friction law in words.
+    #[serde(default)]
+    pub friction_law: String,
     /// Most add-and-re-identify iterations.
     pub max_iterations: usize,
     /// Seed of the block bootstrap.
@@ -99,13 +105,19 @@ pub struct DocumentSettings {
 }
 
 impl DocumentSettings {
-    /// The settings of a run with preprocessing `prep` and workflow settings `s`.
-    pub fn new(prep: &PrepSettings, s: &DiscrepancySettings) -> Self {
+    /// The settings of a run with preprocessing `prep`, the baseline's stick band `stick_band` and
+    /// workflow settings `s`.
+    pub fn new(prep: &PrepSettings, stick_band: f64, s: &DiscrepancySettings) -> Self {
         Self {
             butterworth_order: prep.order,
             cutoff_hz: prep.cutoff_hz,
             n_cd: prep.n_cd,
             coulomb_smoothing_rad_s: prep.coulomb_smoothing_rad_s,
+            stick_band_rad_s: stick_band,
+            friction_law: leg_estimator::discrepancy::friction::friction_law(
+                prep.coulomb_smoothing_rad_s,
+                stick_band,
+            ),
             max_iterations: s.max_iterations,
             seed: s.seed,
             window_s: s
@@ -158,6 +170,12 @@ pub struct DiscrepancyArgs {
     /// `simulation.coulomb_smoothing_rad_s`.
     #[arg(long, default_value = "auto")]
     pub coulomb_smoothing: String,
+    /// With `--coulomb-smoothing auto`: also let the baseline choose a stick phase (Karnopp: while
+    /// a joint's measured velocity is within a band, its friction holds it with any torque up to
+    /// F_c), among the bands of `discrepancy::friction::STICK_BANDS_RAD_S` and none, by the
+    /// likelihood. Not the default: see docs/discrepancy.md, "The stick phase".
+    #[arg(long)]
+    pub stick_phase: bool,
     /// Butterworth cut-off of the preprocessing [Hz].
     #[arg(long, default_value_t = 10.0)]
     pub cutoff: f64,
@@ -242,8 +260,9 @@ pub fn run(args: &DiscrepancyArgs) -> Result<()> {
     };
     settings.validate.window_s = window_s(args.window);
     spinner.set_message("choosing the baseline's Coulomb friction law");
-    let choice = resolve_coulomb(coulomb, &mut p, &mut pv, &settings.latent)?;
+    let choice = resolve_coulomb(coulomb, args.stick_phase, &mut p, &mut pv, &settings.latent)?;
     settings.rechoose_coulomb = choice.is_some();
+    settings.stick_phase = args.stick_phase;
     let prep = PrepSettings {
         coulomb_smoothing_rad_s: p.coulomb_vs,
         ..prep
@@ -265,7 +284,7 @@ pub fn run(args: &DiscrepancyArgs) -> Result<()> {
         report,
         session: input.session.display().to_string(),
         validation_source,
-        settings: DocumentSettings::new(&prep, &settings),
+        settings: DocumentSettings::new(&prep, p.stick_band_rad_s, &settings),
     };
     if let Some(out) = &input.json {
         // Non-finite floats (e.g. an undefined σ) are written as null.
@@ -436,6 +455,7 @@ mod tests {
             first_seed: 0,
             workflow,
             choose_coulomb: false,
+            stick_phase: false,
         };
         let case = Case {
             hidden: vec![Hidden::Library(EffectId::CurrentOffset)],
@@ -446,7 +466,7 @@ mod tests {
             report,
             session: "sim.mcap".into(),
             validation_source: ValidationSource::Split { fraction: 0.6 },
-            settings: DocumentSettings::new(&prep_for(&rig), &s.workflow),
+            settings: DocumentSettings::new(&prep_for(&rig), 0.0, &s.workflow),
         }
     }
 

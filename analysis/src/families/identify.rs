@@ -8,8 +8,8 @@ use std::time::Instant;
 use anyhow::{Context, Result};
 use leg_estimator::discrepancy::friction::{COULOMB_WIDTHS_RAD_S, choose_coulomb_width};
 use leg_estimator::identify::latent::{LatentSettings, ml_latent};
-use leg_estimator::identify::{Dataset, PrepSettings, Prepared};
-use leg_estimator::model::leg::{BETA_NAMES, N_BETA};
+use leg_estimator::identify::{Dataset, Estimate, PrepSettings, Prepared};
+use leg_estimator::model::leg::{BETA_NAMES, Beta, N_BETA};
 use serde::Serialize;
 
 use super::design::{Hidden, Row, Slice, design};
@@ -31,8 +31,10 @@ pub struct IdentifyRun {
     pub beta_true: Vec<f64>,
     /// β̂.
     pub beta: Vec<f64>,
-    /// σ(β̂) as stated by the estimator.
+    /// σ(β̂) as stated by the estimator (its robust σ).
     pub sigma: Vec<f64>,
+    /// σ(β̂) from the Fisher matrix alone (what the estimator would state if the model were exact).
+    pub sigma_model: Vec<f64>,
     /// Wall-clock time of the run, generation included [s].
     pub runtime_s: f64,
     /// Error, if the run failed.
@@ -48,6 +50,11 @@ impl IdentifyRun {
     /// |β̂ − β| / σ.
     pub fn z(&self, j: usize) -> f64 {
         (self.beta[j] - self.beta_true[j]).abs() / self.sigma[j]
+    }
+
+    /// |β̂ − β| / σ_model.
+    pub fn z_model(&self, j: usize) -> f64 {
+        (self.beta[j] - self.beta_true[j]).abs() / self.sigma_model[j]
     }
 }
 
@@ -84,7 +91,7 @@ fn identify_one(
     let truth = leg_of(row.params);
     let beta_true: Vec<f64> = truth.leg.params().beta().iter().copied().collect();
     let seed = super::FIRST_SEED + 500 + index as u64;
-    let result = (|| -> Result<(f64, Vec<f64>, Vec<f64>)> {
+    let result = (|| -> Result<(f64, Estimate)> {
         let rows = generator.session(row, seed, dir)?;
         let ds = Dataset::from_rows(&rows, &sparse_rig(&truth)).context("reading the session")?;
         let prep = PrepSettings {
@@ -93,23 +100,21 @@ fn identify_one(
         };
         let mut p = Prepared::new(&ds, &prep)?;
         let latent = LatentSettings::default();
-        let choice = choose_coulomb_width(&p, &latent, &COULOMB_WIDTHS_RAD_S)?;
-        p.coulomb_vs = choice.coulomb_vs_rad_s;
-        let e = ml_latent(&p, &latent)?;
-        Ok((
-            p.coulomb_vs,
-            e.beta.iter().copied().collect(),
-            e.sigma.iter().copied().collect(),
-        ))
+        let choice = choose_coulomb_width(&p, &latent, &COULOMB_WIDTHS_RAD_S, &[])?;
+        choice.apply(&mut p);
+        Ok((p.coulomb_vs, ml_latent(&p, &latent)?))
     })();
-    let (coulomb_vs_rad_s, beta, sigma, error) = match result {
-        Ok((v, b, s)) => (v, b, s, None),
-        Err(e) => (
-            f64::NAN,
-            vec![f64::NAN; N_BETA],
-            vec![f64::NAN; N_BETA],
-            Some(format!("{e:#}")),
+    let nan = || vec![f64::NAN; N_BETA];
+    let list = |b: &Beta| b.iter().copied().collect::<Vec<f64>>();
+    let (coulomb_vs_rad_s, beta, sigma, sigma_model, error) = match result {
+        Ok((v, e)) => (
+            v,
+            list(&e.beta),
+            list(&e.sigma),
+            e.sigma_model.as_ref().map_or_else(nan, list),
+            None,
         ),
+        Err(e) => (f64::NAN, nan(), nan(), nan(), Some(format!("{e:#}"))),
     };
     IdentifyRun {
         index,
@@ -118,6 +123,7 @@ fn identify_one(
         beta_true,
         beta,
         sigma,
+        sigma_model,
         runtime_s: started.elapsed().as_secs_f64(),
         error,
     }
@@ -156,11 +162,12 @@ pub const TARGET_PERCENT: [Option<f64>; N_BETA] = [
 ];
 
 impl IdentifyReport {
-    /// Per β: median and largest |error|, runs within the target, runs with |error| ≤ 3σ.
+    /// Per β: median and largest |error|, runs within the target, runs with |error| ≤ 3σ (the stated,
+    /// robust σ) and with |error| ≤ 3σ_model (the Fisher σ, for comparison).
     pub fn markdown(&self) -> String {
         let ok: Vec<&IdentifyRun> = self.runs.iter().filter(|r| r.error.is_none()).collect();
         let mut s = String::from(
-            "| β | median \\|error\\| % | max \\|error\\| % | within target | \\|error\\| ≤ 3σ |\n|---|---|---|---|---|\n",
+            "| β | median \\|error\\| % | max \\|error\\| % | within target | \\|error\\| ≤ 3σ | \\|error\\| ≤ 3σ_model |\n|---|---|---|---|---|---|\n",
         );
         for j in 0..N_BETA {
             let mut e: Vec<f64> = ok.iter().map(|r| r.error_percent(j).abs()).collect();
@@ -176,10 +183,12 @@ impl IdentifyReport {
                 None => "—".into(),
             };
             let covered = ok.iter().filter(|r| r.z(j) <= 3.0).count();
+            let covered_model = ok.iter().filter(|r| r.z_model(j) <= 3.0).count();
             s.push_str(&format!(
-                "| β{} {} | {median:.3} | {max:.3} | {within} | {covered}/{} |\n",
+                "| β{} {} | {median:.3} | {max:.3} | {within} | {covered}/{} | {covered_model}/{} |\n",
                 j + 1,
                 BETA_NAMES[j],
+                ok.len(),
                 ok.len()
             ));
         }

@@ -45,6 +45,7 @@ pub fn run_row(
     row: &Row,
     dir: &std::path::Path,
     keep: Option<&std::path::Path>,
+    stick_phase: bool,
 ) -> FamilyRun {
     let started = Instant::now();
     let seed = FIRST_SEED + index as u64;
@@ -67,6 +68,7 @@ pub fn run_row(
     });
     let s = StudySettings {
         choose_coulomb: true,
+        stick_phase,
         ..StudySettings::default()
     };
     let outcome = match prepared {
@@ -87,6 +89,8 @@ pub struct Selection {
     pub rows: Vec<usize>,
     /// Directory that receives each row's session and rig (see [`run_row`]).
     pub keep: Option<std::path::PathBuf>,
+    /// Let the baseline also choose a stick band (`--stick-phase`).
+    pub stick_phase: bool,
 }
 
 /// Run the rows of `slice` chosen by `select` on `jobs` threads; `progress` gets the number of
@@ -124,7 +128,7 @@ pub fn run_matrix(
         }
     }
     let runs = in_parallel(&rows, jobs, progress, |i, r, dir| {
-        run_row(generator, chosen[i].0, r, dir, keep)
+        run_row(generator, chosen[i].0, r, dir, keep, select.stick_phase)
     })?;
     Ok(FamiliesReport {
         rows: rows.len(),

@@ -71,6 +71,10 @@ pub struct IdentifyArgs {
     /// "Baseline"); `rig` takes the simulated bench's `simulation.coulomb_smoothing_rad_s`.
     #[arg(long, default_value = "0")]
     pub coulomb_smoothing: String,
+    /// With `--coulomb-smoothing auto`: also let ML-latent-q1 choose a stick phase (see `leg
+    /// discrepancy --stick-phase`).
+    #[arg(long)]
+    pub stick_phase: bool,
     /// Do not estimate a gyro bias in ml_latent.
     #[arg(long)]
     pub no_gyro_bias: bool,
@@ -119,7 +123,13 @@ pub fn run(args: &IdentifyArgs) -> Result<()> {
         Prepared::new(&ident, &settings.prep).context("preprocessing the identification data")?;
     let mut p_val =
         Prepared::new(&valid, &settings.prep).context("preprocessing the validation data")?;
-    let choice = resolve_coulomb(fixed, &mut p_id, &mut p_val, &settings.latent)?;
+    let choice = resolve_coulomb(
+        fixed,
+        args.stick_phase,
+        &mut p_id,
+        &mut p_val,
+        &settings.latent,
+    )?;
     settings.prep.coulomb_smoothing_rad_s = p_id.coulomb_vs;
     println!("{}", coulomb_law_line(p_id.coulomb_vs, choice.as_ref()));
     let vset = ValidateSettings {
@@ -200,6 +210,11 @@ pub fn run(args: &IdentifyArgs) -> Result<()> {
             n_cd: settings.prep.n_cd,
             decimate: settings.prep.decimate,
             coulomb_smoothing_rad_s: settings.prep.coulomb_smoothing_rad_s,
+            stick_band_rad_s: p_id.stick_band_rad_s,
+            friction_law: leg_estimator::discrepancy::friction::friction_law(
+                p_id.coulomb_vs,
+                p_id.stick_band_rad_s,
+            ),
             gyro_bias: settings.latent.gyro_bias,
             window_s: vset.window_s.is_finite().then_some(vset.window_s),
         });
@@ -382,7 +397,13 @@ fn print_table(results: &[MethodResult], vset: &ValidateSettings, n_val: usize, 
                 print!(" {x:>11.5}");
             }
             println!();
-            print!("{:<14}", "  ±σ");
+            // A method that also has a Fisher σ states a robust one (`Estimate::sigma_model`).
+            let label = if e.sigma_model.is_some() {
+                "  ±σ robust"
+            } else {
+                "  ±σ"
+            };
+            print!("{label:<14}");
             for x in e.sigma.iter() {
                 print!(" {x:>11.5}");
             }

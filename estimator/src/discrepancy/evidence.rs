@@ -20,7 +20,7 @@ pub struct Parameter {
     /// Value.
     #[serde(deserialize_with = "null_as_nan")]
     pub value: f64,
-    /// Standard deviation (Cramér–Rao, q1 marginalized).
+    /// Standard deviation (robust block sandwich, q1 marginalized; `identify::latent`).
     #[serde(deserialize_with = "null_as_nan")]
     pub sigma: f64,
     /// 100·σ/|value|.

@@ -34,12 +34,15 @@ impl ModelFit {
         &self.fit.globals[start..start + self.widths[i]]
     }
 
-    /// σ(θ) of effect `i` (from the marginal covariance).
+    /// σ(θ) of effect `i`, from the robust covariance of the fit
+    /// ([`LatentFit::robust_covariance`](crate::identify::latent::LatentFit::robust_covariance)):
+    /// a θ is significant only if it stands out of the spread of what it explains across the
+    /// session, not only out of the sensor noise.
     pub fn theta_sigma(&self, i: usize) -> Vec<f64> {
         let ng = self.fit.globals.len();
         let start = THETA0 + self.widths[..i].iter().sum::<usize>();
         (start..start + self.widths[i])
-            .map(|j| self.fit.covariance[j * ng + j].max(0.0).sqrt())
+            .map(|j| self.fit.robust_covariance[j * ng + j].max(0.0).sqrt())
             .collect()
     }
 
@@ -207,7 +210,15 @@ fn score_on(
     )?;
     Ok(HeldOut {
         group_sse: fit.group_sse,
-        group_chi2: std::array::from_fn(|g| fit.group_sse[g] * fit.weights[g]),
+        // The stick band's share of the likelihood belongs to the knee row.
+        group_chi2: std::array::from_fn(|g| {
+            fit.group_sse[g] * fit.weights[g]
+                + if g == NR - 1 {
+                    2.0 * fit.stick_penalty
+                } else {
+                    0.0
+                }
+        }),
         samples: fit.samples,
     })
 }
@@ -296,6 +307,82 @@ mod tests {
         }
         let gain = 2.0 * (base.fit.cost() - m.fit.cost());
         assert!(gain > 1000.0, "χ² gain {gain} of the two columns");
+    }
+
+    #[test]
+    fn in_the_stick_band_a_torque_row_keeps_only_the_excess_over_the_coulomb_level() {
+        use crate::identify::latent::{band_sample_cost, residuals};
+        use crate::identify::regressor::coulomb;
+        let p = session(8.0, 6);
+        let s = settings();
+        let base = fit_model(&p, &s, &[], Beta::zeros(), None).unwrap();
+        let band = 0.05;
+        let pb = p.with_stick_band(band);
+        let m = fit_model(&pb, &s, &[], base.beta(), Some(&base)).unwrap();
+        let (q, g) = (&m.fit.q1, &m.fit.globals);
+        let none = ExtraColumns::none();
+        // The same trajectory and globals scored without the band and with it.
+        let plain = residuals(&p, &none, q, g).unwrap();
+        let stuck = residuals(&pb, &none, q, g).unwrap();
+        let w = m.fit.weights;
+        let (mut in_band, mut free, mut penalty) = (0, 0, 0.0);
+        for k in 1..p.len() - 1 {
+            let (rp, rs) = (plain[k - 1], stuck[k - 1]);
+            for row in 0..3 {
+                assert_eq!(rp[row], rs[row], "sensor row {row} at {k}");
+            }
+            let v1 = (q[k + 1] - q[k - 1]) / (2.0 * p.ts);
+            for (row, col, vel, shape) in [
+                (3, 7, p.qd1_imu[k], coulomb(v1, p.coulomb_vs)),
+                (4, 8, p.qd2_w[k], coulomb(p.qd2_w[k], p.coulomb_vs)),
+            ] {
+                if vel.abs() >= band {
+                    assert_eq!(rp[row], rs[row], "row {row} out of the band at {k}");
+                    continue;
+                }
+                in_band += 1;
+                // What the friction must hold, and the excess over ±F_c that is left.
+                let held = rp[row] + shape * g[col];
+                let excess = held.signum() * (held.abs() - g[col]).max(0.0);
+                assert!(
+                    (rs[row] - excess).abs() <= 1e-9 * (1.0 + held.abs()),
+                    "row {row} at {k}: {} for an excess {excess}",
+                    rs[row]
+                );
+                free += usize::from(excess == 0.0);
+                penalty += band_sample_cost(held, g[col], 1.0 / w[row].sqrt())
+                    - 0.5 * w[row] * rs[row] * rs[row];
+            }
+        }
+        assert!(
+            in_band > 200 && free > 0 && free < in_band,
+            "{in_band} in the band, {free} free"
+        );
+        assert_eq!((m.fit.stick_samples, m.fit.stick_free), (in_band, free));
+        assert!((m.fit.stick_penalty - penalty).abs() <= 1e-6 * penalty.abs().max(1.0));
+        assert!(
+            (m.fit.cost() - m.fit.estimate.cost - penalty).abs() <= 1e-6 * penalty.abs().max(1.0)
+        );
+    }
+
+    #[test]
+    fn a_friction_law_without_a_stick_phase_is_not_given_a_stick_band() {
+        // The bench's friction is tanh(q̇/v_s) with no stick phase: every band of the family frees
+        // samples the law explains to within the noise, and must pay more than it gains.
+        let p = session(10.0, 7);
+        let s = settings();
+        let base = fit_model(&p, &s, &[], Beta::zeros(), None).unwrap();
+        for band in &crate::discrepancy::friction::STICK_BANDS_RAD_S[1..] {
+            let m =
+                fit_model(&p.with_stick_band(*band), &s, &[], base.beta(), Some(&base)).unwrap();
+            assert!(m.fit.stick_free > 0, "band {band} freed nothing");
+            assert!(
+                m.fit.cost() > base.fit.cost(),
+                "band {band}: {} against {} without",
+                m.fit.cost(),
+                base.fit.cost()
+            );
+        }
     }
 
     #[test]

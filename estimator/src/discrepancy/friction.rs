@@ -8,7 +8,16 @@
 //! is fitted (latent-q1 ML) once per width of a small fixed family spanning sign() to a broad
 //! transition, and the width whose fit explains the identification data best (the least weighted
 //! χ²: every member has the same parameters, so the likelihood alone decides) is the baseline's.
-//! A shape outside the family — a breakaway peak above the Coulomb level (Stribeck), an asymmetric
+//!
+//! Whether a joint *sticks* is the other thing a real bench varies: dry friction that holds a joint
+//! at rest against any torque below its level (a constraint, as MuJoCo's `frictionloss` and a real
+//! gear with stiction do) is no function of q̇ at all. At the chosen width the baseline therefore
+//! also tries a stick band ([`STICK_BANDS_RAD_S`]): inside it the friction takes whatever value up
+//! to F_c holds the joint (Karnopp's model), and the band is paid for in the likelihood by the
+//! density it spreads over ±F_c ([`crate::identify::latent::band_sample_cost`]), so it wins only
+//! where the joint really is held.
+//!
+//! A shape outside these — a breakaway peak above the Coulomb level (Stribeck), an asymmetric
 //! level — stays a missing effect for the library to name.
 
 use serde::{Deserialize, Serialize};
@@ -24,28 +33,49 @@ use crate::model::leg::Beta;
 /// part of a slow swing.
 pub const COULOMB_WIDTHS_RAD_S: [f64; 6] = [0.0, 0.003, 0.01, 0.03, 0.1, 0.3];
 
-/// One width and how well the baseline with it fits.
+/// The stick bands [rad/s] the baseline chooses from, at the chosen width: 0 (no stick phase: the
+/// friction is a function of q̇ everywhere) and bands from about the sensors' velocity resolution
+/// to a slow creep. While a joint's measured velocity (gyro for the pivot, encoder for the knee) is
+/// inside the band, its friction holds the joint with any value up to its Coulomb level (Karnopp's
+/// stick phase; [`crate::identify::latent::band_sample_cost`] says how a band is paid for).
+pub const STICK_BANDS_RAD_S: [f64; 4] = [0.0, 0.01, 0.03, 0.1];
+
+/// One friction law tried and how well the baseline with it fits.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct WidthScore {
     /// v_s [rad/s] (0: sign()).
     pub coulomb_vs_rad_s: f64,
-    /// ½ weighted χ² of the baseline fit with it.
+    /// Stick band [rad/s] (0: none).
+    #[serde(default)]
+    pub stick_band_rad_s: f64,
+    /// Negative log-likelihood of the baseline fit with it (½ weighted χ² plus the stick band's
+    /// cost).
     pub cost: f64,
 }
 
-/// The width chosen, and the scores it was chosen from.
+/// The friction law chosen, and the scores it was chosen from.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct CoulombChoice {
     /// The chosen v_s [rad/s] (0: sign()).
     pub coulomb_vs_rad_s: f64,
-    /// Every width tried: the family in order, then the refinement's.
+    /// The chosen stick band [rad/s] (0: none).
+    #[serde(default)]
+    pub stick_band_rad_s: f64,
+    /// Every law tried: the width family in order, the refinement's, then the stick bands at the
+    /// chosen width.
     pub scores: Vec<WidthScore>,
 }
 
 impl CoulombChoice {
-    /// The law as text: `sign(q̇)` or `tanh(q̇/v_s)`.
+    /// Give the chosen law to `p`.
+    pub fn apply(&self, p: &mut Prepared) {
+        p.coulomb_vs = self.coulomb_vs_rad_s;
+        p.stick_band_rad_s = self.stick_band_rad_s;
+    }
+
+    /// The law as text, e.g. `sign(q̇)` or `tanh(q̇/v_s rad/s), stuck (|F| ≤ F_c) while |q̇| < b rad/s`.
     pub fn law(&self) -> String {
-        law(self.coulomb_vs_rad_s)
+        friction_law(self.coulomb_vs_rad_s, self.stick_band_rad_s)
     }
 }
 
@@ -58,17 +88,28 @@ pub fn law(vs: f64) -> String {
     }
 }
 
-/// Choose the width on the identification data `p` and give it to `p` and `pv` (the held-out
-/// data); returns the choice. What `leg discrepancy --coulomb-smoothing auto`, `leg identify
-/// --coulomb-smoothing auto` and the study with `choose_coulomb` do.
+/// A Coulomb law with its stick band as text.
+pub fn friction_law(vs: f64, band: f64) -> String {
+    if band > 0.0 {
+        format!("{}, stuck (|F| ≤ F_c) while |q̇| < {band} rad/s", law(vs))
+    } else {
+        law(vs)
+    }
+}
+
+/// Choose the width (and, among `bands`, the stick band) on the identification data `p` and give
+/// the law to `p` and `pv` (the held-out data); returns the choice. What `leg discrepancy
+/// --coulomb-smoothing auto`, `leg identify --coulomb-smoothing auto` and the study with
+/// `choose_coulomb` do (with `--stick-phase`: `bands` = [`STICK_BANDS_RAD_S`], else none).
 pub fn choose_and_apply(
     p: &mut Prepared,
     pv: &mut Prepared,
     latent: &LatentSettings,
+    bands: &[f64],
 ) -> Result<CoulombChoice, IdentifyError> {
-    let choice = choose_coulomb_width(p, latent, &COULOMB_WIDTHS_RAD_S)?;
-    p.coulomb_vs = choice.coulomb_vs_rad_s;
-    pv.coulomb_vs = choice.coulomb_vs_rad_s;
+    let choice = choose_coulomb_width(p, latent, &COULOMB_WIDTHS_RAD_S, bands)?;
+    choice.apply(p);
+    choice.apply(pv);
     Ok(choice)
 }
 
@@ -82,15 +123,18 @@ pub fn simulation_width(model_vs: f64, fallback: f64) -> f64 {
 /// Golden-section steps of the refinement between the best width's neighbours.
 const REFINE_STEPS: usize = 8;
 
-/// Fit the baseline on `p` with every width of `widths` (ascending), then refine the best one
-/// between its neighbours (golden-section search in log v_s, [`REFINE_STEPS`] fits; a best width of
-/// 0 is kept as sign()). Every fit is in the scores.
+/// Fit the baseline on `p` with every width of `widths` (ascending) at `p`'s stick band, refine the
+/// best one between its neighbours (golden-section search in log v_s, [`REFINE_STEPS`] fits; a best
+/// width of 0 is kept as sign()), then fit the other stick bands of `bands` (e.g.
+/// [`STICK_BANDS_RAD_S`]; empty: `p`'s band only) at the best width; the law of least negative
+/// log-likelihood is chosen. Every fit is in the scores.
 pub fn choose_coulomb_width(
     p: &Prepared,
     latent: &LatentSettings,
     widths: &[f64],
+    bands: &[f64],
 ) -> Result<CoulombChoice, IdentifyError> {
-    choose_coulomb_width_with(p, latent, &[], Beta::zeros(), widths)
+    choose_coulomb_width_with(p, latent, &[], Beta::zeros(), widths, bands)
 }
 
 /// [`choose_coulomb_width`] for the model with `effects` (β-dependent columns linearized at
@@ -102,22 +146,29 @@ pub fn choose_coulomb_width_with(
     effects: &[Candidate],
     beta_lin: Beta,
     widths: &[f64],
+    bands: &[f64],
 ) -> Result<CoulombChoice, IdentifyError> {
-    let mut scores = Vec::with_capacity(widths.len() + REFINE_STEPS);
-    let score = |vs: f64, scores: &mut Vec<WidthScore>| -> Result<f64, IdentifyError> {
-        let cost = fit_model(&p.with_coulomb_vs(vs), latent, effects, beta_lin, None)?
-            .fit
-            .cost();
-        scores.push(WidthScore {
-            coulomb_vs_rad_s: vs,
-            cost,
-        });
-        Ok(if cost.is_finite() {
-            cost
-        } else {
-            f64::INFINITY
-        })
-    };
+    let mut scores = Vec::with_capacity(widths.len() + REFINE_STEPS + bands.len());
+    let band = p.stick_band_rad_s;
+    let score_law =
+        |vs: f64, band: f64, scores: &mut Vec<WidthScore>| -> Result<f64, IdentifyError> {
+            let pl = Prepared {
+                stick_band_rad_s: band,
+                ..p.with_coulomb_vs(vs)
+            };
+            let cost = fit_model(&pl, latent, effects, beta_lin, None)?.fit.cost();
+            scores.push(WidthScore {
+                coulomb_vs_rad_s: vs,
+                stick_band_rad_s: band,
+                cost,
+            });
+            Ok(if cost.is_finite() {
+                cost
+            } else {
+                f64::INFINITY
+            })
+        };
+    let score = |vs: f64, scores: &mut Vec<WidthScore>| score_law(vs, band, scores);
     for &vs in widths {
         score(vs, &mut scores)?;
     }
@@ -127,6 +178,7 @@ pub fn choose_coulomb_width_with(
     let Some(i) = best_index else {
         return Ok(CoulombChoice {
             coulomb_vs_rad_s: p.coulomb_vs,
+            stick_band_rad_s: band,
             scores,
         });
     };
@@ -155,13 +207,21 @@ pub fn choose_coulomb_width_with(
             }
         }
     }
-    let chosen = scores
-        .iter()
-        .filter(|s| s.cost.is_finite())
-        .min_by(|a, b| a.cost.total_cmp(&b.cost))
-        .map_or(best, |s| s.coulomb_vs_rad_s);
+    let best_law = |scores: &[WidthScore]| {
+        scores
+            .iter()
+            .filter(|s| s.cost.is_finite())
+            .min_by(|a, b| a.cost.total_cmp(&b.cost))
+            .map_or((best, band), |s| (s.coulomb_vs_rad_s, s.stick_band_rad_s))
+    };
+    let (chosen, _) = best_law(&scores);
+    for &b in bands.iter().filter(|b| **b != band) {
+        score_law(chosen, b, &mut scores)?;
+    }
+    let (chosen, band) = best_law(&scores);
     Ok(CoulombChoice {
         coulomb_vs_rad_s: chosen,
+        stick_band_rad_s: band,
         scores,
     })
 }

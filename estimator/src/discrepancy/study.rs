@@ -124,6 +124,8 @@ pub struct StudySettings {
     /// Choose the baseline's Coulomb width from each session ([`super::friction`], as `leg
     /// discrepancy` does by default) instead of using the bench's `simulation.coulomb_smoothing_rad_s`.
     pub choose_coulomb: bool,
+    /// With `choose_coulomb`: also choose a stick band (`--stick-phase`).
+    pub stick_phase: bool,
 }
 
 impl Default for StudySettings {
@@ -137,6 +139,7 @@ impl Default for StudySettings {
                 ..DiscrepancySettings::default()
             },
             choose_coulomb: false,
+            stick_phase: false,
         }
     }
 }
@@ -162,6 +165,10 @@ pub struct RunOutcome {
     pub gap_reduction_percent: f64,
     /// Iterations run.
     pub iterations: usize,
+    /// The baseline's Coulomb width v_s [rad/s] (0: sign()).
+    pub coulomb_vs_rad_s: f64,
+    /// The baseline's stick band [rad/s] (0: none).
+    pub stick_band_rad_s: f64,
     /// Wall-clock time [s].
     pub runtime_s: f64,
     /// Error, if the workflow failed.
@@ -225,8 +232,14 @@ pub fn analyse(
     if s.choose_coulomb {
         let mut latent = wf.latent.clone();
         latent.gyro_bias = false;
-        result = super::friction::choose_and_apply(&mut p, &mut pv, &latent).map(|c| {
+        let bands: &[f64] = if s.stick_phase {
+            &super::friction::STICK_BANDS_RAD_S
+        } else {
+            &[]
+        };
+        result = super::friction::choose_and_apply(&mut p, &mut pv, &latent, bands).map(|c| {
             wf.rechoose_coulomb = true;
+            wf.stick_phase = s.stick_phase;
             wf.validate.coulomb_smoothing_rad_s = super::friction::simulation_width(
                 c.coulomb_vs_rad_s,
                 wf.validate.coulomb_smoothing_rad_s,
@@ -261,6 +274,8 @@ pub fn analyse(
             gap_before: rep.gaps.gap.before,
             gap_reduction_percent: rep.gaps.gap.reduction_percent,
             iterations: rep.iterations.len(),
+            coulomb_vs_rad_s: p.coulomb_vs,
+            stick_band_rad_s: p.stick_band_rad_s,
             runtime_s: started.elapsed().as_secs_f64(),
             error: None,
         },
@@ -280,6 +295,8 @@ pub fn failed(label: &str, seed: u64, e: &dyn std::fmt::Display, started: Instan
         gap_before: f64::NAN,
         gap_reduction_percent: f64::NAN,
         iterations: 0,
+        coulomb_vs_rad_s: f64::NAN,
+        stick_band_rad_s: f64::NAN,
         runtime_s: started.elapsed().as_secs_f64(),
         error: Some(e.to_string()),
     }

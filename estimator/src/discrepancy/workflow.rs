@@ -41,6 +41,9 @@ pub struct DiscrepancySettings {
     /// ([`super::friction`]; `leg discrepancy` with `--coulomb-smoothing auto`), instead of keeping
     /// the data's `coulomb_vs`.
     pub rechoose_coulomb: bool,
+    /// With `rechoose_coulomb`: also choose the stick band again
+    /// ([`super::friction::STICK_BANDS_RAD_S`]; `--stick-phase`).
+    pub stick_phase: bool,
 }
 
 impl Default for DiscrepancySettings {
@@ -55,6 +58,7 @@ impl Default for DiscrepancySettings {
             validate: ValidateSettings::default(),
             diagnostics: true,
             rechoose_coulomb: false,
+            stick_phase: false,
         }
     }
 }
@@ -225,6 +229,10 @@ pub struct DiscrepancyReport {
     /// when the width is chosen again after each added effect.
     #[serde(default, deserialize_with = "null_as_nan")]
     pub coulomb_vs_final_rad_s: f64,
+    /// Stick band of the final model [rad/s] (0: none), see
+    /// [`super::friction::STICK_BANDS_RAD_S`].
+    #[serde(default, deserialize_with = "null_as_nan")]
+    pub stick_band_final_rad_s: f64,
     /// Residual diagnostics of the baseline and of the final model (identification data).
     pub diagnostics: Option<DiagnosticsPair>,
     /// Wall-clock time [s].
@@ -559,7 +567,7 @@ pub fn run_with_traces(
             effect,
             setting: best.grid.as_ref().map(|g| g.1),
         };
-        let model_vs = pd.coulomb_vs;
+        let (model_vs, model_band) = (pd.coulomb_vs, pd.stick_band_rad_s);
         let mut list = model.effects.clone();
         list.push(cand);
         let first = fit_model(&pd, &s.latent, &list, model.beta_lin, Some(&model))?;
@@ -608,9 +616,14 @@ pub fn run_with_traces(
                 &list,
                 fitted.beta(),
                 &super::friction::COULOMB_WIDTHS_RAD_S,
+                if s.stick_phase {
+                    &super::friction::STICK_BANDS_RAD_S
+                } else {
+                    &[]
+                },
             )?;
-            pd.coulomb_vs = c.coulomb_vs_rad_s;
-            pvd.coulomb_vs = c.coulomb_vs_rad_s;
+            c.apply(&mut pd);
+            c.apply(&mut pvd);
             let first = fit_model(&pd, &s.latent, &list, fitted.beta(), Some(&fitted))?;
             fitted = fit_model(&pd, &s.latent, &list, first.beta(), Some(&first))?;
         }
@@ -626,8 +639,8 @@ pub fn run_with_traces(
             &fitted.theta_sigma(last),
         );
         if !plausible && effect != EffectId::ImuDelay {
-            pd.coulomb_vs = model_vs;
-            pvd.coulomb_vs = model_vs;
+            (pd.coulomb_vs, pd.stick_band_rad_s) = (model_vs, model_band);
+            (pvd.coulomb_vs, pvd.stick_band_rad_s) = (model_vs, model_band);
             // Without a significant generic detector the candidate was the only evidence of a
             // missing effect, and it turned out to be the friction law's shape, which is the
             // baseline's: nothing is missing.
@@ -765,6 +778,7 @@ pub fn run_with_traces(
         diagnostics,
         imu_shift_samples: imu_shift,
         coulomb_vs_final_rad_s: pd.coulomb_vs,
+        stick_band_final_rad_s: pd.stick_band_rad_s,
         unidentifiable,
         runtime_s: start.elapsed().as_secs_f64(),
     };
@@ -899,6 +913,7 @@ pub fn shift_imu(p: &Prepared, d: i64) -> Prepared {
         g: p.g,
         l_s: p.l_s,
         coulomb_vs: p.coulomb_vs,
+        stick_band_rad_s: p.stick_band_rad_s,
         t: o(&p.t),
         tau2: o(&p.tau2),
         tau2_f: o(&p.tau2_f),
@@ -954,6 +969,7 @@ mod tests {
                 ..DiscrepancySettings::default()
             },
             choose_coulomb: false,
+            stick_phase: false,
         };
         let case = Case {
             hidden: vec![Hidden::Library(EffectId::Cogging)],

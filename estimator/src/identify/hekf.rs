@@ -312,6 +312,7 @@ pub fn hekf(p: &Prepared, s: &HekfSettings) -> Result<Estimate, IdentifyError> {
         method: Method::Hekf,
         beta,
         sigma,
+        sigma_model: None,
         runtime_s: 0.0,
         iterations: 1,
         cost,

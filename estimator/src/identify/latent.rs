@@ -28,9 +28,10 @@
 //! Noise levels are fixed before the optimization ([`noise_levels`]): each sensor group's white-noise
 //! level from the raw-minus-low-passed signal, the pivot row weighted like the knee torque. (Joint
 //! ML estimation of the variances is degenerate here, see [`noise_levels`].) Initial guess: q1 from
-//! the IMU measurement model, β from WLS-IMU. σ(β̂) is the square root of the diagonal of the inverse
-//! Schur complement of the Gauss–Newton (Fisher) matrix at the solution — the Cramér–Rao bound with q1
-//! and b marginalized.
+//! the IMU measurement model, β from WLS-IMU. Two covariances come out of the solution: the inverse
+//! Schur complement of the Gauss–Newton (Fisher) matrix — the Cramér–Rao bound with q1 and b
+//! marginalized, `Estimate::sigma_model` — and the robust sandwich around it ([`robust_covariance`]),
+//! which is the stated σ(β̂).
 
 // The band/Schur kernels index several arrays with the same loop variables; iterator chains would
 // obscure the linear algebra.
@@ -147,6 +148,8 @@ struct Problem<'a, const G: usize> {
     active: [bool; G],
     /// Extra linear columns (globals NG.. in order).
     extra: &'a ExtraColumns,
+    /// Stick band [rad/s] of both joints (0: no stick phase).
+    stick: f64,
 }
 
 /// Normal equations in bordered-band form.
@@ -183,6 +186,20 @@ impl<const G: usize> Normal<G> {
     }
 }
 
+/// A joint's state in the stick band at one sample.
+#[derive(Debug, Clone, Copy, Default)]
+struct Stuck {
+    /// The joint's measured velocity is in the band.
+    in_band: bool,
+    /// Its friction took an inner value: the torque row is free.
+    free: bool,
+    /// In the band: the torque row's residual without the Coulomb term (what the friction holds).
+    held: f64,
+}
+
+/// The torque rows (residual index, Coulomb global) of the pivot and the knee.
+const STICK_ROWS: [(usize, usize); 2] = [(3, 7), (4, 8)];
+
 /// Residuals of one interior sample and the pivot-variable derivatives of the torque rows.
 struct Local {
     r: [f64; NR],
@@ -190,6 +207,8 @@ struct Local {
     z: [[f64; N_BETA]; 2],
     /// Velocity of the latent q1.
     v: f64,
+    /// Stick band state of the pivot and the knee.
+    stuck: [Stuck; 2],
     /// Pivot Coulomb shape and its first two derivatives at v.
     cf: [f64; 3],
     s1: f64,
@@ -212,6 +231,7 @@ impl<const G: usize> Problem<'_, G> {
             w: [1.0; NR],
             active,
             extra,
+            stick: p.stick_band_rad_s.max(0.0),
         }
     }
 
@@ -228,8 +248,8 @@ impl<const G: usize> Problem<'_, G> {
         let s12 = s1 * c2 + c1 * s2;
         let c12 = c1 * c2 - s1 * s2;
         let g = p.g;
-        let cf = coulomb_all(v, p.coulomb_vs);
-        let z1 = [
+        let mut cf = coulomb_all(v, p.coulomb_vs);
+        let mut z1 = [
             a,
             a + qdd2,
             c2 * (2.0 * a + qdd2) - s2 * (2.0 * v * qd2 + qd2 * qd2),
@@ -240,7 +260,7 @@ impl<const G: usize> Problem<'_, G> {
             cf[0],
             0.0,
         ];
-        let z2 = [
+        let mut z2 = [
             0.0,
             a + qdd2,
             c2 * a + s2 * v * v,
@@ -272,10 +292,41 @@ impl<const G: usize> Problem<'_, G> {
                 }
             }
         }
+        // Stick band: while a joint's measured velocity (gyro for the pivot, encoder for the knee)
+        // is in the band, its friction holds whatever torque it can, up to ±F_c; the row keeps
+        // only the excess over that bound (and is free when there is none).
+        let mut stuck = [Stuck::default(); 2];
+        if self.stick > 0.0 {
+            for (j, &(row, col)) in STICK_ROWS.iter().enumerate() {
+                let vel = if j == 0 { p.qd1_imu[k] } else { qd2 };
+                if vel.abs() >= self.stick {
+                    continue;
+                }
+                let z = if j == 0 { &mut z1 } else { &mut z2 };
+                let held = r[row] + z[col] * glob[col];
+                let free = held.abs() <= glob[col].max(0.0);
+                if free {
+                    r[row] = 0.0;
+                } else {
+                    z[col] = held.signum();
+                    r[row] = held - z[col] * glob[col];
+                }
+                if j == 0 {
+                    // The pivot's Coulomb term no longer depends on the latent velocity.
+                    cf = [z[col], 0.0, 0.0];
+                }
+                stuck[j] = Stuck {
+                    in_band: true,
+                    free,
+                    held,
+                };
+            }
+        }
         Local {
             r,
             z: [z1, z2],
             v,
+            stuck,
             cf,
             s1,
             c1,
@@ -299,13 +350,46 @@ impl<const G: usize> Problem<'_, G> {
         (s, 0.5 * c)
     }
 
+    /// The stick band's account at (q, glob): samples in the band, those of them whose friction
+    /// took an inner value, and what the band adds to ½ Σ w r² to make the negative
+    /// log-likelihood (each band sample's [`band_sample_cost`] less its ½ w r²).
+    fn stick_account(&self, q: &[f64], glob: &[f64; G]) -> (usize, usize, f64) {
+        let (mut band, mut free, mut extra) = (0, 0, 0.0);
+        if self.stick <= 0.0 {
+            return (band, free, extra);
+        }
+        for k in 1..self.p.len() - 1 {
+            let l = self.local(q, glob, k);
+            for (st, &(row, col)) in l.stuck.iter().zip(&STICK_ROWS) {
+                if st.in_band {
+                    band += 1;
+                    free += usize::from(st.free);
+                    let w = self.w[row];
+                    extra += band_sample_cost(st.held, glob[col], 1.0 / w.sqrt())
+                        - 0.5 * w * l.r[row] * l.r[row];
+                }
+            }
+        }
+        (band, free, extra)
+    }
+
     fn cost(&self, q: &[f64], glob: &[f64; G]) -> f64 {
         self.sums(q, glob).1
     }
 
     /// Assemble gradient and Hessian (Gauss–Newton part, plus the second-order part when `full`)
     /// in one pass over the samples. Returns the cost.
-    fn normal(&self, q: &[f64], glob: &[f64; G], full: bool, ne: &mut Normal<G>) -> f64 {
+    ///
+    /// With `blocks`, the globals' gradient is also summed per block of samples (the score the
+    /// robust covariance needs).
+    fn normal(
+        &self,
+        q: &[f64],
+        glob: &[f64; G],
+        full: bool,
+        ne: &mut Normal<G>,
+        mut blocks: Option<&mut ScoreBlocks<G>>,
+    ) -> f64 {
         let p = self.p;
         let n = p.len();
         let h = p.ts;
@@ -317,7 +401,15 @@ impl<const G: usize> Problem<'_, G> {
         let w = self.w;
         let mut cost = 0.0;
         for k in 1..n - 1 {
+            // Without `blocks` this pass copies nothing per sample.
+            let gg_before = if blocks.is_some() { Some(ne.gg) } else { None };
             let l = self.local(q, glob, k);
+            let mut w = w;
+            for (st, &(row, _)) in l.stuck.iter().zip(&STICK_ROWS) {
+                if st.free {
+                    w[row] = 0.0;
+                }
+            }
             let r = l.r;
             for gi in 0..NR {
                 cost += w[gi] * r[gi] * r[gi];
@@ -447,6 +539,9 @@ impl<const G: usize> Problem<'_, G> {
                 for c in 0..G {
                     ne.hqg[i][c] += hqb[u][c];
                 }
+            }
+            if let (Some(bs), Some(before)) = (blocks.as_deref_mut(), gg_before) {
+                bs.add(k, &ne.gg, &before);
             }
         }
         for a in 0..G {
@@ -631,6 +726,84 @@ fn solve_step<const G: usize>(
     Ok((dg, s))
 }
 
+/// Length of the blocks over which the robust covariance sums the score [s].
+pub const SCORE_BLOCK_S: f64 = 0.5;
+
+/// The globals' gradient summed per block of [`SCORE_BLOCK_S`].
+struct ScoreBlocks<const G: usize> {
+    /// Samples per block.
+    len: usize,
+    /// Σ over the block's samples of each sample's contribution to ∂(½χ²)/∂globals.
+    sums: Vec<[f64; G]>,
+}
+
+impl<const G: usize> ScoreBlocks<G> {
+    fn new(n: usize, ts: f64) -> Self {
+        let len = ((SCORE_BLOCK_S / ts).round() as usize).max(1);
+        Self {
+            len,
+            sums: vec![[0.0; G]; n.div_ceil(len).max(1)],
+        }
+    }
+
+    /// Add sample `k`'s contribution, the change of the gradient from `before` to `after`.
+    fn add(&mut self, k: usize, after: &[f64; G], before: &[f64; G]) {
+        let b = (k / self.len).min(self.sums.len() - 1);
+        for (s, (a, c)) in self.sums[b].iter_mut().zip(after.iter().zip(before)) {
+            *s += a - c;
+        }
+    }
+}
+
+/// The robust covariance C B C of the globals: C the covariance from the Fisher matrix (`cov`,
+/// rows of fixed globals zero), B the long-run variance of the score estimated from its block
+/// sums `blocks` with the Bartlett kernel (Newey–West) over L = ⌊4 (n_b/100)^(2/9)⌋ block lags,
+/// scaled by n_b/(n_b − p) for the p estimated globals. `None` when there are no more blocks than
+/// estimated globals plus one.
+///
+/// The Fisher covariance is right when the model and the noise levels are: the score of a block
+/// then has the variance of that block's information, and B equals the Fisher matrix. When the
+/// residual holds structure the model lacks (another friction law than the one fitted, an effect
+/// not in the model), the residuals are larger than the noise levels and correlated over time,
+/// and the blocks' scores spread by more than the Fisher matrix says: B measures that spread
+/// itself. The lags carry correlation across neighbouring blocks.
+pub fn robust_covariance<const G: usize>(
+    cov: &nalgebra::DMatrix<f64>,
+    blocks: &[[f64; G]],
+    active: &[bool; G],
+) -> Option<nalgebra::DMatrix<f64>> {
+    let nb = blocks.len();
+    let p = active.iter().filter(|a| **a).count();
+    if nb <= p + 1 || cov.iter().any(|v| !v.is_finite()) {
+        return None;
+    }
+    let mean: [f64; G] =
+        std::array::from_fn(|c| blocks.iter().map(|b| b[c]).sum::<f64>() / nb as f64);
+    let centred: Vec<[f64; G]> = blocks
+        .iter()
+        .map(|b| std::array::from_fn(|c| if active[c] { b[c] - mean[c] } else { 0.0 }))
+        .collect();
+    let lags = (4.0 * (nb as f64 / 100.0).powf(2.0 / 9.0)).floor() as usize;
+    let mut long_run = nalgebra::DMatrix::<f64>::zeros(G, G);
+    for lag in 0..=lags.min(nb - 1) {
+        let weight = 1.0 - lag as f64 / (lags as f64 + 1.0);
+        for t in lag..nb {
+            let (a, b) = (&centred[t], &centred[t - lag]);
+            for i in 0..G {
+                for j in 0..G {
+                    long_run[(i, j)] += if lag == 0 {
+                        a[i] * b[j]
+                    } else {
+                        weight * (a[i] * b[j] + b[i] * a[j])
+                    };
+                }
+            }
+        }
+    }
+    long_run *= nb as f64 / (nb - p) as f64;
+    Some(cov * long_run * cov)
+}
+
 /// Noise standard deviations of the five residual groups (gyro, a_x, a_y, pivot, knee).
 ///
 /// The sensor groups take the RMS of the raw signal minus its zero-phase low-passed version: above
@@ -666,6 +839,29 @@ pub fn noise_levels(p: &Prepared, s: &LatentSettings) -> [f64; NR] {
     ]
 }
 
+/// The negative log-likelihood of a torque-row sample in the stick band, relative to the
+/// normalization of a Gaussian sample of the same row: `held` is the torque the friction must hold
+/// there (the row's residual without the Coulomb term), `fc` the joint's Coulomb level, `sigma`
+/// the row's noise.
+///
+/// In the band the friction is not a function of q̇ but whatever holds the joint, up to ±F_c. The
+/// sample's density is taken flat over [−F_c, F_c] with the row's Gaussian fall-off beyond the
+/// bounds, exp(−e²/(2σ²)) for an excess e = max(0, |h| − F_c), normalized: its integral is
+/// 2F_c + √(2π)σ. Relative to a Gaussian sample's 1/(√(2π)σ) the cost is
+///
+/// ln(1 + 2F_c/(√(2π)σ)) + e²/(2σ²).
+///
+/// The second term is what the fit minimizes (the row's squared excess over the bound); the first
+/// is what the band pays for spreading the density over the range, so a band that takes in samples
+/// the slip law already explains to within the noise does not gain by it. For F_c → 0 the cost is
+/// the Gaussian sample's h²/(2σ²). (The fit leaves out the first term's dependence on F_c: F_c is
+/// fitted by the slip samples and the excess; the term enters where models are compared.)
+pub fn band_sample_cost(held: f64, fc: f64, sigma: f64) -> f64 {
+    let f = fc.max(0.0) / sigma;
+    let e = (held.abs() / sigma - f).max(0.0);
+    (2.0 * f / (2.0 * std::f64::consts::PI).sqrt()).ln_1p() + 0.5 * e * e
+}
+
 /// Run the latent-q1 ML estimator.
 pub fn ml_latent(p: &Prepared, s: &LatentSettings) -> Result<Estimate, IdentifyError> {
     let mut active = [true; NG];
@@ -696,6 +892,10 @@ pub struct LatentFit {
     /// Covariance of the active globals (inverse Schur complement of the Fisher matrix), row-major
     /// `globals.len()`²; rows of fixed globals are zero.
     pub covariance: Vec<f64>,
+    /// Robust (block HAC sandwich) covariance of the globals, row-major like
+    /// [`covariance`](Self::covariance); see [`robust_covariance`]. Where the session has too few
+    /// blocks for it, the Fisher covariance.
+    pub robust_covariance: Vec<f64>,
     /// Fisher information of the globals with q1 marginalized (the Schur complement), row-major.
     pub information: Vec<f64>,
     /// Σ r² per residual group (raw units), over the interior samples.
@@ -704,12 +904,21 @@ pub struct LatentFit {
     pub weights: [f64; NR],
     /// Interior samples (residuals per group).
     pub samples: usize,
+    /// Torque-row samples (pivot and knee) in the stick band whose friction took an inner value.
+    pub stick_free: usize,
+    /// Torque-row samples (pivot and knee) in the stick band.
+    pub stick_samples: usize,
+    /// What the stick band adds to ½ Σ w r² to make the negative log-likelihood (see
+    /// [`band_sample_cost`]).
+    pub stick_penalty: f64,
 }
 
 impl LatentFit {
-    /// ½ Σ w r² at the solution.
+    /// The negative log-likelihood at the solution, up to a constant common to every model of the
+    /// same data: ½ Σ w r², plus the stick band's [`stick_penalty`](Self::stick_penalty). What
+    /// models are compared by.
     pub fn cost(&self) -> f64 {
-        self.estimate.cost
+        self.estimate.cost + self.stick_penalty
     }
 }
 
@@ -838,7 +1047,7 @@ fn solve<const G: usize>(
     while iterations < s.max_iterations {
         iterations += 1;
         let mut full = s.full_newton;
-        let c0 = prob.normal(&q, &glob, full, &mut ne);
+        let c0 = prob.normal(&q, &glob, full, &mut ne, None);
         let mut accepted = None;
         for _ in 0..12 {
             let step = solve_step(&ne, lambda, &active, &mut wk);
@@ -847,7 +1056,7 @@ fn solve<const G: usize>(
                 // this iteration, then to damping.
                 if full {
                     full = false;
-                    prob.normal(&q, &glob, false, &mut ne);
+                    prob.normal(&q, &glob, false, &mut ne, None);
                 } else {
                     lambda = (lambda * 10.0).max(1e-6);
                 }
@@ -875,8 +1084,10 @@ fn solve<const G: usize>(
             break;
         }
     }
-    // Fisher information (Gauss–Newton matrix) at the solution for σ(β̂).
-    let final_cost = prob.normal(&q, &glob, false, &mut ne);
+    // Fisher information (Gauss–Newton matrix) at the solution for σ(β̂), and the score per block
+    // for the robust covariance.
+    let mut blocks = ScoreBlocks::<G>::new(n, p.ts);
+    let final_cost = prob.normal(&q, &glob, false, &mut ne, Some(&mut blocks));
     let schur = solve_step(&ne, 0.0, &active, &mut wk)
         .map(|(_, sc)| sc)
         .unwrap_or([[f64::NAN; G]; G]);
@@ -893,11 +1104,13 @@ fn solve<const G: usize>(
             }
         }
     }
+    let robust = robust_covariance(&cov, &blocks.sums, &active).unwrap_or_else(|| cov.clone());
     let beta = Beta::from_fn(|i, _| glob[i]);
     if !beta.iter().all(|v| v.is_finite()) {
         return Err(IdentifyError::Numerical("ml_latent: non-finite β".into()));
     }
     let (group_sse, _) = prob.sums(&q, &glob);
+    let (stick_samples, stick_free, stick_penalty) = prob.stick_account(&q, &glob);
     let ng = NG + extra.m;
     let take = |m: &nalgebra::DMatrix<f64>| {
         let mut v = Vec::with_capacity(ng * ng);
@@ -912,7 +1125,8 @@ fn solve<const G: usize>(
         estimate: Estimate {
             method: Method::MlLatent,
             beta,
-            sigma: Beta::from_fn(|i, _| cov[(i, i)].max(0.0).sqrt()),
+            sigma: Beta::from_fn(|i, _| robust[(i, i)].max(0.0).sqrt()),
+            sigma_model: Some(Beta::from_fn(|i, _| cov[(i, i)].max(0.0).sqrt())),
             runtime_s: 0.0,
             iterations,
             cost: final_cost,
@@ -920,11 +1134,113 @@ fn solve<const G: usize>(
             consistency: Consistency::default(),
         },
         covariance: take(&cov),
+        robust_covariance: take(&robust),
         information: take(&info),
         globals: glob[..ng].to_vec(),
         q1: q,
         group_sse,
         weights: prob.w,
         samples: n - 2,
+        stick_free,
+        stick_samples,
+        stick_penalty,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::{band_sample_cost, robust_covariance};
+    use rand::SeedableRng;
+    use rand_distr::{Distribution, Normal};
+
+    /// Share of `runs` least-squares fits of y = θ0 + θ1 sin(2π k/500) + e whose slope error is within
+    /// 1.96 σ, for the Fisher σ and for the robust σ (blocks of 50 samples), with AR(1) noise of
+    /// lag-one correlation `rho` and unit variance.
+    fn coverage(rho: f64, runs: usize) -> (f64, f64) {
+        let n = 6000;
+        let x = |k: usize| [1.0, (2.0 * std::f64::consts::PI * k as f64 / 500.0).sin()];
+        let mut xtx = nalgebra::Matrix2::<f64>::zeros();
+        for k in 0..n {
+            let v = nalgebra::Vector2::from(x(k));
+            xtx += v * v.transpose();
+        }
+        let inv = xtx.try_inverse().unwrap();
+        let cov = nalgebra::DMatrix::from_fn(2, 2, |i, j| inv[(i, j)]);
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+        let unit = Normal::new(0.0, 1.0).unwrap();
+        let (mut fisher, mut robust) = (0, 0);
+        for _ in 0..runs {
+            let mut e = unit.sample(&mut rng);
+            let y: Vec<f64> = (0..n)
+                .map(|k| {
+                    e = rho * e + (1.0 - rho * rho).sqrt() * unit.sample(&mut rng);
+                    0.3 + 2.0 * x(k)[1] + e
+                })
+                .collect();
+            let xty = (0..n).fold(nalgebra::Vector2::zeros(), |a, k| {
+                a + nalgebra::Vector2::from(x(k)) * y[k]
+            });
+            let theta = inv * xty;
+            let mut blocks = vec![[0.0; 2]; n / 50];
+            for k in 0..n {
+                let r = y[k] - theta[0] - theta[1] * x(k)[1];
+                for c in 0..2 {
+                    blocks[k / 50][c] -= x(k)[c] * r;
+                }
+            }
+            let rc = robust_covariance(&cov, &blocks, &[true; 2]).unwrap();
+            let err = (theta[1] - 2.0).abs();
+            fisher += usize::from(err <= 1.96 * cov[(1, 1)].sqrt());
+            robust += usize::from(err <= 1.96 * rc[(1, 1)].sqrt());
+        }
+        (fisher as f64 / runs as f64, robust as f64 / runs as f64)
+    }
+
+    #[test]
+    fn the_robust_sigma_covers_correlated_noise_and_agrees_with_fisher_on_white_noise() {
+        let (fisher, robust) = coverage(0.0, 300);
+        assert!((0.9..=0.99).contains(&fisher), "white: Fisher {fisher}");
+        assert!((0.9..=0.99).contains(&robust), "white: robust {robust}");
+        // Correlation over ~20 samples: the Fisher σ is about 6× too small, the robust one is not.
+        let (fisher, robust) = coverage(0.95, 300);
+        assert!(fisher < 0.5, "AR(1): Fisher {fisher}");
+        assert!(robust >= 0.88, "AR(1): robust {robust}");
+    }
+
+    #[test]
+    fn too_few_blocks_for_the_estimated_globals_give_no_robust_covariance() {
+        let cov = nalgebra::DMatrix::<f64>::identity(3, 3);
+        assert!(robust_covariance(&cov, &[[1.0; 3]; 4], &[true; 3]).is_none());
+        assert!(robust_covariance(&cov, &[[1.0; 3]; 5], &[true; 3]).is_some());
+    }
+
+    #[test]
+    fn a_band_sample_costs_the_spread_of_its_density_plus_the_squared_excess() {
+        let (fc, sigma) = (0.05, 0.01);
+        let spread = (1.0 + 2.0 * 5.0 / (2.0 * std::f64::consts::PI).sqrt()).ln();
+        // Anywhere within ±F_c: the spread alone.
+        for h in [-0.05, -0.02, 0.0, 0.03, 0.05] {
+            assert!(
+                (band_sample_cost(h, fc, sigma) - spread).abs() < 1e-12,
+                "h {h}"
+            );
+        }
+        // Beyond: the Gaussian fall-off of the excess, on both sides.
+        for h in [0.07, -0.07] {
+            let e: f64 = 2.0;
+            assert!((band_sample_cost(h, fc, sigma) - spread - 0.5 * e * e).abs() < 1e-9);
+        }
+        // No Coulomb level: a Gaussian sample.
+        assert!((band_sample_cost(0.03, 0.0, sigma) - 4.5).abs() < 1e-9);
+        // The density integrates to one: ∫ exp(−cost) dh·/(√(2π)σ) = 1.
+        let n = 200_000;
+        let (lo, hi) = (-0.2, 0.2);
+        let dh = (hi - lo) / n as f64;
+        let mass: f64 = (0..n)
+            .map(|i| (-band_sample_cost(lo + (i as f64 + 0.5) * dh, fc, sigma)).exp())
+            .sum::<f64>()
+            * dh
+            / ((2.0 * std::f64::consts::PI).sqrt() * sigma);
+        assert!((mass - 1.0).abs() < 1e-6, "mass {mass}");
+    }
 }

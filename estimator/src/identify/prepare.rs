@@ -60,6 +60,10 @@ pub struct Prepared {
     pub l_s: f64,
     /// Coulomb shape v_s of the model (0 = sign()) [rad/s].
     pub coulomb_vs: f64,
+    /// Stick band [rad/s] of the latent ML (0 = none): while a joint's measured velocity (gyro for
+    /// the pivot, encoder for the knee) is below it, its Coulomb friction may take any value up to
+    /// its Coulomb level (a Karnopp stick phase), see [`crate::identify::latent::band_sample_cost`].
+    pub stick_band_rad_s: f64,
     /// Time [s].
     pub t: Vec<f64>,
     /// Measured knee torque, unfiltered [N·m].
@@ -109,6 +113,14 @@ impl Prepared {
     pub fn with_coulomb_vs(&self, vs: f64) -> Self {
         Self {
             coulomb_vs: vs,
+            ..self.clone()
+        }
+    }
+
+    /// The same data with the stick band set to `band` (0 = none) [rad/s].
+    pub fn with_stick_band(&self, band: f64) -> Self {
+        Self {
+            stick_band_rad_s: band,
             ..self.clone()
         }
     }
@@ -166,6 +178,7 @@ impl Prepared {
             g,
             l_s,
             coulomb_vs: s.coulomb_smoothing_rad_s.max(0.0),
+            stick_band_rad_s: 0.0,
             t: cut(d(&data.t)),
             tau2: cut(d(&data.tau2)),
             tau2_f: cut(tau2_f),

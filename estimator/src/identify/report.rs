@@ -55,6 +55,13 @@ pub struct ReportSettings {
     pub decimate: usize,
     /// Coulomb smoothing v_s of the model [rad/s] (0: sign()).
     pub coulomb_smoothing_rad_s: f64,
+    /// Stick band of the latent-q1 ML [rad/s] (0: none): while a joint's measured velocity is below
+    /// it, its friction holds the joint with any value up to its Coulomb level.
+    #[serde(default)]
+    pub stick_band_rad_s: f64,
+    /// The friction law in words, e.g. `tanh(q̇/0.02 rad/s)`.
+    #[serde(default)]
+    pub friction_law: String,
     /// Whether the latent-q1 ML estimated a gyro bias.
     pub gyro_bias: bool,
     /// Validation window W [s]; `None`: one open-loop run.
@@ -189,8 +196,12 @@ impl MethodReport {
 pub struct FitReport {
     /// β̂ before `--constrain` projected it (`null`: unchanged or not constrained).
     pub beta_unconstrained: Option<Vec<Option<f64>>>,
-    /// σ(β̂).
+    /// σ(β̂) as the method states it (robust for the latent-q1 ML).
     pub sigma: Vec<Option<f64>>,
+    /// σ(β̂) from the Fisher matrix alone, where the method also states a robust σ (`null`
+    /// otherwise; absent in reports written before it existed).
+    #[serde(default)]
+    pub sigma_model: Option<Vec<Option<f64>>>,
     /// Estimator runtime [s].
     pub runtime_s: f64,
     /// Iterations.
@@ -210,6 +221,7 @@ impl FitReport {
         Self {
             beta_unconstrained: unconstrained.map(finite_vec),
             sigma: finite_vec(&e.sigma),
+            sigma_model: e.sigma_model.as_ref().map(finite_vec),
             runtime_s: e.runtime_s,
             iterations: e.iterations,
             cost: finite(e.cost),
@@ -335,6 +347,7 @@ mod tests {
             method: Method::MlLatent,
             beta,
             sigma: beta * 1e-3,
+            sigma_model: None,
             runtime_s: 0.25,
             iterations: 7,
             cost: f64::NAN,
@@ -373,6 +386,8 @@ mod tests {
             n_cd: 5,
             decimate: 1,
             coulomb_smoothing_rad_s: 0.0,
+            stick_band_rad_s: 0.0,
+            friction_law: "sign(q̇)".into(),
             gyro_bias: true,
             window_s: None,
         });

@@ -138,6 +138,7 @@ pub fn rls(p: &Prepared, s: &RlsSettings) -> Result<Estimate, IdentifyError> {
         method: Method::Rls,
         beta,
         sigma,
+        sigma_model: None,
         runtime_s: 0.0,
         iterations: 1,
         cost: 0.5 * chi2,

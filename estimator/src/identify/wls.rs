@@ -106,6 +106,7 @@ pub fn wls(
         method,
         beta,
         sigma,
+        sigma_model: None,
         runtime_s: 0.0,
         iterations: 2,
         cost: 0.5 * chi2,
