@@ -319,6 +319,52 @@ fn hidden_stribeck_is_named_though_the_baseline_chooses_its_coulomb_width() {
 /// missing effect".
 /// With `--keep`, every row's session and rig are written, and `leg discrepancy` on one of them
 /// reaches the study's verdict.
+/// Row 110 of the full design: a clean 60 s MuJoCo session with `frictionloss`, whose stick phase
+/// no law of the baseline follows. A named candidate that fits that misfit at the reversals raises
+/// χ² where both joints move; it is contradicted there, and nothing is named. Every candidate's
+/// flag agrees with its own figures.
+#[test]
+fn on_a_clean_frictionloss_session_a_candidate_that_fits_only_the_reversals_is_contradicted() {
+    let (_, v) = family_study_of("full", "discrepancy", &["--rows".as_ref(), "110".as_ref()]);
+    let runs = v["runs"].as_array().expect("runs");
+    assert_eq!(runs.len(), 1);
+    let r = &runs[0];
+    assert_eq!(r["row"]["hidden"]["kind"], "clean", "{r}");
+    assert_eq!(r["row"]["friction"]["law"], "frictionloss", "{r}");
+    let o = &r["outcome"];
+    assert!(o["error"].is_null(), "{r}");
+    assert_eq!(o["named"].as_array().map(Vec::len), Some(0), "{r}");
+    assert_eq!(o["final_verdict"]["kind"], "unexplained_residual", "{r}");
+    let supported = o["supported"].as_array().expect("supported");
+    let mut contradicted = 0;
+    for c in supported {
+        let m = &c["moving"];
+        let (gain, energy, se) = (
+            m["gain"].as_f64().unwrap(),
+            m["energy"].as_f64().unwrap(),
+            m["gain_se"].as_f64().unwrap(),
+        );
+        assert_eq!(
+            c["contradicted"].as_bool(),
+            Some(gain < 0.0 && energy >= 1.96 * se),
+            "{c}"
+        );
+        if c["contradicted"] == true {
+            contradicted += 1;
+            assert!(gain < -0.2 * energy, "{c}");
+        }
+    }
+    assert!(contradicted >= 1, "{r}");
+    assert_eq!(
+        o["final_verdict"]["best_named"],
+        supported
+            .iter()
+            .find(|c| c["contradicted"] == true)
+            .unwrap()["effect"],
+        "{r}"
+    );
+}
+
 #[test]
 fn the_family_matrix_slice_names_what_is_hidden_and_nothing_else() {
     let keep = tempfile::tempdir().expect("tempdir");
@@ -540,11 +586,19 @@ fn identification_on_the_family_slice_recovers_the_inertial_parameters() {
 
 /// `leg study STUDY --families fast --json … EXTRA` with the test venv's Python: its output and JSON.
 fn family_study(study: &str, extra: &[&std::ffi::OsStr]) -> (String, serde_json::Value) {
+    family_study_of("fast", study, extra)
+}
+
+fn family_study_of(
+    slice: &str,
+    study: &str,
+    extra: &[&std::ffi::OsStr],
+) -> (String, serde_json::Value) {
     let dir = tempfile::tempdir().expect("tempdir");
     let json = dir.path().join("study.json");
     let out = leg()
         .env("LEG_PYTHON", leg_tests::python())
-        .args(["study", study, "--families", "fast", "--json"])
+        .args(["study", study, "--families", slice, "--json"])
         .arg(&json)
         .args(extra)
         .output()

@@ -321,15 +321,15 @@ fn print_summary(r: &DiscrepancyReport) {
             it.held_out.chi2()
         );
         println!(
-            "  {:<26} {:>11} {:>11} {:>7} {:>11} {:>5} {:>8} {:>5} {:>4}  main parameter",
-            "candidate", "Δχ²", "ΔBIC", "thr", "held Δχ²", "boot", "z", "plaus", "sig"
+            "  {:<26} {:>11} {:>11} {:>7} {:>11} {:>5} {:>8} {:>5} {:>6} {:>4}  main parameter",
+            "candidate", "Δχ²", "ΔBIC", "thr", "held Δχ²", "boot", "z", "plaus", "moving", "sig"
         );
         for c in it.candidates.iter().take(TOP_CANDIDATES) {
             let main = main_parameter(c)
                 .map(|p| format!("{} = {}", p.name, value_sigma(p)))
                 .unwrap_or_else(|| "—".into());
             println!(
-                "  {:<26} {:>11.1} {:>11.1} {:>7.1} {:>11.1} {:>5.2} {:>8.1} {:>5} {:>4}  {main}",
+                "  {:<26} {:>11.1} {:>11.1} {:>7.1} {:>11.1} {:>5.2} {:>8.1} {:>5} {:>6} {:>4}  {main}",
                 c.effect.id(),
                 c.delta_chi2,
                 c.delta_bic,
@@ -338,6 +338,7 @@ fn print_summary(r: &DiscrepancyReport) {
                 c.bootstrap_inclusion,
                 c.z,
                 if c.plausible { "yes" } else { "no" },
+                moving_text(c),
                 if c.significant { "SIG" } else { "" },
             );
         }
@@ -426,6 +427,21 @@ fn percent(x: f64) -> String {
         format!("{x:.1}")
     } else {
         "—".into()
+    }
+}
+
+/// The candidate's χ² gain where both joints move over the energy of its change there (about +1
+/// for a real effect, −1 for one that fits only the reversals), `!` when that contradicts it.
+fn moving_text(c: &leg_estimator::discrepancy::evidence::CandidateScore) -> String {
+    match c.moving {
+        Some(m) if m.energy > 0.0 => {
+            format!(
+                "{:+.2}{}",
+                m.gain / m.energy,
+                if c.contradicted { "!" } else { "" }
+            )
+        }
+        _ => "—".into(),
     }
 }
 

@@ -132,6 +132,7 @@ fn candidates_table(
         "bootstrap",
         "collinearity R²",
         "z",
+        "gain/E where moving",
     ] {
         let _ = write!(h, "<th>{c}</th>");
     }
@@ -156,7 +157,7 @@ fn candidates_table(
             h,
             "<tr{}><td class=\"l\">{}</td><td class=\"l\">{}</td><td>{}</td><td>{:.1}</td>\
              <td>{:.1}</td><td>{:.1}</td><td>{:.1}</td><td>{:.1}</td><td>{:.3}</td><td>{:.2}</td>\
-             <td>{:.4}</td><td>{:.1}</td><td class=\"l\">{}</td><td>{}</td><td class=\"l\">{}</td></tr>",
+             <td>{:.4}</td><td>{:.1}</td><td>{}</td><td class=\"l\">{}</td><td>{}</td><td class=\"l\">{}</td></tr>",
             if c.significant { " class=\"sig\"" } else { "" },
             c.effect.id(),
             esc(&c.name),
@@ -170,6 +171,18 @@ fn candidates_table(
             c.bootstrap_inclusion,
             c.collinearity,
             c.z,
+            match c.moving {
+                Some(m) if m.energy > 0.0 => format!(
+                    "{:+.2}{}",
+                    m.gain / m.energy,
+                    if c.contradicted {
+                        " (contradicted)"
+                    } else {
+                        ""
+                    }
+                ),
+                _ => "—".into(),
+            },
             esc(&plaus),
             if c.significant { "yes" } else { "no" },
             esc(&main)

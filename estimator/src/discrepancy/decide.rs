@@ -5,9 +5,11 @@
 //! Rules, applied to the candidates of one iteration:
 //! 1. A named effect is *supported* when its ΔBIC exceeds its calibrated threshold, its main
 //!    parameter is significant (|θ|/σ ≥ 4) and physically plausible, it is not collinear with the
-//!    model, and it lowers the held-out χ².
-//! 2. No supported effect: "unexplained residual" if a generic detector is significant, else
-//!    "no significant missing effect".
+//!    model, it lowers the held-out χ², and it is not *contradicted* where both joints move (it
+//!    raises χ² there, [`MovingSupport::contradicts`](super::evidence::MovingSupport::contradicts)).
+//! 2. No supported effect: "unexplained residual" if a generic detector is significant or a
+//!    named effect was contradicted (that one is the best partial candidate), else "no
+//!    significant missing effect".
 //! 3. Otherwise the supported effect with the largest ΔBIC is the answer, unless a generic detector
 //!    explains more than twice its χ² gain — then the named effect explains too little of what is
 //!    there, and the verdict is "unexplained residual" (naming the best partial candidate).
@@ -106,17 +108,45 @@ pub fn decide(candidates: &[CandidateScore]) -> Verdict {
         .iter()
         .filter(|c| !c.named && c.significant)
         .max_by(|a, b| a.delta_chi2.total_cmp(&b.delta_chi2));
+    let contradicted = candidates
+        .iter()
+        .filter(|c| c.named && c.contradicted)
+        .max_by(|a, b| a.delta_bic.total_cmp(&b.delta_bic));
     let Some(top) = supported.first() else {
-        return match generic {
-            Some(g) => Verdict::UnexplainedResidual {
+        return match (generic, contradicted) {
+            (Some(g), _) => Verdict::UnexplainedResidual {
                 detector: g.effect,
-                best_named: None,
+                best_named: contradicted.map(|c| c.effect),
                 note: format!(
                     "a smooth function of one variable lowers χ² by {:.1} (ΔBIC {:.1}) but no library effect is supported",
                     g.delta_chi2, g.delta_bic
                 ),
             },
-            None => Verdict::NoSignificantMissingEffect,
+            (None, Some(c)) => {
+                // The residual has structure (the candidate's ΔBIC is significant), but not the
+                // candidate's: the best generic detector is reported as where to look.
+                let detector = candidates
+                    .iter()
+                    .filter(|g| !g.named)
+                    .max_by(|a, b| a.delta_chi2.total_cmp(&b.delta_chi2))
+                    .map_or(c.effect, |g| g.effect);
+                let (gain, se) = c
+                    .moving
+                    .map_or((f64::NAN, f64::NAN), |m| (m.gain, m.gain_se));
+                Verdict::UnexplainedResidual {
+                    detector,
+                    best_named: Some(c.effect),
+                    note: format!(
+                        "{} lowers χ² by {:.1} (ΔBIC {:.1}), but where both joints move it raises it \
+                         (gain {gain:.1} ± {se:.1}): what it fits is near the reversals, where no \
+                         library effect explains it",
+                        c.effect.id(),
+                        c.delta_chi2,
+                        c.delta_bic
+                    ),
+                }
+            }
+            (None, None) => Verdict::NoSignificantMissingEffect,
         };
     };
     let explained = generic.map_or(1.0, |g| (top.delta_chi2 / g.delta_chi2.max(1e-12)).min(1.0));
@@ -184,6 +214,8 @@ mod tests {
             significant,
             coulomb_vs_rad_s: None,
             preference_z: None,
+            moving: None,
+            contradicted: false,
         }
     }
 
@@ -287,6 +319,33 @@ mod tests {
             }
             v => panic!("{v:?}"),
         }
+    }
+
+    #[test]
+    fn a_named_effect_contradicted_where_the_joints_move_is_an_unexplained_residual() {
+        let mut c = cand(EffectId::Cogging, 200.0, 3, false);
+        c.contradicted = true;
+        let v = decide(&sorted(vec![
+            c,
+            cand(EffectId::ResidualVsKneeVelocity, 30.0, 14, false),
+        ]));
+        match v {
+            Verdict::UnexplainedResidual {
+                detector,
+                best_named,
+                ..
+            } => {
+                assert_eq!(detector, EffectId::ResidualVsKneeVelocity);
+                assert_eq!(best_named, Some(EffectId::Cogging));
+            }
+            other => panic!("{other:?}"),
+        }
+        // Without it the same candidates say nothing is missing.
+        let v = decide(&sorted(vec![
+            cand(EffectId::Cogging, 200.0, 3, false),
+            cand(EffectId::ResidualVsKneeVelocity, 30.0, 14, false),
+        ]));
+        assert_eq!(v, Verdict::NoSignificantMissingEffect);
     }
 
     #[test]

@@ -10,6 +10,7 @@ use super::calibration::threshold;
 use super::fit::{HeldOut, HeldOutFloor, ModelFit};
 use super::json::null_as_nan;
 use super::library::{Candidate, EffectId};
+use crate::identify::Prepared;
 use crate::identify::latent::NR;
 
 /// One fitted parameter.
@@ -76,7 +77,8 @@ pub struct CandidateScore {
     pub plausible: bool,
     /// Why not plausible (empty when plausible).
     pub plausibility_note: String,
-    /// ΔBIC above threshold, better on held-out data, and (named effects) plausible.
+    /// ΔBIC above threshold, better on held-out data, and (named effects) plausible and not
+    /// contradicted where the joints move ([`MovingSupport::contradicts`]).
     pub significant: bool,
     /// The Coulomb width [rad/s] the candidate was scored at when the width was re-optimized with
     /// it (the leading candidates when the width is chosen from the session); None: the model's.
@@ -86,6 +88,112 @@ pub struct CandidateScore {
     /// one (None for the others, or when there is no runner-up).
     #[serde(default, deserialize_with = "null_as_nan")]
     pub preference_z: Option<f64>,
+    /// How the candidate does where both joints move (see [`moving_support`]; None in reports
+    /// written before it was measured).
+    #[serde(default)]
+    pub moving: Option<MovingSupport>,
+    /// A named candidate that passes every other test but raises χ² where the joints move
+    /// ([`MovingSupport::contradicts`]): the structure it fits is near the reversals, and it is
+    /// not supported.
+    #[serde(default)]
+    pub contradicted: bool,
+}
+
+/// The χ² gain of a candidate on the samples where both joints move, against the energy of the
+/// change it makes there.
+///
+/// A law of angle, acceleration or a sensor acts whether or not a joint is near rest. Let
+/// d = r₀ − r₁ be the candidate's change of the residual. If d is the missing effect, the gain
+/// Σw(r₀² − r₁²) over the moving samples has the expectation E = Σw·d² there; if d only fits a
+/// misfit confined to the reversals (the friction law's shape near rest), it adds d where nothing
+/// is missing, and the gain is about −E. A change that is partly each gains E_real − E_spurious.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct MovingSupport {
+    /// Samples counted as moving.
+    pub samples: usize,
+    /// Σw(r₀² − r₁²) over the moving samples.
+    #[serde(deserialize_with = "null_as_nan")]
+    pub gain: f64,
+    /// Σw(r₀ − r₁)² over the moving samples.
+    #[serde(deserialize_with = "null_as_nan")]
+    pub energy: f64,
+    /// Standard error of `gain`, from its spread over blocks of [`BLOCK`] samples (NaN with fewer
+    /// than two blocks).
+    #[serde(deserialize_with = "null_as_nan")]
+    pub gain_se: f64,
+}
+
+/// How far apart, in standard errors of the gain, the expected gains ±E of a real and of a
+/// spurious change must each lie from zero for [`MovingSupport::contradicts`] to judge: the
+/// two-sided 5 % point of the normal. Each kind of error then has a probability below 2.5 %.
+pub const MOVING_Z: f64 = 1.96;
+
+impl MovingSupport {
+    /// The change raises χ² where the joints move (gain < 0), and the test can tell: E is at least
+    /// [`MOVING_Z`] standard errors of the gain. A change that acts only near rest (a breakaway
+    /// peak, backlash at torque reversals) has little energy where the joints move and is not
+    /// judged.
+    pub fn contradicts(&self) -> bool {
+        self.gain < 0.0 && self.energy >= MOVING_Z * self.gain_se
+    }
+}
+
+/// [`MovingSupport`] of a candidate: `base_res` are the residuals of the model without it,
+/// `with_res` with it (`base_res[i]`, `with_res[i]` belong to sample i + 1, see
+/// [`crate::identify::latent::residuals`]). A sample is moving when the pivot's measured velocity
+/// (the gyroscope) and the knee's (the wide-band encoder q̇2) are both above their medians over
+/// the session: half of each joint's samples are then away from its reversals, whatever the
+/// excitation, the friction law or a stick phase of up to half the session.
+pub fn moving_support(
+    p: &Prepared,
+    weights: &[f64; NR],
+    base_res: &[[f64; NR]],
+    with_res: &[[f64; NR]],
+) -> MovingSupport {
+    let n = base_res
+        .len()
+        .min(with_res.len())
+        .min(p.qd1_imu.len().saturating_sub(1))
+        .min(p.qd2_w.len().saturating_sub(1));
+    let median = |v: &[f64]| -> f64 {
+        let mut a: Vec<f64> = v[1..=n].iter().map(|x| x.abs()).collect();
+        a.sort_by(f64::total_cmp);
+        a.get(a.len() / 2).copied().unwrap_or(0.0)
+    };
+    let (l1, l2) = (median(&p.qd1_imu), median(&p.qd2_w));
+    let (mut energy, mut samples) = (0.0, 0);
+    let blocks: Vec<f64> = (0..n.div_ceil(BLOCK))
+        .map(|b| {
+            let mut gain = 0.0;
+            for i in b * BLOCK..((b + 1) * BLOCK).min(n) {
+                if p.qd1_imu[i + 1].abs() < l1 || p.qd2_w[i + 1].abs() < l2 {
+                    continue;
+                }
+                samples += 1;
+                for g in 0..NR {
+                    let (a, c) = (base_res[i][g], with_res[i][g]);
+                    gain += weights[g] * (a * a - c * c);
+                    energy += weights[g] * (a - c).powi(2);
+                }
+            }
+            gain
+        })
+        .collect();
+    let m = blocks.len();
+    let gain: f64 = blocks.iter().sum();
+    let gain_se = if m >= 2 {
+        let mean = gain / m as f64;
+        let var = blocks.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (m - 1) as f64;
+        (m as f64 * var).sqrt()
+    } else {
+        f64::NAN
+    };
+    MovingSupport {
+        samples,
+        gain,
+        energy,
+        gain_se,
+    }
 }
 
 /// Samples per bootstrap block (0.5 s at 1 kHz).
@@ -107,6 +215,7 @@ pub fn score(
     with_held: &HeldOut,
     with_floor: &HeldOutFloor,
     profiled: Option<f64>,
+    moving: MovingSupport,
     seed: u64,
 ) -> CandidateScore {
     let info = c.effect.info();
@@ -137,7 +246,9 @@ pub fn score(
             "not identifiable from these data: collinear with the model's other parameters (R² = {collinearity:.4})"
         );
     }
-    let significant = delta_bic > thr && heldout_delta_chi2 > 0.0 && (plausible || !info.named);
+    let otherwise = delta_bic > thr && heldout_delta_chi2 > 0.0 && (plausible || !info.named);
+    let contradicted = info.named && otherwise && moving.contradicts();
+    let significant = otherwise && !contradicted;
     CandidateScore {
         effect: c.effect,
         name: info.name.to_string(),
@@ -161,6 +272,8 @@ pub fn score(
         significant,
         coulomb_vs_rad_s: profiled,
         preference_z: None,
+        moving: Some(moving),
+        contradicted,
     }
 }
 
@@ -358,6 +471,8 @@ mod tests {
             significant: true,
             coulomb_vs_rad_s: None,
             preference_z: None,
+            moving: None,
+            contradicted: false,
         }
     }
 
@@ -385,5 +500,89 @@ mod tests {
         let g = block_gains(&w, &base, &with);
         assert_eq!(g.len(), 3);
         assert_eq!(g.iter().sum::<f64>(), 3.0 * (2 * BLOCK + 3) as f64);
+    }
+
+    /// A session of the project's bench (only its measured velocities are used), with residuals
+    /// of unit weight: white noise, plus `missing` where it is not modelled.
+    fn bench() -> Prepared {
+        use crate::config::RigConfig;
+        use crate::discrepancy::study::prep_for;
+        use crate::identify::Dataset;
+        use crate::identify::dataset::simulate_session;
+        let rig = RigConfig::default();
+        let rows = simulate_session(&rig, 20.0, 3, true).unwrap();
+        Prepared::new(&Dataset::from_rows(&rows, &rig).unwrap(), &prep_for(&rig)).unwrap()
+    }
+
+    /// Residuals (base, with) of a fit that adds column `col` (least squares on the knee row) to
+    /// a model whose knee residual is `missing` + white noise.
+    fn fit_column(
+        p: &Prepared,
+        missing: &dyn Fn(usize) -> f64,
+        col: &dyn Fn(usize) -> f64,
+    ) -> (Vec<[f64; NR]>, Vec<[f64; NR]>) {
+        use rand::SeedableRng;
+        use rand_distr::{Distribution, StandardNormal};
+        let mut rng = ChaCha8Rng::seed_from_u64(11);
+        let n = p.len() - 2;
+        let base: Vec<[f64; NR]> = (0..n)
+            .map(|i| {
+                let mut r = [0.0; NR];
+                for x in r.iter_mut() {
+                    *x = StandardNormal.sample(&mut rng);
+                }
+                r[4] += missing(i + 1);
+                r
+            })
+            .collect();
+        let (sxy, sxx) = (0..n).fold((0.0, 0.0), |(a, b), i| {
+            let c = col(i + 1);
+            (a + c * base[i][4], b + c * c)
+        });
+        let th = sxy / sxx;
+        let with = (0..n)
+            .map(|i| {
+                let mut r = base[i];
+                r[4] -= th * col(i + 1);
+                r
+            })
+            .collect();
+        (base, with)
+    }
+
+    #[test]
+    fn a_change_that_is_the_missing_effect_gains_where_the_joints_move() {
+        let p = bench();
+        let law = |k: usize| 0.5 * (6.0 * p.q2_w[k]).sin();
+        let (base, with) = fit_column(&p, &law, &law);
+        let m = moving_support(&p, &[1.0; NR], &base, &with);
+        assert!(m.samples > p.len() / 8 && m.samples < p.len() / 2, "{m:?}");
+        assert!(m.gain > 0.0 && !m.contradicts(), "{m:?}");
+        assert!((m.gain / m.energy - 1.0).abs() < 0.2, "{m:?}");
+    }
+
+    #[test]
+    fn a_change_that_fits_a_misfit_at_the_reversals_is_contradicted() {
+        let p = bench();
+        // Missing: a torque only while the knee is slow (the friction law's shape near rest);
+        // fitted: a constant (a current offset), which also acts where the knee moves.
+        let slow = |k: usize| if p.qd2_w[k].abs() < 0.1 { 3.0 } else { 0.0 };
+        let law = |_: usize| 1.0;
+        let (base, with) = fit_column(&p, &slow, &law);
+        let m = moving_support(&p, &[1.0; NR], &base, &with);
+        assert!(m.contradicts(), "{m:?}");
+        assert!((m.gain / m.energy + 1.0).abs() < 0.2, "{m:?}");
+    }
+
+    #[test]
+    fn a_change_confined_to_slow_samples_is_not_judged() {
+        let p = bench();
+        let slow = |k: usize| if p.qd2_w[k].abs() < 0.1 { 1.0 } else { 0.0 };
+        // Nothing is missing; the column acts only near rest, so it changes nothing where the
+        // joints move and the test has nothing to judge.
+        let (base, with) = fit_column(&p, &|_| 0.0, &slow);
+        let m = moving_support(&p, &[1.0; NR], &base, &with);
+        assert_eq!(m.energy, 0.0, "{m:?}");
+        assert!(!m.contradicts(), "{m:?}");
     }
 }

@@ -173,6 +173,25 @@ pub struct RunOutcome {
     pub runtime_s: f64,
     /// Error, if the workflow failed.
     pub error: Option<String>,
+    /// Every supported or contradicted named candidate of every iteration, with its gain where
+    /// the joints move.
+    pub supported: Vec<SupportedCandidate>,
+}
+
+/// A supported or contradicted named candidate of one iteration (see [`RunOutcome::supported`]).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct SupportedCandidate {
+    /// Iteration (1-based).
+    pub iteration: usize,
+    /// The effect.
+    pub effect: EffectId,
+    /// Its ΔBIC.
+    pub delta_bic: f64,
+    /// Contradicted where the joints move (not supported, see
+    /// [`super::evidence::CandidateScore::contradicted`]).
+    pub contradicted: bool,
+    /// Its gain where the joints move ([`super::evidence::moving_support`]).
+    pub moving: Option<super::evidence::MovingSupport>,
 }
 
 /// Rig and preprocessing for the study's sessions.
@@ -278,6 +297,22 @@ pub fn analyse(
             stick_band_rad_s: p.stick_band_rad_s,
             runtime_s: started.elapsed().as_secs_f64(),
             error: None,
+            supported: rep
+                .iterations
+                .iter()
+                .flat_map(|it| {
+                    it.candidates
+                        .iter()
+                        .filter(|c| c.named && (c.significant || c.contradicted))
+                        .map(|c| SupportedCandidate {
+                            iteration: it.index,
+                            effect: c.effect,
+                            delta_bic: c.delta_bic,
+                            moving: c.moving,
+                            contradicted: c.contradicted,
+                        })
+                })
+                .collect(),
         },
         Err(e) => failed(label, seed, &e, started),
     }
@@ -299,6 +334,7 @@ pub fn failed(label: &str, seed: u64, e: &dyn std::fmt::Display, started: Instan
         stick_band_rad_s: f64::NAN,
         runtime_s: started.elapsed().as_secs_f64(),
         error: Some(e.to_string()),
+        supported: Vec::new(),
     }
 }
 

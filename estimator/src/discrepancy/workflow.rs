@@ -8,7 +8,9 @@ use serde::{Deserialize, Serialize};
 
 use super::decide::{Verdict, decide};
 use super::diagnostics::angle_periodogram;
-use super::evidence::{COLLINEAR, CandidateScore, Parameter, block_gains, preference_z, score};
+use super::evidence::{
+    COLLINEAR, CandidateScore, Parameter, block_gains, moving_support, preference_z, score,
+};
 use super::fit::{
     HeldOut, ModelFit, contains, fit_model, held_out, held_out_floor, model_residuals,
 };
@@ -274,6 +276,7 @@ pub fn score_candidates(
             let with_held = held_out(pv, &s.latent, with)?;
             let with_floor = held_out_floor(pv, &s.latent, with)?;
             let blocks = block_gains(&model.fit.weights, &base_res, &with_res);
+            let moving = moving_support(p, &model.fit.weights, &base_res, &with_res);
             let sc = score(
                 &c,
                 model,
@@ -284,6 +287,7 @@ pub fn score_candidates(
                 &with_held,
                 &with_floor,
                 profiled,
+                moving,
                 seed.wrapping_add(j as u64),
             );
             Ok::<_, IdentifyError>((sc, blocks))
