@@ -329,14 +329,18 @@ fn print_summary(r: &DiscrepancyReport) {
                 .map(|p| format!("{} = {}", p.name, value_sigma(p)))
                 .unwrap_or_else(|| "—".into());
             println!(
-                "  {:<26} {:>11.1} {:>11.1} {:>7.1} {:>11.1} {:>5.2} {:>8.1} {:>5} {:>6} {:>4}  {main}",
+                "  {:<26} {:>11.1} {:>11.1} {:>7.1} {:>11.1} {:>5.2} {:>8} {:>5} {:>6} {:>4}  {main}",
                 c.effect.id(),
                 c.delta_chi2,
                 c.delta_bic,
                 c.threshold,
                 c.heldout_delta_chi2,
                 c.bootstrap_inclusion,
-                c.z,
+                if c.z.is_finite() {
+                    format!("{:.1}", c.z)
+                } else {
+                    "—".into()
+                },
                 if c.plausible { "yes" } else { "no" },
                 moving_text(c),
                 if c.significant { "SIG" } else { "" },

@@ -157,7 +157,7 @@ fn candidates_table(
             h,
             "<tr{}><td class=\"l\">{}</td><td class=\"l\">{}</td><td>{}</td><td>{:.1}</td>\
              <td>{:.1}</td><td>{:.1}</td><td>{:.1}</td><td>{:.1}</td><td>{:.3}</td><td>{:.2}</td>\
-             <td>{:.4}</td><td>{:.1}</td><td>{}</td><td class=\"l\">{}</td><td>{}</td><td class=\"l\">{}</td></tr>",
+             <td>{:.4}</td><td>{}</td><td>{}</td><td class=\"l\">{}</td><td>{}</td><td class=\"l\">{}</td></tr>",
             if c.significant { " class=\"sig\"" } else { "" },
             c.effect.id(),
             esc(&c.name),
@@ -170,7 +170,11 @@ fn candidates_table(
             c.heldout_gain,
             c.bootstrap_inclusion,
             c.collinearity,
-            c.z,
+            if c.z.is_finite() {
+                format!("{:.1}", c.z)
+            } else {
+                "—".into()
+            },
             match c.moving {
                 Some(m) if m.energy > 0.0 => format!(
                     "{:+.2}{}",

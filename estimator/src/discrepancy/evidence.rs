@@ -70,7 +70,8 @@ pub struct CandidateScore {
     /// Largest R² of an effect parameter on the other globals (Fisher metric).
     #[serde(deserialize_with = "null_as_nan")]
     pub collinearity: f64,
-    /// Largest |value|/σ of the effect's main parameter(s).
+    /// Largest |value|/σ of the effect's main parameter(s) (NaN for a generic detector, which has
+    /// none).
     #[serde(deserialize_with = "null_as_nan")]
     pub z: f64,
     /// Physically plausible values (and significant main parameter).
@@ -231,6 +232,8 @@ pub fn score(
     let thr = threshold(c.effect);
     let parameters = parameters(c, &theta, &sigma);
     let (z, mut plausible, mut note) = plausibility(c, &theta, &sigma);
+    // A generic detector's spline weights have no main parameter: no z.
+    let z = if info.named { z } else { f64::NAN };
     let base_gap: f64 = base_held.gap(&with_floor.held).iter().sum();
     let heldout_delta_chi2 = base_held.chi2() - with_held.chi2();
     let heldout_gain = if base_gap > 0.0 {
