@@ -437,15 +437,9 @@ fn percent(x: f64) -> String {
 /// The candidate's χ² gain where both joints move over the energy of its change there (about +1
 /// for a real effect, −1 for one that fits only the reversals), `!` when that contradicts it.
 fn moving_text(c: &leg_estimator::discrepancy::evidence::CandidateScore) -> String {
-    match c.moving {
-        Some(m) if m.energy > 0.0 => {
-            format!(
-                "{:+.2}{}",
-                m.gain / m.energy,
-                if c.contradicted { "!" } else { "" }
-            )
-        }
-        _ => "—".into(),
+    match c.moving.and_then(|m| m.ratio()) {
+        Some(r) => format!("{r:+.2}{}", if c.contradicted { "!" } else { "" }),
+        None => "—".into(),
     }
 }
 

@@ -175,17 +175,16 @@ fn candidates_table(
             } else {
                 "—".into()
             },
-            match c.moving {
-                Some(m) if m.energy > 0.0 => format!(
-                    "{:+.2}{}",
-                    m.gain / m.energy,
+            match c.moving.and_then(|m| m.ratio()) {
+                Some(r) => format!(
+                    "{r:+.2}{}",
                     if c.contradicted {
                         " (contradicted)"
                     } else {
                         ""
                     }
                 ),
-                _ => "—".into(),
+                None => "—".into(),
             },
             esc(&plaus),
             if c.significant { "yes" } else { "no" },

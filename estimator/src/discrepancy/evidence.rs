@@ -130,6 +130,12 @@ pub struct MovingSupport {
 pub const MOVING_Z: f64 = 1.96;
 
 impl MovingSupport {
+    /// gain / energy: about +1 for a change that is the missing effect, −1 for one that fits only
+    /// the reversals; None when the change is nil where the joints move.
+    pub fn ratio(&self) -> Option<f64> {
+        (self.energy > 0.0).then(|| self.gain / self.energy)
+    }
+
     /// The change raises χ² where the joints move (gain < 0), and the test can tell: E is at least
     /// [`MOVING_Z`] standard errors of the gain. A change that acts only near rest (a breakaway
     /// peak, backlash at torque reversals) has little energy where the joints move and is not
@@ -162,33 +168,17 @@ pub fn moving_support(
         a.get(a.len() / 2).copied().unwrap_or(0.0)
     };
     let (l1, l2) = (median(&p.qd1_imu), median(&p.qd2_w));
+    let moving = |i: usize| p.qd1_imu[i + 1].abs() >= l1 && p.qd2_w[i + 1].abs() >= l2;
+    let blocks = block_gains_where(weights, &base_res[..n], &with_res[..n], moving);
     let (mut energy, mut samples) = (0.0, 0);
-    let blocks: Vec<f64> = (0..n.div_ceil(BLOCK))
-        .map(|b| {
-            let mut gain = 0.0;
-            for i in b * BLOCK..((b + 1) * BLOCK).min(n) {
-                if p.qd1_imu[i + 1].abs() < l1 || p.qd2_w[i + 1].abs() < l2 {
-                    continue;
-                }
-                samples += 1;
-                for g in 0..NR {
-                    let (a, c) = (base_res[i][g], with_res[i][g]);
-                    gain += weights[g] * (a * a - c * c);
-                    energy += weights[g] * (a - c).powi(2);
-                }
-            }
-            gain
-        })
-        .collect();
-    let m = blocks.len();
-    let gain: f64 = blocks.iter().sum();
-    let gain_se = if m >= 2 {
-        let mean = gain / m as f64;
-        let var = blocks.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (m - 1) as f64;
-        (m as f64 * var).sqrt()
-    } else {
-        f64::NAN
-    };
+    for i in (0..n).filter(|&i| moving(i)) {
+        samples += 1;
+        energy += (0..NR)
+            .map(|g| weights[g] * (base_res[i][g] - with_res[i][g]).powi(2))
+            .sum::<f64>();
+    }
+    let gain = blocks.iter().sum();
+    let gain_se = block_sum_se(&blocks);
     MovingSupport {
         samples,
         gain,
@@ -413,10 +403,21 @@ pub fn block_gains(
     base_res: &[[f64; NR]],
     with_res: &[[f64; NR]],
 ) -> Vec<f64> {
+    block_gains_where(weights, base_res, with_res, |_| true)
+}
+
+/// [`block_gains`] counting only the samples `k` (residual index) for which `keep(k)`.
+fn block_gains_where(
+    weights: &[f64; NR],
+    base_res: &[[f64; NR]],
+    with_res: &[[f64; NR]],
+    keep: impl Fn(usize) -> bool,
+) -> Vec<f64> {
     let n = base_res.len().min(with_res.len());
     (0..n.div_ceil(BLOCK))
         .map(|b| {
             (b * BLOCK..((b + 1) * BLOCK).min(n))
+                .filter(|&k| keep(k))
                 .map(|k| {
                     (0..NR)
                         .map(|g| weights[g] * (base_res[k][g].powi(2) - with_res[k][g].powi(2)))
@@ -439,13 +440,23 @@ pub fn preference_z(
     b_blocks: &[f64],
 ) -> f64 {
     let d: Vec<f64> = a_blocks.iter().zip(b_blocks).map(|(x, y)| x - y).collect();
-    let m = d.len();
+    let se = block_sum_se(&d);
+    if se.is_nan() {
+        return f64::NAN;
+    }
+    (a.delta_bic - b.delta_bic) / se.max(1e-12)
+}
+
+/// Standard error of the sum of per-block values, from their spread over the blocks (NaN with
+/// fewer than two blocks).
+fn block_sum_se(blocks: &[f64]) -> f64 {
+    let m = blocks.len();
     if m < 2 {
         return f64::NAN;
     }
-    let mean = d.iter().sum::<f64>() / m as f64;
-    let var = d.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (m - 1) as f64;
-    (a.delta_bic - b.delta_bic) / (m as f64 * var).sqrt().max(1e-12)
+    let mean = blocks.iter().sum::<f64>() / m as f64;
+    let var = blocks.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (m - 1) as f64;
+    (m as f64 * var).sqrt()
 }
 
 #[cfg(test)]
