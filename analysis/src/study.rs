@@ -44,6 +44,10 @@ pub enum StudyCommand {
         /// Parallel sessions of `--families`.
         #[arg(long, default_value_t = 2)]
         jobs: usize,
+        /// With `--families`: let the friction law also choose a stick phase, as `leg identify
+        /// --stick-phase` does.
+        #[arg(long, requires = "families")]
+        stick_phase: bool,
         /// Length of each identification session [s].
         #[arg(long, default_value_t = 30.0)]
         seconds: f64,
@@ -135,12 +139,14 @@ pub fn run(a: &StudyArgs) -> Result<()> {
         StudyCommand::Identify {
             families: Some(slice),
             jobs,
+            stick_phase,
             json,
             overwrite,
             ..
         } => identify_families(
             slice,
             *jobs,
+            *stick_phase,
             JsonOutput {
                 path: json.as_deref(),
                 overwrite: *overwrite,
@@ -258,7 +264,12 @@ fn slice_of(name: &str) -> crate::families::design::Slice {
 }
 
 /// `leg study identify --families SLICE`.
-fn identify_families(slice: &str, jobs: usize, json: JsonOutput<'_>) -> Result<()> {
+fn identify_families(
+    slice: &str,
+    jobs: usize,
+    stick_phase: bool,
+    json: JsonOutput<'_>,
+) -> Result<()> {
     use crate::families::identify;
     let slice = slice_of(slice);
     let what = format!("MuJoCo sessions of {} s", identify::SECONDS);
@@ -268,7 +279,7 @@ fn identify_families(slice: &str, jobs: usize, json: JsonOutput<'_>) -> Result<(
         jobs,
         json,
         |generator, progress| {
-            let r = identify::run_identify(slice, jobs, generator, progress)?;
+            let r = identify::run_identify(slice, jobs, stick_phase, generator, progress)?;
             Ok((r.markdown(), serde_json::to_string_pretty(&r)?))
         },
     )

@@ -1,12 +1,15 @@
 //! Identification on the independent families: the IMU-only latent-q1 ML (`ml_latent`, the method
 //! `leg identify` recommends) on the clean sessions of the matrix's design, each made 60 s long, with
-//! the Coulomb width chosen from the session as `leg identify --coulomb-smoothing auto` does. The
-//! error of every β against the generator's truth, and whether the stated σ covers it.
+//! the Coulomb width chosen from the session as `leg identify --coulomb-smoothing auto` does (with
+//! `--stick-phase`, the stick band too). The error of every β against the generator's truth, and
+//! whether the stated σ covers it.
 
 use std::time::Instant;
 
 use anyhow::{Context, Result};
-use leg_estimator::discrepancy::friction::{COULOMB_WIDTHS_RAD_S, choose_coulomb_width};
+use leg_estimator::discrepancy::friction::{
+    COULOMB_WIDTHS_RAD_S, STICK_BANDS_RAD_S, choose_coulomb_width,
+};
 use leg_estimator::identify::latent::{LatentSettings, ml_latent};
 use leg_estimator::identify::{Dataset, Estimate, PrepSettings, Prepared};
 use leg_estimator::model::leg::{BETA_NAMES, Beta, N_BETA};
@@ -27,6 +30,8 @@ pub struct IdentifyRun {
     pub row: Row,
     /// The chosen Coulomb width [rad/s] (0: sign()).
     pub coulomb_vs_rad_s: f64,
+    /// The chosen stick band [rad/s] (0: none).
+    pub stick_band_rad_s: f64,
     /// The generator's β.
     pub beta_true: Vec<f64>,
     /// β̂.
@@ -65,6 +70,8 @@ pub struct IdentifyReport {
     pub wall_time_s: f64,
     /// Parallel jobs.
     pub jobs: usize,
+    /// The friction law could take a stick phase (`--stick-phase`).
+    pub stick_phase: bool,
     /// Every run.
     pub runs: Vec<IdentifyRun>,
 }
@@ -85,13 +92,14 @@ fn identify_one(
     generator: &Generator,
     index: usize,
     row: &Row,
+    stick_phase: bool,
     dir: &std::path::Path,
 ) -> IdentifyRun {
     let started = Instant::now();
     let truth = leg_of(row.params);
     let beta_true: Vec<f64> = truth.leg.params().beta().iter().copied().collect();
     let seed = super::FIRST_SEED + 500 + index as u64;
-    let result = (|| -> Result<(f64, Estimate)> {
+    let result = (|| -> Result<((f64, f64), Estimate)> {
         let rows = generator.session(row, seed, dir)?;
         let ds = Dataset::from_rows(&rows, &sparse_rig(&truth)).context("reading the session")?;
         let prep = PrepSettings {
@@ -100,13 +108,14 @@ fn identify_one(
         };
         let mut p = Prepared::new(&ds, &prep)?;
         let latent = LatentSettings::default();
-        let choice = choose_coulomb_width(&p, &latent, &COULOMB_WIDTHS_RAD_S, &[])?;
+        let bands: &[f64] = if stick_phase { &STICK_BANDS_RAD_S } else { &[] };
+        let choice = choose_coulomb_width(&p, &latent, &COULOMB_WIDTHS_RAD_S, bands)?;
         choice.apply(&mut p);
-        Ok((p.coulomb_vs, ml_latent(&p, &latent)?))
+        Ok(((p.coulomb_vs, p.stick_band_rad_s), ml_latent(&p, &latent)?))
     })();
     let nan = || vec![f64::NAN; N_BETA];
     let list = |b: &Beta| b.iter().copied().collect::<Vec<f64>>();
-    let (coulomb_vs_rad_s, beta, sigma, sigma_model, error) = match result {
+    let ((coulomb_vs_rad_s, stick_band_rad_s), beta, sigma, sigma_model, error) = match result {
         Ok((v, e)) => (
             v,
             list(&e.beta),
@@ -114,12 +123,19 @@ fn identify_one(
             e.sigma_model.as_ref().map_or_else(nan, list),
             None,
         ),
-        Err(e) => (f64::NAN, nan(), nan(), nan(), Some(format!("{e:#}"))),
+        Err(e) => (
+            (f64::NAN, f64::NAN),
+            nan(),
+            nan(),
+            nan(),
+            Some(format!("{e:#}")),
+        ),
     };
     IdentifyRun {
         index,
         row: *row,
         coulomb_vs_rad_s,
+        stick_band_rad_s,
         beta_true,
         beta,
         sigma,
@@ -129,21 +145,24 @@ fn identify_one(
     }
 }
 
-/// Identify on every clean row of `slice` on `jobs` threads.
+/// Identify on every clean row of `slice` on `jobs` threads (the friction law with a stick phase
+/// among its choices if `stick_phase`).
 pub fn run_identify(
     slice: Slice,
     jobs: usize,
+    stick_phase: bool,
     generator: &Generator,
     progress: &(dyn Fn(usize) + Sync),
 ) -> Result<IdentifyReport> {
     let start = Instant::now();
     let rows = rows(slice);
     let runs = super::in_parallel(&rows, jobs, progress, |i, r, dir| {
-        identify_one(generator, i, r, dir)
+        identify_one(generator, i, r, stick_phase, dir)
     })?;
     Ok(IdentifyReport {
         wall_time_s: start.elapsed().as_secs_f64(),
         jobs,
+        stick_phase,
         runs,
     })
 }
@@ -199,6 +218,13 @@ impl IdentifyReport {
             self.jobs,
             self.wall_time_s
         ));
+        if self.stick_phase {
+            let banded = ok.iter().filter(|r| r.stick_band_rad_s > 0.0).count();
+            s.push_str(&format!(
+                "a stick band was chosen in {banded} of {} sessions\n",
+                ok.len()
+            ));
+        }
         s
     }
 }

@@ -18,6 +18,10 @@
 //!    If the runner-up holds a posterior above [`AMBIGUOUS_POSTERIOR`], or the answer's lead over
 //!    it is not firm across the session (its [`preference_z`](super::evidence::preference_z) below
 //!    [`PREFERENCE_Z`]), the verdict is "ambiguous" with an experiment that separates the two.
+//! 5. Across two iterations ([`made_structure`]): a follow-up (an effect added to a model that
+//!    already holds one) after which the next iteration ends in "unexplained residual", with its
+//!    detector gaining more than any generic detector did before the follow-up joined, made
+//!    structure rather than explaining it; the workflow takes it out again.
 
 use serde::{Deserialize, Serialize};
 
@@ -187,6 +191,36 @@ pub fn decide(candidates: &[CandidateScore]) -> Verdict {
     }
 }
 
+/// The largest Δχ² of the generic detectors among `candidates` (0 without any).
+pub fn largest_generic_gain(candidates: &[CandidateScore]) -> f64 {
+    candidates
+        .iter()
+        .filter(|c| !c.named)
+        .map(|c| c.delta_chi2)
+        .fold(0.0, f64::max)
+}
+
+/// Rule 5, on the iteration after a follow-up (an effect added to a model that already had one)
+/// joined the model: `generic_before` is the generic detectors' largest Δχ² in the iteration that
+/// added it, `verdict` and `candidates` are this iteration's. A missing effect accounts for part
+/// of what the detectors find, so once it is in they find less. If this iteration ends in
+/// "unexplained residual" and its detector gains more than any did before, the follow-up made
+/// structure rather than explaining it: returns that detector and its Δχ² now.
+pub fn made_structure(
+    generic_before: f64,
+    verdict: &Verdict,
+    candidates: &[CandidateScore],
+) -> Option<(EffectId, f64)> {
+    let Verdict::UnexplainedResidual { detector, .. } = verdict else {
+        return None;
+    };
+    let now = candidates
+        .iter()
+        .find(|c| c.effect == *detector)?
+        .delta_chi2;
+    (now > generic_before).then_some((*detector, now))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -346,6 +380,42 @@ mod tests {
             cand(EffectId::ResidualVsKneeVelocity, 30.0, 14, false),
         ]));
         assert_eq!(v, Verdict::NoSignificantMissingEffect);
+    }
+
+    #[test]
+    fn a_follow_up_after_which_the_detectors_find_more_made_structure() {
+        let before = sorted(vec![
+            cand(EffectId::RotorInertia, 1000.0, 1, true),
+            cand(EffectId::ResidualVsKneeAngle, 1600.0, 14, true),
+            cand(EffectId::ResidualVsKneeVelocity, 1300.0, 15, true),
+        ]);
+        let generic = largest_generic_gain(&before);
+        assert_eq!(generic, 1600.0);
+        let after = |gain: f64| {
+            sorted(vec![
+                cand(EffectId::Cogging, 5.0, 3, false),
+                cand(EffectId::ResidualVsKneeVelocity, gain, 15, true),
+            ])
+        };
+        // The detector finds more than before the follow-up: it made structure.
+        let rose = after(3000.0);
+        assert_eq!(
+            made_structure(generic, &decide(&rose), &rose),
+            Some((EffectId::ResidualVsKneeVelocity, 3000.0))
+        );
+        // It finds less: the follow-up explained part of what was there.
+        let fell = after(900.0);
+        assert!(matches!(decide(&fell), Verdict::UnexplainedResidual { .. }));
+        assert_eq!(made_structure(generic, &decide(&fell), &fell), None);
+        // Nothing left to find: no judgement.
+        let clean = sorted(vec![cand(
+            EffectId::ResidualVsKneeVelocity,
+            3000.0,
+            15,
+            false,
+        )]);
+        assert_eq!(decide(&clean), Verdict::NoSignificantMissingEffect);
+        assert_eq!(made_structure(generic, &decide(&clean), &clean), None);
     }
 
     #[test]

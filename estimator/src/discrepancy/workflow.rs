@@ -6,7 +6,7 @@ use std::time::Instant;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use super::decide::{Verdict, decide};
+use super::decide::{Verdict, decide, largest_generic_gain, made_structure};
 use super::diagnostics::angle_periodogram;
 use super::evidence::{
     COLLINEAR, CandidateScore, Parameter, block_gains, moving_support, preference_z, score,
@@ -509,6 +509,15 @@ pub struct Traces {
     pub residual_after: Vec<[f64; NR]>,
 }
 
+/// The loop's state before an effect joined the model.
+struct Before {
+    model: ModelFit,
+    pd: Prepared,
+    pvd: Prepared,
+    imu_shift: i64,
+    held: HeldOut,
+}
+
 /// Run the workflow: identify on `p`, judge on `pv`.
 pub fn run(
     p: &Prepared,
@@ -545,6 +554,8 @@ pub fn run_with_traces(
     let mut iterations = Vec::new();
     let mut effects: Vec<FittedEffect> = Vec::new();
     let mut final_verdict = Verdict::NoSignificantMissingEffect;
+    // The model before the last follow-up joined it, and the generic detectors' largest Δχ² then.
+    let mut before_follow_up: Option<(Before, f64)> = None;
     for index in 1..=s.max_iterations {
         let candidates =
             score_candidates(&pd, &pvd, s, &model, &held, s.seed + 1000 * index as u64)?;
@@ -558,6 +569,32 @@ pub fn run_with_traces(
             verdict: verdict.clone(),
         });
         final_verdict = verdict.clone();
+        if let Some((before, generic_before)) = before_follow_up.take()
+            && let Some((detector, now)) = made_structure(generic_before, &verdict, &candidates)
+        {
+            // A missing effect accounts for part of what the generic detectors find; a follow-up
+            // after which they find more made structure instead of explaining it.
+            let Some(added) = effects.pop() else { break };
+            (model, pd, pvd, imu_shift, held) = (
+                before.model,
+                before.pd,
+                before.pvd,
+                before.imu_shift,
+                before.held,
+            );
+            final_verdict = Verdict::UnexplainedResidual {
+                detector,
+                best_named: Some(added.effect),
+                note: format!(
+                    "{} was supported, but once it was added {} lowered χ² by {now:.1}, against \
+                     {generic_before:.1} for the generic detectors before: it made structure \
+                     rather than explaining it, and was taken out again",
+                    added.effect.id(),
+                    detector.id(),
+                ),
+            };
+            break;
+        }
         let Verdict::Effect {
             effect, confidence, ..
         } = verdict
@@ -572,6 +609,20 @@ pub fn run_with_traces(
             setting: best.grid.as_ref().map(|g| g.1),
         };
         let (model_vs, model_band) = (pd.coulomb_vs, pd.stick_band_rad_s);
+        // A follow-up is judged in the next iteration (decide rule 5): keep what to go back to.
+        let before = (!effects.is_empty()).then(|| {
+            let generic = largest_generic_gain(&candidates);
+            (
+                Before {
+                    model: model.clone(),
+                    pd: pd.clone(),
+                    pvd: pvd.clone(),
+                    imu_shift,
+                    held: held.clone(),
+                },
+                generic,
+            )
+        });
         let mut list = model.effects.clone();
         list.push(cand);
         let first = fit_model(&pd, &s.latent, &list, model.beta_lin, Some(&model))?;
@@ -680,6 +731,7 @@ pub fn run_with_traces(
         });
         held = held_out(&pvd, &s.latent, &fitted)?;
         model = fitted;
+        before_follow_up = before;
         if index == s.max_iterations {
             final_verdict = Verdict::IterationLimit;
         }
