@@ -253,6 +253,18 @@ mod tests {
         }
     }
 
+    /// The detector and the best partial candidate of an "unexplained residual" verdict.
+    fn unexplained(v: &Verdict) -> (EffectId, Option<EffectId>) {
+        match v {
+            Verdict::UnexplainedResidual {
+                detector,
+                best_named,
+                ..
+            } => (*detector, *best_named),
+            other => panic!("not an unexplained residual: {other:?}"),
+        }
+    }
+
     fn sorted(mut v: Vec<CandidateScore>) -> Vec<CandidateScore> {
         v.sort_by(|a, b| b.delta_bic.total_cmp(&a.delta_bic));
         v
@@ -342,17 +354,13 @@ mod tests {
             cand(EffectId::StribeckFriction, 800.0, 2, true),
             cand(EffectId::ResidualVsKneeVelocity, 5000.0, 15, true),
         ]);
-        match decide(&c) {
-            Verdict::UnexplainedResidual {
-                detector,
-                best_named,
-                ..
-            } => {
-                assert_eq!(detector, EffectId::ResidualVsKneeVelocity);
-                assert_eq!(best_named, Some(EffectId::StribeckFriction));
-            }
-            v => panic!("{v:?}"),
-        }
+        assert_eq!(
+            unexplained(&decide(&c)),
+            (
+                EffectId::ResidualVsKneeVelocity,
+                Some(EffectId::StribeckFriction)
+            )
+        );
     }
 
     #[test]
@@ -363,17 +371,10 @@ mod tests {
             c,
             cand(EffectId::ResidualVsKneeVelocity, 30.0, 14, false),
         ]));
-        match v {
-            Verdict::UnexplainedResidual {
-                detector,
-                best_named,
-                ..
-            } => {
-                assert_eq!(detector, EffectId::ResidualVsKneeVelocity);
-                assert_eq!(best_named, Some(EffectId::Cogging));
-            }
-            other => panic!("{other:?}"),
-        }
+        assert_eq!(
+            unexplained(&v),
+            (EffectId::ResidualVsKneeVelocity, Some(EffectId::Cogging))
+        );
         // Without it the same candidates say nothing is missing.
         let v = decide(&sorted(vec![
             cand(EffectId::Cogging, 200.0, 3, false),

@@ -509,13 +509,15 @@ pub struct Traces {
     pub residual_after: Vec<[f64; NR]>,
 }
 
-/// The loop's state before an effect joined the model.
+/// The loop's state before an effect joined the model, to go back to if it does not stay.
 struct Before {
     model: ModelFit,
     pd: Prepared,
     pvd: Prepared,
     imu_shift: i64,
     held: HeldOut,
+    /// The generic detectors' largest Δχ² in the iteration that added the effect.
+    generic_gain: f64,
 }
 
 /// Run the workflow: identify on `p`, judge on `pv`.
@@ -554,8 +556,8 @@ pub fn run_with_traces(
     let mut iterations = Vec::new();
     let mut effects: Vec<FittedEffect> = Vec::new();
     let mut final_verdict = Verdict::NoSignificantMissingEffect;
-    // The model before the last follow-up joined it, and the generic detectors' largest Δχ² then.
-    let mut before_follow_up: Option<(Before, f64)> = None;
+    // The loop's state before the last follow-up joined the model.
+    let mut before_follow_up: Option<Before> = None;
     for index in 1..=s.max_iterations {
         let candidates =
             score_candidates(&pd, &pvd, s, &model, &held, s.seed + 1000 * index as u64)?;
@@ -569,8 +571,9 @@ pub fn run_with_traces(
             verdict: verdict.clone(),
         });
         final_verdict = verdict.clone();
-        if let Some((before, generic_before)) = before_follow_up.take()
-            && let Some((detector, now)) = made_structure(generic_before, &verdict, &candidates)
+        if let Some(before) = before_follow_up.take()
+            && let Some((detector, now)) =
+                made_structure(before.generic_gain, &verdict, &candidates)
         {
             // A missing effect accounts for part of what the generic detectors find; a follow-up
             // after which they find more made structure instead of explaining it.
@@ -587,10 +590,11 @@ pub fn run_with_traces(
                 best_named: Some(added.effect),
                 note: format!(
                     "{} was supported, but once it was added {} lowered χ² by {now:.1}, against \
-                     {generic_before:.1} for the generic detectors before: it made structure \
-                     rather than explaining it, and was taken out again",
+                     {:.1} for the generic detectors before: it made structure rather than \
+                     explaining it, and was taken out again",
                     added.effect.id(),
                     detector.id(),
+                    before.generic_gain,
                 ),
             };
             break;
@@ -608,21 +612,15 @@ pub fn run_with_traces(
             effect,
             setting: best.grid.as_ref().map(|g| g.1),
         };
-        let (model_vs, model_band) = (pd.coulomb_vs, pd.stick_band_rad_s);
-        // A follow-up is judged in the next iteration (decide rule 5): keep what to go back to.
-        let before = (!effects.is_empty()).then(|| {
-            let generic = largest_generic_gain(&candidates);
-            (
-                Before {
-                    model: model.clone(),
-                    pd: pd.clone(),
-                    pvd: pvd.clone(),
-                    imu_shift,
-                    held: held.clone(),
-                },
-                generic,
-            )
-        });
+        let before = Before {
+            model: model.clone(),
+            pd: pd.clone(),
+            pvd: pvd.clone(),
+            imu_shift,
+            held: held.clone(),
+            generic_gain: largest_generic_gain(&candidates),
+        };
+        let follow_up = !effects.is_empty();
         let mut list = model.effects.clone();
         list.push(cand);
         let first = fit_model(&pd, &s.latent, &list, model.beta_lin, Some(&model))?;
@@ -694,8 +692,7 @@ pub fn run_with_traces(
             &fitted.theta_sigma(last),
         );
         if !plausible && effect != EffectId::ImuDelay {
-            (pd.coulomb_vs, pd.stick_band_rad_s) = (model_vs, model_band);
-            (pvd.coulomb_vs, pvd.stick_band_rad_s) = (model_vs, model_band);
+            (pd, pvd) = (before.pd, before.pvd);
             // Without a significant generic detector the candidate was the only evidence of a
             // missing effect, and it turned out to be the friction law's shape, which is the
             // baseline's: nothing is missing.
@@ -731,7 +728,8 @@ pub fn run_with_traces(
         });
         held = held_out(&pvd, &s.latent, &fitted)?;
         model = fitted;
-        before_follow_up = before;
+        // A follow-up is judged once more in the next iteration (decide rule 5).
+        before_follow_up = follow_up.then_some(before);
         if index == s.max_iterations {
             final_verdict = Verdict::IterationLimit;
         }
