@@ -1,7 +1,7 @@
 //! The factors of the independent-family matrix, their levels, and the covering designs that
 //! cross them.
 //!
-//! A full factorial of these factors has 4·3·2·3·2·3·2·25 = 86 400 cells. The design used instead
+//! A full factorial of these factors has 4·3·2·3·2·3·2·25 = 21 600 cells. The design used instead
 //! is a *covering array of strength 2*: every level of every factor, and every pair of levels of
 //! two factors, appears in at least one row. It is built greedily (the AETG idea: each new row is
 //! the best of a few random candidates, each seeded with a still-uncovered pair and completed level

@@ -31,7 +31,8 @@ pub use leg_estimator::identify::report::SCHEMA as JSON_SCHEMA;
         "Session to identify from: an MCAP recording (`.mcap`) or an interchange CSV (`.csv`)"
     )),
     mut_arg("rig", |a| a.help(
-        "Rig configuration (TOML) giving l_s and g; defaults to the embedded `configs/rig.toml`"
+        "Rig configuration (TOML) giving l_s and g; default: the rig embedded in the session, else \
+         `configs/rig.toml`"
     )),
     mut_arg("report", |a| a.help(
         "Write a self-contained HTML report (tables and plots on the validation data) here"

@@ -1,4 +1,4 @@
-//! What each fuzz target checks, as a plain function of the input bytes. `fuzz/fuzz_targets/*.rs`
+//! What each fuzz target checks, as a plain function of the input bytes. `fuzz/targets/fuzz_targets/*.rs`
 //! hand libFuzzer's inputs to these functions; `tests/corpus.rs` replays the committed corpus
 //! (`fuzz/corpus/<target>/`) through the same functions in the ordinary test suite. A check
 //! panics on a violated property; everything else (an error for bad input) is the expected outcome.
