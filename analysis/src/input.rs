@@ -200,9 +200,8 @@ pub fn resolve_coulomb(
     if fixed.is_some() {
         return Ok(None);
     }
-    use leg_estimator::discrepancy::friction::{STICK_BANDS_RAD_S, choose_and_apply};
-    let bands: &[f64] = if stick_phase { &STICK_BANDS_RAD_S } else { &[] };
-    choose_and_apply(p, pv, latent, bands)
+    use leg_estimator::discrepancy::friction::{choose_and_apply, stick_bands};
+    choose_and_apply(p, pv, latent, stick_bands(stick_phase))
         .map(Some)
         .context("choosing the Coulomb friction law")
 }

@@ -8,7 +8,7 @@ use std::time::Instant;
 
 use anyhow::{Context, Result};
 use leg_estimator::discrepancy::friction::{
-    COULOMB_WIDTHS_RAD_S, STICK_BANDS_RAD_S, choose_coulomb_width,
+    COULOMB_WIDTHS_RAD_S, choose_coulomb_width, stick_bands,
 };
 use leg_estimator::identify::latent::{LatentSettings, ml_latent};
 use leg_estimator::identify::{Dataset, Estimate, PrepSettings, Prepared};
@@ -108,8 +108,8 @@ fn identify_one(
         };
         let mut p = Prepared::new(&ds, &prep)?;
         let latent = LatentSettings::default();
-        let bands: &[f64] = if stick_phase { &STICK_BANDS_RAD_S } else { &[] };
-        let choice = choose_coulomb_width(&p, &latent, &COULOMB_WIDTHS_RAD_S, bands)?;
+        let choice =
+            choose_coulomb_width(&p, &latent, &COULOMB_WIDTHS_RAD_S, stick_bands(stick_phase))?;
         choice.apply(&mut p);
         Ok(((p.coulomb_vs, p.stick_band_rad_s), ml_latent(&p, &latent)?))
     })();

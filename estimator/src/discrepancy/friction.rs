@@ -40,6 +40,12 @@ pub const COULOMB_WIDTHS_RAD_S: [f64; 6] = [0.0, 0.003, 0.01, 0.03, 0.1, 0.3];
 /// stick phase; [`crate::identify::latent::band_sample_cost`] says how a band is paid for).
 pub const STICK_BANDS_RAD_S: [f64; 4] = [0.0, 0.01, 0.03, 0.1];
 
+/// The stick bands the law is chosen among: [`STICK_BANDS_RAD_S`] with a stick phase
+/// (`--stick-phase`), none (the data's own band only) without.
+pub fn stick_bands(stick_phase: bool) -> &'static [f64] {
+    if stick_phase { &STICK_BANDS_RAD_S } else { &[] }
+}
+
 /// One friction law tried and how well the baseline with it fits.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct WidthScore {

@@ -251,11 +251,7 @@ pub fn analyse(
     if s.choose_coulomb {
         let mut latent = wf.latent.clone();
         latent.gyro_bias = false;
-        let bands: &[f64] = if s.stick_phase {
-            &super::friction::STICK_BANDS_RAD_S
-        } else {
-            &[]
-        };
+        let bands = super::friction::stick_bands(s.stick_phase);
         result = super::friction::choose_and_apply(&mut p, &mut pv, &latent, bands).map(|c| {
             wf.rechoose_coulomb = true;
             wf.stick_phase = s.stick_phase;

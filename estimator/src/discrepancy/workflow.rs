@@ -669,11 +669,7 @@ pub fn run_with_traces(
                 &list,
                 fitted.beta(),
                 &super::friction::COULOMB_WIDTHS_RAD_S,
-                if s.stick_phase {
-                    &super::friction::STICK_BANDS_RAD_S
-                } else {
-                    &[]
-                },
+                super::friction::stick_bands(s.stick_phase),
             )?;
             c.apply(&mut pd);
             c.apply(&mut pvd);
