@@ -95,3 +95,64 @@ fn mujoco_session_is_identified_within_the_documented_errors() {
     let (imu, ml) = (get(Method::WlsImu), get(Method::MlLatent));
     assert!(ml.0 < imu.0 && ml.1 < imu.1, "ml {ml:?} vs wls_imu {imu:?}");
 }
+
+/// The two joints' dry friction need not share its law: on a MuJoCo leg whose pivot friction
+/// (0.02 N·m, five times the default rig's) switches with tanh(q̇/0.003 rad/s) while the knee's
+/// spreads over tanh(q̇/0.1 rad/s), the latent ML's friction law, chosen from the session, gives the
+/// pivot a width of its own, sharper than the knee's, and the pivot's friction parameters come out
+/// closer to MuJoCo's than with one shared width. (With the default rig's 0.004 N·m the pivot's
+/// law is hardly in the data: the own width gains a Δχ² of 22 in 30 s, not firmly more than its
+/// price, and the pivot shares the knee's.)
+#[test]
+fn a_pivot_whose_friction_switches_sharper_than_the_knees_gets_a_width_of_its_own() {
+    use leg_estimator::discrepancy::friction::{COULOMB_WIDTHS_RAD_S, choose_coulomb_width};
+    use leg_estimator::identify::PrepSettings;
+    use leg_estimator::identify::latent::{LatentSettings, ml_latent};
+
+    let mut rig = RigConfig::default();
+    rig.leg.coulomb_pivot_nm = 0.02;
+    let l = &rig.leg;
+    let rows = leg_tests::mujoco_leg_session(
+        &rig,
+        30.0,
+        23,
+        serde_json::json!({"vs_joints": [0.003, 0.1]}),
+    );
+    let ds = Dataset::from_rows(&rows, &rig).expect("dataset");
+    let prep = PrepSettings {
+        coulomb_smoothing_rad_s: 0.0,
+        ..PrepSettings::default()
+    };
+    let mut p = Prepared::new(&ds, &prep).expect("prepare");
+    let latent = LatentSettings::default();
+    let choice = choose_coulomb_width(&p, &latent, &COULOMB_WIDTHS_RAD_S, &[]).expect("choice");
+    eprintln!("chosen: {}", choice.law());
+    let knee = choice.coulomb_vs_rad_s;
+    assert!((0.03..=0.3).contains(&knee), "knee width {knee}");
+    let pivot = choice
+        .pivot_coulomb_vs_rad_s
+        .unwrap_or_else(|| panic!("no width of its own for the pivot: {}", choice.law()));
+    assert!(
+        pivot < knee / 3.0,
+        "pivot width {pivot} against the knee's {knee}"
+    );
+
+    choice.apply(&mut p);
+    let own = ml_latent(&p, &latent).expect("identification");
+    let shared = ml_latent(&p.with_pivot_coulomb_vs(None), &latent).expect("identification");
+    let err = |b: &Beta, i: usize, truth: f64| (b[i] - truth).abs() / truth;
+    let (b6, b8) = (l.viscous_pivot_nm_s_rad, l.coulomb_pivot_nm);
+    let (own6, own8) = (err(&own.beta, 5, b6), err(&own.beta, 7, b8));
+    let (sh6, sh8) = (err(&shared.beta, 5, b6), err(&shared.beta, 7, b8));
+    eprintln!(
+        "pivot friction errors %: own width β6 {:.2} β8 {:.2}; shared β6 {:.2} β8 {:.2}",
+        100.0 * own6,
+        100.0 * own8,
+        100.0 * sh6,
+        100.0 * sh8
+    );
+    assert!(
+        own6 + own8 < sh6 + sh8,
+        "the pivot's own width did not bring its friction closer"
+    );
+}

@@ -15,6 +15,8 @@ optical encoder quantized to counts_per_rev * gear_ratio per knee turn.
 
 The dry-friction law ("coulomb_law"): "tanh" (the force above, default) or "frictionloss" (MuJoCo's
 own joint `frictionloss` = Fc on both joints, a soft constraint solved with the dynamics; vs unused).
+"vs_joints": [vs1, vs2] gives the pivot and the knee transitions of their own (default: params.vs
+for both).
 
 Optional hidden effects, in MuJoCo's own terms (for the discrepancy tests): "knee_armature" (rotor
 inertia added to the knee's diagonal inertia, MuJoCo joint `armature`), "knee_stiffness" (a knee
@@ -37,7 +39,7 @@ pivot angle makes a transient that decays over the first seconds.
 
 Usage: mujoco_leg_session.py INPUT.json OUTPUT.csv
 INPUT: {"params": {l1, lc1, m1, i1, lc2, m2, i2, b1, b2, fc1, fc2, vs, l_s, g},
-        "coulomb_law": "tanh"|"frictionloss", "knee_armature": J, "knee_stiffness": k,
+        "coulomb_law": "tanh"|"frictionloss", "vs_joints": [vs1, vs2], "knee_armature": J, "knee_stiffness": k,
         "knee_stribeck": {"excess": Fs, "v": v}, "knee_drag": c, "q0": [q1, q2], "qd0": [qd1, qd2],
         "tau": [...], "rate_hz": 1000, "substeps": 10,
         "noise": {"accel": s, "gyro": s, "torque": s, "hall_counts": s, "hall_bits": b,
@@ -89,7 +91,7 @@ xml = f"""
 model = mujoco.MjModel.from_xml_string(xml)
 data = mujoco.MjData(model)
 fc = np.array([p["fc1"], p["fc2"]])
-vs = float(p["vs"])
+vs = np.array(cfg.get("vs_joints", [p["vs"], p["vs"]]), dtype=float)
 tau = np.asarray(cfg["tau"], dtype=float)
 nz = cfg["noise"]
 rng = np.random.default_rng(int(cfg["seed"]))

@@ -87,6 +87,10 @@ pub struct DocumentSettings {
     /// Coulomb smoothing v_s of the model [rad/s] (0: sign()).
     #[serde(deserialize_with = "null_as_nan")]
     pub coulomb_smoothing_rad_s: f64,
+    /// The baseline's own pivot Coulomb smoothing v_s [rad/s], when the fit chose one (absent: the
+    /// pivot shares `coulomb_smoothing_rad_s`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub pivot_coulomb_smoothing_rad_s: Option<f64>,
     /// The baseline's stick band [rad/s] (0: none; `discrepancy::friction::STICK_BANDS_RAD_S`).
     #[serde(default, deserialize_with = "null_as_nan")]
     pub stick_band_rad_s: f64,
@@ -105,17 +109,24 @@ pub struct DocumentSettings {
 }
 
 impl DocumentSettings {
-    /// The settings of a run with preprocessing `prep`, the baseline's stick band `stick_band` and
-    /// workflow settings `s`.
-    pub fn new(prep: &PrepSettings, stick_band: f64, s: &DiscrepancySettings) -> Self {
+    /// The settings of a run with preprocessing `prep`, the baseline's own pivot width `pivot_vs`
+    /// (`None`: the knee's), its stick band `stick_band` and workflow settings `s`.
+    pub fn new(
+        prep: &PrepSettings,
+        pivot_vs: Option<f64>,
+        stick_band: f64,
+        s: &DiscrepancySettings,
+    ) -> Self {
         Self {
             butterworth_order: prep.order,
             cutoff_hz: prep.cutoff_hz,
             n_cd: prep.n_cd,
             coulomb_smoothing_rad_s: prep.coulomb_smoothing_rad_s,
+            pivot_coulomb_smoothing_rad_s: pivot_vs,
             stick_band_rad_s: stick_band,
-            friction_law: leg_estimator::discrepancy::friction::friction_law(
+            friction_law: leg_estimator::discrepancy::friction::joint_friction_law(
                 prep.coulomb_smoothing_rad_s,
+                pivot_vs,
                 stick_band,
             ),
             max_iterations: s.max_iterations,
@@ -284,7 +295,7 @@ pub fn run(args: &DiscrepancyArgs) -> Result<()> {
         report,
         session: input.session.display().to_string(),
         validation_source,
-        settings: DocumentSettings::new(&prep, p.stick_band_rad_s, &settings),
+        settings: DocumentSettings::new(&prep, p.pivot_coulomb_vs, p.stick_band_rad_s, &settings),
     };
     if let Some(out) = &input.json {
         // Non-finite floats (e.g. an undefined σ) are written as null.
@@ -480,7 +491,7 @@ mod tests {
             report,
             session: "sim.mcap".into(),
             validation_source: ValidationSource::Split { fraction: 0.6 },
-            settings: DocumentSettings::new(&prep_for(&rig), 0.0, &s.workflow),
+            settings: DocumentSettings::new(&prep_for(&rig), None, 0.0, &s.workflow),
         }
     }
 

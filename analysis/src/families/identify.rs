@@ -21,6 +21,9 @@ use super::generate::{Generator, leg_of, sparse_rig};
 /// Length of every identification session [s].
 pub const SECONDS: f64 = 60.0;
 
+/// The friction law chosen: the knee's width, the pivot's own (if any), the stick band [rad/s].
+type Law = (f64, Option<f64>, f64);
+
 /// One identification.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct IdentifyRun {
@@ -30,6 +33,9 @@ pub struct IdentifyRun {
     pub row: Row,
     /// The chosen Coulomb width [rad/s] (0: sign()).
     pub coulomb_vs_rad_s: f64,
+    /// The pivot's own chosen width [rad/s] (absent: the knee's).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub pivot_coulomb_vs_rad_s: Option<f64>,
     /// The chosen stick band [rad/s] (0: none).
     pub stick_band_rad_s: f64,
     /// The generator's β.
@@ -99,7 +105,7 @@ fn identify_one(
     let truth = leg_of(row.params);
     let beta_true: Vec<f64> = truth.leg.params().beta().iter().copied().collect();
     let seed = super::FIRST_SEED + 500 + index as u64;
-    let result = (|| -> Result<((f64, f64), Estimate)> {
+    let result = (|| -> Result<(Law, Estimate)> {
         let rows = generator.session(row, seed, dir)?;
         let ds = Dataset::from_rows(&rows, &sparse_rig(&truth)).context("reading the session")?;
         let prep = PrepSettings {
@@ -111,11 +117,18 @@ fn identify_one(
         let choice =
             choose_coulomb_width(&p, &latent, &COULOMB_WIDTHS_RAD_S, stick_bands(stick_phase))?;
         choice.apply(&mut p);
-        Ok(((p.coulomb_vs, p.stick_band_rad_s), ml_latent(&p, &latent)?))
+        let law = (p.coulomb_vs, p.pivot_coulomb_vs, p.stick_band_rad_s);
+        Ok((law, ml_latent(&p, &latent)?))
     })();
     let nan = || vec![f64::NAN; N_BETA];
     let list = |b: &Beta| b.iter().copied().collect::<Vec<f64>>();
-    let ((coulomb_vs_rad_s, stick_band_rad_s), beta, sigma, sigma_model, error) = match result {
+    let (
+        (coulomb_vs_rad_s, pivot_coulomb_vs_rad_s, stick_band_rad_s),
+        beta,
+        sigma,
+        sigma_model,
+        error,
+    ) = match result {
         Ok((v, e)) => (
             v,
             list(&e.beta),
@@ -124,7 +137,7 @@ fn identify_one(
             None,
         ),
         Err(e) => (
-            (f64::NAN, f64::NAN),
+            (f64::NAN, None, f64::NAN),
             nan(),
             nan(),
             nan(),
@@ -135,6 +148,7 @@ fn identify_one(
         index,
         row: *row,
         coulomb_vs_rad_s,
+        pivot_coulomb_vs_rad_s,
         stick_band_rad_s,
         beta_true,
         beta,

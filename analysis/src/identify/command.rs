@@ -211,9 +211,11 @@ pub fn run(args: &IdentifyArgs) -> Result<()> {
             n_cd: settings.prep.n_cd,
             decimate: settings.prep.decimate,
             coulomb_smoothing_rad_s: settings.prep.coulomb_smoothing_rad_s,
+            pivot_coulomb_smoothing_rad_s: p_id.pivot_coulomb_vs,
             stick_band_rad_s: p_id.stick_band_rad_s,
-            friction_law: leg_estimator::discrepancy::friction::friction_law(
+            friction_law: leg_estimator::discrepancy::friction::joint_friction_law(
                 p_id.coulomb_vs,
+                p_id.pivot_coulomb_vs,
                 p_id.stick_band_rad_s,
             ),
             gyro_bias: settings.latent.gyro_bias,

@@ -449,7 +449,7 @@ pub fn preference_z(
 
 /// Standard error of the sum of per-block values, from their spread over the blocks (NaN with
 /// fewer than two blocks).
-fn block_sum_se(blocks: &[f64]) -> f64 {
+pub(crate) fn block_sum_se(blocks: &[f64]) -> f64 {
     let m = blocks.len();
     if m < 2 {
         return f64::NAN;

@@ -333,7 +333,7 @@ mod tests {
             }
             let v1 = (q[k + 1] - q[k - 1]) / (2.0 * p.ts);
             for (row, col, vel, shape) in [
-                (3, 7, p.qd1_imu[k], coulomb(v1, p.coulomb_vs)),
+                (3, 7, p.qd1_imu[k], coulomb(v1, p.pivot_vs())),
                 (4, 8, p.qd2_w[k], coulomb(p.qd2_w[k], p.coulomb_vs)),
             ] {
                 if vel.abs() >= band {

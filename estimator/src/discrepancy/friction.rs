@@ -9,6 +9,14 @@
 //! transition, and the width whose fit explains the identification data best (the least weighted
 //! χ²: every member has the same parameters, so the likelihood alone decides) is the baseline's.
 //!
+//! The two joints need not share the law: the pivot turns in a plain bearing and is never driven,
+//! the knee sits behind a gear and a motor, and a dry-friction constraint acts through each joint's
+//! own inertia (MuJoCo's `frictionloss` is one: how wide its transition is depends on the inertia).
+//! Once the knee's width is chosen — the knee's torque row carries most of the evidence — the
+//! pivot may take another width of the family, when that fits firmly better than sharing the
+//! knee's. That is decided once, on the baseline: the library's effects act at the knee or in the
+//! sensors, so when the width is chosen again after an effect, the pivot keeps its own.
+//!
 //! Whether a joint *sticks* is the other thing a real bench varies: dry friction that holds a joint
 //! at rest against any torque below its level (a constraint, as MuJoCo's `frictionloss` and a real
 //! gear with stiction do) is no function of q̇ at all. At the chosen width the baseline therefore
@@ -22,9 +30,11 @@
 
 use serde::{Deserialize, Serialize};
 
-use super::fit::fit_model;
+use super::decide::PREFERENCE_Z;
+use super::evidence::{block_gains, block_sum_se};
+use super::fit::{ModelFit, fit_model};
 use super::library::Candidate;
-use crate::identify::latent::LatentSettings;
+use crate::identify::latent::{ExtraColumns, LatentSettings, residuals};
 use crate::identify::{IdentifyError, Prepared};
 use crate::model::leg::Beta;
 
@@ -51,6 +61,9 @@ pub fn stick_bands(stick_phase: bool) -> &'static [f64] {
 pub struct WidthScore {
     /// v_s [rad/s] (0: sign()).
     pub coulomb_vs_rad_s: f64,
+    /// The pivot's own v_s [rad/s] (absent: the knee's).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub pivot_coulomb_vs_rad_s: Option<f64>,
     /// Stick band [rad/s] (0: none).
     #[serde(default)]
     pub stick_band_rad_s: f64,
@@ -62,8 +75,12 @@ pub struct WidthScore {
 /// The friction law chosen, and the scores it was chosen from.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct CoulombChoice {
-    /// The chosen v_s [rad/s] (0: sign()).
+    /// The chosen v_s [rad/s] (0: sign()): the knee's, and the pivot's unless it has its own.
     pub coulomb_vs_rad_s: f64,
+    /// The pivot's own v_s [rad/s], when one fits firmly better than the knee's (see
+    /// `choose_pivot_width`; absent: the pivot shares the knee's).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub pivot_coulomb_vs_rad_s: Option<f64>,
     /// The chosen stick band [rad/s] (0: none).
     #[serde(default)]
     pub stick_band_rad_s: f64,
@@ -76,12 +93,17 @@ impl CoulombChoice {
     /// Give the chosen law to `p`.
     pub fn apply(&self, p: &mut Prepared) {
         p.coulomb_vs = self.coulomb_vs_rad_s;
+        p.pivot_coulomb_vs = self.pivot_coulomb_vs_rad_s;
         p.stick_band_rad_s = self.stick_band_rad_s;
     }
 
     /// The law as text, e.g. `sign(q̇)` or `tanh(q̇/v_s rad/s), stuck (|F| ≤ F_c) while |q̇| < b rad/s`.
     pub fn law(&self) -> String {
-        friction_law(self.coulomb_vs_rad_s, self.stick_band_rad_s)
+        joint_friction_law(
+            self.coulomb_vs_rad_s,
+            self.pivot_coulomb_vs_rad_s,
+            self.stick_band_rad_s,
+        )
     }
 }
 
@@ -100,6 +122,22 @@ pub fn friction_law(vs: f64, band: f64) -> String {
         format!("{}, stuck (|F| ≤ F_c) while |q̇| < {band} rad/s", law(vs))
     } else {
         law(vs)
+    }
+}
+
+/// A Coulomb law with the pivot's own width (if any) and the stick band as text, e.g.
+/// `knee tanh(q̇/0.1 rad/s), pivot sign(q̇)`.
+pub fn joint_friction_law(vs: f64, pivot_vs: Option<f64>, band: f64) -> String {
+    match pivot_vs {
+        Some(pv) if pv != vs => {
+            let both = format!("knee {}, pivot {}", law(vs), law(pv));
+            if band > 0.0 {
+                format!("{both}, stuck (|F| ≤ F_c) while |q̇| < {band} rad/s")
+            } else {
+                both
+            }
+        }
+        _ => friction_law(vs, band),
     }
 }
 
@@ -126,13 +164,72 @@ pub fn simulation_width(model_vs: f64, fallback: f64) -> f64 {
     if model_vs > 0.0 { model_vs } else { fallback }
 }
 
+/// The pivot's own width at the knee's `knee_vs`, for the baseline on `p` (at `p`'s stick band): the
+/// width of `widths` that fits best, kept only if it beats sharing the knee's width firmly — its
+/// Δχ² over the shared fit exceeds the BIC price ln n of the extra parameter by
+/// [`PREFERENCE_Z`] standard errors, the error taken from the spread of the χ² gain over 0.5 s
+/// blocks (as the firm-lead rule of the decision does, so that correlated residuals do not buy a
+/// width). Returns the width (`None`: the knee's) and the cost of the law chosen; the fits are
+/// added to `scores`.
+fn choose_pivot_width(
+    p: &Prepared,
+    latent: &LatentSettings,
+    knee_vs: f64,
+    widths: &[f64],
+    scores: &mut Vec<WidthScore>,
+) -> Result<(Option<f64>, f64), IdentifyError> {
+    let fit = |pivot: Option<f64>, scores: &mut Vec<WidthScore>| {
+        let pl = Prepared {
+            pivot_coulomb_vs: pivot,
+            ..p.with_coulomb_vs(knee_vs)
+        };
+        let f = fit_model(&pl, latent, &[], Beta::zeros(), None)?;
+        scores.push(WidthScore {
+            coulomb_vs_rad_s: knee_vs,
+            pivot_coulomb_vs_rad_s: pivot,
+            stick_band_rad_s: p.stick_band_rad_s,
+            cost: f.fit.cost(),
+        });
+        Ok::<_, IdentifyError>((pl, f))
+    };
+    let (pl_shared, shared) = fit(None, scores)?;
+    let shared_cost = shared.fit.cost();
+    if !shared_cost.is_finite() {
+        return Ok((None, shared_cost));
+    }
+    let mut best: Option<(f64, Prepared, ModelFit)> = None;
+    for &w in widths.iter().filter(|w| **w != knee_vs) {
+        let (pl, f) = fit(Some(w), scores)?;
+        let c = f.fit.cost();
+        if c.is_finite() && best.as_ref().is_none_or(|b| c < b.2.fit.cost()) {
+            best = Some((w, pl, f));
+        }
+    }
+    let Some((w, pl_own, own)) = best else {
+        return Ok((None, shared_cost));
+    };
+    let none = ExtraColumns::none();
+    let r_shared = residuals(&pl_shared, &none, &shared.fit.q1, &shared.fit.globals)?;
+    let r_own = residuals(&pl_own, &none, &own.fit.q1, &own.fit.globals)?;
+    let se = block_sum_se(&block_gains(&shared.fit.weights, &r_shared, &r_own));
+    let price = (p.len().max(2) as f64).ln();
+    let gain = 2.0 * (shared_cost - own.fit.cost()) - price;
+    if gain > PREFERENCE_Z * se {
+        Ok((Some(w), own.fit.cost()))
+    } else {
+        Ok((None, shared_cost))
+    }
+}
+
 /// Golden-section steps of the refinement between the best width's neighbours.
 const REFINE_STEPS: usize = 8;
 
-/// Fit the baseline on `p` with every width of `widths` (ascending) at `p`'s stick band, refine the
-/// best one between its neighbours (golden-section search in log v_s, [`REFINE_STEPS`] fits; a best
-/// width of 0 is kept as sign()), then fit the other stick bands of `bands` (e.g.
-/// [`STICK_BANDS_RAD_S`]; empty: `p`'s band only) at the best width; the law of least negative
+/// Fit the baseline on `p` with every width of `widths` (ascending) at `p`'s stick band and pivot
+/// width, refine the best one between its neighbours (golden-section search in log v_s,
+/// [`REFINE_STEPS`] fits; a best width of 0 is kept as sign()), then — for the baseline, without
+/// `effects` — give the pivot each other width of `widths` of its own (kept only when it fits
+/// firmly better, see `choose_pivot_width`), then fit the other stick bands of `bands` (e.g.
+/// [`STICK_BANDS_RAD_S`]; empty: `p`'s band only) at those widths; the law of least negative
 /// log-likelihood is chosen. Every fit is in the scores.
 pub fn choose_coulomb_width(
     p: &Prepared,
@@ -154,27 +251,33 @@ pub fn choose_coulomb_width_with(
     widths: &[f64],
     bands: &[f64],
 ) -> Result<CoulombChoice, IdentifyError> {
-    let mut scores = Vec::with_capacity(widths.len() + REFINE_STEPS + bands.len());
+    let mut scores = Vec::with_capacity(2 * widths.len() + REFINE_STEPS + bands.len() + 1);
     let band = p.stick_band_rad_s;
-    let score_law =
-        |vs: f64, band: f64, scores: &mut Vec<WidthScore>| -> Result<f64, IdentifyError> {
-            let pl = Prepared {
-                stick_band_rad_s: band,
-                ..p.with_coulomb_vs(vs)
-            };
-            let cost = fit_model(&pl, latent, effects, beta_lin, None)?.fit.cost();
-            scores.push(WidthScore {
-                coulomb_vs_rad_s: vs,
-                stick_band_rad_s: band,
-                cost,
-            });
-            Ok(if cost.is_finite() {
-                cost
-            } else {
-                f64::INFINITY
-            })
+    let score_law = |vs: f64,
+                     pivot: Option<f64>,
+                     band: f64,
+                     scores: &mut Vec<WidthScore>|
+     -> Result<f64, IdentifyError> {
+        let pl = Prepared {
+            stick_band_rad_s: band,
+            pivot_coulomb_vs: pivot,
+            ..p.with_coulomb_vs(vs)
         };
-    let score = |vs: f64, scores: &mut Vec<WidthScore>| score_law(vs, band, scores);
+        let cost = fit_model(&pl, latent, effects, beta_lin, None)?.fit.cost();
+        scores.push(WidthScore {
+            coulomb_vs_rad_s: vs,
+            pivot_coulomb_vs_rad_s: pivot,
+            stick_band_rad_s: band,
+            cost,
+        });
+        Ok(if cost.is_finite() {
+            cost
+        } else {
+            f64::INFINITY
+        })
+    };
+    let pivot0 = p.pivot_coulomb_vs;
+    let score = |vs: f64, scores: &mut Vec<WidthScore>| score_law(vs, pivot0, band, scores);
     for &vs in widths {
         score(vs, &mut scores)?;
     }
@@ -184,6 +287,7 @@ pub fn choose_coulomb_width_with(
     let Some(i) = best_index else {
         return Ok(CoulombChoice {
             coulomb_vs_rad_s: p.coulomb_vs,
+            pivot_coulomb_vs_rad_s: pivot0,
             stick_band_rad_s: band,
             scores,
         });
@@ -213,21 +317,28 @@ pub fn choose_coulomb_width_with(
             }
         }
     }
-    let best_law = |scores: &[WidthScore]| {
-        scores
-            .iter()
-            .filter(|s| s.cost.is_finite())
-            .min_by(|a, b| a.cost.total_cmp(&b.cost))
-            .map_or((best, band), |s| (s.coulomb_vs_rad_s, s.stick_band_rad_s))
-    };
-    let (chosen, _) = best_law(&scores);
-    for &b in bands.iter().filter(|b| **b != band) {
-        score_law(chosen, b, &mut scores)?;
+    // The law so far: the knee's width of least cost, with the pivot as it came.
+    let mut law = scores
+        .iter()
+        .filter(|s| s.cost.is_finite())
+        .min_by(|a, b| a.cost.total_cmp(&b.cost))
+        .map_or((best, pivot0, band, f64::INFINITY), |s| {
+            (s.coulomb_vs_rad_s, pivot0, band, s.cost)
+        });
+    if effects.is_empty() {
+        let (pivot, cost) = choose_pivot_width(p, latent, law.0, widths, &mut scores)?;
+        law = (law.0, pivot, band, cost);
     }
-    let (chosen, band) = best_law(&scores);
+    for &b in bands.iter().filter(|b| **b != band) {
+        let c = score_law(law.0, law.1, b, &mut scores)?;
+        if c < law.3 {
+            law = (law.0, law.1, b, c);
+        }
+    }
     Ok(CoulombChoice {
-        coulomb_vs_rad_s: chosen,
-        stick_band_rad_s: band,
+        coulomb_vs_rad_s: law.0,
+        pivot_coulomb_vs_rad_s: law.1,
+        stick_band_rad_s: law.2,
         scores,
     })
 }

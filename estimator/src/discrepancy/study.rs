@@ -167,6 +167,9 @@ pub struct RunOutcome {
     pub iterations: usize,
     /// The baseline's Coulomb width v_s [rad/s] (0: sign()).
     pub coulomb_vs_rad_s: f64,
+    /// The baseline's own pivot width v_s [rad/s] (absent: the knee's).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub pivot_coulomb_vs_rad_s: Option<f64>,
     /// The baseline's stick band [rad/s] (0: none).
     pub stick_band_rad_s: f64,
     /// Wall-clock time [s].
@@ -290,6 +293,7 @@ pub fn analyse(
             gap_reduction_percent: rep.gaps.gap.reduction_percent,
             iterations: rep.iterations.len(),
             coulomb_vs_rad_s: p.coulomb_vs,
+            pivot_coulomb_vs_rad_s: p.pivot_coulomb_vs,
             stick_band_rad_s: p.stick_band_rad_s,
             runtime_s: started.elapsed().as_secs_f64(),
             error: None,
@@ -327,6 +331,7 @@ pub fn failed(label: &str, seed: u64, e: &dyn std::fmt::Display, started: Instan
         gap_reduction_percent: f64::NAN,
         iterations: 0,
         coulomb_vs_rad_s: f64::NAN,
+        pivot_coulomb_vs_rad_s: None,
         stick_band_rad_s: f64::NAN,
         runtime_s: started.elapsed().as_secs_f64(),
         error: Some(e.to_string()),

@@ -231,6 +231,9 @@ pub struct DiscrepancyReport {
     /// when the width is chosen again after each added effect.
     #[serde(default, deserialize_with = "null_as_nan")]
     pub coulomb_vs_final_rad_s: f64,
+    /// The final model's own pivot width v_s [rad/s] (absent: the pivot shares the knee's).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub pivot_coulomb_vs_final_rad_s: Option<f64>,
     /// Stick band of the final model [rad/s] (0: none), see
     /// [`super::friction::STICK_BANDS_RAD_S`].
     #[serde(default, deserialize_with = "null_as_nan")]
@@ -828,6 +831,7 @@ pub fn run_with_traces(
         diagnostics,
         imu_shift_samples: imu_shift,
         coulomb_vs_final_rad_s: pd.coulomb_vs,
+        pivot_coulomb_vs_final_rad_s: pd.pivot_coulomb_vs,
         stick_band_final_rad_s: pd.stick_band_rad_s,
         unidentifiable,
         runtime_s: start.elapsed().as_secs_f64(),
@@ -963,6 +967,7 @@ pub fn shift_imu(p: &Prepared, d: i64) -> Prepared {
         g: p.g,
         l_s: p.l_s,
         coulomb_vs: p.coulomb_vs,
+        pivot_coulomb_vs: p.pivot_coulomb_vs,
         stick_band_rad_s: p.stick_band_rad_s,
         t: o(&p.t),
         tau2: o(&p.tau2),

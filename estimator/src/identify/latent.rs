@@ -248,7 +248,7 @@ impl<const G: usize> Problem<'_, G> {
         let s12 = s1 * c2 + c1 * s2;
         let c12 = c1 * c2 - s1 * s2;
         let g = p.g;
-        let mut cf = coulomb_all(v, p.coulomb_vs);
+        let mut cf = coulomb_all(v, p.pivot_vs());
         let mut z1 = [
             a,
             a + qdd2,

@@ -58,8 +58,12 @@ pub struct Prepared {
     pub g: f64,
     /// l_s [m].
     pub l_s: f64,
-    /// Coulomb shape v_s of the model (0 = sign()) [rad/s].
+    /// Coulomb shape v_s of the model (0 = sign()) [rad/s]: the knee's, and the pivot's unless
+    /// [`pivot_coulomb_vs`](Self::pivot_coulomb_vs) gives the pivot its own.
     pub coulomb_vs: f64,
+    /// The pivot's own Coulomb shape v_s (0 = sign()) [rad/s] when it differs from the knee's
+    /// (`None`: both joints share `coulomb_vs`). Only the latent-q1 ML reads it.
+    pub pivot_coulomb_vs: Option<f64>,
     /// Stick band [rad/s] of the latent ML (0 = none): while a joint's measured velocity (gyro for
     /// the pivot, encoder for the knee) is below it, its Coulomb friction may take any value up to
     /// its Coulomb level (a Karnopp stick phase), see [`crate::identify::latent::band_sample_cost`].
@@ -115,6 +119,19 @@ impl Prepared {
             coulomb_vs: vs,
             ..self.clone()
         }
+    }
+
+    /// The same data with the pivot's own Coulomb shape set to `vs` (`None`: the knee's) [rad/s].
+    pub fn with_pivot_coulomb_vs(&self, vs: Option<f64>) -> Self {
+        Self {
+            pivot_coulomb_vs: vs,
+            ..self.clone()
+        }
+    }
+
+    /// The pivot's Coulomb shape v_s (0 = sign()) [rad/s]: its own, or the knee's.
+    pub fn pivot_vs(&self) -> f64 {
+        self.pivot_coulomb_vs.unwrap_or(self.coulomb_vs)
     }
 
     /// The same data with the stick band set to `band` (0 = none) [rad/s].
@@ -178,6 +195,7 @@ impl Prepared {
             g,
             l_s,
             coulomb_vs: s.coulomb_smoothing_rad_s.max(0.0),
+            pivot_coulomb_vs: None,
             stick_band_rad_s: 0.0,
             t: cut(d(&data.t)),
             tau2: cut(d(&data.tau2)),

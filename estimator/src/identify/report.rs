@@ -55,6 +55,10 @@ pub struct ReportSettings {
     pub decimate: usize,
     /// Coulomb smoothing v_s of the model [rad/s] (0: sign()).
     pub coulomb_smoothing_rad_s: f64,
+    /// The pivot's own Coulomb smoothing v_s in the latent-q1 ML [rad/s], when the fit chose one
+    /// (absent: the pivot shares `coulomb_smoothing_rad_s`; the other methods always do).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub pivot_coulomb_smoothing_rad_s: Option<f64>,
     /// Stick band of the latent-q1 ML [rad/s] (0: none): while a joint's measured velocity is below
     /// it, its friction holds the joint with any value up to its Coulomb level.
     #[serde(default)]
@@ -386,6 +390,7 @@ mod tests {
             n_cd: 5,
             decimate: 1,
             coulomb_smoothing_rad_s: 0.0,
+            pivot_coulomb_smoothing_rad_s: None,
             stick_band_rad_s: 0.0,
             friction_law: "sign(q̇)".into(),
             gyro_bias: true,
