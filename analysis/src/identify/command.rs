@@ -68,8 +68,9 @@ pub struct IdentifyArgs {
     #[arg(long, default_value_t = 1)]
     pub decimate: usize,
     /// Coulomb shape v_s of the model [rad/s]: 0 = sign() as in the thesis; `auto` chooses sign() or
-    /// tanh(q̇/v_s) by the latent-ML fit of the identification data (docs/discrepancy.md,
-    /// "Baseline"); `rig` takes the simulated bench's `simulation.coulomb_smoothing_rad_s`.
+    /// tanh(q̇/v_s), and whether ML-latent-q1's pivot takes a width of its own, by the latent-ML fit
+    /// of the identification data (docs/discrepancy.md, "The baseline's friction law"); `rig` takes
+    /// the simulated bench's `simulation.coulomb_smoothing_rad_s`.
     #[arg(long, default_value = "0")]
     pub coulomb_smoothing: String,
     /// With `--coulomb-smoothing auto`: also let ML-latent-q1 choose a stick phase (see `leg
