@@ -177,8 +177,8 @@ pub struct DiscrepancyArgs {
     pub seed: u64,
     /// Coulomb shape v_s of the baseline [rad/s]: `auto` (the default) chooses sign() or
     /// tanh(q̇/v_s), and whether the pivot takes a width of its own, by the fit of the
-    /// identification data, so that the verdict owes nothing to a setting; a number (0 = sign()) fixes it; `rig` takes the simulated bench's
-    /// `simulation.coulomb_smoothing_rad_s`.
+    /// identification data, so that the verdict owes nothing to a setting; a number (0 = sign())
+    /// fixes it; `rig` takes the simulated bench's `simulation.coulomb_smoothing_rad_s`.
     #[arg(long, default_value = "auto")]
     pub coulomb_smoothing: String,
     /// With `--coulomb-smoothing auto`: also let the baseline choose a stick phase (Karnopp: while

@@ -118,26 +118,20 @@ pub fn law(vs: f64) -> String {
 
 /// A Coulomb law with its stick band as text.
 pub fn friction_law(vs: f64, band: f64) -> String {
-    if band > 0.0 {
-        format!("{}, stuck (|F| ≤ F_c) while |q̇| < {band} rad/s", law(vs))
-    } else {
-        law(vs)
-    }
+    joint_friction_law(vs, None, band)
 }
 
 /// A Coulomb law with the pivot's own width (if any) and the stick band as text, e.g.
 /// `knee tanh(q̇/0.1 rad/s), pivot sign(q̇)`.
 pub fn joint_friction_law(vs: f64, pivot_vs: Option<f64>, band: f64) -> String {
-    match pivot_vs {
-        Some(pv) if pv != vs => {
-            let both = format!("knee {}, pivot {}", law(vs), law(pv));
-            if band > 0.0 {
-                format!("{both}, stuck (|F| ≤ F_c) while |q̇| < {band} rad/s")
-            } else {
-                both
-            }
-        }
-        _ => friction_law(vs, band),
+    let widths = match pivot_vs {
+        Some(pv) if pv != vs => format!("knee {}, pivot {}", law(vs), law(pv)),
+        _ => law(vs),
+    };
+    if band > 0.0 {
+        format!("{widths}, stuck (|F| ≤ F_c) while |q̇| < {band} rad/s")
+    } else {
+        widths
     }
 }
 
@@ -178,19 +172,16 @@ fn choose_pivot_width(
     widths: &[f64],
     scores: &mut Vec<WidthScore>,
 ) -> Result<(Option<f64>, f64), IdentifyError> {
+    let band = p.stick_band_rad_s;
     let fit = |pivot: Option<f64>, scores: &mut Vec<WidthScore>| {
-        let pl = Prepared {
-            pivot_coulomb_vs: pivot,
-            ..p.with_coulomb_vs(knee_vs)
-        };
-        let f = fit_model(&pl, latent, &[], Beta::zeros(), None)?;
-        scores.push(WidthScore {
-            coulomb_vs_rad_s: knee_vs,
-            pivot_coulomb_vs_rad_s: pivot,
-            stick_band_rad_s: p.stick_band_rad_s,
-            cost: f.fit.cost(),
-        });
-        Ok::<_, IdentifyError>((pl, f))
+        fit_law(
+            p,
+            latent,
+            &[],
+            Beta::zeros(),
+            (knee_vs, pivot, band),
+            scores,
+        )
     };
     let (pl_shared, shared) = fit(None, scores)?;
     let shared_cost = shared.fit.cost();
@@ -219,6 +210,32 @@ fn choose_pivot_width(
     } else {
         Ok((None, shared_cost))
     }
+}
+
+/// Fit the model with `effects` (β-dependent columns linearized at `beta_lin`) on `p` under the law
+/// (knee width, the pivot's own width or `None`, stick band) and add its score to `scores`;
+/// returns the data with that law and the fit.
+fn fit_law(
+    p: &Prepared,
+    latent: &LatentSettings,
+    effects: &[Candidate],
+    beta_lin: Beta,
+    (vs, pivot, band): (f64, Option<f64>, f64),
+    scores: &mut Vec<WidthScore>,
+) -> Result<(Prepared, ModelFit), IdentifyError> {
+    let pl = Prepared {
+        stick_band_rad_s: band,
+        pivot_coulomb_vs: pivot,
+        ..p.with_coulomb_vs(vs)
+    };
+    let f = fit_model(&pl, latent, effects, beta_lin, None)?;
+    scores.push(WidthScore {
+        coulomb_vs_rad_s: vs,
+        pivot_coulomb_vs_rad_s: pivot,
+        stick_band_rad_s: band,
+        cost: f.fit.cost(),
+    });
+    Ok((pl, f))
 }
 
 /// Golden-section steps of the refinement between the best width's neighbours.
@@ -253,24 +270,12 @@ pub fn choose_coulomb_width_with(
 ) -> Result<CoulombChoice, IdentifyError> {
     let mut scores = Vec::with_capacity(2 * widths.len() + REFINE_STEPS + bands.len() + 1);
     let band = p.stick_band_rad_s;
-    let score_law = |vs: f64,
-                     pivot: Option<f64>,
-                     band: f64,
-                     scores: &mut Vec<WidthScore>|
-     -> Result<f64, IdentifyError> {
-        let pl = Prepared {
-            stick_band_rad_s: band,
-            pivot_coulomb_vs: pivot,
-            ..p.with_coulomb_vs(vs)
-        };
-        let cost = fit_model(&pl, latent, effects, beta_lin, None)?.fit.cost();
-        scores.push(WidthScore {
-            coulomb_vs_rad_s: vs,
-            pivot_coulomb_vs_rad_s: pivot,
-            stick_band_rad_s: band,
-            cost,
-        });
-        Ok(if cost.is_finite() {
+    let score_law = |vs: f64, pivot: Option<f64>, band: f64, scores: &mut Vec<WidthScore>| {
+        let cost = fit_law(p, latent, effects, beta_lin, (vs, pivot, band), scores)?
+            .1
+            .fit
+            .cost();
+        Ok::<_, IdentifyError>(if cost.is_finite() {
             cost
         } else {
             f64::INFINITY
@@ -322,23 +327,35 @@ pub fn choose_coulomb_width_with(
         .iter()
         .filter(|s| s.cost.is_finite())
         .min_by(|a, b| a.cost.total_cmp(&b.cost))
-        .map_or((best, pivot0, band, f64::INFINITY), |s| {
-            (s.coulomb_vs_rad_s, pivot0, band, s.cost)
+        .copied()
+        .unwrap_or(WidthScore {
+            coulomb_vs_rad_s: best,
+            pivot_coulomb_vs_rad_s: pivot0,
+            stick_band_rad_s: band,
+            cost: f64::INFINITY,
         });
     if effects.is_empty() {
-        let (pivot, cost) = choose_pivot_width(p, latent, law.0, widths, &mut scores)?;
-        law = (law.0, pivot, band, cost);
+        let (pivot, cost) =
+            choose_pivot_width(p, latent, law.coulomb_vs_rad_s, widths, &mut scores)?;
+        law.pivot_coulomb_vs_rad_s = pivot;
+        law.cost = cost;
     }
     for &b in bands.iter().filter(|b| **b != band) {
-        let c = score_law(law.0, law.1, b, &mut scores)?;
-        if c < law.3 {
-            law = (law.0, law.1, b, c);
+        let c = score_law(
+            law.coulomb_vs_rad_s,
+            law.pivot_coulomb_vs_rad_s,
+            b,
+            &mut scores,
+        )?;
+        if c < law.cost {
+            law.stick_band_rad_s = b;
+            law.cost = c;
         }
     }
     Ok(CoulombChoice {
-        coulomb_vs_rad_s: law.0,
-        pivot_coulomb_vs_rad_s: law.1,
-        stick_band_rad_s: law.2,
+        coulomb_vs_rad_s: law.coulomb_vs_rad_s,
+        pivot_coulomb_vs_rad_s: law.pivot_coulomb_vs_rad_s,
+        stick_band_rad_s: law.stick_band_rad_s,
         scores,
     })
 }
