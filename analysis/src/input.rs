@@ -206,15 +206,18 @@ pub fn resolve_coulomb(
         .context("choosing the Coulomb friction law")
 }
 
-/// The line that says which Coulomb law the model used.
+/// The line that says which Coulomb law the model used. With `identify` (the line of `leg identify`,
+/// which runs other methods besides ML-latent-q1 and folds the law's σ into its σ) it also says how
+/// many other laws fit about as well, and that only ML-latent-q1 uses the pivot's own width.
 pub fn coulomb_law_line(
     vs: f64,
     choice: Option<&leg_estimator::discrepancy::friction::CoulombChoice>,
+    identify: bool,
 ) -> String {
     use leg_estimator::discrepancy::friction::{COULOMB_WIDTHS_RAD_S, STICK_BANDS_RAD_S, law};
     match choice {
         Some(c) => format!(
-            "Coulomb friction law: {} (chosen by the fit among sign(q̇) and tanh(q̇/v_s), v_s in {:?} rad/s, refined{}: {} fits)",
+            "Coulomb friction law: {} (chosen by the fit among sign(q̇) and tanh(q̇/v_s), v_s in {:?} rad/s, refined{}: {} fits{}{})",
             c.law(),
             &COULOMB_WIDTHS_RAD_S[1..],
             if c.scores.iter().any(|s| s.stick_band_rad_s > 0.0) {
@@ -222,7 +225,21 @@ pub fn coulomb_law_line(
             } else {
                 String::new()
             },
-            c.scores.len()
+            c.scores.len(),
+            match c.law_set.len() {
+                _ if !identify => String::new(),
+                0 => String::new(),
+                1 => "; the data reject every other law firmly".into(),
+                n => format!(
+                    "; {} other laws fit about as well, and their spread of β is in ML-latent-q1's σ",
+                    n - 1
+                ),
+            },
+            if identify && c.pivot_coulomb_vs_rad_s.is_some() {
+                "; the pivot's own width is used by ML-latent-q1, the other methods use the knee's at both joints"
+            } else {
+                ""
+            }
         ),
         None => format!("Coulomb friction law: {} (as given)", law(vs)),
     }

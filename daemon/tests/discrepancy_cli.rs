@@ -209,6 +209,56 @@ fn import(csv: &Path, rig: &Path, out: &Path) {
     assert!(st.success(), "leg import failed");
 }
 
+/// `leg identify --coulomb-smoothing auto` (the law chosen from the session) on MuJoCo data: the line that
+/// names the law says how many other laws fit about as well, and ML-latent-q1 — the method the
+/// law was chosen with — states the part of its σ that comes from the choice (in the table and
+/// the JSON, inside its σ); a method that did not choose the law states none.
+#[test]
+fn identify_states_what_choosing_the_friction_law_adds_to_the_latent_mls_sigma() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let csv = dir.path().join("mujoco.csv");
+    let rig = other_leg_csv(0.004, 30.0, 33, &csv);
+    let rig_file = sparse_rig(dir.path(), "rig.toml", &rig, 0.1);
+    let mcap = dir.path().join("mujoco.mcap");
+    import(&csv, &rig_file, &mcap);
+    let json = dir.path().join("identify.json");
+    let out = leg()
+        .arg("identify")
+        .arg(&mcap)
+        .args(["--split", "0.5", "--coulomb-smoothing", "auto"])
+        .args(["--methods", "wls_imu,ml_latent", "--json"])
+        .arg(&json)
+        .output()
+        .expect("run leg identify");
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "stderr: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(stdout.contains("Coulomb friction law: "), "{stdout}");
+    assert!(
+        stdout.contains("other laws fit about as well")
+            || stdout.contains("the data reject every other law firmly"),
+        "{stdout}"
+    );
+    assert!(stdout.contains("of it, law"), "{stdout}");
+    let v = read_json(&json);
+    for m in v["methods"].as_array().expect("methods") {
+        if m["id"] != "ml_latent" {
+            assert!(m["sigma_law"].is_null(), "{m}");
+            continue;
+        }
+        for j in 0..9 {
+            let (s, l) = (
+                m["sigma"][j].as_f64().expect("σ"),
+                m["sigma_law"][j].as_f64().expect("σ_law"),
+            );
+            assert!(l >= 0.0 && l <= s, "β{}: σ_law {l}, σ {s}", j + 1);
+        }
+    }
+}
+
 /// The baseline's Coulomb law is chosen from the data: on sessions from MuJoCo (another leg, a
 /// Coulomb law of width 0.02 or 0.004 rad/s), imported with rigs that differ only in
 /// `simulation.coulomb_smoothing_rad_s` (0.1 and 0.02), `leg discrepancy` chooses the same law and
@@ -557,6 +607,14 @@ fn identification_on_the_family_slice_recovers_the_inertial_parameters() {
         assert!(r["coulomb_vs_rad_s"].as_f64().unwrap() >= 0.0, "{r}");
         for j in 0..9 {
             let f = |k: &str| r[k][j].as_f64().unwrap();
+            // The friction law's part of σ is worked out for every session and is inside σ.
+            assert!(
+                f("sigma_law") >= 0.0 && f("sigma_law") <= f("sigma"),
+                "β{}: σ_law {} against σ {} in {r}",
+                j + 1,
+                f("sigma_law"),
+                f("sigma")
+            );
             let e = (f("beta") - f("beta_true")).abs();
             covered += usize::from(e <= 3.0 * f("sigma"));
             covered_model += usize::from(e <= 3.0 * f("sigma_model"));

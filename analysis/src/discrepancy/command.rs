@@ -289,7 +289,7 @@ pub fn run(args: &DiscrepancyArgs) -> Result<()> {
         .context("the discrepancy workflow failed")?;
     spinner.finish_and_clear();
 
-    println!("{}", coulomb_law_line(p.coulomb_vs, choice.as_ref()));
+    println!("{}", coulomb_law_line(p.coulomb_vs, choice.as_ref(), false));
     print_summary(&report);
     let doc = DiscrepancyDocument {
         report,

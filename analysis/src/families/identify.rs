@@ -42,10 +42,13 @@ pub struct IdentifyRun {
     pub beta_true: Vec<f64>,
     /// β̂.
     pub beta: Vec<f64>,
-    /// σ(β̂) as stated by the estimator (its robust σ).
+    /// σ(β̂) as stated by the estimator: its robust σ and the friction law's σ in quadrature.
     pub sigma: Vec<f64>,
     /// σ(β̂) from the Fisher matrix alone (what the estimator would state if the model were exact).
     pub sigma_model: Vec<f64>,
+    /// The part of σ(β̂) from the choice of friction law (`friction::LawSpread`).
+    #[serde(default)]
+    pub sigma_law: Vec<f64>,
     /// Wall-clock time of the run, generation included [s].
     pub runtime_s: f64,
     /// Error, if the run failed.
@@ -61,6 +64,14 @@ impl IdentifyRun {
     /// |β̂ − β| / σ.
     pub fn z(&self, j: usize) -> f64 {
         (self.beta[j] - self.beta_true[j]).abs() / self.sigma[j]
+    }
+
+    /// |β̂ − β| / σ without the friction law's part (the robust σ alone).
+    pub fn z_robust(&self, j: usize) -> f64 {
+        let law = self.sigma_law.get(j).copied().unwrap_or(0.0);
+        let law = if law.is_finite() { law } else { 0.0 };
+        (self.beta[j] - self.beta_true[j]).abs()
+            / (self.sigma[j].powi(2) - law.powi(2)).max(0.0).sqrt()
     }
 
     /// |β̂ − β| / σ_model.
@@ -118,12 +129,18 @@ fn identify_one(
             choose_coulomb_width(&p, &latent, &COULOMB_WIDTHS_RAD_S, stick_bands(stick_phase))?;
         choice.apply(&mut p);
         let law = (p.coulomb_vs, p.pivot_coulomb_vs, p.stick_band_rad_s);
-        Ok((law, ml_latent(&p, &latent)?))
+        let e = ml_latent(&p, &latent)?;
+        let e = match choice.beta_sigma() {
+            Some(s) => e.with_law_sigma(s),
+            None => e,
+        };
+        Ok((law, e))
     })();
     let nan = || vec![f64::NAN; N_BETA];
     let list = |b: &Beta| b.iter().copied().collect::<Vec<f64>>();
     let (
         (coulomb_vs_rad_s, pivot_coulomb_vs_rad_s, stick_band_rad_s),
+        sigma_law,
         beta,
         sigma,
         sigma_model,
@@ -131,6 +148,7 @@ fn identify_one(
     ) = match result {
         Ok((v, e)) => (
             v,
+            e.sigma_law.as_ref().map_or_else(nan, list),
             list(&e.beta),
             list(&e.sigma),
             e.sigma_model.as_ref().map_or_else(nan, list),
@@ -138,6 +156,7 @@ fn identify_one(
         ),
         Err(e) => (
             (f64::NAN, None, f64::NAN),
+            nan(),
             nan(),
             nan(),
             nan(),
@@ -154,6 +173,7 @@ fn identify_one(
         beta,
         sigma,
         sigma_model,
+        sigma_law,
         runtime_s: started.elapsed().as_secs_f64(),
         error,
     }
@@ -195,12 +215,13 @@ pub const TARGET_PERCENT: [Option<f64>; N_BETA] = [
 ];
 
 impl IdentifyReport {
-    /// Per β: median and largest |error|, runs within the target, runs with |error| ≤ 3σ (the stated,
-    /// robust σ) and with |error| ≤ 3σ_model (the Fisher σ, for comparison).
+    /// Per β: median and largest |error|, runs within the target, runs with |error| ≤ 3σ (the stated
+    /// σ), and for comparison with |error| ≤ 3 × the robust σ alone (without the friction law's
+    /// part) and 3σ_model (the Fisher σ).
     pub fn markdown(&self) -> String {
         let ok: Vec<&IdentifyRun> = self.runs.iter().filter(|r| r.error.is_none()).collect();
         let mut s = String::from(
-            "| β | median \\|error\\| % | max \\|error\\| % | within target | \\|error\\| ≤ 3σ | \\|error\\| ≤ 3σ_model |\n|---|---|---|---|---|---|\n",
+            "| β | median \\|error\\| % | max \\|error\\| % | within target | \\|error\\| ≤ 3σ | \\|error\\| ≤ 3σ_robust | \\|error\\| ≤ 3σ_model |\n|---|---|---|---|---|---|---|\n",
         );
         for j in 0..N_BETA {
             let mut e: Vec<f64> = ok.iter().map(|r| r.error_percent(j).abs()).collect();
@@ -216,13 +237,13 @@ impl IdentifyReport {
                 None => "—".into(),
             };
             let covered = ok.iter().filter(|r| r.z(j) <= 3.0).count();
+            let covered_robust = ok.iter().filter(|r| r.z_robust(j) <= 3.0).count();
             let covered_model = ok.iter().filter(|r| r.z_model(j) <= 3.0).count();
+            let n = ok.len();
             s.push_str(&format!(
-                "| β{} {} | {median:.3} | {max:.3} | {within} | {covered}/{} | {covered_model}/{} |\n",
+                "| β{} {} | {median:.3} | {max:.3} | {within} | {covered}/{n} | {covered_robust}/{n} | {covered_model}/{n} |\n",
                 j + 1,
                 BETA_NAMES[j],
-                ok.len(),
-                ok.len()
             ));
         }
         s.push_str(&format!(

@@ -9,12 +9,12 @@ use leg_estimator::RigConfig;
 use leg_estimator::identify::physical::{KnownGeometry, physical_from_beta, physical_sigma};
 use leg_estimator::identify::report::{IdentifyReport, MethodReport, ReportSettings};
 use leg_estimator::identify::validate::{ValidateSettings, validate};
-use leg_estimator::identify::{IdentifySettings, Method, Prepared, run_method};
+use leg_estimator::identify::{Estimate, IdentifySettings, Method, Prepared, run_method};
 use leg_estimator::model::urdf::leg_urdf_with;
 
 use super::report::{ReportInput, render};
 use super::results::{MethodResult, PhysicalSummary, best_method};
-use leg_estimator::discrepancy::friction::simulation_width;
+use leg_estimator::discrepancy::friction::{CoulombChoice, simulation_width};
 
 use crate::input::{
     LoadedInput, SessionInput, coulomb_law_line, coulomb_smoothing, resolve_coulomb, window_s,
@@ -133,7 +133,10 @@ pub fn run(args: &IdentifyArgs) -> Result<()> {
         &settings.latent,
     )?;
     settings.prep.coulomb_smoothing_rad_s = p_id.coulomb_vs;
-    println!("{}", coulomb_law_line(p_id.coulomb_vs, choice.as_ref()));
+    println!(
+        "{}",
+        coulomb_law_line(p_id.coulomb_vs, choice.as_ref(), true)
+    );
     let vset = ValidateSettings {
         window_s: window_s(args.window),
         coulomb_smoothing_rad_s: simulation_width(
@@ -151,6 +154,7 @@ pub fn run(args: &IdentifyArgs) -> Result<()> {
         bar.set_message(m.label());
         let mut original = None;
         let r = run_method(m, &p_id, &settings)
+            .map(|e| law_sigma(e, choice.as_ref()))
             .map(|mut e| {
                 if args.constrain {
                     let (b, changed) =
@@ -340,6 +344,15 @@ fn parse_methods(list: &[String]) -> Result<Vec<Method>> {
         .collect()
 }
 
+/// `e` with the friction law's σ folded in when the law was chosen from the session and `e` is the
+/// latent-q1 ML, the method the choice was made with (the law's spread was measured on its fits).
+fn law_sigma(e: Estimate, choice: Option<&CoulombChoice>) -> Estimate {
+    match choice.and_then(CoulombChoice::beta_sigma) {
+        Some(law) if e.method == Method::MlLatent => e.with_law_sigma(law),
+        _ => e,
+    }
+}
+
 fn print_table(results: &[MethodResult], vset: &ValidateSettings, n_val: usize, ts: f64) {
     let w = if vset.window_s.is_finite() {
         format!("windowed, W = {} s", vset.window_s)
@@ -401,11 +414,12 @@ fn print_table(results: &[MethodResult], vset: &ValidateSettings, n_val: usize, 
                 print!(" {x:>11.5}");
             }
             println!();
-            // A method that also has a Fisher σ states a robust one (`Estimate::sigma_model`).
-            let label = if e.sigma_model.is_some() {
-                "  ±σ robust"
-            } else {
-                "  ±σ"
+            // A method that also has a Fisher σ states a robust one (`Estimate::sigma_model`), with
+            // the friction law's part in it where the law was chosen (`Estimate::sigma_law`).
+            let label = match (&e.sigma_model, &e.sigma_law) {
+                (_, Some(_)) => "  ±σ rob.+law",
+                (Some(_), None) => "  ±σ robust",
+                (None, None) => "  ±σ",
             };
             print!("{label:<14}");
             for x in e.sigma.iter() {
@@ -419,6 +433,13 @@ fn print_table(results: &[MethodResult], vset: &ValidateSettings, n_val: usize, 
                     "  (physically inconsistent)"
                 }
             );
+            if let Some(law) = &e.sigma_law {
+                print!("{:<14}", "   of it, law");
+                for x in law.iter() {
+                    print!(" {x:>11.5}");
+                }
+                println!();
+            }
         }
     }
 }

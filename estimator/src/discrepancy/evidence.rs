@@ -406,6 +406,18 @@ pub fn block_gains(
     block_gains_where(weights, base_res, with_res, |_| true)
 }
 
+/// The weighted χ² of `res` per block of [`BLOCK`] samples (the blocks of [`block_gains`]: the
+/// gain of one fit over another is the difference of their block χ²).
+pub fn block_chi2(weights: &[f64; NR], res: &[[f64; NR]]) -> Vec<f64> {
+    res.chunks(BLOCK)
+        .map(|b| {
+            b.iter()
+                .map(|r| (0..NR).map(|g| weights[g] * r[g].powi(2)).sum::<f64>())
+                .sum()
+        })
+        .collect()
+}
+
 /// [`block_gains`] counting only the samples `k` (residual index) for which `keep(k)`.
 fn block_gains_where(
     weights: &[f64; NR],
@@ -462,6 +474,30 @@ pub(crate) fn block_sum_se(blocks: &[f64]) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn block_gains_are_differences_of_block_chi2() {
+        let w = [1.0, 2.0, 0.5, 3.0, 1.5];
+        let r = |k: usize, s: f64| {
+            let mut x = [0.0; NR];
+            for (g, v) in x.iter_mut().enumerate() {
+                *v = s * ((k * 7 + g * 3) % 11) as f64 - 4.0;
+            }
+            x
+        };
+        let a: Vec<[f64; NR]> = (0..1234).map(|k| r(k, 1.0)).collect();
+        let b: Vec<[f64; NR]> = (0..1234).map(|k| r(k, 0.5)).collect();
+        let (ca, cb) = (block_chi2(&w, &a), block_chi2(&w, &b));
+        let g = block_gains(&w, &a, &b);
+        assert_eq!(ca.len(), 1234usize.div_ceil(BLOCK));
+        assert_eq!(g.len(), ca.len());
+        for ((g, a), b) in g.iter().zip(&ca).zip(&cb) {
+            assert!(
+                (g - (a - b)).abs() <= 1e-9 * a.abs().max(1.0),
+                "{g} {a} {b}"
+            );
+        }
+    }
 
     fn with_bic(delta_bic: f64) -> CandidateScore {
         CandidateScore {

@@ -31,12 +31,12 @@
 use serde::{Deserialize, Serialize};
 
 use super::decide::PREFERENCE_Z;
-use super::evidence::{block_gains, block_sum_se};
+use super::evidence::{block_chi2, block_gains, block_sum_se};
 use super::fit::{ModelFit, fit_model};
 use super::library::Candidate;
 use crate::identify::latent::{ExtraColumns, LatentSettings, residuals};
 use crate::identify::{IdentifyError, Prepared};
-use crate::model::leg::Beta;
+use crate::model::leg::{Beta, N_BETA};
 
 /// The transition widths v_s [rad/s] the baseline chooses from: 0 (sign(), the thesis's law), and
 /// tanh(q̇/v_s) from a transition within the encoders' velocity resolution to one across a good
@@ -87,6 +87,14 @@ pub struct CoulombChoice {
     /// Every law tried: the width family in order, the refinement's, then the stick bands at the
     /// chosen width.
     pub scores: Vec<WidthScore>,
+    /// The laws the data cannot firmly reject in favour of the chosen one (indices into
+    /// [`scores`](Self::scores), the chosen one first; see [`LawSpread`]). Empty where it was not
+    /// worked out (a model with effects).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub law_set: Vec<usize>,
+    /// σ of β1…β9 from the choice of law (see [`LawSpread`]); empty where it was not worked out.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub beta_sigma_law: Vec<f64>,
 }
 
 impl CoulombChoice {
@@ -95,6 +103,13 @@ impl CoulombChoice {
         p.coulomb_vs = self.coulomb_vs_rad_s;
         p.pivot_coulomb_vs = self.pivot_coulomb_vs_rad_s;
         p.stick_band_rad_s = self.stick_band_rad_s;
+    }
+
+    /// σ of β1…β9 from the choice of law ([`LawSpread`]), for the latent-q1 ML the choice was made
+    /// with; `None` where it was not worked out.
+    pub fn beta_sigma(&self) -> Option<Beta> {
+        (self.beta_sigma_law.len() == N_BETA)
+            .then(|| Beta::from_iterator(self.beta_sigma_law.iter().copied()))
     }
 
     /// The law as text, e.g. `sign(q̇)` or `tanh(q̇/v_s rad/s), stuck (|F| ≤ F_c) while |q̇| < b rad/s`.
@@ -164,33 +179,33 @@ pub fn simulation_width(model_vs: f64, fallback: f64) -> f64 {
 /// [`PREFERENCE_Z`] standard errors, the error taken from the spread of the χ² gain over 0.5 s
 /// blocks (as the firm-lead rule of the decision does, so that correlated residuals do not buy a
 /// width). Returns the width (`None`: the knee's) and the cost of the law chosen; the fits are
-/// added to `scores`.
+/// added to `trials`.
 fn choose_pivot_width(
     p: &Prepared,
     latent: &LatentSettings,
     knee_vs: f64,
     widths: &[f64],
-    scores: &mut Vec<WidthScore>,
+    trials: &mut Trials,
 ) -> Result<(Option<f64>, f64), IdentifyError> {
     let band = p.stick_band_rad_s;
-    let fit = |pivot: Option<f64>, scores: &mut Vec<WidthScore>| {
+    let fit = |pivot: Option<f64>, trials: &mut Trials| {
         fit_law(
             p,
             latent,
             &[],
             Beta::zeros(),
             (knee_vs, pivot, band),
-            scores,
+            trials,
         )
     };
-    let (pl_shared, shared) = fit(None, scores)?;
+    let (pl_shared, shared) = fit(None, trials)?;
     let shared_cost = shared.fit.cost();
     if !shared_cost.is_finite() {
         return Ok((None, shared_cost));
     }
     let mut best: Option<(f64, Prepared, ModelFit)> = None;
     for &w in widths.iter().filter(|w| **w != knee_vs) {
-        let (pl, f) = fit(Some(w), scores)?;
+        let (pl, f) = fit(Some(w), trials)?;
         let c = f.fit.cost();
         if c.is_finite() && best.as_ref().is_none_or(|b| c < b.2.fit.cost()) {
             best = Some((w, pl, f));
@@ -213,15 +228,16 @@ fn choose_pivot_width(
 }
 
 /// Fit the model with `effects` (β-dependent columns linearized at `beta_lin`) on `p` under the law
-/// (knee width, the pivot's own width or `None`, stick band) and add its score to `scores`;
-/// returns the data with that law and the fit.
+/// (knee width, the pivot's own width or `None`, stick band) and add its score to `trials` (with
+/// its [`LawTrial`] for the baseline, without `effects`); returns the data with that law and the
+/// fit.
 fn fit_law(
     p: &Prepared,
     latent: &LatentSettings,
     effects: &[Candidate],
     beta_lin: Beta,
     (vs, pivot, band): (f64, Option<f64>, f64),
-    scores: &mut Vec<WidthScore>,
+    trials: &mut Trials,
 ) -> Result<(Prepared, ModelFit), IdentifyError> {
     let pl = Prepared {
         stick_band_rad_s: band,
@@ -229,12 +245,22 @@ fn fit_law(
         ..p.with_coulomb_vs(vs)
     };
     let f = fit_model(&pl, latent, effects, beta_lin, None)?;
-    scores.push(WidthScore {
+    trials.scores.push(WidthScore {
         coulomb_vs_rad_s: vs,
         pivot_coulomb_vs_rad_s: pivot,
         stick_band_rad_s: band,
         cost: f.fit.cost(),
     });
+    let trial = if effects.is_empty() && f.fit.cost().is_finite() {
+        let r = residuals(&pl, &ExtraColumns::none(), &f.fit.q1, &f.fit.globals)?;
+        Some(LawTrial {
+            beta: Beta::from_iterator(f.fit.globals.iter().copied().take(N_BETA)),
+            block_chi2: block_chi2(&f.fit.weights, &r),
+        })
+    } else {
+        None
+    };
+    trials.evidence.push(trial);
     Ok((pl, f))
 }
 
@@ -268,10 +294,10 @@ pub fn choose_coulomb_width_with(
     widths: &[f64],
     bands: &[f64],
 ) -> Result<CoulombChoice, IdentifyError> {
-    let mut scores = Vec::with_capacity(2 * widths.len() + REFINE_STEPS + bands.len() + 1);
+    let mut trials = Trials::with_capacity(2 * widths.len() + REFINE_STEPS + bands.len() + 1);
     let band = p.stick_band_rad_s;
-    let score_law = |vs: f64, pivot: Option<f64>, band: f64, scores: &mut Vec<WidthScore>| {
-        let cost = fit_law(p, latent, effects, beta_lin, (vs, pivot, band), scores)?
+    let score_law = |vs: f64, pivot: Option<f64>, band: f64, trials: &mut Trials| {
+        let cost = fit_law(p, latent, effects, beta_lin, (vs, pivot, band), trials)?
             .1
             .fit
             .cost();
@@ -282,10 +308,11 @@ pub fn choose_coulomb_width_with(
         })
     };
     let pivot0 = p.pivot_coulomb_vs;
-    let score = |vs: f64, scores: &mut Vec<WidthScore>| score_law(vs, pivot0, band, scores);
+    let score = |vs: f64, trials: &mut Trials| score_law(vs, pivot0, band, trials);
     for &vs in widths {
-        score(vs, &mut scores)?;
+        score(vs, &mut trials)?;
     }
+    let scores = &trials.scores;
     let best_index = (0..scores.len())
         .filter(|&i| scores[i].cost.is_finite())
         .min_by(|&a, &b| scores[a].cost.total_cmp(&scores[b].cost));
@@ -294,7 +321,9 @@ pub fn choose_coulomb_width_with(
             coulomb_vs_rad_s: p.coulomb_vs,
             pivot_coulomb_vs_rad_s: pivot0,
             stick_band_rad_s: band,
-            scores,
+            scores: trials.scores,
+            law_set: Vec::new(),
+            beta_sigma_law: Vec::new(),
         });
     };
     let best = scores[i].coulomb_vs_rad_s;
@@ -309,21 +338,22 @@ pub fn choose_coulomb_width_with(
         let (mut a, mut b) = (lo.ln(), hi.ln());
         let g = (5f64.sqrt() - 1.0) / 2.0;
         let (mut c, mut d) = (b - g * (b - a), a + g * (b - a));
-        let (mut fc, mut fd) = (score(c.exp(), &mut scores)?, score(d.exp(), &mut scores)?);
+        let (mut fc, mut fd) = (score(c.exp(), &mut trials)?, score(d.exp(), &mut trials)?);
         for _ in 2..REFINE_STEPS {
             if fc < fd {
                 (b, d, fd) = (d, c, fc);
                 c = b - g * (b - a);
-                fc = score(c.exp(), &mut scores)?;
+                fc = score(c.exp(), &mut trials)?;
             } else {
                 (a, c, fc) = (c, d, fd);
                 d = a + g * (b - a);
-                fd = score(d.exp(), &mut scores)?;
+                fd = score(d.exp(), &mut trials)?;
             }
         }
     }
     // The law so far: the knee's width of least cost, with the pivot as it came.
-    let mut law = scores
+    let mut law = trials
+        .scores
         .iter()
         .filter(|s| s.cost.is_finite())
         .min_by(|a, b| a.cost.total_cmp(&b.cost))
@@ -336,7 +366,7 @@ pub fn choose_coulomb_width_with(
         });
     if effects.is_empty() {
         let (pivot, cost) =
-            choose_pivot_width(p, latent, law.coulomb_vs_rad_s, widths, &mut scores)?;
+            choose_pivot_width(p, latent, law.coulomb_vs_rad_s, widths, &mut trials)?;
         law.pivot_coulomb_vs_rad_s = pivot;
         law.cost = cost;
     }
@@ -345,17 +375,165 @@ pub fn choose_coulomb_width_with(
             law.coulomb_vs_rad_s,
             law.pivot_coulomb_vs_rad_s,
             b,
-            &mut scores,
+            &mut trials,
         )?;
         if c < law.cost {
             law.stick_band_rad_s = b;
             law.cost = c;
         }
     }
+    let spread = LawSpread::of(&trials, &law);
     Ok(CoulombChoice {
         coulomb_vs_rad_s: law.coulomb_vs_rad_s,
         pivot_coulomb_vs_rad_s: law.pivot_coulomb_vs_rad_s,
         stick_band_rad_s: law.stick_band_rad_s,
-        scores,
+        scores: trials.scores,
+        law_set: spread.as_ref().map_or_else(Vec::new, |s| s.members.clone()),
+        beta_sigma_law: spread.map_or_else(Vec::new, |s| s.beta_sigma.iter().copied().collect()),
     })
+}
+
+/// What a baseline fit under one law says beyond its cost, for [`LawSpread`].
+struct LawTrial {
+    /// β1…β9 of the fit.
+    beta: Beta,
+    /// Its weighted χ² per block of samples (see [`block_chi2`]).
+    block_chi2: Vec<f64>,
+}
+
+/// Every law fitted while choosing: the scores, and for the baseline's fits their [`LawTrial`]
+/// (`None` for a model with effects), in the same order.
+struct Trials {
+    scores: Vec<WidthScore>,
+    evidence: Vec<Option<LawTrial>>,
+}
+
+impl Trials {
+    fn with_capacity(n: usize) -> Self {
+        Self {
+            scores: Vec::with_capacity(n),
+            evidence: Vec::with_capacity(n),
+        }
+    }
+}
+
+/// How much β depends on a choice of law that the data cannot make firmly.
+///
+/// The law is chosen from a family, and where the family does not hold the bench's law, or the
+/// data barely tell its members apart, several members fit about as well and give different β: the
+/// spread is an uncertainty of β that no covariance of the chosen fit contains (it is the bias of
+/// one member against another). The set of members kept is a model confidence set (Hansen, Lunde
+/// & Nason 2011) by pairwise test against the chosen law: a member stays unless the chosen law
+/// beats it by more than [`PREFERENCE_Z`] standard errors, the error of their χ² difference taken
+/// from its spread over blocks of samples, as the decision's firm-lead rule does. Only members at
+/// the chosen stick band are compared (a band's cost is not a sum over blocks). The σ of each β is
+/// the largest distance of a member's β from the chosen one's, read as a 95 % half-width (divided
+/// by [`PREFERENCE_Z`]); it is zero when the data reject every other member.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LawSpread {
+    /// Indices of the members in the scores, the chosen law first.
+    pub members: Vec<usize>,
+    /// σ of β1…β9 from the choice of law.
+    pub beta_sigma: Beta,
+}
+
+impl LawSpread {
+    /// The spread among `trials` around the chosen law `law` (`None` when the chosen law's fit has
+    /// no [`LawTrial`]).
+    fn of(trials: &Trials, law: &WidthScore) -> Option<Self> {
+        let same = |s: &WidthScore| {
+            s.coulomb_vs_rad_s == law.coulomb_vs_rad_s
+                && s.pivot_coulomb_vs_rad_s == law.pivot_coulomb_vs_rad_s
+                && s.stick_band_rad_s == law.stick_band_rad_s
+        };
+        let chosen = (0..trials.scores.len())
+            .filter(|&i| same(&trials.scores[i]) && trials.evidence[i].is_some())
+            .min_by(|&a, &b| trials.scores[a].cost.total_cmp(&trials.scores[b].cost))?;
+        let c = trials.evidence[chosen].as_ref()?;
+        let c_cost = trials.scores[chosen].cost;
+        let mut members = vec![chosen];
+        let mut beta_sigma = Beta::zeros();
+        for (i, (s, e)) in trials.scores.iter().zip(&trials.evidence).enumerate() {
+            let Some(e) = e else { continue };
+            if i == chosen || s.stick_band_rad_s != law.stick_band_rad_s || !s.cost.is_finite() {
+                continue;
+            }
+            let d: Vec<f64> = e
+                .block_chi2
+                .iter()
+                .zip(&c.block_chi2)
+                .map(|(a, b)| a - b)
+                .collect();
+            let se = block_sum_se(&d);
+            if !(2.0 * (s.cost - c_cost) <= PREFERENCE_Z * se) {
+                continue;
+            }
+            members.push(i);
+            for j in 0..beta_sigma.len() {
+                beta_sigma[j] = beta_sigma[j].max((e.beta[j] - c.beta[j]).abs() / PREFERENCE_Z);
+            }
+        }
+        Some(Self {
+            members,
+            beta_sigma,
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn score(vs: f64, band: f64, cost: f64) -> WidthScore {
+        WidthScore {
+            coulomb_vs_rad_s: vs,
+            pivot_coulomb_vs_rad_s: None,
+            stick_band_rad_s: band,
+            cost,
+        }
+    }
+
+    /// A trial whose block χ² are `blocks` and whose cost is half their sum.
+    fn push(t: &mut Trials, vs: f64, band: f64, beta: f64, blocks: Vec<f64>) {
+        t.scores
+            .push(score(vs, band, 0.5 * blocks.iter().sum::<f64>()));
+        t.evidence.push(Some(LawTrial {
+            beta: Beta::repeat(beta),
+            block_chi2: blocks,
+        }));
+    }
+
+    #[test]
+    fn the_law_set_keeps_what_the_blocks_cannot_reject_and_drops_what_they_firmly_do() {
+        let mut t = Trials::with_capacity(4);
+        push(&mut t, 0.1, 0.0, 1.0, vec![10.0; 20]);
+        // Worse by 2 in χ², but block by block it wins as often as it loses: not rejected.
+        let noisy = (0..20)
+            .map(|k| if k % 2 == 0 { 16.0 } else { 4.1 })
+            .collect();
+        push(&mut t, 0.03, 0.0, 1.5, noisy);
+        // Worse by 40 in χ², by the same amount in every block: firmly rejected.
+        push(&mut t, 0.3, 0.0, 100.0, vec![12.0; 20]);
+        // Another stick band is not compared, however close.
+        push(&mut t, 0.1, 0.03, -50.0, vec![10.0; 20]);
+        let chosen = t.scores[0];
+        let s = LawSpread::of(&t, &chosen).expect("spread");
+        assert_eq!(s.members, vec![0, 1]);
+        for x in s.beta_sigma.iter() {
+            assert!((x - 0.5 / PREFERENCE_Z).abs() < 1e-12, "{x}");
+        }
+    }
+
+    #[test]
+    fn a_law_rejected_by_every_other_fit_has_no_spread_and_a_model_with_effects_none() {
+        let mut t = Trials::with_capacity(2);
+        push(&mut t, 0.0, 0.0, 1.0, vec![10.0; 20]);
+        push(&mut t, 0.01, 0.0, 3.0, vec![11.0; 20]);
+        let s = LawSpread::of(&t, &t.scores[0]).expect("spread");
+        assert_eq!(s.members, vec![0]);
+        assert_eq!(s.beta_sigma, Beta::zeros());
+        // The same laws fitted with effects carry no trial: no spread is worked out.
+        t.evidence.iter_mut().for_each(|e| *e = None);
+        assert_eq!(LawSpread::of(&t, &t.scores[0]), None);
+    }
 }

@@ -132,6 +132,7 @@ pub fn dense_mle_imu(p: &Prepared, s: &DenseSettings) -> Result<Estimate, Identi
         // The dense baseline is for timing and cross-checking; σ(β̂) comes from the banded solver.
         sigma: Beta::from_element(f64::NAN),
         sigma_model: None,
+        sigma_law: None,
         runtime_s: 0.0,
         iterations,
         cost,

@@ -313,6 +313,7 @@ pub fn hekf(p: &Prepared, s: &HekfSettings) -> Result<Estimate, IdentifyError> {
         beta,
         sigma,
         sigma_model: None,
+        sigma_law: None,
         runtime_s: 0.0,
         iterations: 1,
         cost,

@@ -1127,6 +1127,7 @@ fn solve<const G: usize>(
             beta,
             sigma: Beta::from_fn(|i, _| robust[(i, i)].max(0.0).sqrt()),
             sigma_model: Some(Beta::from_fn(|i, _| cov[(i, i)].max(0.0).sqrt())),
+            sigma_law: None,
             runtime_s: 0.0,
             iterations,
             cost: final_cost,

@@ -480,6 +480,7 @@ pub fn mle_imu(p: &Prepared, s: &MleImuSettings) -> Result<Estimate, IdentifyErr
         beta: beta_v,
         sigma: Beta::from_fn(|i, _| (cov[(i, i)] * scale).max(0.0).sqrt()),
         sigma_model: None,
+        sigma_law: None,
         runtime_s: 0.0,
         iterations,
         cost: final_cost,

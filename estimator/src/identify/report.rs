@@ -206,6 +206,11 @@ pub struct FitReport {
     /// otherwise; absent in reports written before it existed).
     #[serde(default)]
     pub sigma_model: Option<Vec<Option<f64>>>,
+    /// The part of `sigma` that comes from choosing the friction law from the session (the latent-q1
+    /// ML with `--coulomb-smoothing auto`; `null` otherwise, absent in reports written before it
+    /// existed).
+    #[serde(default)]
+    pub sigma_law: Option<Vec<Option<f64>>>,
     /// Estimator runtime [s].
     pub runtime_s: f64,
     /// Iterations.
@@ -226,6 +231,7 @@ impl FitReport {
             beta_unconstrained: unconstrained.map(finite_vec),
             sigma: finite_vec(&e.sigma),
             sigma_model: e.sigma_model.as_ref().map(finite_vec),
+            sigma_law: e.sigma_law.as_ref().map(finite_vec),
             runtime_s: e.runtime_s,
             iterations: e.iterations,
             cost: finite(e.cost),
@@ -352,6 +358,7 @@ mod tests {
             beta,
             sigma: beta * 1e-3,
             sigma_model: None,
+            sigma_law: None,
             runtime_s: 0.25,
             iterations: 7,
             cost: f64::NAN,

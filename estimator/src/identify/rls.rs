@@ -139,6 +139,7 @@ pub fn rls(p: &Prepared, s: &RlsSettings) -> Result<Estimate, IdentifyError> {
         beta,
         sigma,
         sigma_model: None,
+        sigma_law: None,
         runtime_s: 0.0,
         iterations: 1,
         cost: 0.5 * chi2,

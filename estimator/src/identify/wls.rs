@@ -107,6 +107,7 @@ pub fn wls(
         beta,
         sigma,
         sigma_model: None,
+        sigma_law: None,
         runtime_s: 0.0,
         iterations: 2,
         cost: 0.5 * chi2,
