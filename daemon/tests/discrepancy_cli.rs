@@ -209,10 +209,11 @@ fn import(csv: &Path, rig: &Path, out: &Path) {
     assert!(st.success(), "leg import failed");
 }
 
-/// `leg identify --coulomb-smoothing auto` (the law chosen from the session) on MuJoCo data: the line that
-/// names the law says how many other laws fit about as well, and ML-latent-q1 — the method the
-/// law was chosen with — states the part of its σ that comes from the choice (in the table and
-/// the JSON, inside its σ); a method that did not choose the law states none.
+/// `leg identify --coulomb-smoothing auto` (the law chosen from the session) on MuJoCo data: the line
+/// that names the law says how many other laws fit about as well, and ML-latent-q1 — the method the
+/// law was chosen with — states the part of its σ that comes from the choice (in the table, the
+/// JSON and the HTML report). Its σ is the σ it states when given the chosen law, with the law's
+/// part added in quadrature; a method that did not choose the law states none.
 #[test]
 fn identify_states_what_choosing_the_friction_law_adds_to_the_latent_mls_sigma() {
     let dir = tempfile::tempdir().expect("tempdir");
@@ -221,42 +222,75 @@ fn identify_states_what_choosing_the_friction_law_adds_to_the_latent_mls_sigma()
     let rig_file = sparse_rig(dir.path(), "rig.toml", &rig, 0.1);
     let mcap = dir.path().join("mujoco.mcap");
     import(&csv, &rig_file, &mcap);
-    let json = dir.path().join("identify.json");
-    let out = leg()
-        .arg("identify")
-        .arg(&mcap)
-        .args(["--split", "0.5", "--coulomb-smoothing", "auto"])
-        .args(["--methods", "wls_imu,ml_latent", "--json"])
-        .arg(&json)
-        .output()
-        .expect("run leg identify");
-    let stdout = String::from_utf8_lossy(&out.stdout);
-    assert!(
-        out.status.success(),
-        "stderr: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    assert!(stdout.contains("Coulomb friction law: "), "{stdout}");
-    assert!(
-        stdout.contains("other laws fit about as well")
-            || stdout.contains("the data reject every other law firmly"),
-        "{stdout}"
-    );
+    let identify = |law: &str, methods: &str, name: &str, html: Option<&Path>| {
+        let json = dir.path().join(name);
+        let mut c = leg();
+        c.arg("identify")
+            .arg(&mcap)
+            .args([
+                "--split",
+                "0.5",
+                "--coulomb-smoothing",
+                law,
+                "--methods",
+                methods,
+            ])
+            .arg("--json")
+            .arg(&json);
+        if let Some(h) = html {
+            c.arg("--report").arg(h);
+        }
+        let out = c.output().expect("run leg identify");
+        assert!(
+            out.status.success(),
+            "stderr: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        (
+            String::from_utf8_lossy(&out.stdout).into_owned(),
+            read_json(&json),
+        )
+    };
+    let html = dir.path().join("identify.html");
+    let (stdout, v) = identify("auto", "wls_imu,ml_latent", "auto.json", Some(&html));
+    assert!(stdout.contains("other laws fit about as well"), "{stdout}");
     assert!(stdout.contains("of it, law"), "{stdout}");
-    let v = read_json(&json);
-    for m in v["methods"].as_array().expect("methods") {
-        if m["id"] != "ml_latent" {
-            assert!(m["sigma_law"].is_null(), "{m}");
-            continue;
-        }
-        for j in 0..9 {
-            let (s, l) = (
-                m["sigma"][j].as_f64().expect("σ"),
-                m["sigma_law"][j].as_f64().expect("σ_law"),
-            );
-            assert!(l >= 0.0 && l <= s, "β{}: σ_law {l}, σ {s}", j + 1);
-        }
+    let page = std::fs::read_to_string(&html).expect("html");
+    assert!(page.contains("holds the friction law's part"));
+    let settings = &v["settings"];
+    assert!(
+        settings.get("pivot_coulomb_smoothing_rad_s").is_none(),
+        "the pivot shares the knee's width on this session: {settings}"
+    );
+    let chosen = settings["coulomb_smoothing_rad_s"].as_f64().expect("width");
+    let (_, given) = identify(&chosen.to_string(), "ml_latent", "given.json", None);
+    let method = |v: &serde_json::Value, id: &str| {
+        v["methods"]
+            .as_array()
+            .expect("methods")
+            .iter()
+            .find(|m| m["id"] == id)
+            .cloned()
+            .expect("method")
+    };
+    assert_eq!(
+        method(&v, "wls_imu").get("sigma_law"),
+        Some(&serde_json::Value::Null)
+    );
+    let (auto, fixed) = (method(&v, "ml_latent"), method(&given, "ml_latent"));
+    assert_eq!(fixed.get("sigma_law"), Some(&serde_json::Value::Null));
+    let mut spread = 0;
+    for j in 0..9 {
+        let f = |m: &serde_json::Value, k: &str| m[k][j].as_f64().expect("σ");
+        let (s, l, r) = (f(&auto, "sigma"), f(&auto, "sigma_law"), f(&fixed, "sigma"));
+        assert!(
+            (s * s - (r * r + l * l)).abs() <= 1e-9 * s * s,
+            "β{}: σ {s} against the given law's {r} ⊕ the law's {l}",
+            j + 1
+        );
+        spread += usize::from(l > 0.0);
     }
+    assert!(spread > 0, "no β moves with the law");
 }
 
 /// The baseline's Coulomb law is chosen from the data: on sessions from MuJoCo (another leg, a
@@ -600,21 +634,16 @@ fn identification_on_the_family_slice_recovers_the_inertial_parameters() {
     let runs = v["runs"].as_array().expect("runs");
     assert_eq!(runs.len(), 4, "the slice's clean rows");
     let mut tanh = 0;
-    // β errors within 3 σ: with the stated (robust) σ, with the Cramér–Rao σ, and in all.
-    let (mut covered, mut covered_model, mut all) = (0, 0, 0);
+    // β errors within 3 σ: with the stated σ (robust ⊕ law), with the Cramér–Rao σ, and in all.
+    let (mut covered, mut covered_model, mut all, mut law_spread) = (0, 0, 0, 0);
     for r in runs {
         assert!(r["error"].is_null(), "{r}");
         assert!(r["coulomb_vs_rad_s"].as_f64().unwrap() >= 0.0, "{r}");
         for j in 0..9 {
             let f = |k: &str| r[k][j].as_f64().unwrap();
-            // The friction law's part of σ is worked out for every session and is inside σ.
-            assert!(
-                f("sigma_law") >= 0.0 && f("sigma_law") <= f("sigma"),
-                "β{}: σ_law {} against σ {} in {r}",
-                j + 1,
-                f("sigma_law"),
-                f("sigma")
-            );
+            // The friction law's part of σ is worked out for every session.
+            assert!(f("sigma_law") >= 0.0, "β{}: σ_law in {r}", j + 1);
+            law_spread += usize::from(j >= 5 && f("sigma_law") > 0.0);
             let e = (f("beta") - f("beta_true")).abs();
             covered += usize::from(e <= 3.0 * f("sigma"));
             covered_model += usize::from(e <= 3.0 * f("sigma_model"));
@@ -634,8 +663,12 @@ fn identification_on_the_family_slice_recovers_the_inertial_parameters() {
         }
     }
     assert!(tanh >= 2, "{tanh} tanh sessions");
+    assert!(
+        law_spread > 0,
+        "no friction β moved with the law in any session"
+    );
     // The friction laws of the slice are not the model's: the Cramér–Rao σ, which assumes the model,
-    // covers fewer of the errors than the robust σ the estimator states.
+    // covers fewer of the errors than the σ the estimator states.
     assert!(
         covered > covered_model && 5 * covered >= 4 * all,
         "within 3σ: {covered}/{all} (Cramér–Rao σ: {covered_model}/{all})"

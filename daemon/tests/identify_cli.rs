@@ -65,7 +65,7 @@ fn identify_writes_the_documented_json() {
         assert_eq!(beta.len(), 9);
         assert_eq!(m["sigma"].as_array().expect("sigma").len(), 9);
         // The law was given (`--coulomb-smoothing rig`): no σ from choosing it.
-        assert!(m["sigma_law"].is_null(), "{m}");
+        assert_eq!(m.get("sigma_law"), Some(&serde_json::Value::Null), "{m}");
         // β4 (first mass moment, dominant in gravity) is recovered by every method within 5 %;
         // the HEKF (the thesis's weakest comparison method, errors of 4–11 % on sessions this
         // short, docs/identification-methods.md) within 15 %.

@@ -69,8 +69,9 @@ pub struct IdentifyArgs {
     pub decimate: usize,
     /// Coulomb shape v_s of the model [rad/s]: 0 = sign() as in the thesis; `auto` chooses sign() or
     /// tanh(q̇/v_s), and whether ML-latent-q1's pivot takes a width of its own, by the latent-ML fit
-    /// of the identification data (docs/discrepancy.md, "The baseline's friction law"); `rig` takes
-    /// the simulated bench's `simulation.coulomb_smoothing_rad_s`.
+    /// of the identification data (docs/discrepancy.md, "The baseline's friction law"), and adds to
+    /// ML-latent-q1's σ what the choice leaves open (docs/identify-command.md); `rig` takes the
+    /// simulated bench's `simulation.coulomb_smoothing_rad_s`.
     #[arg(long, default_value = "0")]
     pub coulomb_smoothing: String,
     /// With `--coulomb-smoothing auto`: also let ML-latent-q1 choose a stick phase (see `leg
@@ -345,7 +346,8 @@ fn parse_methods(list: &[String]) -> Result<Vec<Method>> {
 }
 
 /// `e` with the friction law's σ folded in when the law was chosen from the session and `e` is the
-/// latent-q1 ML, the method the choice was made with (the law's spread was measured on its fits).
+/// latent-q1 ML, the method the choice was made with (the law's spread was measured on the choice's
+/// latent-ML fits, which estimate no gyro bias).
 fn law_sigma(e: Estimate, choice: Option<&CoulombChoice>) -> Estimate {
     match choice.and_then(CoulombChoice::beta_sigma) {
         Some(law) if e.method == Method::MlLatent => e.with_law_sigma(law),

@@ -142,6 +142,12 @@ pub fn render(input: &ReportInput) -> String {
         h.push_str("</tr>\n");
     }
     h.push_str("</table>\n");
+    if ok.iter().any(|(_, e)| e.sigma_law.is_some()) {
+        h.push_str(
+            "<p>ML-latent-q1's σ holds the friction law's part: the spread of β over the laws the \
+             data cannot firmly tell from the chosen one (docs/identify-command.md).</p>\n",
+        );
+    }
 
     match &input.physical {
         Some(Ok(ph)) => physical_table(&mut h, ph),

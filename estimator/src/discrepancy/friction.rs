@@ -426,9 +426,11 @@ impl Trials {
 /// & Nason 2011) by pairwise test against the chosen law: a member stays unless the chosen law
 /// beats it by more than [`PREFERENCE_Z`] standard errors, the error of their χ² difference taken
 /// from its spread over blocks of samples, as the decision's firm-lead rule does. Only members at
-/// the chosen stick band are compared (a band's cost is not a sum over blocks). The σ of each β is
-/// the largest distance of a member's β from the chosen one's, read as a 95 % half-width (divided
-/// by [`PREFERENCE_Z`]); it is zero when the data reject every other member.
+/// the chosen stick band are compared, and none when a band is chosen (a band's cost is not a sum
+/// over blocks, and the choice fits no other law at the chosen band). The σ of each β is the largest
+/// distance of a member's β from the chosen one's, read as a 95 % half-width (divided by
+/// [`PREFERENCE_Z`]); it is zero when the data reject every other member. It is measured on the
+/// choice's fits, which (like the choice) estimate no gyro bias.
 #[derive(Debug, Clone, PartialEq)]
 pub struct LawSpread {
     /// Indices of the members in the scores, the chosen law first.
@@ -438,9 +440,13 @@ pub struct LawSpread {
 }
 
 impl LawSpread {
-    /// The spread among `trials` around the chosen law `law` (`None` when the chosen law's fit has
-    /// no [`LawTrial`]).
+    /// The spread among `trials` around the chosen law `law`. `None` — not worked out — when the
+    /// chosen law's fit has no [`LawTrial`] (a model with effects), when a stick band was chosen
+    /// (no other law was fitted at it), or when the session has too few blocks for the test.
     fn of(trials: &Trials, law: &WidthScore) -> Option<Self> {
+        if law.stick_band_rad_s > 0.0 {
+            return None;
+        }
         let same = |s: &WidthScore| {
             s.coulomb_vs_rad_s == law.coulomb_vs_rad_s
                 && s.pivot_coulomb_vs_rad_s == law.pivot_coulomb_vs_rad_s
@@ -455,7 +461,8 @@ impl LawSpread {
         let mut beta_sigma = Beta::zeros();
         for (i, (s, e)) in trials.scores.iter().zip(&trials.evidence).enumerate() {
             let Some(e) = e else { continue };
-            if i == chosen || s.stick_band_rad_s != law.stick_band_rad_s || !s.cost.is_finite() {
+            // The chosen law itself (fitted again when the pivot's width is tried) is no other law.
+            if same(s) || s.stick_band_rad_s != law.stick_band_rad_s || !s.cost.is_finite() {
                 continue;
             }
             let d: Vec<f64> = e
@@ -465,7 +472,10 @@ impl LawSpread {
                 .map(|(a, b)| a - b)
                 .collect();
             let se = block_sum_se(&d);
-            if !(2.0 * (s.cost - c_cost) <= PREFERENCE_Z * se) {
+            if !se.is_finite() {
+                return None;
+            }
+            if 2.0 * (s.cost - c_cost) > PREFERENCE_Z * se {
                 continue;
             }
             members.push(i);
@@ -507,7 +517,7 @@ mod tests {
     fn the_law_set_keeps_what_the_blocks_cannot_reject_and_drops_what_they_firmly_do() {
         let mut t = Trials::with_capacity(4);
         push(&mut t, 0.1, 0.0, 1.0, vec![10.0; 20]);
-        // Worse by 2 in χ², but block by block it wins as often as it loses: not rejected.
+        // Worse by 1 in χ², but block by block it wins as often as it loses: not rejected.
         let noisy = (0..20)
             .map(|k| if k % 2 == 0 { 16.0 } else { 4.1 })
             .collect();
@@ -522,6 +532,31 @@ mod tests {
         for x in s.beta_sigma.iter() {
             assert!((x - 0.5 / PREFERENCE_Z).abs() < 1e-12, "{x}");
         }
+    }
+
+    #[test]
+    fn the_chosen_law_fitted_again_is_not_another_law() {
+        let mut t = Trials::with_capacity(3);
+        push(&mut t, 0.1, 0.0, 1.0, vec![10.0; 20]);
+        push(&mut t, 0.3, 0.0, 2.0, vec![12.0; 20]);
+        // The pivot's shared refit: the same law, the same fit.
+        push(&mut t, 0.1, 0.0, 1.0, vec![10.0; 20]);
+        let s = LawSpread::of(&t, &t.scores[0]).expect("spread");
+        assert_eq!(s.members, vec![0]);
+        assert_eq!(s.beta_sigma, Beta::zeros());
+    }
+
+    #[test]
+    fn no_spread_is_claimed_at_a_chosen_stick_band_or_without_blocks_to_test_on() {
+        let mut t = Trials::with_capacity(2);
+        push(&mut t, 0.1, 0.03, 1.0, vec![10.0; 20]);
+        push(&mut t, 0.1, 0.0, 1.0, vec![10.5; 20]);
+        assert_eq!(LawSpread::of(&t, &t.scores[0]), None);
+        // One block: no standard error, so no test.
+        let mut t = Trials::with_capacity(2);
+        push(&mut t, 0.1, 0.0, 1.0, vec![10.0]);
+        push(&mut t, 0.3, 0.0, 1.0, vec![10.5]);
+        assert_eq!(LawSpread::of(&t, &t.scores[0]), None);
     }
 
     #[test]
