@@ -311,7 +311,7 @@ mod tests {
 
     #[test]
     fn in_the_stick_band_a_torque_row_keeps_only_the_excess_over_the_coulomb_level() {
-        use crate::identify::latent::{band_sample_cost, residuals};
+        use crate::identify::latent::{band_sample_cost, knee_coulomb_column, residuals};
         use crate::identify::regressor::coulomb;
         let p = session(8.0, 6);
         let s = settings();
@@ -321,6 +321,7 @@ mod tests {
         let m = fit_model(&pb, &s, &[], base.beta(), Some(&base)).unwrap();
         let (q, g) = (&m.fit.q1, &m.fit.globals);
         let none = ExtraColumns::none();
+        let knee_shape = knee_coulomb_column(&p);
         // The same trajectory and globals scored without the band and with it.
         let plain = residuals(&p, &none, q, g).unwrap();
         let stuck = residuals(&pb, &none, q, g).unwrap();
@@ -334,7 +335,7 @@ mod tests {
             let v1 = (q[k + 1] - q[k - 1]) / (2.0 * p.ts);
             for (row, col, vel, shape) in [
                 (3, 7, p.qd1_imu[k], coulomb(v1, p.pivot_vs())),
-                (4, 8, p.qd2_w[k], coulomb(p.qd2_w[k], p.coulomb_vs)),
+                (4, 8, p.qd2_w[k], knee_shape[k]),
             ] {
                 if vel.abs() >= band {
                     assert_eq!(rp[row], rs[row], "row {row} out of the band at {k}");

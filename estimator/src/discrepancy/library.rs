@@ -33,7 +33,7 @@ use serde::{Deserialize, Serialize};
 use crate::identify::Prepared;
 use crate::identify::diff::central_difference;
 use crate::identify::filter::{butter_lowpass, filtfilt};
-use crate::identify::latent::NR;
+use crate::identify::latent::{NR, through_knee_filter};
 use crate::identify::regressor::{Sample, coulomb, dot, rows_vs};
 use crate::model::leg::Beta;
 
@@ -335,6 +335,13 @@ impl<'a> ColumnContext<'a> {
         }
     }
 
+    /// A knee friction column: `f` at every sample, through the knee's wide-band filter as the
+    /// baseline's Coulomb column is ([`through_knee_filter`]).
+    fn knee_friction(&self, f: impl Fn(usize) -> f64) -> Vec<[f64; NR]> {
+        let x = through_knee_filter(self.p, (0..self.p.len()).map(f).collect());
+        self.knee(|k| x[k])
+    }
+
     fn knee(&self, f: impl Fn(usize) -> f64) -> Vec<[f64; NR]> {
         (0..self.p.len())
             .map(|k| {
@@ -353,9 +360,9 @@ impl<'a> ColumnContext<'a> {
         match c.effect {
             EffectId::StribeckFriction => {
                 let v = c.setting.unwrap_or(0.1).max(1e-6);
-                vec![self.knee(|k| (-(p.qd2_w[k] / v).powi(2)).exp() * shape(k))]
+                vec![self.knee_friction(|k| (-(p.qd2_w[k] / v).powi(2)).exp() * shape(k))]
             }
-            EffectId::AsymmetricCoulomb => vec![self.knee(|k| shape(k).abs())],
+            EffectId::AsymmetricCoulomb => vec![self.knee_friction(|k| shape(k).abs())],
             EffectId::Cogging => {
                 let w = c.setting.unwrap_or(1.0);
                 vec![

@@ -40,6 +40,7 @@
 use super::consistency::Consistency;
 use super::error::IdentifyError;
 use super::estimate::Estimate;
+use super::filter::filtfilt;
 use super::method::Method;
 use super::prepare::Prepared;
 use super::regressor::coulomb;
@@ -224,7 +225,7 @@ impl<const G: usize> Problem<'_, G> {
         Problem {
             p,
             sc2: p.q2_w.iter().map(|q| q.sin_cos()).collect(),
-            ck2: p.qd2_w.iter().map(|v| coulomb(*v, p.coulomb_vs)).collect(),
+            ck2: knee_coulomb_column(p),
             tau2: (0..p.len())
                 .map(|k| 0.5 * (p.tau2[k.saturating_sub(1)] + p.tau2[k]))
                 .collect(),
@@ -555,6 +556,28 @@ impl<const G: usize> Problem<'_, G> {
 
 /// coulomb(v, vs) and its first and second derivatives in v (one tanh; sign() has zero slope).
 #[inline(always)]
+/// The knee's Coulomb column of the torque row: the law's shape at the wide-band knee velocity,
+/// passed through the knee's wide-band filter ([`through_knee_filter`]).
+pub(crate) fn knee_coulomb_column(p: &Prepared) -> Vec<f64> {
+    through_knee_filter(
+        p,
+        p.qd2_w.iter().map(|v| coulomb(*v, p.coulomb_vs)).collect(),
+    )
+}
+
+/// A knee torque column `x` passed through the zero-phase filter that formed q̈2_w
+/// (`Prepared::knee_wide_filter`; unchanged without one). A friction torque that switches with the
+/// knee's direction steps at each reversal, and q̈2 steps with it; the filtered q̈2_w smears that
+/// step over the filter's response, so the torque row must balance it with the friction step
+/// smeared the same way. Unfiltered, the best Coulomb law is a wider one whose width follows the
+/// knee's acceleration at the reversals instead of the joint's friction.
+pub(crate) fn through_knee_filter(p: &Prepared, x: Vec<f64>) -> Vec<f64> {
+    match &p.knee_wide_filter {
+        Some(tf) => filtfilt(tf, &x).unwrap_or(x),
+        None => x,
+    }
+}
+
 fn coulomb_all(v: f64, vs: f64) -> [f64; 3] {
     if vs > 0.0 {
         let t = (v / vs).tanh();

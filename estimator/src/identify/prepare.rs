@@ -4,7 +4,7 @@
 use super::dataset::Dataset;
 use super::diff::{central_difference, decimate, fcd, valid_range};
 use super::error::IdentifyError;
-use super::filter::{butter_lowpass, filtfilt};
+use super::filter::{TransferFunction, butter_lowpass, filtfilt};
 use super::regressor::Sample;
 
 /// Preprocessing settings.
@@ -86,6 +86,11 @@ pub struct Prepared {
     pub qd2_w: Vec<f64>,
     /// q̈2 from `q2_w` by filtered central differences [rad/s²].
     pub qdd2_w: Vec<f64>,
+    /// The zero-phase low-pass that formed `q2_w`, at the decimated rate (`None`: none). The
+    /// latent ML passes its knee Coulomb column through it (`identify::latent`): q̈2_w sees the
+    /// friction torque's steps at knee reversals through this filter, so the friction column the
+    /// torque row balances them with must see them the same way.
+    pub knee_wide_filter: Option<TransferFunction>,
     /// Pivot angle (Hall, filtered) [rad] — benchmark only.
     pub q1_hall: Vec<f64>,
     /// q̇1 from the Hall encoder [rad/s] — benchmark only.
@@ -206,6 +211,7 @@ impl Prepared {
             q2_w: cut(q2_w),
             qd2_w: cut(qd2_w),
             qdd2_w: cut(qdd2_w),
+            knee_wide_filter: Some(butter_lowpass(s.order, wide_cut, fs_dec)?),
             q1_hall: cut(q1_hall),
             qd1_hall: cut(qd1_hall),
             qdd1_hall: cut(qdd1_hall),
