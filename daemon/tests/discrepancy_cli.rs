@@ -295,8 +295,9 @@ fn identify_states_what_choosing_the_friction_law_adds_to_the_latent_mls_sigma()
 
 /// The baseline's Coulomb law is chosen from the data: on sessions from MuJoCo (another leg, a
 /// Coulomb law of width 0.02 or 0.004 rad/s), imported with rigs that differ only in
-/// `simulation.coulomb_smoothing_rad_s` (0.1 and 0.02), `leg discrepancy` chooses the same law and
-/// comes to the same verdict, and it never names an effect on these clean sessions.
+/// `simulation.coulomb_smoothing_rad_s` (0.1 and 0.02), `leg discrepancy` chooses the same law, within
+/// 30 % of MuJoCo's width, and comes to the same verdict, and it never names an effect on these clean
+/// sessions.
 #[test]
 fn the_verdict_on_independent_data_owes_nothing_to_the_simulation_setting() {
     let dir = tempfile::tempdir().expect("tempdir");
@@ -323,9 +324,12 @@ fn the_verdict_on_independent_data_owes_nothing_to_the_simulation_setting() {
                 "MuJoCo v_s {vs}, rig setting {bench_vs}: chose {chosen}; {}",
                 v["final_verdict"]
             );
-            // Within a factor of two of MuJoCo's width.
+            // Within 30 % of MuJoCo's width. The knee's Coulomb column sees the reversals through
+            // the same filter as q̈2 (`latent::through_knee_filter`); with an unfiltered column the
+            // width follows the knee's acceleration at the reversals instead (1.6–5 times a
+            // 0.004 rad/s law on the clean sessions of the family matrix).
             assert!(
-                chosen > 0.5 * vs && chosen < 2.0 * vs,
+                chosen > vs / 1.3 && chosen < 1.3 * vs,
                 "v_s {vs}: chose {chosen}"
             );
             assert_eq!(
