@@ -410,12 +410,13 @@ pub fn block_gains(
 /// gain of one fit over another is the difference of their block χ²).
 pub fn block_chi2(weights: &[f64; NR], res: &[[f64; NR]]) -> Vec<f64> {
     res.chunks(BLOCK)
-        .map(|b| {
-            b.iter()
-                .map(|r| (0..NR).map(|g| weights[g] * r[g].powi(2)).sum::<f64>())
-                .sum()
-        })
+        .map(|b| b.iter().map(|r| weighted_sq(weights, r)).sum())
         .collect()
+}
+
+/// One sample's weighted squared residual Σ_g w_g r_g².
+fn weighted_sq(weights: &[f64; NR], r: &[f64; NR]) -> f64 {
+    weights.iter().zip(r).map(|(w, x)| w * x * x).sum()
 }
 
 /// [`block_gains`] counting only the samples `k` (residual index) for which `keep(k)`.
@@ -430,11 +431,7 @@ fn block_gains_where(
         .map(|b| {
             (b * BLOCK..((b + 1) * BLOCK).min(n))
                 .filter(|&k| keep(k))
-                .map(|k| {
-                    (0..NR)
-                        .map(|g| weights[g] * (base_res[k][g].powi(2) - with_res[k][g].powi(2)))
-                        .sum::<f64>()
-                })
+                .map(|k| weighted_sq(weights, &base_res[k]) - weighted_sq(weights, &with_res[k]))
                 .sum()
         })
         .collect()

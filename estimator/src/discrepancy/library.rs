@@ -32,10 +32,9 @@ use serde::{Deserialize, Serialize};
 
 use crate::identify::Prepared;
 use crate::identify::diff::central_difference;
-use crate::identify::filter::{butter_lowpass, filtfilt};
 use crate::identify::latent::{NR, through_knee_filter};
 use crate::identify::regressor::{Sample, coulomb, dot, rows_vs};
-use crate::model::leg::Beta;
+use crate::model::leg::{Beta, KNEE_COULOMB};
 
 /// Residual group indices (gyro, accel x, accel y, pivot torque, knee torque).
 pub const G_GYRO: usize = 0;
@@ -427,49 +426,57 @@ impl<'a> ColumnContext<'a> {
 
     /// Backlash linearized in the play p at the current β: the link angle is the optical one minus
     /// (p/2)·s with s = tanh(τ/w), so the torque rows change by −(p/2)·(∂Zβ/∂q2 s + ∂Zβ/∂q̇2 ṡ +
-    /// ∂Zβ/∂q̈2 s̈); ṡ and s̈ come from s low-passed like the wide-band knee signals.
+    /// ∂Zβ/∂q̈2 s̈); ṡ and s̈ come from s low-passed like the wide-band knee signals. The knee
+    /// Coulomb term's share passes through the knee's wide-band filter, as the baseline's Coulomb
+    /// column does ([`through_knee_filter`]).
     fn backlash_column(&self, w: f64) -> Vec<[f64; NR]> {
         let p = self.p;
         let n = p.len();
         // The low-passed torque (the kinematics' cut-off): built from the raw torque, the column
         // would correlate with the torque row's own measurement noise and fit it. (At the 80 Hz
         // wide-band cut-off the fitted play came out at a fifth of the simulated one.)
-        let fs = 1.0 / p.ts;
         let s: Vec<f64> = p.tau2_f.iter().map(|t| (t / w.max(1e-9)).tanh()).collect();
-        let sf = butter_lowpass(4, (0.45 * fs).min(80.0), fs)
-            .and_then(|tf| filtfilt(&tf, &s))
-            .unwrap_or(s);
+        let sf = through_knee_filter(p, s);
         let ds = central_difference(&sf, 1, p.ts);
         let dds = central_difference(&ds, 1, p.ts);
         let b: [f64; 9] = std::array::from_fn(|i| self.beta[i]);
+        // β without the knee's Coulomb term, which is differentiated and filtered on its own.
+        let mut b_rest = b;
+        b_rest[KNEE_COULOMB] = 0.0;
         let eps = 1e-4;
-        (0..n)
-            .map(|k| {
-                let (s1, c1) = p.s1_imu[k].atan2(p.c1_imu[k]).sin_cos();
-                let x = Sample {
-                    s1,
-                    c1,
-                    qd1: p.qd1_imu[k],
-                    qdd1: p.qdd1_imu[k],
-                    q2: p.q2_w[k],
-                    qd2: p.qd2_w[k],
-                    qdd2: p.qdd2_w[k],
-                };
-                let xp = Sample {
-                    q2: x.q2 - 0.5 * eps * sf[k],
-                    qd2: x.qd2 - 0.5 * eps * ds[k],
-                    qdd2: x.qdd2 - 0.5 * eps * dds[k],
-                    ..x
-                };
-                let (z1, z2) = rows_vs(&x, p.g, p.coulomb_vs);
-                let (y1, y2) = rows_vs(&xp, p.g, p.coulomb_vs);
-                let mut c = [0.0; NR];
-                // r = τ − Z(q2_link)β = τ − Zβ − p·(dZβ/dp): the column is dZβ/dp.
-                c[G_PIVOT] = (dot(&y1, &b) - dot(&z1, &b)) / eps;
-                c[G_KNEE] = (dot(&y2, &b) - dot(&z2, &b)) / eps;
-                c
-            })
-            .collect()
+        let mut cols = Vec::with_capacity(n);
+        let mut knee_coulomb = Vec::with_capacity(n);
+        for k in 0..n {
+            let (s1, c1) = p.s1_imu[k].atan2(p.c1_imu[k]).sin_cos();
+            let x = Sample {
+                s1,
+                c1,
+                qd1: p.qd1_imu[k],
+                qdd1: p.qdd1_imu[k],
+                q2: p.q2_w[k],
+                qd2: p.qd2_w[k],
+                qdd2: p.qdd2_w[k],
+            };
+            let xp = Sample {
+                q2: x.q2 - 0.5 * eps * sf[k],
+                qd2: x.qd2 - 0.5 * eps * ds[k],
+                qdd2: x.qdd2 - 0.5 * eps * dds[k],
+                ..x
+            };
+            let (z1, z2) = rows_vs(&x, p.g, p.coulomb_vs);
+            let (y1, y2) = rows_vs(&xp, p.g, p.coulomb_vs);
+            let mut c = [0.0; NR];
+            // r = τ − Z(q2_link)β = τ − Zβ − p·(dZβ/dp): the column is dZβ/dp.
+            c[G_PIVOT] = (dot(&y1, &b) - dot(&z1, &b)) / eps;
+            c[G_KNEE] = (dot(&y2, &b_rest) - dot(&z2, &b_rest)) / eps;
+            cols.push(c);
+            knee_coulomb.push(b[KNEE_COULOMB] * (y2[KNEE_COULOMB] - z2[KNEE_COULOMB]) / eps);
+        }
+        let knee_coulomb = through_knee_filter(p, knee_coulomb);
+        for (c, f) in cols.iter_mut().zip(knee_coulomb) {
+            c[G_KNEE] += f;
+        }
+        cols
     }
 }
 

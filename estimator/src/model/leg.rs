@@ -14,6 +14,9 @@ pub const N_BETA: usize = 9;
 /// β1…β9 of (3.85), in that order.
 pub type Beta = SVector<f64, N_BETA>;
 
+/// Index in β of the knee's Coulomb friction (β9, F_c2).
+pub const KNEE_COULOMB: usize = 8;
+
 /// Human-readable names of β1…β9 (index 0 = β1).
 pub const BETA_NAMES: [&str; N_BETA] = [
     "m1·lc1² + m2·l1² + I1",
