@@ -40,15 +40,17 @@ fn mujoco_session_is_identified_within_the_documented_errors() {
         coulomb_smoothing_rad_s: rig.simulation.coulomb_smoothing_rad_s,
         ..ValidateSettings::default()
     };
-    // (method, tolerance on β1–β5, tolerance on the knee viscous β7), as documented.
+    // (method, tolerance on β1–β5, on the knee's viscous β7 and on its Coulomb β9), as documented.
+    // Every method's knee Coulomb column is filtered like its knee signals, so the knee friction
+    // is unbiased for the 10 Hz WLS rows too.
     let cases = [
-        (Method::WlsHall, 0.02, 0.15),
-        (Method::WlsImu, 0.02, 0.15),
-        (Method::MleImu, 0.01, 0.05),
-        (Method::MlLatent, 0.01, 0.05),
+        (Method::WlsHall, 0.02, 0.02, 0.03),
+        (Method::WlsImu, 0.02, 0.02, 0.03),
+        (Method::MleImu, 0.01, 0.01, 0.02),
+        (Method::MlLatent, 0.01, 0.01, 0.02),
     ];
     let mut sse = Vec::new();
-    for (m, tol, tol7) in cases {
+    for (m, tol, tol7, tol9) in cases {
         let e = run_method(m, &p, &st).expect("identification");
         let rel = relative_errors(&e.beta, &truth);
         let v = validate(&e.beta, &pv, &vs);
@@ -76,6 +78,13 @@ fn mujoco_session_is_identified_within_the_documented_errors() {
             m.id(),
             100.0 * rel[6],
             100.0 * tol7
+        );
+        assert!(
+            rel[8].abs() < tol9,
+            "{}: β9 off by {:+.2} % (tolerance {} %)",
+            m.id(),
+            100.0 * rel[8],
+            100.0 * tol9
         );
         assert_eq!(v.failed_windows, 0, "{}", m.id());
         sse.push((m, v.q1.sse, v.q2.sse));

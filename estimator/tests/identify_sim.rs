@@ -55,6 +55,26 @@ fn wls_recovers_beta_from_ideal_sensors() {
     }
 }
 
+/// The 10 Hz rows hold the low-passed torque, so the knee's Coulomb column must be the low-passed
+/// friction step, not the law at the low-passed velocity: with the latter, WLS-Hall's knee friction
+/// came out at β7 +5 % and β9 −13 % from ideal sensors (docs/identification-methods.md).
+#[test]
+fn wls_knee_friction_is_unbiased_from_ideal_sensors() {
+    let rig = rig();
+    for m in [Method::WlsHall, Method::WlsImu, Method::Rls] {
+        let (e, truth) = identify(&rig, 30.0, 1, false, m);
+        let rel = relative_errors(&e.beta, &truth);
+        println!(
+            "{}: β7 {:+.2} %, β9 {:+.2} %",
+            m.id(),
+            100.0 * rel[6],
+            100.0 * rel[8]
+        );
+        assert_within(&e, &truth, 6..7, 0.015);
+        assert_within(&e, &truth, 8..9, 0.03);
+    }
+}
+
 #[test]
 fn ml_latent_recovers_beta_from_noisy_sensors() {
     let rig = rig();

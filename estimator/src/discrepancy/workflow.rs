@@ -979,6 +979,7 @@ pub fn shift_imu(p: &Prepared, d: i64) -> Prepared {
         qd2_w: o(&p.qd2_w),
         qdd2_w: o(&p.qdd2_w),
         knee_wide_filter: p.knee_wide_filter.clone(),
+        narrow_filter: p.narrow_filter.clone(),
         q1_hall: o(&p.q1_hall),
         qd1_hall: o(&p.qd1_hall),
         qdd1_hall: o(&p.qdd1_hall),

@@ -37,11 +37,13 @@
 use super::consistency::Consistency;
 use super::error::IdentifyError;
 use super::estimate::Estimate;
-use super::latent::{LatentSettings, band_cholesky, band_solve, dense_spd_solve, noise_levels};
+use super::latent::{
+    LatentSettings, band_cholesky, band_solve, dense_spd_solve, knee_coulomb_column, noise_levels,
+};
 use super::method::Method;
 use super::prepare::Prepared;
 use super::regressor::coulomb;
-use super::wls;
+use super::wls::{self, narrow_knee_coulomb_column};
 use crate::model::leg::{Beta, N_BETA};
 
 /// Band width (sub-diagonals + 1) of the η block.
@@ -115,10 +117,12 @@ impl<'a> MleProblem<'a> {
                 .iter()
                 .map(|q| q.sin_cos())
                 .collect(),
-            ck2: (if wide_knee { &p.qd2_w } else { &p.qd2 })
-                .iter()
-                .map(|v| coulomb(*v, p.coulomb_vs))
-                .collect(),
+            // The knee's Coulomb column through the filter its knee signals went through.
+            ck2: if wide_knee {
+                knee_coulomb_column(p)
+            } else {
+                narrow_knee_coulomb_column(p)
+            },
             qd2: if wide_knee { &p.qd2_w } else { &p.qd2 },
             qdd2: if wide_knee { &p.qdd2_w } else { &p.qdd2 },
             tau2: if wide_knee {

@@ -91,6 +91,10 @@ pub struct Prepared {
     /// friction torque's steps at knee reversals through this filter, so the friction column the
     /// torque row balances them with must see them the same way.
     pub knee_wide_filter: Option<TransferFunction>,
+    /// The common zero-phase low-pass (`cutoff_hz`) at the decimated rate (`None`: none). The WLS
+    /// methods pass their knee Coulomb column through it, for the reason `knee_wide_filter` serves
+    /// the latent ML: their torque and knee signals went through this filter.
+    pub narrow_filter: Option<TransferFunction>,
     /// Pivot angle (Hall, filtered) [rad] — benchmark only.
     pub q1_hall: Vec<f64>,
     /// q̇1 from the Hall encoder [rad/s] — benchmark only.
@@ -212,6 +216,11 @@ impl Prepared {
             qd2_w: cut(qd2_w),
             qdd2_w: cut(qdd2_w),
             knee_wide_filter: Some(butter_lowpass(s.order, wide_cut, fs_dec)?),
+            narrow_filter: Some(butter_lowpass(
+                s.order,
+                s.cutoff_hz.min(0.45 * fs_dec),
+                fs_dec,
+            )?),
             q1_hall: cut(q1_hall),
             qd1_hall: cut(qd1_hall),
             qdd1_hall: cut(qdd1_hall),

@@ -2,7 +2,8 @@
 //!
 //! The regressor is the WLS-IMU one: sin q1 and cos q1 from the accelerometer through the measurement
 //! model, q̇1 from the filtered gyroscope, q̈1 from its central difference, q2 and its derivatives by
-//! filtered central differences of the optical encoder (see [`super::wls::wls_imu`]). At every sample
+//! filtered central differences of the optical encoder, the knee's Coulomb column filtered like the
+//! torque (see [`super::wls::wls_imu`]). At every sample
 //! the two rows of τ = Z β (pivot row with target 0, knee row with the filtered measured torque) update
 //! the estimate:
 //!
@@ -27,7 +28,8 @@ use super::estimate::Estimate;
 use super::method::Method;
 use super::prepare::Prepared;
 use super::regressor::{Sample, dot, rows_vs};
-use crate::model::leg::{Beta, N_BETA};
+use super::wls::narrow_knee_coulomb_column;
+use crate::model::leg::{Beta, KNEE_COULOMB, N_BETA};
 
 type M9 = SMatrix<f64, N_BETA, N_BETA>;
 type Z2 = SMatrix<f64, 2, N_BETA>;
@@ -101,8 +103,15 @@ pub fn rls(p: &Prepared, s: &RlsSettings) -> Result<Estimate, IdentifyError> {
     let mut beta = s.initial_beta;
     let mut cov = M9::identity() * s.initial_variance;
     let eye = M9::identity();
-    for (x, &t2) in samples.iter().zip(&p.tau2_f) {
-        let (z1, z2) = rows_vs(x, p.g, p.coulomb_vs);
+    // The knee's Coulomb column through the common low-pass, as in the WLS methods.
+    let ck2 = narrow_knee_coulomb_column(p);
+    let rows = |k: usize, x: &Sample| {
+        let (z1, mut z2) = rows_vs(x, p.g, p.coulomb_vs);
+        z2[KNEE_COULOMB] = ck2[k];
+        (z1, z2)
+    };
+    for (k, (x, &t2)) in samples.iter().zip(&p.tau2_f).enumerate() {
+        let (z1, z2) = rows(k, x);
         let z = Z2::from_fn(|i, j| if i == 0 { z1[j] } else { z2[j] });
         let y = SVector::<f64, 2>::new(0.0, t2);
         let pz = cov * z.transpose();
@@ -124,8 +133,9 @@ pub fn rls(p: &Prepared, s: &RlsSettings) -> Result<Estimate, IdentifyError> {
     let chi2: f64 = samples
         .iter()
         .zip(&p.tau2_f)
-        .map(|(x, &t2)| {
-            let (z1, z2) = rows_vs(x, p.g, p.coulomb_vs);
+        .enumerate()
+        .map(|(k, (x, &t2))| {
+            let (z1, z2) = rows(k, x);
             let r1 = dot(&z1, &bt);
             let r2 = t2 - dot(&z2, &bt);
             r1 * r1 * r_inv[0] + r2 * r2 * r_inv[1]

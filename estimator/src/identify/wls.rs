@@ -7,10 +7,11 @@ use nalgebra::{SMatrix, SVector};
 use super::consistency::Consistency;
 use super::error::IdentifyError;
 use super::estimate::Estimate;
+use super::filter::filtfilt;
 use super::method::Method;
 use super::prepare::Prepared;
-use super::regressor::{Sample, rows_vs};
-use crate::model::leg::{Beta, N_BETA};
+use super::regressor::{Sample, coulomb, rows_vs};
+use crate::model::leg::{Beta, KNEE_COULOMB, N_BETA};
 
 type M9 = SMatrix<f64, N_BETA, N_BETA>;
 
@@ -23,6 +24,7 @@ pub fn wls_hall(p: &Prepared) -> Result<Estimate, IdentifyError> {
         &p.tau2_f,
         p.g,
         p.coulomb_vs,
+        Some(&narrow_knee_coulomb_column(p)),
     )
 }
 
@@ -44,19 +46,40 @@ pub fn wls_imu(p: &Prepared) -> Result<Estimate, IdentifyError> {
         &p.tau2_f,
         p.g,
         p.coulomb_vs,
+        Some(&narrow_knee_coulomb_column(p)),
     )
 }
 
+/// The knee's Coulomb column for the 10 Hz rows: the law's shape at the wide-band knee velocity,
+/// passed through the common low-pass (`Prepared::narrow_filter`). The torque target went through
+/// that filter, so it holds the filtered friction step at each knee reversal; the shape of the
+/// filtered velocity is a slower step, which the fit would answer with too small a Coulomb term and
+/// too large a viscous one.
+pub(crate) fn narrow_knee_coulomb_column(p: &Prepared) -> Vec<f64> {
+    let x: Vec<f64> = p.qd2_w.iter().map(|v| coulomb(*v, p.coulomb_vs)).collect();
+    match &p.narrow_filter {
+        Some(tf) => filtfilt(tf, &x).unwrap_or(x),
+        None => x,
+    }
+}
+
 /// Two-step WLS on precomputed samples; `tau2` is the knee-row target, `vs` the Coulomb shape
-/// (see [`super::regressor::coulomb`]).
+/// (see [`super::regressor::coulomb`]); `knee_coulomb`, when given, replaces the knee row's
+/// Coulomb column (one value per sample).
 pub fn wls(
     method: Method,
     samples: Vec<Sample>,
     tau2: &[f64],
     g: f64,
     vs: f64,
+    knee_coulomb: Option<&[f64]>,
 ) -> Result<Estimate, IdentifyError> {
-    let regs: Vec<([f64; 9], [f64; 9])> = samples.iter().map(|s| rows_vs(s, g, vs)).collect();
+    let mut regs: Vec<([f64; 9], [f64; 9])> = samples.iter().map(|s| rows_vs(s, g, vs)).collect();
+    if let Some(c) = knee_coulomb {
+        for ((_, z2), c) in regs.iter_mut().zip(c) {
+            z2[KNEE_COULOMB] = *c;
+        }
+    }
     let solve = |w1: f64, w2: f64| -> Result<(Beta, M9), IdentifyError> {
         let mut a = M9::zeros();
         let mut b = SVector::<f64, N_BETA>::zeros();
