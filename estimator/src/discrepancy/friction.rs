@@ -245,12 +245,12 @@ fn fit_law(
         ..p.with_coulomb_vs(vs)
     };
     let f = fit_model(&pl, latent, effects, beta_lin, None)?;
-    trials.scores.push(WidthScore {
+    let score = WidthScore {
         coulomb_vs_rad_s: vs,
         pivot_coulomb_vs_rad_s: pivot,
         stick_band_rad_s: band,
         cost: f.fit.cost(),
-    });
+    };
     let trial = if effects.is_empty() && f.fit.cost().is_finite() {
         let r = residuals(&pl, &ExtraColumns::none(), &f.fit.q1, &f.fit.globals)?;
         Some(LawTrial {
@@ -260,7 +260,7 @@ fn fit_law(
     } else {
         None
     };
-    trials.evidence.push(trial);
+    trials.push(score, trial);
     Ok((pl, f))
 }
 
@@ -402,7 +402,7 @@ struct LawTrial {
 }
 
 /// Every law fitted while choosing: the scores, and for the baseline's fits their [`LawTrial`]
-/// (`None` for a model with effects), in the same order.
+/// (`None` for a model with effects), in the same order ([`Trials::push`] adds both at once).
 struct Trials {
     scores: Vec<WidthScore>,
     evidence: Vec<Option<LawTrial>>,
@@ -414,6 +414,12 @@ impl Trials {
             scores: Vec::with_capacity(n),
             evidence: Vec::with_capacity(n),
         }
+    }
+
+    /// Add one fitted law: its score and what its fit says beyond it.
+    fn push(&mut self, score: WidthScore, trial: Option<LawTrial>) {
+        self.scores.push(score);
+        self.evidence.push(trial);
     }
 }
 
@@ -505,12 +511,13 @@ mod tests {
 
     /// A trial whose block χ² are `blocks` and whose cost is half their sum.
     fn push(t: &mut Trials, vs: f64, band: f64, beta: f64, blocks: Vec<f64>) {
-        t.scores
-            .push(score(vs, band, 0.5 * blocks.iter().sum::<f64>()));
-        t.evidence.push(Some(LawTrial {
-            beta: Beta::repeat(beta),
-            block_chi2: blocks,
-        }));
+        t.push(
+            score(vs, band, 0.5 * blocks.iter().sum::<f64>()),
+            Some(LawTrial {
+                beta: Beta::repeat(beta),
+                block_chi2: blocks,
+            }),
+        );
     }
 
     #[test]
