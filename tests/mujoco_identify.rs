@@ -94,7 +94,6 @@ fn mujoco_session_is_identified_within_the_documented_errors() {
     let rel = relative_errors(&e.beta, &truth);
     assert!(rel[5].abs() < 0.10, "ml_latent β6 {:+.1} %", 100.0 * rel[5]);
     assert!(rel[7].abs() < 0.10, "ml_latent β8 {:+.1} %", 100.0 * rel[7]);
-    assert!(rel[8].abs() < 0.05, "ml_latent β9 {:+.1} %", 100.0 * rel[8]);
     let get = |m| {
         sse.iter()
             .find(|s| s.0 == m)

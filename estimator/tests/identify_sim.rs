@@ -189,12 +189,20 @@ fn dataset_rejects_non_uniform_sampling() {
     assert!(Dataset::from_rows(&rows, &rig).is_err());
 }
 
-/// The acceptance point of issue 6: on a simulated session MLE-IMU and the latent-q1 ML beat WLS-IMU
-/// on validation Σe²(q1) and Σe²(q2), and come within 20 % of WLS-Hall (or beat it).
+/// The acceptance point of issue 6: on simulated sessions MLE-IMU and the latent-q1 ML beat WLS-IMU
+/// on validation Σe²(q1) and Σe²(q2), and come within 20 % of WLS-Hall (or beat it). Six noise
+/// seeds, the table of docs/identification-methods.md.
 #[test]
 fn mle_imu_and_ml_latent_beat_wls_imu_in_validation() {
+    for seed in [11, 7, 13, 17, 23, 29] {
+        println!("seed {seed}");
+        ml_beats_wls_imu_in_validation(seed);
+    }
+}
+
+fn ml_beats_wls_imu_in_validation(seed: u64) {
     let rig = rig();
-    let rows = simulate_session(&rig, 20.0, 11, true).unwrap();
+    let rows = simulate_session(&rig, 20.0, seed, true).unwrap();
     let ds = Dataset::from_rows(&rows, &rig).unwrap();
     let (id, val) = ds.split(0.7);
     let st = matched(&rig);
@@ -231,10 +239,14 @@ fn mle_imu_and_ml_latent_beat_wls_imu_in_validation() {
             ("q1", v.q1.sse, imu.q1.sse, hall.q1.sse),
             ("q2", v.q2.sse, imu.q2.sse, hall.q2.sse),
         ] {
-            assert!(ml < wi, "{} {ch}: {ml} does not beat WLS-IMU {wi}", m.id());
+            assert!(
+                ml < wi,
+                "seed {seed}, {} {ch}: {ml} does not beat WLS-IMU {wi}",
+                m.id()
+            );
             assert!(
                 ml <= 1.2 * wh,
-                "{} {ch}: {ml} not within 20 % of WLS-Hall {wh}",
+                "seed {seed}, {} {ch}: {ml} not within 20 % of WLS-Hall {wh}",
                 m.id()
             );
         }

@@ -173,9 +173,8 @@ pub fn moving_support(
     let (mut energy, mut samples) = (0.0, 0);
     for i in (0..n).filter(|&i| moving(i)) {
         samples += 1;
-        energy += (0..NR)
-            .map(|g| weights[g] * (base_res[i][g] - with_res[i][g]).powi(2))
-            .sum::<f64>();
+        let d: [f64; NR] = std::array::from_fn(|g| base_res[i][g] - with_res[i][g]);
+        energy += weighted_sq(weights, &d);
     }
     let gain = blocks.iter().sum();
     let gain_se = block_sum_se(&blocks);

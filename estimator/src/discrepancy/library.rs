@@ -432,9 +432,10 @@ impl<'a> ColumnContext<'a> {
     fn backlash_column(&self, w: f64) -> Vec<[f64; NR]> {
         let p = self.p;
         let n = p.len();
-        // The low-passed torque (the kinematics' cut-off): built from the raw torque, the column
-        // would correlate with the torque row's own measurement noise and fit it. (At the 80 Hz
-        // wide-band cut-off the fitted play came out at a fifth of the simulated one.)
+        // s from the 10 Hz low-passed torque, then smoothed like the wide-band knee signals: built
+        // from the raw torque (or the torque at the 80 Hz wide-band cut-off), the column would
+        // correlate with the torque row's own measurement noise and fit it (the fitted play then
+        // came out at a fifth of the simulated one).
         let s: Vec<f64> = p.tau2_f.iter().map(|t| (t / w.max(1e-9)).tanh()).collect();
         let sf = through_knee_filter(p, s);
         let ds = central_difference(&sf, 1, p.ts);

@@ -149,6 +149,15 @@ pub fn filtfilt(tf: &TransferFunction, x: &[f64]) -> Result<Vec<f64>, IdentifyEr
     Ok(rev[edge..edge + n].to_vec())
 }
 
+/// `x` through `tf` forwards and backwards ([`filtfilt`]); unchanged without a filter, or when `x`
+/// is too short for one.
+pub fn filtfilt_or_pass(tf: Option<&TransferFunction>, x: Vec<f64>) -> Vec<f64> {
+    match tf {
+        Some(tf) => filtfilt(tf, &x).unwrap_or(x),
+        None => x,
+    }
+}
+
 /// Zero-phase low-pass of `x` (Butterworth of `order`, cut-off `cutoff_hz`, sampled at `fs_hz`).
 pub fn lowpass(
     x: &[f64],

@@ -40,7 +40,7 @@
 use super::consistency::Consistency;
 use super::error::IdentifyError;
 use super::estimate::Estimate;
-use super::filter::filtfilt;
+use super::filter::filtfilt_or_pass;
 use super::method::Method;
 use super::prepare::Prepared;
 use super::regressor::coulomb;
@@ -138,7 +138,7 @@ struct Problem<'a, const G: usize> {
     p: &'a Prepared,
     /// sin q2, cos q2 per sample.
     sc2: Vec<(f64, f64)>,
-    /// Knee Coulomb shape coulomb(q̇2) per sample.
+    /// Knee Coulomb column per sample ([`knee_coulomb_column`]: the law at q̇2_w, filtered).
     ck2: Vec<f64>,
     /// Knee torque at t_k as the central differences see it: the mean of the torques held before
     /// and after t_k.
@@ -572,10 +572,7 @@ pub(crate) fn knee_coulomb_column(p: &Prepared) -> Vec<f64> {
 /// smeared the same way. Unfiltered, the best Coulomb law is a wider one whose width follows the
 /// knee's acceleration at the reversals instead of the joint's friction.
 pub(crate) fn through_knee_filter(p: &Prepared, x: Vec<f64>) -> Vec<f64> {
-    match &p.knee_wide_filter {
-        Some(tf) => filtfilt(tf, &x).unwrap_or(x),
-        None => x,
-    }
+    filtfilt_or_pass(p.knee_wide_filter.as_ref(), x)
 }
 
 fn coulomb_all(v: f64, vs: f64) -> [f64; 3] {

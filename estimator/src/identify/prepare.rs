@@ -87,13 +87,16 @@ pub struct Prepared {
     /// q̈2 from `q2_w` by filtered central differences [rad/s²].
     pub qdd2_w: Vec<f64>,
     /// The zero-phase low-pass that formed `q2_w`, at the decimated rate (`None`: none). The
-    /// latent ML passes its knee Coulomb column through it (`identify::latent`): q̈2_w sees the
+    /// latent ML, MLE-IMU (with its wide-band knee signals) and the discrepancy library pass their
+    /// knee friction columns through it (`identify::latent::through_knee_filter`): q̈2_w sees the
     /// friction torque's steps at knee reversals through this filter, so the friction column the
     /// torque row balances them with must see them the same way.
     pub knee_wide_filter: Option<TransferFunction>,
-    /// The common zero-phase low-pass (`cutoff_hz`) at the decimated rate (`None`: none). The WLS
-    /// methods pass their knee Coulomb column through it, for the reason `knee_wide_filter` serves
-    /// the latent ML: their torque and knee signals went through this filter.
+    /// The common zero-phase low-pass (`cutoff_hz`) at the decimated rate (`None`: none). The
+    /// methods on the 10 Hz signals (WLS-Hall, WLS-IMU, RLS, MLE-IMU without its wide-band knee
+    /// signals) and the validation's torque prediction pass their knee Coulomb column through it,
+    /// for the reason `knee_wide_filter` serves the latent ML: their torque target went through
+    /// this filter (`identify::wls::narrow_knee_coulomb_column`).
     pub narrow_filter: Option<TransferFunction>,
     /// Pivot angle (Hall, filtered) [rad] — benchmark only.
     pub q1_hall: Vec<f64>,

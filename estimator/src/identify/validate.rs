@@ -13,9 +13,10 @@ use serde::Serialize;
 
 use super::prepare::Prepared;
 use super::regressor::{dot, rows_vs};
+use super::wls::narrow_knee_coulomb_column;
 use crate::integrate::{ChainState, rk4_zoh};
 use crate::model::PlanarChain;
-use crate::model::leg::{Beta, Leg};
+use crate::model::leg::{Beta, KNEE_COULOMB, Leg};
 
 /// Settings of the validation.
 #[derive(Debug, Clone, PartialEq)]
@@ -224,9 +225,12 @@ fn sim_accel(
 /// (ideally 0, the pivot is unactuated) and the knee row (compare with `p.tau2_f`) [N·m].
 pub fn predicted_torques(beta: &Beta, p: &Prepared) -> (Vec<f64>, Vec<f64>) {
     let bt: [f64; 9] = std::array::from_fn(|i| beta[i]);
+    // The knee's Coulomb column filtered like the torque it is compared with, as WLS-Hall fits it.
+    let ck2 = narrow_knee_coulomb_column(p);
     (0..p.len())
         .map(|k| {
-            let (z1, z2) = rows_vs(&p.hall_sample(k), p.g, p.coulomb_vs);
+            let (z1, mut z2) = rows_vs(&p.hall_sample(k), p.g, p.coulomb_vs);
+            z2[KNEE_COULOMB] = ck2[k];
             (dot(&z1, &bt), dot(&z2, &bt))
         })
         .unzip()

@@ -7,7 +7,7 @@ use nalgebra::{SMatrix, SVector};
 use super::consistency::Consistency;
 use super::error::IdentifyError;
 use super::estimate::Estimate;
-use super::filter::filtfilt;
+use super::filter::filtfilt_or_pass;
 use super::method::Method;
 use super::prepare::Prepared;
 use super::regressor::{Sample, coulomb, rows_vs};
@@ -57,10 +57,7 @@ pub fn wls_imu(p: &Prepared) -> Result<Estimate, IdentifyError> {
 /// too large a viscous one.
 pub(crate) fn narrow_knee_coulomb_column(p: &Prepared) -> Vec<f64> {
     let x: Vec<f64> = p.qd2_w.iter().map(|v| coulomb(*v, p.coulomb_vs)).collect();
-    match &p.narrow_filter {
-        Some(tf) => filtfilt(tf, &x).unwrap_or(x),
-        None => x,
-    }
+    filtfilt_or_pass(p.narrow_filter.as_ref(), x)
 }
 
 /// Two-step WLS on precomputed samples; `tau2` is the knee-row target, `vs` the Coulomb shape
@@ -76,6 +73,7 @@ pub fn wls(
 ) -> Result<Estimate, IdentifyError> {
     let mut regs: Vec<([f64; 9], [f64; 9])> = samples.iter().map(|s| rows_vs(s, g, vs)).collect();
     if let Some(c) = knee_coulomb {
+        debug_assert_eq!(c.len(), regs.len(), "one knee Coulomb value per sample");
         for ((_, z2), c) in regs.iter_mut().zip(c) {
             z2[KNEE_COULOMB] = *c;
         }
