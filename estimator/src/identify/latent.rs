@@ -554,15 +554,10 @@ impl<const G: usize> Problem<'_, G> {
     }
 }
 
-/// coulomb(v, vs) and its first and second derivatives in v (one tanh; sign() has zero slope).
-#[inline(always)]
 /// The knee's Coulomb column of the torque row: the law's shape at the wide-band knee velocity,
 /// passed through the knee's wide-band filter ([`through_knee_filter`]).
 pub(crate) fn knee_coulomb_column(p: &Prepared) -> Vec<f64> {
-    through_knee_filter(
-        p,
-        p.qd2_w.iter().map(|v| coulomb(*v, p.coulomb_vs)).collect(),
-    )
+    p.knee_coulomb_through(p.knee_wide_filter.as_ref())
 }
 
 /// A knee torque column `x` passed through the zero-phase filter that formed q̈2_w
@@ -575,6 +570,8 @@ pub(crate) fn through_knee_filter(p: &Prepared, x: Vec<f64>) -> Vec<f64> {
     filtfilt_or_pass(p.knee_wide_filter.as_ref(), x)
 }
 
+/// coulomb(v, vs) and its first and second derivatives in v (one tanh; sign() has zero slope).
+#[inline(always)]
 fn coulomb_all(v: f64, vs: f64) -> [f64; 3] {
     if vs > 0.0 {
         let t = (v / vs).tanh();

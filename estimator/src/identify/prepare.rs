@@ -4,8 +4,8 @@
 use super::dataset::Dataset;
 use super::diff::{central_difference, decimate, fcd, valid_range};
 use super::error::IdentifyError;
-use super::filter::{TransferFunction, butter_lowpass, filtfilt};
-use super::regressor::Sample;
+use super::filter::{TransferFunction, butter_lowpass, filtfilt, filtfilt_or_pass};
+use super::regressor::{Sample, coulomb};
 
 /// Preprocessing settings.
 #[derive(Debug, Clone, PartialEq)]
@@ -247,6 +247,18 @@ impl Prepared {
     /// Whether there are no samples.
     pub fn is_empty(&self) -> bool {
         self.t.is_empty()
+    }
+
+    /// The knee's Coulomb column: the law's shape at the wide-band knee velocity `qd2_w`, passed
+    /// through `filter` (the one the regression's torque and knee signals went through; see
+    /// `knee_wide_filter` and `narrow_filter`).
+    pub(crate) fn knee_coulomb_through(&self, filter: Option<&TransferFunction>) -> Vec<f64> {
+        let x = self
+            .qd2_w
+            .iter()
+            .map(|v| coulomb(*v, self.coulomb_vs))
+            .collect();
+        filtfilt_or_pass(filter, x)
     }
 
     /// The regressor sample at `k` on the Hall benchmark's pivot kinematics and the filtered optical

@@ -2,6 +2,7 @@
 //! IMU-based estimators can substitute the measurement model h = (sin q1, cos q1) of the project's
 //! conventions: sin q1 = (a_x − l_s q̈1)/g, cos q1 = (a_y − l_s q̇1²)/g.
 
+use crate::model::leg::KNEE_COULOMB;
 use crate::model::sign;
 
 /// Kinematic quantities of one sample, with the pivot angle entering only through (s1, c1).
@@ -71,6 +72,19 @@ pub fn rows_vs(x: &Sample, g: f64, vs: f64) -> ([f64; 9], [f64; 9]) {
         0.0,
         coulomb(x.qd2, vs),
     ];
+    (pivot, knee)
+}
+
+/// [`rows_vs`] with the knee row's Coulomb column (β9's) replaced by `knee_coulomb`, the column
+/// filtered like the regression's torque (`Prepared::knee_coulomb_through`).
+pub fn rows_with_knee_coulomb(
+    x: &Sample,
+    g: f64,
+    vs: f64,
+    knee_coulomb: f64,
+) -> ([f64; 9], [f64; 9]) {
+    let (pivot, mut knee) = rows_vs(x, g, vs);
+    knee[KNEE_COULOMB] = knee_coulomb;
     (pivot, knee)
 }
 

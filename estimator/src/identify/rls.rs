@@ -27,9 +27,9 @@ use super::error::IdentifyError;
 use super::estimate::Estimate;
 use super::method::Method;
 use super::prepare::Prepared;
-use super::regressor::{Sample, dot, rows_vs};
+use super::regressor::{Sample, dot, rows_with_knee_coulomb};
 use super::wls::narrow_knee_coulomb_column;
-use crate::model::leg::{Beta, KNEE_COULOMB, N_BETA};
+use crate::model::leg::{Beta, N_BETA};
 
 type M9 = SMatrix<f64, N_BETA, N_BETA>;
 type Z2 = SMatrix<f64, 2, N_BETA>;
@@ -105,11 +105,7 @@ pub fn rls(p: &Prepared, s: &RlsSettings) -> Result<Estimate, IdentifyError> {
     let eye = M9::identity();
     // The knee's Coulomb column through the common low-pass, as in the WLS methods.
     let ck2 = narrow_knee_coulomb_column(p);
-    let rows = |k: usize, x: &Sample| {
-        let (z1, mut z2) = rows_vs(x, p.g, p.coulomb_vs);
-        z2[KNEE_COULOMB] = ck2[k];
-        (z1, z2)
-    };
+    let rows = |k: usize, x: &Sample| rows_with_knee_coulomb(x, p.g, p.coulomb_vs, ck2[k]);
     for (k, (x, &t2)) in samples.iter().zip(&p.tau2_f).enumerate() {
         let (z1, z2) = rows(k, x);
         let z = Z2::from_fn(|i, j| if i == 0 { z1[j] } else { z2[j] });

@@ -12,11 +12,11 @@ use nalgebra::Vector2;
 use serde::Serialize;
 
 use super::prepare::Prepared;
-use super::regressor::{dot, rows_vs};
+use super::regressor::{dot, rows_with_knee_coulomb};
 use super::wls::narrow_knee_coulomb_column;
 use crate::integrate::{ChainState, rk4_zoh};
 use crate::model::PlanarChain;
-use crate::model::leg::{Beta, KNEE_COULOMB, Leg};
+use crate::model::leg::{Beta, Leg};
 
 /// Settings of the validation.
 #[derive(Debug, Clone, PartialEq)]
@@ -229,8 +229,7 @@ pub fn predicted_torques(beta: &Beta, p: &Prepared) -> (Vec<f64>, Vec<f64>) {
     let ck2 = narrow_knee_coulomb_column(p);
     (0..p.len())
         .map(|k| {
-            let (z1, mut z2) = rows_vs(&p.hall_sample(k), p.g, p.coulomb_vs);
-            z2[KNEE_COULOMB] = ck2[k];
+            let (z1, z2) = rows_with_knee_coulomb(&p.hall_sample(k), p.g, p.coulomb_vs, ck2[k]);
             (dot(&z1, &bt), dot(&z2, &bt))
         })
         .unzip()

@@ -7,11 +7,10 @@ use nalgebra::{SMatrix, SVector};
 use super::consistency::Consistency;
 use super::error::IdentifyError;
 use super::estimate::Estimate;
-use super::filter::filtfilt_or_pass;
 use super::method::Method;
 use super::prepare::Prepared;
-use super::regressor::{Sample, coulomb, rows_vs};
-use crate::model::leg::{Beta, KNEE_COULOMB, N_BETA};
+use super::regressor::{Sample, rows_vs, rows_with_knee_coulomb};
+use crate::model::leg::{Beta, N_BETA};
 
 type M9 = SMatrix<f64, N_BETA, N_BETA>;
 
@@ -56,8 +55,7 @@ pub fn wls_imu(p: &Prepared) -> Result<Estimate, IdentifyError> {
 /// filtered velocity is a slower step, which the fit would answer with too small a Coulomb term and
 /// too large a viscous one.
 pub(crate) fn narrow_knee_coulomb_column(p: &Prepared) -> Vec<f64> {
-    let x: Vec<f64> = p.qd2_w.iter().map(|v| coulomb(*v, p.coulomb_vs)).collect();
-    filtfilt_or_pass(p.narrow_filter.as_ref(), x)
+    p.knee_coulomb_through(p.narrow_filter.as_ref())
 }
 
 /// Two-step WLS on precomputed samples; `tau2` is the knee-row target, `vs` the Coulomb shape
@@ -71,13 +69,17 @@ pub fn wls(
     vs: f64,
     knee_coulomb: Option<&[f64]>,
 ) -> Result<Estimate, IdentifyError> {
-    let mut regs: Vec<([f64; 9], [f64; 9])> = samples.iter().map(|s| rows_vs(s, g, vs)).collect();
-    if let Some(c) = knee_coulomb {
-        debug_assert_eq!(c.len(), regs.len(), "one knee Coulomb value per sample");
-        for ((_, z2), c) in regs.iter_mut().zip(c) {
-            z2[KNEE_COULOMB] = *c;
+    let regs: Vec<([f64; 9], [f64; 9])> = match knee_coulomb {
+        Some(c) => {
+            debug_assert_eq!(c.len(), samples.len(), "one knee Coulomb value per sample");
+            samples
+                .iter()
+                .zip(c)
+                .map(|(s, c)| rows_with_knee_coulomb(s, g, vs, *c))
+                .collect()
         }
-    }
+        None => samples.iter().map(|s| rows_vs(s, g, vs)).collect(),
+    };
     let solve = |w1: f64, w2: f64| -> Result<(Beta, M9), IdentifyError> {
         let mut a = M9::zeros();
         let mut b = SVector::<f64, N_BETA>::zeros();
