@@ -570,6 +570,52 @@ fn the_family_matrix_slice_names_what_is_hidden_and_nothing_else() {
     assert_eq!(seen, 3, "the slice has clean sessions of both kinds");
 }
 
+/// Row 9 of the full design: a 30 s `frictionloss` session with a knee spring and an IMU delay
+/// hidden together, split 0.5. Each alone explains much of the residual, by unrelated routes, so
+/// neither leads the other firmly and the first iteration's candidates are ambiguous between them.
+/// Tested each given the other, both are still needed, so one is named and the other follows: both
+/// are in the model within two iterations, and nothing else is.
+#[test]
+fn two_effects_that_are_ambiguous_together_are_each_needed_given_the_other() {
+    let keep = tempfile::tempdir().expect("tempdir");
+    let (_, v) = family_study_of(
+        "full",
+        "discrepancy",
+        &[
+            "--rows".as_ref(),
+            "9".as_ref(),
+            "--keep".as_ref(),
+            keep.path().as_os_str(),
+        ],
+    );
+    let r = &v["runs"][0];
+    assert_eq!(r["row"]["hidden"]["kind"], "pair", "{r}");
+    let mut named: Vec<&str> = r["outcome"]["named"]
+        .as_array()
+        .expect("named")
+        .iter()
+        .map(|n| n[0].as_str().unwrap())
+        .collect();
+    named.sort_unstable();
+    assert_eq!(named, ["imu_delay", "knee_spring"], "{r}");
+    // The report of the same session says how the first iteration was settled.
+    let rep = rerun_kept(keep.path(), r, &[]);
+    let it = &rep["iterations"][0];
+    let t = &it["ambiguity"];
+    assert_eq!(t["ambiguous"]["kind"], "ambiguous", "{it}");
+    let given = t["given_other"].as_array().expect("given_other");
+    assert_eq!(given.len(), 2, "{t}");
+    for g in given {
+        assert_eq!(g["needed"], true, "{t}");
+        assert!(
+            g["delta_bic"].as_f64().unwrap() > g["threshold"].as_f64().unwrap(),
+            "{t}"
+        );
+    }
+    assert_eq!(it["verdict"]["kind"], "effect", "{it}");
+    assert_eq!(it["verdict"]["effect"], given[0]["effect"], "{it}");
+}
+
 /// `leg discrepancy` on the session and rig a family study kept for run `r` (its split and seed),
 /// with `extra` arguments; returns the JSON.
 fn rerun_kept(keep: &Path, r: &serde_json::Value, extra: &[&str]) -> serde_json::Value {

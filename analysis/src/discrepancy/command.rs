@@ -17,7 +17,7 @@ use leg_estimator::identify::report::ValidationSource;
 use leg_estimator::identify::{PrepSettings, Prepared};
 use serde::{Deserialize, Serialize};
 
-use super::describe::{main_parameter, model_text, value_sigma, verdict_detail};
+use super::describe::{ambiguity_detail, main_parameter, model_text, value_sigma, verdict_detail};
 use super::report::{ReportInput, render};
 use leg_estimator::discrepancy::friction::simulation_width;
 
@@ -356,6 +356,9 @@ fn print_summary(r: &DiscrepancyReport) {
                 moving_text(c),
                 if c.significant { "SIG" } else { "" },
             );
+        }
+        if let Some(t) = &it.ambiguity {
+            println!("  ? {}", ambiguity_detail(t));
         }
         println!("  → {}", verdict_detail(&it.verdict));
     }

@@ -2,6 +2,7 @@
 //! report alike.
 
 use leg_estimator::discrepancy::Verdict;
+use leg_estimator::discrepancy::ambiguity::AmbiguityTest;
 use leg_estimator::discrepancy::evidence::{CandidateScore, Parameter};
 
 /// The parameter that best summarizes a candidate: a derived amplitude when there is one (cogging),
@@ -52,6 +53,25 @@ pub fn verdict_detail(v: &Verdict) -> String {
         Verdict::UnexplainedResidual { note, .. } => format!("{}: {note}", v.describe()),
         _ => v.describe(),
     }
+}
+
+/// How an ambiguity was tested: each effect given the other, and what that settled.
+pub fn ambiguity_detail(t: &AmbiguityTest) -> String {
+    let parts: Vec<String> = t
+        .given_other
+        .iter()
+        .map(|g| {
+            format!(
+                "given {}, {} is {}needed (ΔBIC {:.1}, |θ|/σ {:.1})",
+                g.given.id(),
+                g.effect.id(),
+                if g.needed { "" } else { "not " },
+                g.delta_bic,
+                g.z
+            )
+        })
+        .collect();
+    format!("{}: {}", t.ambiguous.describe(), parts.join("; "))
 }
 
 /// The effects of a model as text.

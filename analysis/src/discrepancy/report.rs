@@ -11,7 +11,7 @@ use leg_estimator::discrepancy::workflow::{DiscrepancyReport, SignalGap};
 use leg_estimator::discrepancy::{EffectId, Traces};
 use leg_estimator::identify::latent::NR;
 
-use super::describe::{main_parameter, model_text, value_sigma, verdict_detail};
+use super::describe::{ambiguity_detail, main_parameter, model_text, value_sigma, verdict_detail};
 use crate::html::{Series, esc, page_head, svg_plot};
 
 /// Bins of the fallback binned means (when the report carries no diagnostics).
@@ -106,7 +106,10 @@ fn iterations_table(h: &mut String, r: &DiscrepancyReport) {
             esc(&model_text(&it.model)),
             it.cost,
             it.held_out.chi2(),
-            esc(&verdict_detail(&it.verdict))
+            esc(&match &it.ambiguity {
+                Some(t) => format!("{} ({})", verdict_detail(&it.verdict), ambiguity_detail(t)),
+                None => verdict_detail(&it.verdict),
+            })
         );
     }
     let _ = writeln!(

@@ -18,6 +18,8 @@
 //!    If the runner-up holds a posterior above [`AMBIGUOUS_POSTERIOR`], or the answer's lead over
 //!    it is not firm across the session (its [`preference_z`](super::evidence::preference_z) below
 //!    [`PREFERENCE_Z`]), the verdict is "ambiguous" with an experiment that separates the two.
+//!    The workflow then tests each of the two given the other ([`super::ambiguity`]) before it
+//!    reports the ambiguity.
 //! 5. Across two iterations ([`made_structure`]): a follow-up (an effect added to a model that
 //!    already holds one) after which the next iteration ends in "unexplained residual", with its
 //!    detector gaining more than any generic detector did before the follow-up joined, made

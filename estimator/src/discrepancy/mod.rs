@@ -13,6 +13,7 @@
 //! study of docs/discrepancy.md. The report is `Serialize + Deserialize` (schema
 //! [`workflow::SCHEMA`]); [`json`] says how it carries non-finite numbers.
 
+pub mod ambiguity;
 pub mod calibration;
 pub mod decide;
 pub mod diagnostics;

@@ -6,6 +6,7 @@ use std::time::Instant;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
+use super::ambiguity::{AmbiguityTest, test_ambiguity};
 use super::decide::{Verdict, decide, largest_generic_gain, made_structure};
 use super::diagnostics::angle_periodogram;
 use super::evidence::{
@@ -81,6 +82,10 @@ pub struct Iteration {
     pub candidates: Vec<CandidateScore>,
     /// What the evidence says.
     pub verdict: Verdict,
+    /// When the candidates were ambiguous between two effects: each scored given the other
+    /// ([`super::ambiguity`]); `verdict` is the outcome.
+    #[serde(default)]
+    pub ambiguity: Option<AmbiguityTest>,
 }
 
 /// An effect of the final model with its fitted parameters.
@@ -523,6 +528,57 @@ struct Before {
     generic_gain: f64,
 }
 
+/// A model with one effect more, fitted as the loop adds it, and the data it was fitted on.
+pub(super) struct Joined {
+    /// The model.
+    pub fitted: ModelFit,
+    /// The identification data (its IMU streams shifted by `imu_shift`).
+    pub pd: Prepared,
+    /// The held-out data, shifted alike.
+    pub pvd: Prepared,
+    /// Whole samples the IMU streams were shifted by (an IMU delay's; else 0).
+    pub imu_shift: i64,
+}
+
+/// Fit `model`'s effects plus the last of `list` (`list` = `model.effects` + the new one) on `pd`,
+/// re-linearized at the new β; an IMU delay's whole samples become a shift of the IMU streams of
+/// `pd` and `pvd`, its column takes the remainder.
+pub(super) fn join_effect(
+    pd: &Prepared,
+    pvd: &Prepared,
+    latent: &LatentSettings,
+    model: &ModelFit,
+    list: &[Candidate],
+) -> Result<Joined, IdentifyError> {
+    let first = fit_model(pd, latent, list, model.beta_lin, Some(model))?;
+    // Re-linearize the β-dependent columns at the new β, so the model is self-consistent.
+    let fitted = fit_model(pd, latent, list, first.beta(), Some(&first))?;
+    if let Some(last) = list.last()
+        && last.effect == EffectId::ImuDelay
+    {
+        // The delay column is first order in δ: apply the whole samples of δ̂ as a shift of the
+        // IMU streams and let the column take the remainder.
+        let d = (fitted.theta(list.len() - 1)[0] / pd.ts).round() as i64;
+        if d != 0 && (d.unsigned_abs() as usize) < pd.len() / 4 {
+            let (pd, pvd) = (shift_imu(pd, d), shift_imu(pvd, d));
+            let fresh = fit_model(&pd, latent, list, fitted.beta(), None)?;
+            let fitted = fit_model(&pd, latent, list, fresh.beta(), Some(&fresh))?;
+            return Ok(Joined {
+                fitted,
+                pd,
+                pvd,
+                imu_shift: d,
+            });
+        }
+    }
+    Ok(Joined {
+        fitted,
+        pd: pd.clone(),
+        pvd: pvd.clone(),
+        imu_shift: 0,
+    })
+}
+
 /// Run the workflow: identify on `p`, judge on `pv`.
 pub fn run(
     p: &Prepared,
@@ -564,7 +620,16 @@ pub fn run_with_traces(
     for index in 1..=s.max_iterations {
         let candidates =
             score_candidates(&pd, &pvd, s, &model, &held, s.seed + 1000 * index as u64)?;
-        let verdict = decide(&candidates);
+        let decided = decide(&candidates);
+        let ambiguity = test_ambiguity(
+            (&pd, &pvd),
+            s,
+            &model,
+            &candidates,
+            &decided,
+            s.seed + 1000 * index as u64 + 500,
+        )?;
+        let verdict = ambiguity.as_ref().map_or(decided, AmbiguityTest::verdict);
         iterations.push(Iteration {
             index,
             model: model.effects.iter().map(|c| c.effect).collect(),
@@ -572,6 +637,7 @@ pub fn run_with_traces(
             held_out: held.clone(),
             candidates: candidates.clone(),
             verdict: verdict.clone(),
+            ambiguity,
         });
         final_verdict = verdict.clone();
         if let Some(before) = before_follow_up.take()
@@ -626,21 +692,10 @@ pub fn run_with_traces(
         let follow_up = !effects.is_empty();
         let mut list = model.effects.clone();
         list.push(cand);
-        let first = fit_model(&pd, &s.latent, &list, model.beta_lin, Some(&model))?;
-        // Re-linearize the β-dependent columns at the new β, so the model is self-consistent.
-        let mut fitted = fit_model(&pd, &s.latent, &list, first.beta(), Some(&first))?;
-        if effect == EffectId::ImuDelay {
-            // The delay column is first order in δ: apply the whole samples of δ̂ as a shift of the
-            // IMU streams and let the column take the remainder.
-            let d = (fitted.theta(list.len() - 1)[0] / pd.ts).round() as i64;
-            if d != 0 && (d.unsigned_abs() as usize) < pd.len() / 4 {
-                pd = shift_imu(&pd, d);
-                pvd = shift_imu(&pvd, d);
-                imu_shift += d;
-                let fresh = fit_model(&pd, &s.latent, &list, fitted.beta(), None)?;
-                fitted = fit_model(&pd, &s.latent, &list, fresh.beta(), Some(&fresh))?;
-            }
-        }
+        let joined = join_effect(&pd, &pvd, &s.latent, &model, &list)?;
+        let mut fitted = joined.fitted;
+        (pd, pvd) = (joined.pd, joined.pvd);
+        imu_shift += joined.imu_shift;
         let mut grid = best.grid.clone();
         if s.rechoose_coulomb {
             // The width and the new effect's shape parameter trade against each other (a sharper
@@ -692,6 +747,12 @@ pub fn run_with_traces(
         );
         if !plausible && effect != EffectId::ImuDelay {
             (pd, pvd) = (before.pd, before.pvd);
+            // An effect that settled an ambiguity was not the only evidence: the other one was
+            // supported too, so the data are left where the ambiguity left them.
+            if let Some(t) = iterations.last().and_then(|it| it.ambiguity.as_ref()) {
+                final_verdict = t.ambiguous.clone();
+                break;
+            }
             // Without a significant generic detector the candidate was the only evidence of a
             // missing effect, and it turned out to be the friction law's shape, which is the
             // baseline's: nothing is missing.
