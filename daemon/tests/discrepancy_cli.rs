@@ -607,13 +607,43 @@ fn two_effects_that_are_ambiguous_together_are_each_needed_given_the_other() {
     assert_eq!(given.len(), 2, "{t}");
     for g in given {
         assert_eq!(g["needed"], true, "{t}");
-        assert!(
-            g["delta_bic"].as_f64().unwrap() > g["threshold"].as_f64().unwrap(),
-            "{t}"
-        );
     }
+    // The first-ranked effect is named, with the confidence it has given the other.
     assert_eq!(it["verdict"]["kind"], "effect", "{it}");
     assert_eq!(it["verdict"]["effect"], given[0]["effect"], "{it}");
+    assert_eq!(it["verdict"]["confidence"], given[0]["confidence"], "{it}");
+    // Both are in the final model, named within two iterations.
+    let effects = rep["effects"].as_array().expect("effects");
+    assert_eq!(effects.len(), 2, "{}", rep["conclusion"]);
+    for e in effects {
+        assert!(e["iteration"].as_u64().unwrap() <= 2, "{e}");
+    }
+}
+
+/// Row 69 of the full design: a half-size gyro bias on a 60 s `frictionloss` session with noise ×2.
+/// The first iteration is ambiguous between Stribeck friction and the gyro bias; given the bias,
+/// Stribeck friction is still needed, but in the model it would join (its shape and the Coulomb
+/// width searched with it) it is not physical. The gyro bias was evidence too, so the verdict is
+/// the ambiguity, not "no significant missing effect", and nothing is added.
+#[test]
+fn an_effect_that_settled_an_ambiguity_but_is_not_physical_leaves_the_ambiguity() {
+    let (_, v) = family_study_of("full", "discrepancy", &["--rows".as_ref(), "69".as_ref()]);
+    let o = &v["runs"][0]["outcome"];
+    assert!(o["error"].is_null(), "{o}");
+    assert_eq!(o["first_verdict"]["kind"], "effect", "{o}");
+    assert_eq!(o["named"].as_array().map(Vec::len), Some(0), "{o}");
+    assert_eq!(o["final_verdict"]["kind"], "ambiguous", "{o}");
+    let amb: Vec<&str> = o["final_verdict"]["effects"]
+        .as_array()
+        .expect("effects")
+        .iter()
+        .map(|e| e.as_str().unwrap())
+        .collect();
+    assert!(amb.contains(&"gyro_bias"), "{o}");
+    assert!(
+        amb.contains(&o["first_verdict"]["effect"].as_str().unwrap()),
+        "{o}"
+    );
 }
 
 /// `leg discrepancy` on the session and rig a family study kept for run `r` (its split and seed),

@@ -6,16 +6,19 @@ share none of those choices: two other parameter sets (every inertial and fricti
 from configs/rig.toml, and from the design's sets), two other knee torques (a seven-tone multisine and a
 Schroeder-phased multisine of 12 harmonics of 0.2 Hz), applied Coulomb laws tanh(qd/vs) with vs = 0.001
 (sharper than any in the design), 0.01 and 0.05 rad/s, and every hidden effect at a size and with a law
-parameter of its own (a Gaussian Stribeck curve, a cogging period of 0.35 rad, a backlash transition of
-0.02 rad, ...). Two clean sessions use MuJoCo's own `frictionloss`, the design's weak point, to show it is
+parameter of its own (a Gaussian Stribeck curve, a cogging period of 0.35 rad, a backlash crossed over
+a knee torque of +/-0.02 N m, ...). Lengths (30, 60 s), splits, noise levels and starts are levels the
+design has too. Two clean sessions use MuJoCo's own `frictionloss`, the design's weak point, to show it is
 still one. The physics is tests/python/mujoco_leg_session.py; each session is imported as a user would:
 the CSV with a rig file giving only l1, l2, m1, m2, g and the IMU distance.
 
 Usage (with the test suite's venv, which has mujoco):
     ~/.cache/leg/venv/bin/python tests/python/out_of_design.py --leg target/release/leg --out DIR [--jobs 2]
 
-Prints one markdown table of the workflow's verdicts (hidden effect, what was added, the final verdict,
-the held-out gap reduction) and one of ML-latent-q1's β errors on the clean sessions (the whole session
+Prints one markdown table of the workflow's verdicts (the effects hidden, or the out-of-library drag;
+what was added; the final verdict; the held-out gap reduction; whether that is what the workflow
+should say: the hidden effects named and nothing else, nothing on a clean session, no
+high-confidence naming for the drag) and one of ML-latent-q1's β errors on the clean sessions (the whole session
 identified, `--coulomb-smoothing auto`), with the largest |error|/σ.
 """
 import argparse
@@ -151,11 +154,11 @@ def verdict_row(case, rep):
     name, pset, law, torque, seconds, split, hidden, expected, *_ = case
     added = [(e["effect"], e["confidence"]) for e in rep["effects"]]
     names = [a for a, _ in added]
+    drag = "knee_drag" in hidden
     if expected:
-        ok = names[:len(expected)] == expected or sorted(names[:2]) == sorted(expected) and len(expected) == 2
-        ok = ok and len(names) == len(expected)
+        ok = sorted(names) == sorted(expected)
     else:
-        ok = not any(c >= 0.9 for _, c in added) if name == "drag" else not added
+        ok = not any(c >= 0.9 for _, c in added) if drag else not added
     law_s = law if law == "frictionloss" else f"tanh {law}"
     gap = rep["gaps"]["gap"]["reduction_percent"]
     v = rep["final_verdict"]
@@ -164,7 +167,8 @@ def verdict_row(case, rep):
         verdict += f" ({v['detector']})"
     if "effects" in v:
         verdict += " {" + ", ".join(v["effects"]) + "}"
-    return (f"| {name} | {pset} | {law_s} | {torque} | {seconds} s | {split} | {', '.join(expected) or '—'} | "
+    shown = "drag (out of library)" if drag else ", ".join(expected) or "—"
+    return (f"| {name} | {pset} | {law_s} | {torque} | {seconds} s | {split} | {shown} | "
             f"{', '.join(f'{a} ({c:.2f})' for a, c in added) or 'nothing'} | {verdict} | "
             f"{'—' if gap is None else f'{gap:.0f} %'} | {'yes' if ok else '**no**'} |")
 
@@ -194,8 +198,13 @@ def main():
             continue
         m = next(m for m in ident["methods"] if m["id"] == "ml_latent")
         t = truth(p)
-        err = [100.0 * (m["beta"][i] - t[i]) / t[i] for i in range(9)]
-        z = max(abs(m["beta"][i] - t[i]) / m["sigma"][i] for i in range(9) if m["sigma"][i] > 0)
+        b, sd = m["beta"], m["sigma"] or [None] * 9
+        if b is None or any(x is None for x in b):
+            print(f"| {case[0]} | no estimate: {m.get('error')} |")
+            continue
+        z = max((abs(b[i] - t[i]) / sd[i] for i in range(9) if sd[i] is not None and sd[i] > 0),
+                default=float("nan"))
+        err = [100.0 * (b[i] - t[i]) / t[i] for i in range(9)]
         law = re.sub(r"\d+\.\d+", lambda x: f"{float(x.group()):.4g}", ident["settings"]["friction_law"])
         print(f"| {case[0]} | {law} | "
               + " | ".join(f"{e:+.3f} %" for e in err) + f" | {z:.1f} |")

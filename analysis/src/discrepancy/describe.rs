@@ -62,12 +62,14 @@ pub fn ambiguity_detail(t: &AmbiguityTest) -> String {
         .iter()
         .map(|g| {
             format!(
-                "given {}, {} is {}needed (ΔBIC {:.1}, |θ|/σ {:.1})",
+                "given {}, {} is {}needed (ΔBIC {:.1} against {:.1}, |θ|/σ {:.1}, confidence {:.2})",
                 g.given.id(),
                 g.effect.id(),
                 if g.needed { "" } else { "not " },
                 g.delta_bic,
-                g.z
+                g.threshold,
+                g.z,
+                g.confidence
             )
         })
         .collect();

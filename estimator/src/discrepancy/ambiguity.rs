@@ -10,21 +10,24 @@
 //!   each other varies from block to block, but each is still needed with the other in the model.
 //!
 //! The test tells them apart the way nested models are compared (a "type II" test): for each of
-//! the two, the other is added to the model as the loop would add it, every candidate is scored
-//! again, and the effect is *needed* when it is supported there by the same rules as any candidate
+//! the two, the other is added to the model as the loop would add it and every candidate is scored
+//! again (the workflow supplies that as a function, so this module holds only the rule), and the
+//! effect is *needed* when it is supported there by the same rules as any candidate
 //! (rule 1: ΔBIC threshold, |θ|/σ, held-out χ², not contradicted where both joints move). An effect
 //! needed given the other is named (the one ranked first when both are); when neither is, the
 //! ambiguity stands.
 
 use serde::{Deserialize, Serialize};
 
-use super::decide::{HIGH_CONFIDENCE, Verdict};
+use super::decide::{HIGH_CONFIDENCE, Verdict, confidence_of};
 use super::evidence::CandidateScore;
-use super::fit::{ModelFit, held_out};
 use super::json::null_as_nan;
-use super::library::{Candidate, EffectId};
-use super::workflow::{DiscrepancySettings, join_effect, score_candidates};
-use crate::identify::{IdentifyError, Prepared};
+use super::library::EffectId;
+
+/// Offset of the second scoring's bootstrap seed from the first's: `score_candidates` seeds its
+/// candidates `seed`, `seed` + 1, … (and their re-scorings from `seed` + 100), so the two scorings
+/// share no stream.
+pub const SECOND_SEED_OFFSET: u64 = 250;
 
 /// One effect of an ambiguous pair, scored in the model that holds the other.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -44,9 +47,10 @@ pub struct GivenOther {
     /// |θ|/σ of its main parameter there.
     #[serde(deserialize_with = "null_as_nan")]
     pub z: f64,
-    /// Confidence that it is needed given the other: BIC posterior against "not needed" ×
-    /// bootstrap inclusion × share of the generic detectors' gain it explains (≤ 1), as rule 4
-    /// computes it.
+    /// Confidence that it is needed given the other: rule 4's confidence in it among the
+    /// candidates scored in the model that holds the other ([`confidence_of`]: its BIC posterior
+    /// among the effects supported there and "nothing missing" × its bootstrap inclusion × the
+    /// share of the generic detectors' gain it explains); 0 when it is not supported there.
     #[serde(deserialize_with = "null_as_nan")]
     pub confidence: f64,
 }
@@ -74,32 +78,10 @@ impl AmbiguityTest {
     }
 }
 
-/// Score `x` in the model `model` + `y` (`y` fitted as the loop adds an effect, with the grid
-/// setting it had among `candidates`).
-fn given_other(
-    (pd, pvd): (&Prepared, &Prepared),
-    s: &DiscrepancySettings,
-    model: &ModelFit,
-    candidates: &[CandidateScore],
-    (x, y): (EffectId, EffectId),
-    seed: u64,
-) -> Result<GivenOther, IdentifyError> {
-    let setting = candidates
-        .iter()
-        .find(|c| c.effect == y)
-        .and_then(|c| c.grid.as_ref().map(|g| g.1));
-    let mut list = model.effects.clone();
-    list.push(Candidate { effect: y, setting });
-    let joined = join_effect(pd, pvd, &s.latent, model, &list)?;
-    let held = held_out(&joined.pvd, &s.latent, &joined.fitted)?;
-    let scores = score_candidates(&joined.pd, &joined.pvd, s, &joined.fitted, &held, seed)?;
-    let generic = scores
-        .iter()
-        .filter(|c| !c.named && c.significant)
-        .map(|c| c.delta_chi2)
-        .fold(0.0, f64::max);
+/// How `x` fares among `scores`, the candidates scored in the model that holds `y`.
+fn given_other(scores: &[CandidateScore], (x, y): (EffectId, EffectId)) -> GivenOther {
     let Some(c) = scores.iter().find(|c| c.effect == x) else {
-        return Ok(GivenOther {
+        return GivenOther {
             effect: x,
             given: y,
             needed: false,
@@ -107,54 +89,85 @@ fn given_other(
             threshold: f64::NAN,
             z: f64::NAN,
             confidence: 0.0,
-        });
+        };
     };
-    let posterior = 1.0 / (1.0 + (-c.delta_bic / 2.0).exp());
-    let explained = if generic > 0.0 {
-        (c.delta_chi2 / generic).min(1.0)
-    } else {
-        1.0
-    };
-    Ok(GivenOther {
+    GivenOther {
         effect: x,
         given: y,
         needed: c.named && c.significant,
         delta_bic: c.delta_bic,
         threshold: c.threshold,
         z: c.z,
-        confidence: posterior * c.bootstrap_inclusion * explained,
-    })
+        confidence: confidence_of(scores, x),
+    }
 }
 
-/// Test the ambiguity `verdict` (two effects) of an iteration with `candidates` on the model
-/// `model`; `None` when `verdict` is no ambiguity of two.
-pub fn test_ambiguity(
-    data: (&Prepared, &Prepared),
-    s: &DiscrepancySettings,
-    model: &ModelFit,
-    candidates: &[CandidateScore],
+/// Test the ambiguity `verdict` (two effects); `None` when `verdict` is no ambiguity of two.
+/// `score_given(y, seed)` adds `y` to the model the candidates were scored on, as the loop adds an
+/// effect, and scores every candidate again with bootstrap seed `seed` (`seed` for the first,
+/// `seed` + [`SECOND_SEED_OFFSET`] for the second).
+pub fn settle_ambiguity<E>(
     verdict: &Verdict,
     seed: u64,
-) -> Result<Option<AmbiguityTest>, IdentifyError> {
+    mut score_given: impl FnMut(EffectId, u64) -> Result<Vec<CandidateScore>, E>,
+) -> Result<Option<AmbiguityTest>, E> {
     let Verdict::Ambiguous { effects, .. } = verdict else {
         return Ok(None);
     };
     let [a, b] = effects[..] else {
         return Ok(None);
     };
-    let given_other = vec![
-        given_other(data, s, model, candidates, (a, b), seed)?,
-        given_other(data, s, model, candidates, (b, a), seed.wrapping_add(1))?,
-    ];
+    let first = given_other(&score_given(b, seed)?, (a, b));
+    let second = given_other(
+        &score_given(a, seed.wrapping_add(SECOND_SEED_OFFSET))?,
+        (b, a),
+    );
     Ok(Some(AmbiguityTest {
         ambiguous: verdict.clone(),
-        given_other,
+        given_other: vec![first, second],
     }))
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::discrepancy::decide::test_candidate as cand;
+
+    #[test]
+    fn each_effect_is_scored_in_the_model_that_holds_the_other() {
+        use EffectId::{CurrentOffset, KneeSpring};
+        let verdict = Verdict::Ambiguous {
+            effects: vec![KneeSpring, CurrentOffset],
+            posteriors: vec![0.6, 0.4],
+            experiment: String::new(),
+        };
+        let mut calls = Vec::new();
+        // Given the spring the offset is still supported; given the offset the spring is not.
+        let t = settle_ambiguity(&verdict, 7, |y, seed| {
+            calls.push((y, seed));
+            Ok::<_, ()>(match y {
+                KneeSpring => vec![cand(CurrentOffset, 400.0, 1, true)],
+                _ => vec![cand(KneeSpring, 12.0, 1, false)],
+            })
+        })
+        .unwrap()
+        .unwrap();
+        assert_eq!(
+            calls,
+            [(CurrentOffset, 7), (KneeSpring, 7 + SECOND_SEED_OFFSET)]
+        );
+        assert!(!t.given_other[0].needed && t.given_other[1].needed);
+        assert_eq!(
+            t.given_other[1].confidence,
+            confidence_of(&[cand(CurrentOffset, 400.0, 1, true)], CurrentOffset)
+        );
+        assert_eq!(named(&t.verdict()).map(|n| n.0), Some(CurrentOffset));
+        // No ambiguity, no test, no scoring.
+        let none = settle_ambiguity(&Verdict::NoSignificantMissingEffect, 7, |_, _| {
+            Err::<Vec<CandidateScore>, ()>(())
+        });
+        assert_eq!(none, Ok(None));
+    }
 
     fn given(effect: EffectId, other: EffectId, needed: bool, confidence: f64) -> GivenOther {
         GivenOther {

@@ -18,7 +18,7 @@
 //!    If the runner-up holds a posterior above [`AMBIGUOUS_POSTERIOR`], or the answer's lead over
 //!    it is not firm across the session (its [`preference_z`](super::evidence::preference_z) below
 //!    [`PREFERENCE_Z`]), the verdict is "ambiguous" with an experiment that separates the two.
-//!    The workflow then tests each of the two given the other ([`super::ambiguity`]) before it
+//!    The workflow then tests each of the two given the other (the `ambiguity` module) before it
 //!    reports the ambiguity.
 //! 5. Across two iterations ([`made_structure`]): a follow-up (an effect added to a model that
 //!    already holds one) after which the next iteration ends in "unexplained residual", with its
@@ -104,16 +104,58 @@ impl Verdict {
     }
 }
 
-/// Decide from candidates sorted by ΔBIC (best first).
-pub fn decide(candidates: &[CandidateScore]) -> Verdict {
-    let supported: Vec<&CandidateScore> = candidates
+/// The supported named effects of `candidates` (rule 1), in their order.
+fn supported(candidates: &[CandidateScore]) -> Vec<&CandidateScore> {
+    candidates
         .iter()
         .filter(|c| c.named && c.significant)
-        .collect();
-    let generic = candidates
+        .collect()
+}
+
+/// The significant generic detector of largest Δχ², if any.
+fn best_generic(candidates: &[CandidateScore]) -> Option<&CandidateScore> {
+    candidates
         .iter()
         .filter(|c| !c.named && c.significant)
-        .max_by(|a, b| a.delta_chi2.total_cmp(&b.delta_chi2));
+        .max_by(|a, b| a.delta_chi2.total_cmp(&b.delta_chi2))
+}
+
+/// BIC posterior of each of `supported` among them and "nothing missing" (rule 4).
+fn posteriors(supported: &[&CandidateScore]) -> Vec<f64> {
+    let b0 = supported
+        .iter()
+        .map(|c| c.delta_bic)
+        .fold(f64::MIN, f64::max);
+    let weights: Vec<f64> = supported
+        .iter()
+        .map(|c| ((c.delta_bic - b0) / 2.0).exp())
+        .collect();
+    let z: f64 = weights.iter().sum::<f64>() + (-b0 / 2.0).exp();
+    weights.iter().map(|w| w / z).collect()
+}
+
+/// The share of the best significant generic detector's χ² gain that `c` explains (≤ 1; 1 without
+/// one).
+fn share_explained(c: &CandidateScore, generic: Option<&CandidateScore>) -> f64 {
+    generic.map_or(1.0, |g| (c.delta_chi2 / g.delta_chi2.max(1e-12)).min(1.0))
+}
+
+/// Rule 4's confidence in `effect` among `candidates`: its BIC posterior among the supported
+/// effects and "nothing missing" × its bootstrap inclusion × the share of the generic detectors'
+/// gain it explains; 0 when it is not supported.
+pub fn confidence_of(candidates: &[CandidateScore], effect: EffectId) -> f64 {
+    let supported = supported(candidates);
+    let Some(i) = supported.iter().position(|c| c.effect == effect) else {
+        return 0.0;
+    };
+    let c = supported[i];
+    posteriors(&supported)[i] * c.bootstrap_inclusion * share_explained(c, best_generic(candidates))
+}
+
+/// Decide from candidates sorted by ΔBIC (best first).
+pub fn decide(candidates: &[CandidateScore]) -> Verdict {
+    let supported = supported(candidates);
+    let generic = best_generic(candidates);
     let contradicted = candidates
         .iter()
         .filter(|c| c.named && c.contradicted)
@@ -155,7 +197,7 @@ pub fn decide(candidates: &[CandidateScore]) -> Verdict {
             (None, None) => Verdict::NoSignificantMissingEffect,
         };
     };
-    let explained = generic.map_or(1.0, |g| (top.delta_chi2 / g.delta_chi2.max(1e-12)).min(1.0));
+    let explained = share_explained(top, generic);
     if explained < MIN_EXPLAINED
         && let Some(g) = generic
     {
@@ -170,13 +212,7 @@ pub fn decide(candidates: &[CandidateScore]) -> Verdict {
         };
     }
     // BIC posteriors among the supported effects and "nothing missing".
-    let b0 = top.delta_bic;
-    let weights: Vec<f64> = supported
-        .iter()
-        .map(|c| ((c.delta_bic - b0) / 2.0).exp())
-        .collect();
-    let z: f64 = weights.iter().sum::<f64>() + (-b0 / 2.0).exp();
-    let post: Vec<f64> = weights.iter().map(|w| w / z).collect();
+    let post = posteriors(&supported);
     let unfirm = top.preference_z.is_some_and(|z| z < PREFERENCE_Z);
     if supported.len() > 1 && (post[1] > AMBIGUOUS_POSTERIOR || unfirm) {
         return Verdict::Ambiguous {
@@ -224,36 +260,45 @@ pub fn made_structure(
 }
 
 #[cfg(test)]
-mod tests {
-    use super::*;
-
-    fn cand(effect: EffectId, delta_chi2: f64, k: usize, significant: bool) -> CandidateScore {
-        let n: f64 = 30_000.0;
-        CandidateScore {
-            effect,
-            name: effect.info().name.into(),
-            named: effect.is_named(),
-            grid: None,
-            parameters: vec![],
-            k,
-            delta_chi2,
-            delta_bic: delta_chi2 - k as f64 * n.ln(),
-            delta_aicc: delta_chi2 - 2.0 * k as f64,
-            threshold: 10.0,
-            heldout_delta_chi2: 1.0,
-            heldout_gain: 0.9,
-            bootstrap_inclusion: 1.0,
-            collinearity: 0.0,
-            z: 50.0,
-            plausible: true,
-            plausibility_note: String::new(),
-            significant,
-            coulomb_vs_rad_s: None,
-            preference_z: None,
-            moving: None,
-            contradicted: false,
-        }
+/// A candidate with ΔBIC from Δχ² at `k` parameters over 30 000 samples, every check passed
+/// (for the tests of this module and of `ambiguity`).
+pub(crate) fn test_candidate(
+    effect: EffectId,
+    delta_chi2: f64,
+    k: usize,
+    significant: bool,
+) -> CandidateScore {
+    let n: f64 = 30_000.0;
+    CandidateScore {
+        effect,
+        name: effect.info().name.into(),
+        named: effect.is_named(),
+        grid: None,
+        parameters: vec![],
+        k,
+        delta_chi2,
+        delta_bic: delta_chi2 - k as f64 * n.ln(),
+        delta_aicc: delta_chi2 - 2.0 * k as f64,
+        threshold: 10.0,
+        heldout_delta_chi2: 1.0,
+        heldout_gain: 0.9,
+        bootstrap_inclusion: 1.0,
+        collinearity: 0.0,
+        z: 50.0,
+        plausible: true,
+        plausibility_note: String::new(),
+        significant,
+        coulomb_vs_rad_s: None,
+        preference_z: None,
+        moving: None,
+        contradicted: false,
     }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::test_candidate as cand;
+    use super::*;
 
     /// The detector and the best partial candidate of an "unexplained residual" verdict.
     fn unexplained(v: &Verdict) -> (EffectId, Option<EffectId>) {

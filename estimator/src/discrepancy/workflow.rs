@@ -6,7 +6,7 @@ use std::time::Instant;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use super::ambiguity::{AmbiguityTest, test_ambiguity};
+use super::ambiguity::{AmbiguityTest, settle_ambiguity};
 use super::decide::{Verdict, decide, largest_generic_gain, made_structure};
 use super::diagnostics::angle_periodogram;
 use super::evidence::{
@@ -529,21 +529,21 @@ struct Before {
 }
 
 /// A model with one effect more, fitted as the loop adds it, and the data it was fitted on.
-pub(super) struct Joined {
+struct Joined {
     /// The model.
-    pub fitted: ModelFit,
+    fitted: ModelFit,
     /// The identification data (its IMU streams shifted by `imu_shift`).
-    pub pd: Prepared,
+    pd: Prepared,
     /// The held-out data, shifted alike.
-    pub pvd: Prepared,
+    pvd: Prepared,
     /// Whole samples the IMU streams were shifted by (an IMU delay's; else 0).
-    pub imu_shift: i64,
+    imu_shift: i64,
 }
 
 /// Fit `model`'s effects plus the last of `list` (`list` = `model.effects` + the new one) on `pd`,
 /// re-linearized at the new β; an IMU delay's whole samples become a shift of the IMU streams of
 /// `pd` and `pvd`, its column takes the remainder.
-pub(super) fn join_effect(
+fn join_effect(
     pd: &Prepared,
     pvd: &Prepared,
     latent: &LatentSettings,
@@ -621,13 +621,21 @@ pub fn run_with_traces(
         let candidates =
             score_candidates(&pd, &pvd, s, &model, &held, s.seed + 1000 * index as u64)?;
         let decided = decide(&candidates);
-        let ambiguity = test_ambiguity(
-            (&pd, &pvd),
-            s,
-            &model,
-            &candidates,
+        // The ambiguity test's seeds sit between this iteration's (+0…) and the next's (+1000…).
+        let ambiguity = settle_ambiguity(
             &decided,
-            s.seed + 1000 * index as u64 + 500,
+            (s.seed + 1000 * index as u64).wrapping_add(500),
+            |y, seed| {
+                let setting = candidates
+                    .iter()
+                    .find(|c| c.effect == y)
+                    .and_then(|c| c.grid.as_ref().map(|g| g.1));
+                let mut list = model.effects.clone();
+                list.push(Candidate { effect: y, setting });
+                let joined = join_effect(&pd, &pvd, &s.latent, &model, &list)?;
+                let held = held_out(&joined.pvd, &s.latent, &joined.fitted)?;
+                score_candidates(&joined.pd, &joined.pvd, s, &joined.fitted, &held, seed)
+            },
         )?;
         let verdict = ambiguity.as_ref().map_or(decided, AmbiguityTest::verdict);
         iterations.push(Iteration {
