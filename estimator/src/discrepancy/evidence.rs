@@ -100,6 +100,16 @@ pub struct CandidateScore {
     pub contradicted: bool,
 }
 
+impl CandidateScore {
+    /// The candidate it scored: its effect at its grid value.
+    pub fn candidate(&self) -> Candidate {
+        Candidate {
+            effect: self.effect,
+            setting: self.grid.as_ref().map(|g| g.1),
+        }
+    }
+}
+
 /// The χ² gain of a candidate on the samples where both joints move, against the energy of the
 /// change it makes there.
 ///

@@ -528,54 +528,58 @@ struct Before {
     generic_gain: f64,
 }
 
-/// A model with one effect more, fitted as the loop adds it, and the data it was fitted on.
+/// A model with one effect more, fitted as the loop adds it.
 struct Joined {
     /// The model.
     fitted: ModelFit,
-    /// The identification data (its IMU streams shifted by `imu_shift`).
-    pd: Prepared,
-    /// The held-out data, shifted alike.
-    pvd: Prepared,
-    /// Whole samples the IMU streams were shifted by (an IMU delay's; else 0).
-    imu_shift: i64,
+    /// Its effects: the old model's and the new one, last.
+    effects: Vec<Candidate>,
+    /// An IMU delay's whole samples: the identification and held-out data with their IMU streams
+    /// shifted by them, and the shift (`None`: the data are as they were).
+    shifted: Option<(Prepared, Prepared, i64)>,
 }
 
-/// Fit `model`'s effects plus the last of `list` (`list` = `model.effects` + the new one) on `pd`,
-/// re-linearized at the new β; an IMU delay's whole samples become a shift of the IMU streams of
-/// `pd` and `pvd`, its column takes the remainder.
+impl Joined {
+    /// The identification and held-out data the model was fitted on: the shifted ones, else
+    /// `pd`, `pvd`.
+    fn data<'a>(&'a self, pd: &'a Prepared, pvd: &'a Prepared) -> (&'a Prepared, &'a Prepared) {
+        self.shifted.as_ref().map_or((pd, pvd), |(a, b, _)| (a, b))
+    }
+}
+
+/// Fit `model`'s effects plus `new` on `pd`, re-linearized at the new β; an IMU delay's whole
+/// samples become a shift of the IMU streams of `pd` and `pvd`, its column takes the remainder.
 fn join_effect(
     pd: &Prepared,
     pvd: &Prepared,
     latent: &LatentSettings,
     model: &ModelFit,
-    list: &[Candidate],
+    new: Candidate,
 ) -> Result<Joined, IdentifyError> {
-    let first = fit_model(pd, latent, list, model.beta_lin, Some(model))?;
+    let mut effects = model.effects.clone();
+    effects.push(new);
+    let first = fit_model(pd, latent, &effects, model.beta_lin, Some(model))?;
     // Re-linearize the β-dependent columns at the new β, so the model is self-consistent.
-    let fitted = fit_model(pd, latent, list, first.beta(), Some(&first))?;
-    if let Some(last) = list.last()
-        && last.effect == EffectId::ImuDelay
-    {
+    let fitted = fit_model(pd, latent, &effects, first.beta(), Some(&first))?;
+    if new.effect == EffectId::ImuDelay {
         // The delay column is first order in δ: apply the whole samples of δ̂ as a shift of the
         // IMU streams and let the column take the remainder.
-        let d = (fitted.theta(list.len() - 1)[0] / pd.ts).round() as i64;
+        let d = (fitted.theta(effects.len() - 1)[0] / pd.ts).round() as i64;
         if d != 0 && (d.unsigned_abs() as usize) < pd.len() / 4 {
             let (pd, pvd) = (shift_imu(pd, d), shift_imu(pvd, d));
-            let fresh = fit_model(&pd, latent, list, fitted.beta(), None)?;
-            let fitted = fit_model(&pd, latent, list, fresh.beta(), Some(&fresh))?;
+            let fresh = fit_model(&pd, latent, &effects, fitted.beta(), None)?;
+            let fitted = fit_model(&pd, latent, &effects, fresh.beta(), Some(&fresh))?;
             return Ok(Joined {
                 fitted,
-                pd,
-                pvd,
-                imu_shift: d,
+                effects,
+                shifted: Some((pd, pvd, d)),
             });
         }
     }
     Ok(Joined {
         fitted,
-        pd: pd.clone(),
-        pvd: pvd.clone(),
-        imu_shift: 0,
+        effects,
+        shifted: None,
     })
 }
 
@@ -626,15 +630,17 @@ pub fn run_with_traces(
             &decided,
             (s.seed + 1000 * index as u64).wrapping_add(500),
             |y, seed| {
-                let setting = candidates
-                    .iter()
-                    .find(|c| c.effect == y)
-                    .and_then(|c| c.grid.as_ref().map(|g| g.1));
-                let mut list = model.effects.clone();
-                list.push(Candidate { effect: y, setting });
-                let joined = join_effect(&pd, &pvd, &s.latent, &model, &list)?;
-                let held = held_out(&joined.pvd, &s.latent, &joined.fitted)?;
-                score_candidates(&joined.pd, &joined.pvd, s, &joined.fitted, &held, seed)
+                let new = candidates.iter().find(|c| c.effect == y).map_or(
+                    Candidate {
+                        effect: y,
+                        setting: None,
+                    },
+                    CandidateScore::candidate,
+                );
+                let joined = join_effect(&pd, &pvd, &s.latent, &model, new)?;
+                let (jp, jpv) = joined.data(&pd, &pvd);
+                let held = held_out(jpv, &s.latent, &joined.fitted)?;
+                score_candidates(jp, jpv, s, &joined.fitted, &held, seed)
             },
         )?;
         let verdict = ambiguity.as_ref().map_or(decided, AmbiguityTest::verdict);
@@ -685,10 +691,6 @@ pub fn run_with_traces(
         let Some(best) = candidates.iter().find(|c| c.effect == effect) else {
             break;
         };
-        let cand = Candidate {
-            effect,
-            setting: best.grid.as_ref().map(|g| g.1),
-        };
         let before = Before {
             model: model.clone(),
             pd: pd.clone(),
@@ -698,12 +700,13 @@ pub fn run_with_traces(
             generic_gain: largest_generic_gain(&candidates),
         };
         let follow_up = !effects.is_empty();
-        let mut list = model.effects.clone();
-        list.push(cand);
-        let joined = join_effect(&pd, &pvd, &s.latent, &model, &list)?;
+        let joined = join_effect(&pd, &pvd, &s.latent, &model, best.candidate())?;
         let mut fitted = joined.fitted;
-        (pd, pvd) = (joined.pd, joined.pvd);
-        imu_shift += joined.imu_shift;
+        let mut list = joined.effects;
+        if let Some((a, b, d)) = joined.shifted {
+            (pd, pvd) = (a, b);
+            imu_shift += d;
+        }
         let mut grid = best.grid.clone();
         if s.rechoose_coulomb {
             // The width and the new effect's shape parameter trade against each other (a sharper
