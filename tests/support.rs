@@ -94,7 +94,8 @@ pub fn run_python(script: &str, args: &[&str]) -> String {
 
 /// Simulate `seconds` of the default multisine knee torque on the MuJoCo leg of
 /// `tests/python/mujoco_leg_session.py`, built from `rig`'s physical parameters and sensor noise, with
-/// the extra input keys `extra` (e.g. `{"knee_armature": 0.003}`), and read the interchange CSV it writes.
+/// the extra input keys `extra` (e.g. `{"knee_armature": 0.003}`; with `"position_mode"` the knee torque
+/// comes from the script's PD loop instead), and read the interchange CSV it writes.
 pub fn mujoco_leg_session(
     rig: &leg_estimator::RigConfig,
     seconds: f64,
@@ -139,6 +140,10 @@ pub fn mujoco_leg_session(
     if let (Some(obj), Some(add)) = (input.as_object_mut(), extra.as_object()) {
         for (k, v) in add {
             obj.insert(k.clone(), v.clone());
+        }
+        // A position-mode session computes its torque in the loop instead.
+        if obj.contains_key("position_mode") {
+            obj.remove("tau");
         }
     }
     let dir = tempfile::tempdir().expect("tempdir");

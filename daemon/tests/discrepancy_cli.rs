@@ -174,6 +174,98 @@ fn other_leg_csv(vs: f64, seconds: f64, seed: u64, csv: &Path) -> leg_estimator:
     rig
 }
 
+/// On a session of weak, slow excitation (six tones of 0.1–0.6 Hz, 0.5 N·m in all) the leg hardly
+/// accelerates and the knee torque is nearly the gravity torque. A knee "spring" of about the
+/// gravity stiffness then fits the knee rows far better than the baseline, by driving β4 and β5
+/// towards zero. No leg of the rig's masses and lengths has such β, so the spring is not physical and
+/// nothing is named with high confidence. (The session is clean; what is left is reported as an
+/// unexplained residual: weak excitation is a known limit, docs/discrepancy.md.)
+#[test]
+fn on_a_weakly_excited_session_no_effect_is_named_that_contradicts_the_rigs_masses() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut rig = leg_estimator::RigConfig::default();
+    let l = &mut rig.leg;
+    for (v, k) in [
+        (&mut l.m1_kg, 0.68),
+        (&mut l.m2_kg, 1.22),
+        (&mut l.i1_kg_m2, 0.62),
+        (&mut l.i2_kg_m2, 1.38),
+        (&mut l.lc1_m, 1.28),
+        (&mut l.lc2_m, 0.77),
+        (&mut l.viscous_pivot_nm_s_rad, 1.35),
+        (&mut l.viscous_knee_nm_s_rad, 0.72),
+        (&mut l.coulomb_pivot_nm, 0.66),
+        (&mut l.coulomb_knee_nm, 1.3),
+        (&mut l.l1_m, 0.9),
+        (&mut l.l2_m, 1.15),
+    ] {
+        *v *= k;
+    }
+    rig.sensors.imu.distance_m = 0.16;
+    rig.simulation.coulomb_smoothing_rad_s = 0.002;
+    let tones = [
+        (0.1, 0.3),
+        (0.2, 1.9),
+        (0.3, 4.0),
+        (0.4, 2.2),
+        (0.5, 5.1),
+        (0.6, 0.7),
+    ];
+    let tau: Vec<f64> = (0..60_000)
+        .map(|k| {
+            let t = k as f64 / 1000.0;
+            let x: f64 = tones
+                .iter()
+                .map(|(f, ph)| (std::f64::consts::TAU * f * t + ph).sin())
+                .sum::<f64>()
+                * 0.5
+                / 6.0;
+            let ramp = t.min(60.0 - t).clamp(0.0, 1.0);
+            x * (0.5 - 0.5 * (std::f64::consts::PI * ramp).cos())
+        })
+        .collect();
+    let rows = leg_tests::mujoco_leg_session(&rig, 60.0, 1, serde_json::json!({ "tau": tau }));
+    let csv = dir.path().join("slow.csv");
+    let f = std::fs::File::create(&csv).expect("csv");
+    leg_estimator::interchange::write_csv(std::io::BufWriter::new(f), &rows).expect("write csv");
+    let rig_file = sparse_rig(dir.path(), "slow.rig.toml", &rig, 0.1);
+    let json = dir.path().join("slow.json");
+    let rig_arg = rig_file.to_str().unwrap();
+    let out = discrepancy(&csv, &["--rig", rig_arg, "--no-diagnostics"], &json, None);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let r = read_json(&json);
+    let high = leg_estimator::discrepancy::decide::HIGH_CONFIDENCE;
+    for e in r["effects"].as_array().unwrap() {
+        assert!(
+            e["confidence"].as_f64().unwrap() < high,
+            "named with high confidence on a clean session: {e}"
+        );
+    }
+    // The check acted: the spring fitted far above its threshold and was turned down because its
+    // model contradicts the rig.
+    let spring = r["iterations"][0]["candidates"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|c| c["effect"] == "knee_spring")
+        .expect("the spring is scored");
+    assert!(
+        spring["delta_bic"].as_f64().unwrap() > 100.0 * spring["threshold"].as_f64().unwrap(),
+        "the spring no longer fits far above its threshold: {spring}"
+    );
+    assert!(
+        spring["plausibility_note"]
+            .as_str()
+            .is_some_and(|n| n.contains("contradicts the rig")),
+        "the spring was not turned down by the rig: {spring}"
+    );
+    assert_eq!(spring["plausible"], false, "{spring}");
+}
+
 /// A rig file as a lab would write it for that leg: geometry, masses, IMU distance, g — and a
 /// simulated-bench setting `simulation.coulomb_smoothing_rad_s` the analysis must not depend on.
 fn sparse_rig(

@@ -37,15 +37,26 @@ added to the measured knee torque).
 Initial state: "q0" = [q1, q2] and "qd0" = [qd1, qd2] (default at rest hanging down): a non-zero
 pivot angle makes a transient that decays over the first seconds.
 
+Position mode ("position_mode", instead of "tau"): the knee torque is not given but computed at every
+sample by a PD controller on the knee, as a drive in position mode would, tracking a Fourier-series
+trajectory q2_ref(t) = w(t) * sum_l (a_l/(l wf)) sin(l wf t) - (b_l/(l wf)) cos(l wf t), with w a
+cosine fade over the first and last second. The controller
+sees what the bench's electronics see: the optical encoder reading at t_k (with the backlash of the
+torque held before t_k) and a velocity from its differences through a first-order low-pass.
+u_k = clip(kp (q2_ref - q2_opt) + kd (qd2_ref - qd2_est), +/-tau_max), held over [t_k, t_k+1); the
+recorded torque is u_k plus the shunt's noise (and any current offset). Keys: "seconds", "wf" [rad/s],
+"a", "b" (lists), "kp" [N m/rad], "kd" [N m s/rad], "tau_max" [N m], "velocity_cutoff_hz".
+
 Usage: mujoco_leg_session.py INPUT.json OUTPUT.csv
 INPUT: {"params": {l1, lc1, m1, i1, lc2, m2, i2, b1, b2, fc1, fc2, vs, l_s, g},
         "coulomb_law": "tanh"|"frictionloss", "vs_joints": [vs1, vs2], "knee_armature": J, "knee_stiffness": k,
         "knee_stribeck": {"excess": Fs, "v": v}, "knee_drag": c, "q0": [q1, q2], "qd0": [qd1, qd2],
-        "tau": [...], "rate_hz": 1000, "substeps": 10,
+        "tau": [...] | "position_mode": {...}, "rate_hz": 1000, "substeps": 10,
         "noise": {"accel": s, "gyro": s, "torque": s, "hall_counts": s, "hall_bits": b,
                   "optical_counts_per_rad": c}, "seed": k}
 """
 import json
+import math
 import sys
 
 import mujoco
@@ -92,7 +103,11 @@ model = mujoco.MjModel.from_xml_string(xml)
 data = mujoco.MjData(model)
 fc = np.array([p["fc1"], p["fc2"]])
 vs = np.array(cfg.get("vs_joints", [p["vs"], p["vs"]]), dtype=float)
-tau = np.asarray(cfg["tau"], dtype=float)
+pos = cfg.get("position_mode")
+if (pos is None) == ("tau" not in cfg):
+    sys.exit("give exactly one of \"tau\" and \"position_mode\"")
+tau = None if pos is not None else np.asarray(cfg["tau"], dtype=float)
+n_samples = int(round(float(pos["seconds"]) * rate)) if pos is not None else len(tau)
 nz = cfg["noise"]
 rng = np.random.default_rng(int(cfg["seed"]))
 
@@ -140,13 +155,48 @@ def delayed_imu(k, acc, gyr):
 c_m, s_m = np.cos(mis), np.sin(mis)
 
 
+def fourier_reference():
+    """q2_ref and qd2_ref of the position mode at every sample (faded in and out over one second)."""
+    t = np.arange(n_samples) / rate
+    wf = float(pos["wf"])
+    x = np.zeros_like(t)
+    xd = np.zeros_like(t)
+    for i, (a, b) in enumerate(zip(pos["a"], pos["b"])):
+        lw = (i + 1) * wf
+        x += a / lw * np.sin(lw * t) - b / lw * np.cos(lw * t)
+        xd += a * np.cos(lw * t) + b * np.sin(lw * t)
+    length = t[-1]
+    r = np.clip(np.minimum(t, length - t), 0.0, 1.0)
+    w = 0.5 - 0.5 * np.cos(np.pi * r)
+    wd = np.where((t < 1.0) | (t > length - 1.0), 0.5 * np.pi * np.sin(np.pi * r) * np.sign(length / 2 - t), 0.0)
+    return w * x, w * xd + wd * x
+
+
 rows = []
-prev = tau[0]
 hall_scale = 2.0 ** int(nz["hall_bits"]) / (2.0 * np.pi)
 opt_scale = float(nz["optical_counts_per_rad"])
-for k, u in enumerate(tau):
+if pos is not None:
+    q_ref, qd_ref = fourier_reference()
+    alpha = math.exp(-2.0 * math.pi * float(pos["velocity_cutoff_hz"]) / rate)
+    q2o_last, v_est = 0.0, 0.0
+prev = 0.0 if tau is None else tau[0]
+for k in range(n_samples):
     t = k / rate
     q1, q2 = data.qpos
+    if pos is None:
+        u = tau[k]
+    else:
+        # The drive reads the encoder at t_k (the motor side, ahead by the backlash under the torque held
+        # before t_k) and closes the loop.
+        q2c = q2 + 0.5 * backlash["play"] * np.clip(prev / backlash["transition"], -1.0, 1.0)
+        q2c = np.round(q2c * opt_scale) / opt_scale
+        if k > 0:
+            v_est = alpha * v_est + (1.0 - alpha) * (q2c - q2o_last) * rate
+        q2o_last = q2c
+        u = float(np.clip(pos["kp"] * (q_ref[k] - q2c) + pos["kd"] * (qd_ref[k] - v_est),
+                          -pos["tau_max"], pos["tau_max"]))
+        if k == 0:
+            prev = u
     # Sensors at t_k.
     coulomb()
     data.ctrl[:] = [0.5 * (prev + u)]
@@ -158,8 +208,11 @@ for k, u in enumerate(tau):
     gyr += rng.normal(0.0, nz["gyro"], 3)
     h1 = np.round(q1 * hall_scale + rng.normal(0.0, nz["hall_counts"])) / hall_scale
     h2 = np.round(q2 * hall_scale + rng.normal(0.0, nz["hall_counts"])) / hall_scale
-    q2m = q2 + 0.5 * backlash["play"] * np.clip(u / backlash["transition"], -1.0, 1.0)
-    q2o = np.round(q2m * opt_scale) / opt_scale
+    if pos is None:
+        q2m = q2 + 0.5 * backlash["play"] * np.clip(u / backlash["transition"], -1.0, 1.0)
+        q2o = np.round(q2m * opt_scale) / opt_scale
+    else:
+        q2o = q2c
     tau_meas = u + current_offset + rng.normal(0.0, nz["torque"])
     rows.append((t, tau_meas, q2o, h1, h2, acc[0], acc[1], acc[2], gyr[0], gyr[1], gyr[2]))
     # Advance to t_k+1 with u held.

@@ -4,7 +4,8 @@ The family design of `leg study discrepancy --families` fixes three parameter se
 applied tanh widths and one size (or half of it) and law per hidden effect. This script makes sessions that
 share none of those choices: two other parameter sets (every inertial and friction parameter 20-40 % away
 from configs/rig.toml, and from the design's sets), two other knee torques (a seven-tone multisine and a
-Schroeder-phased multisine of 12 harmonics of 0.2 Hz), applied Coulomb laws tanh(qd/vs) with vs = 0.001
+Schroeder-phased multisine of 12 harmonics of 0.2 Hz; and, in position mode, a PD loop on the knee
+tracking one of two Fourier trajectories), applied Coulomb laws tanh(qd/vs) with vs = 0.001
 (sharper than any in the design), 0.01 and 0.05 rad/s, and every hidden effect at a size and with a law
 parameter of its own (a Gaussian Stribeck curve, a cogging period of 0.35 rad, a backlash crossed over
 a knee torque of +/-0.02 N m, ...). Lengths (30, 60 s), splits, noise levels and starts are levels the
@@ -17,8 +18,8 @@ Usage (with the test suite's venv, which has mujoco):
 
 Prints one markdown table of the workflow's verdicts (the effects hidden, or the out-of-library drag;
 what was added; the final verdict; the held-out gap reduction; whether that is what the workflow
-should say: the hidden effects named and nothing else, nothing on a clean session, no
-high-confidence naming for the drag) and one of ML-latent-q1's β errors on the clean sessions (the whole session
+should say: the hidden effects named and nothing else, "no significant missing effect" on a clean
+session, no high-confidence naming for the drag) and one of ML-latent-q1's β errors on the clean sessions (the whole session
 identified, `--coulomb-smoothing auto`), with the largest |error|/σ.
 """
 import argparse
@@ -80,7 +81,24 @@ CASES = [
      {"knee_cogging": {"amplitude": 0.03, "period": 0.35, "phase": 0.2}, "current_offset": 0.035},
      ["cogging", "current_offset"], 120, 0.0, 1.0),
     ("drag", "P4", 0.001, "seven", 60, 0.7, {"knee_drag": 0.012}, [], 115, 0.0, 1.0),
+    # Position mode: the knee torque comes from a PD loop tracking a Fourier trajectory.
+    ("pos-slow-clean", "P4", 0.002, "fourier-slow", 60, 0.7, {}, [], 121, 0.0, 1.0),
+    ("pos-fast-clean", "P5", 0.02, "fourier-fast", 60, 0.5, {}, [], 122, 0.0, 1.0),
+    ("pos-fast-spring", "P5", 0.02, "fourier-fast", 60, 0.7, {"knee_stiffness": 0.2}, ["knee_spring"], 123,
+     0.0, 1.0),
+    ("pos-fast-offset", "P4", 0.002, "fourier-fast", 60, 0.7, {"current_offset": 0.04}, ["current_offset"],
+     124, 0.0, 1.0),
 ]
+
+# Position-mode designs: a Fourier trajectory (the base frequency, velocity coefficients a_l, b_l in
+# rad/s) and the PD gains of the knee drive. "fourier-slow" is a thesis-style period of 10 s with six
+# harmonics (up to 0.6 Hz); "fourier-fast" has a period of 5 s and eight harmonics (up to 1.6 Hz).
+FOURIER = {
+    "fourier-slow": dict(wf=2 * math.pi * 0.1, a=[0.09, -0.12, 0.15, 0.1, -0.14, 0.08],
+                         b=[0.05, 0.13, -0.08, 0.16, 0.06, -0.1], kp=8.0, kd=0.25),
+    "fourier-fast": dict(wf=2 * math.pi * 0.2, a=[0.2, -0.25, 0.18, 0.22, -0.15, 0.2, -0.12, 0.16],
+                         b=[0.15, 0.2, -0.22, 0.1, 0.25, -0.18, 0.2, 0.1], kp=20.0, kd=0.4),
+}
 
 
 def leg_parameters(name):
@@ -126,8 +144,11 @@ def run_case(case, leg, out):
     p = leg_parameters(pset)
     cfg = {"params": dict(p, vs=1.0 if law == "frictionloss" else law),
            "coulomb_law": "frictionloss" if law == "frictionloss" else "tanh",
-           "tau": knee_torque(seconds, torque), "rate_hz": 1000.0, "substeps": 10, "noise": noise(nm),
-           "q0": [q0, 0.0], "seed": seed}
+           "rate_hz": 1000.0, "substeps": 10, "noise": noise(nm), "q0": [q0, 0.0], "seed": seed}
+    if torque in FOURIER:
+        cfg["position_mode"] = dict(FOURIER[torque], seconds=seconds, tau_max=2.0, velocity_cutoff_hz=50.0)
+    else:
+        cfg["tau"] = knee_torque(seconds, torque)
     cfg.update(hidden)
     base = os.path.join(out, name)
     with open(base + ".json", "w") as f:
@@ -158,7 +179,8 @@ def verdict_row(case, rep):
     if expected:
         ok = sorted(names) == sorted(expected)
     else:
-        ok = not any(c >= 0.9 for _, c in added) if drag else not added
+        ok = (not any(c >= 0.9 for _, c in added) if drag
+              else not added and rep["final_verdict"]["kind"] == "no_significant_missing_effect")
     law_s = law if law == "frictionloss" else f"tanh {law}"
     gap = rep["gaps"]["gap"]["reduction_percent"]
     v = rep["final_verdict"]

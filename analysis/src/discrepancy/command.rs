@@ -13,6 +13,7 @@ use leg_estimator::config::EffectsConfig;
 use leg_estimator::discrepancy::json::null_as_nan;
 use leg_estimator::discrepancy::workflow::{DiscrepancyReport, SCHEMA, SignalGap};
 use leg_estimator::discrepancy::{DiscrepancySettings, run_with_traces};
+use leg_estimator::identify::physical::KnownGeometry;
 use leg_estimator::identify::report::ValidationSource;
 use leg_estimator::identify::{PrepSettings, Prepared};
 use serde::{Deserialize, Serialize};
@@ -267,6 +268,7 @@ pub fn run(args: &DiscrepancyArgs) -> Result<()> {
         max_iterations: args.max_iterations,
         seed: args.seed,
         diagnostics: !args.no_diagnostics,
+        geometry: Some(KnownGeometry::from_params(&rig.leg.params())),
         ..DiscrepancySettings::default()
     };
     settings.validate.window_s = window_s(args.window);

@@ -12,6 +12,7 @@ use super::json::null_as_nan;
 use super::library::{Candidate, EffectId};
 use crate::identify::Prepared;
 use crate::identify::latent::NR;
+use crate::identify::physical::{KnownGeometry, contradiction};
 
 /// One fitted parameter.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -216,6 +217,7 @@ pub fn score(
     with_floor: &HeldOutFloor,
     profiled: Option<f64>,
     moving: MovingSupport,
+    geometry: Option<&KnownGeometry>,
     seed: u64,
 ) -> CandidateScore {
     let info = c.effect.info();
@@ -231,6 +233,12 @@ pub fn score(
     let thr = threshold(c.effect);
     let parameters = parameters(c, &theta, &sigma);
     let (z, mut plausible, mut note) = plausibility(c, &theta, &sigma);
+    if info.named
+        && plausible
+        && let Some(why) = rig_contradiction(base, with, geometry)
+    {
+        (plausible, note) = (false, why);
+    }
     // A generic detector's spline weights have no main parameter: no z.
     let z = if info.named { z } else { f64::NAN };
     let base_gap: f64 = base_held.gap(&with_floor.held).iter().sum();
@@ -320,6 +328,30 @@ fn param(name: &str, value: f64, sigma: f64) -> Parameter {
         sigma,
         rel_sigma_percent: 100.0 * sigma / value.abs().max(f64::MIN_POSITIVE),
     }
+}
+
+/// Slack, in standard deviations of β̂, of the rig's bounds on a model's β
+/// ([`rig_contradiction`]).
+pub const RIG_SLACK_SIGMA: f64 = 3.0;
+
+/// Why the model `with` describes no leg of the rig's masses and lengths (an inertia about a centre
+/// of mass below zero, a centre of mass beyond its link: [`contradiction`]), by more than
+/// [`RIG_SLACK_SIGMA`] of its robust σ(β̂), while the model `base` it extends does not; `None` if
+/// it does not, if no geometry is known, or if `base` contradicts the rig already (then the rig's
+/// masses or lengths do not fit these data, and the check says nothing about the effect). An effect
+/// whose model needs that is not physical, however well it fits: a knee "spring" that takes over the
+/// gravity torque on a slow session does so by driving β4, β5 towards zero.
+pub fn rig_contradiction(
+    base: &ModelFit,
+    with: &ModelFit,
+    geometry: Option<&KnownGeometry>,
+) -> Option<String> {
+    let g = geometry?;
+    if contradiction(&base.beta(), &base.beta_sigma(), g, RIG_SLACK_SIGMA).is_some() {
+        return None;
+    }
+    contradiction(&with.beta(), &with.beta_sigma(), g, RIG_SLACK_SIGMA)
+        .map(|why| format!("the model with it contradicts the rig: {why}"))
 }
 
 /// R² with the other unknowns above which an effect counts as not identifiable (VIF 10⁵).

@@ -69,6 +69,12 @@ impl ModelFit {
     pub fn beta(&self) -> Beta {
         self.fit.estimate.beta
     }
+
+    /// σ(β̂), from the robust covariance of the fit (as [`Self::theta_sigma`]).
+    pub fn beta_sigma(&self) -> Beta {
+        let ng = self.fit.globals.len();
+        Beta::from_fn(|j, _| self.fit.robust_covariance[j * ng + j].max(0.0).sqrt())
+    }
 }
 
 /// Build the extra columns of a list of effects.

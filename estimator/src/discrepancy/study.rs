@@ -19,6 +19,7 @@ use super::library::EffectId;
 use super::workflow::{DiscrepancySettings, run};
 use crate::config::{EffectsConfig, RigConfig};
 use crate::identify::dataset::simulate_session;
+use crate::identify::physical::KnownGeometry;
 use crate::identify::study::simulate_validation_session;
 use crate::identify::{Dataset, IdentifyError, PrepSettings, Prepared};
 
@@ -249,6 +250,7 @@ pub fn analyse(
 ) -> RunOutcome {
     let mut wf = s.workflow.clone();
     wf.validate.coulomb_smoothing_rad_s = rig.simulation.coulomb_smoothing_rad_s;
+    wf.geometry = Some(KnownGeometry::from_params(&rig.leg.params()));
     wf.seed = seed;
     let mut result = Ok(());
     if s.choose_coulomb {

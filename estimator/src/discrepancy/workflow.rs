@@ -20,6 +20,7 @@ use super::library::{Candidate, EffectId, G_KNEE, cogging_wavenumbers};
 use super::locate::{Diagnostics, locate};
 use super::simulate::validate_model;
 use crate::identify::latent::{LatentSettings, NR};
+use crate::identify::physical::KnownGeometry;
 use crate::identify::validate::{ChannelScore, ValidateSettings};
 use crate::identify::{IdentifyError, Prepared};
 use crate::model::leg::{BETA_NAMES, N_BETA};
@@ -47,6 +48,9 @@ pub struct DiscrepancySettings {
     /// With `rechoose_coulomb`: also choose the stick band again
     /// ([`super::friction::STICK_BANDS_RAD_S`]; `--stick-phase`).
     pub stick_phase: bool,
+    /// The rig's masses and lengths: an effect whose model contradicts them
+    /// ([`crate::identify::physical::contradiction`]) is not physical. `None`: not checked.
+    pub geometry: Option<KnownGeometry>,
 }
 
 impl Default for DiscrepancySettings {
@@ -62,6 +66,7 @@ impl Default for DiscrepancySettings {
             diagnostics: true,
             rechoose_coulomb: false,
             stick_phase: false,
+            geometry: None,
         }
     }
 }
@@ -296,6 +301,7 @@ pub fn score_candidates(
                 &with_floor,
                 profiled,
                 moving,
+                s.geometry.as_ref(),
                 seed.wrapping_add(j as u64),
             );
             Ok::<_, IdentifyError>((sc, blocks))
@@ -751,11 +757,17 @@ pub fn run_with_traces(
         // shape, not the effect — a structured residual the library does not name. (An IMU delay's
         // θ is only the remainder after the whole-sample shift; its size was checked before.)
         let last = list.len() - 1;
-        let (z, plausible, note) = super::evidence::plausibility(
+        let (z, mut plausible, mut note) = super::evidence::plausibility(
             &list[last],
             fitted.theta(last),
             &fitted.theta_sigma(last),
         );
+        if plausible
+            && let Some(why) =
+                super::evidence::rig_contradiction(&model, &fitted, s.geometry.as_ref())
+        {
+            (plausible, note) = (false, why);
+        }
         if !plausible && effect != EffectId::ImuDelay {
             (pd, pvd) = (before.pd, before.pvd);
             // An effect that settled an ambiguity was not the only evidence: the other one was

@@ -133,6 +133,60 @@ pub fn physical_sigma(p: &LegParams, sigma: &Beta) -> [f64; 4] {
     ]
 }
 
+/// How a β contradicts the known masses and lengths, or `None` if it does not, with each bound
+/// widened by `k` standard deviations (first-order, [`physical_sigma`]).
+///
+/// The bounds hold for any rigid two-link leg: an inertia about a centre of mass is not negative
+/// (I1, I2 ≥ 0, the parallel-axis theorem with the known masses), and each link's centre of mass lies
+/// within the link's length of its joint (|lc1| ≤ l1, |lc2| ≤ l2). A β that breaks one by more than
+/// `k`σ describes no leg of these masses and lengths, whatever its fit to the data.
+pub fn contradiction(beta: &Beta, sigma: &Beta, known: &KnownGeometry, k: f64) -> Option<String> {
+    let KnownGeometry { l1, l2, m1, m2 } = *known;
+    if beta.iter().any(|x| !x.is_finite()) || [l1, l2, m1, m2].iter().any(|x| !(*x > 0.0)) {
+        return None;
+    }
+    let lc2 = beta[4] / m2;
+    let lc1 = (beta[3] - m2 * l1) / m1;
+    let p = LegParams {
+        l1,
+        lc1,
+        m1,
+        i1: beta[0] - m2 * l1 * l1 - m1 * lc1 * lc1,
+        l2,
+        lc2,
+        m2,
+        i2: beta[1] - m2 * lc2 * lc2,
+        viscous_pivot: beta[5],
+        viscous_knee: beta[6],
+        coulomb_pivot: beta[7],
+        coulomb_knee: beta[8],
+    };
+    let s = physical_sigma(&p, sigma).map(|v| if v.is_finite() { v } else { 0.0 });
+    let mut found = Vec::new();
+    for (link, i, si) in [(1, p.i1, s[1]), (2, p.i2, s[3])] {
+        if i + k * si < 0.0 {
+            found.push(format!(
+                "link {link}'s inertia about its centre of mass comes out {i:.3e} kg·m² (σ {si:.1e})"
+            ));
+        }
+    }
+    for (link, lc, si, l) in [(1, lc1, s[0], l1), (2, lc2, s[2], l2)] {
+        if lc.abs() - k * si > l {
+            found.push(format!(
+                "link {link}'s centre of mass comes out {lc:.3} m from its joint (σ {si:.1e}), \
+                 beyond the link's length {l:.4} m"
+            ));
+        }
+    }
+    (!found.is_empty()).then(|| {
+        format!(
+            "β describes no leg of the rig's masses and lengths (m1 = {m1:.4} kg, m2 = {m2:.4} kg, \
+             l1 = {l1:.4} m, l2 = {l2:.4} m): {}",
+            found.join("; ")
+        )
+    })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -187,6 +241,32 @@ mod tests {
                 beta[i]
             );
         }
+    }
+
+    #[test]
+    fn a_leg_of_the_rig_contradicts_nothing_and_a_leg_without_gravity_does() {
+        let p = RigConfig::default().leg.params();
+        let known = KnownGeometry::from_params(&p);
+        let beta = p.beta();
+        let sigma = beta.map(|b| 0.01 * b.abs());
+        assert_eq!(contradiction(&beta, &sigma, &known, 3.0), None);
+        // Gravity's share taken away (β4, β5 near zero, as when a knee "spring" replaces the
+        // gravity torque): link 1's centre of mass would sit beyond the pivot, and I1 < 0.
+        let mut gone = beta;
+        gone[3] *= 0.01;
+        gone[4] *= 0.01;
+        gone[0] *= 0.1;
+        let why = contradiction(&gone, &sigma, &known, 3.0).expect("contradicts the rig");
+        assert!(why.contains("link 1's inertia"), "{why}");
+        // Within the slack it is not reported: the same β with σ as large as the values.
+        let huge = gone.map(|b| 10.0 * b.abs() + 1.0);
+        assert_eq!(contradiction(&gone, &huge, &known, 3.0), None);
+        // A centre of mass beyond the link: β5 = m2·2·l2 with I2 kept positive by a large β2.
+        let mut long = beta;
+        long[4] = p.m2 * 2.0 * p.l2;
+        long[1] = p.m2 * (2.0 * p.l2).powi(2) + 0.01;
+        let why = contradiction(&long, &sigma, &known, 3.0).expect("contradicts the rig");
+        assert!(why.contains("link 2's centre of mass"), "{why}");
     }
 
     #[test]
