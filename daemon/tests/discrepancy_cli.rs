@@ -178,8 +178,8 @@ fn other_leg_csv(vs: f64, seconds: f64, seed: u64, csv: &Path) -> leg_estimator:
 /// accelerates and the knee torque is nearly the gravity torque. A knee "spring" of about the
 /// gravity stiffness then fits the knee rows far better than the baseline, by driving β4 and β5
 /// towards zero. No leg of the rig's masses and lengths has such β, so the spring is not physical and
-/// nothing is named with high confidence. (The session is clean; what is left is reported as an
-/// unexplained residual: weak excitation is a known limit, docs/discrepancy.md.)
+/// nothing is named. (The session is clean, and what is left is still reported as an unexplained
+/// residual: weak excitation is a known limit, docs/discrepancy.md "Weak excitation".)
 #[test]
 fn on_a_weakly_excited_session_no_effect_is_named_that_contradicts_the_rigs_masses() {
     let dir = tempfile::tempdir().unwrap();
@@ -238,13 +238,17 @@ fn on_a_weakly_excited_session_no_effect_is_named_that_contradicts_the_rigs_mass
         String::from_utf8_lossy(&out.stderr)
     );
     let r = read_json(&json);
-    let high = leg_estimator::discrepancy::decide::HIGH_CONFIDENCE;
-    for e in r["effects"].as_array().unwrap() {
-        assert!(
-            e["confidence"].as_f64().unwrap() < high,
-            "named with high confidence on a clean session: {e}"
-        );
-    }
+    assert_eq!(
+        r["settings"]["rig_check"]["m2_kg"].as_f64(),
+        Some(rig.leg.m2_kg),
+        "the report says which masses were checked"
+    );
+    assert_eq!(
+        r["effects"].as_array().map(Vec::len),
+        Some(0),
+        "an effect was named on a clean session: {}",
+        r["effects"]
+    );
     // The check acted: the spring fitted far above its threshold and was turned down because its
     // model contradicts the rig.
     let spring = r["iterations"][0]["candidates"]

@@ -107,6 +107,22 @@ pub struct DocumentSettings {
     pub window_s: Option<f64>,
     /// Whether the residual diagnostics were computed.
     pub diagnostics: bool,
+    /// The rig's masses and lengths the rig check used (absent: nothing was checked).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub rig_check: Option<RigCheck>,
+}
+
+/// The masses and lengths of the rig check (docs/discrepancy.md, "How it works", step 3).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RigCheck {
+    /// Link 1's mass [kg].
+    pub m1_kg: f64,
+    /// Link 2's mass [kg].
+    pub m2_kg: f64,
+    /// Link 1's length, pivot to knee [m].
+    pub l1_m: f64,
+    /// Link 2's length [m].
+    pub l2_m: f64,
 }
 
 impl DocumentSettings {
@@ -138,6 +154,12 @@ impl DocumentSettings {
                 .is_finite()
                 .then_some(s.validate.window_s),
             diagnostics: s.diagnostics,
+            rig_check: s.geometry.map(|g| RigCheck {
+                m1_kg: g.m1,
+                m2_kg: g.m2,
+                l1_m: g.l1,
+                l2_m: g.l2,
+            }),
         }
     }
 }

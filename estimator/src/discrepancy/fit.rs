@@ -70,10 +70,14 @@ impl ModelFit {
         self.fit.estimate.beta
     }
 
-    /// σ(β̂), from the robust covariance of the fit (as [`Self::theta_sigma`]).
+    /// σ(β̂), from the robust covariance of the fit (as [`Self::theta_sigma`]); NaN where the
+    /// variance is not a non-negative number.
     pub fn beta_sigma(&self) -> Beta {
         let ng = self.fit.globals.len();
-        Beta::from_fn(|j, _| self.fit.robust_covariance[j * ng + j].max(0.0).sqrt())
+        Beta::from_fn(|j, _| {
+            let v = self.fit.robust_covariance[j * ng + j];
+            if v >= 0.0 { v.sqrt() } else { f64::NAN }
+        })
     }
 }
 

@@ -762,13 +762,15 @@ pub fn run_with_traces(
             fitted.theta(last),
             &fitted.theta_sigma(last),
         );
-        if plausible
-            && let Some(why) =
-                super::evidence::rig_contradiction(&model, &fitted, s.geometry.as_ref())
+        // The rig check applies to every effect, the IMU delay's included: it judges β, not θ.
+        let rig = super::evidence::rig_contradiction(&model, &fitted, s.geometry.as_ref());
+        if let Some(why) = rig
+            .as_ref()
+            .filter(|_| plausible || effect == EffectId::ImuDelay)
         {
-            (plausible, note) = (false, why);
+            (plausible, note) = (false, why.clone());
         }
-        if !plausible && effect != EffectId::ImuDelay {
+        if !plausible && (effect != EffectId::ImuDelay || rig.is_some()) {
             (pd, pvd) = (before.pd, before.pvd);
             // An effect that settled an ambiguity was not the only evidence: the other one was
             // supported too, so the data are left where the ambiguity left them.
@@ -778,7 +780,7 @@ pub fn run_with_traces(
             }
             // Without a significant generic detector the candidate was the only evidence of a
             // missing effect, and it turned out to be the friction law's shape, which is the
-            // baseline's: nothing is missing.
+            // baseline's, or a model that is no leg of the rig's: nothing is missing.
             let Some(detector) = candidates
                 .iter()
                 .filter(|c| !c.named && c.significant)

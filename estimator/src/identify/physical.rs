@@ -136,10 +136,11 @@ pub fn physical_sigma(p: &LegParams, sigma: &Beta) -> [f64; 4] {
 /// How a β contradicts the known masses and lengths, or `None` if it does not, with each bound
 /// widened by `k` standard deviations (first-order, [`physical_sigma`]).
 ///
-/// The bounds hold for any rigid two-link leg: an inertia about a centre of mass is not negative
-/// (I1, I2 ≥ 0, the parallel-axis theorem with the known masses), and each link's centre of mass lies
-/// within the link's length of its joint (|lc1| ≤ l1, |lc2| ≤ l2). A β that breaks one by more than
-/// `k`σ describes no leg of these masses and lengths, whatever its fit to the data.
+/// An inertia about a centre of mass is never negative (I1, I2 ≥ 0, the parallel-axis theorem with
+/// the known masses); and a leg's links are taken to have their centres of mass within their lengths
+/// of their joints (|lc1| ≤ l1, |lc2| ≤ l2), true of a leg unless a link carries mass beyond a joint. A
+/// β that breaks one by more than `k`σ describes no such leg of these masses and lengths, whatever
+/// its fit to the data. A bound whose σ does not come out finite is not judged.
 pub fn contradiction(beta: &Beta, sigma: &Beta, known: &KnownGeometry, k: f64) -> Option<String> {
     let KnownGeometry { l1, l2, m1, m2 } = *known;
     if beta.iter().any(|x| !x.is_finite()) || [l1, l2, m1, m2].iter().any(|x| !(*x > 0.0)) {
@@ -161,17 +162,18 @@ pub fn contradiction(beta: &Beta, sigma: &Beta, known: &KnownGeometry, k: f64) -
         coulomb_pivot: beta[7],
         coulomb_knee: beta[8],
     };
-    let s = physical_sigma(&p, sigma).map(|v| if v.is_finite() { v } else { 0.0 });
+    // A bound whose σ is unknown (a non-finite propagated σ) is not judged.
+    let s = physical_sigma(&p, sigma);
     let mut found = Vec::new();
     for (link, i, si) in [(1, p.i1, s[1]), (2, p.i2, s[3])] {
-        if i + k * si < 0.0 {
+        if si.is_finite() && i + k * si < 0.0 {
             found.push(format!(
                 "link {link}'s inertia about its centre of mass comes out {i:.3e} kg·m² (σ {si:.1e})"
             ));
         }
     }
     for (link, lc, si, l) in [(1, lc1, s[0], l1), (2, lc2, s[2], l2)] {
-        if lc.abs() - k * si > l {
+        if si.is_finite() && lc.abs() - k * si > l {
             found.push(format!(
                 "link {link}'s centre of mass comes out {lc:.3} m from its joint (σ {si:.1e}), \
                  beyond the link's length {l:.4} m"
