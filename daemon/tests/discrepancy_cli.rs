@@ -666,34 +666,36 @@ fn the_family_matrix_slice_names_what_is_hidden_and_nothing_else() {
     assert_eq!(seen, 3, "the slice has clean sessions of both kinds");
 }
 
-/// Row 9 of the full design: a 30 s `frictionloss` session with a knee spring and an IMU delay
-/// hidden together, split 0.5. Each alone explains much of the residual, by unrelated routes, so
-/// neither leads the other firmly and the first iteration's candidates are ambiguous between them.
-/// Tested each given the other, both are still needed, so one is named and the other follows: both
-/// are in the model within two iterations, and nothing else is.
+/// Row 38 of the full design: a half-size current offset on a 30 s chirp session (tanh 0.004,
+/// noise ×2, split 0.5). The offset and an asymmetric Coulomb level fit the same residual wherever
+/// the knee moves, so the first iteration's candidates are ambiguous between them. Tested each given
+/// the other, the offset is still needed (it also reads at rest) and the asymmetry is not, so the
+/// offset is named, with the confidence it has given the asymmetry, and nothing else is.
 #[test]
-fn two_effects_that_are_ambiguous_together_are_each_needed_given_the_other() {
+fn an_ambiguity_is_settled_by_the_effect_still_needed_given_the_other() {
     let keep = tempfile::tempdir().expect("tempdir");
     let (_, v) = family_study_of(
         "full",
         "discrepancy",
         &[
             "--rows".as_ref(),
-            "9".as_ref(),
+            "38".as_ref(),
             "--keep".as_ref(),
             keep.path().as_os_str(),
         ],
     );
     let r = &v["runs"][0];
-    assert_eq!(r["row"]["hidden"]["kind"], "pair", "{r}");
-    let mut named: Vec<&str> = r["outcome"]["named"]
+    assert_eq!(
+        r["row"]["hidden"]["effect"]["library"], "current_offset",
+        "{r}"
+    );
+    let named: Vec<&str> = r["outcome"]["named"]
         .as_array()
         .expect("named")
         .iter()
         .map(|n| n[0].as_str().unwrap())
         .collect();
-    named.sort_unstable();
-    assert_eq!(named, ["imu_delay", "knee_spring"], "{r}");
+    assert_eq!(named, ["current_offset"], "{r}");
     // The report of the same session says how the first iteration was settled.
     let rep = rerun_kept(keep.path(), r, &[]);
     let it = &rep["iterations"][0];
@@ -701,19 +703,25 @@ fn two_effects_that_are_ambiguous_together_are_each_needed_given_the_other() {
     assert_eq!(t["ambiguous"]["kind"], "ambiguous", "{it}");
     let given = t["given_other"].as_array().expect("given_other");
     assert_eq!(given.len(), 2, "{t}");
-    for g in given {
-        assert_eq!(g["needed"], true, "{t}");
-    }
-    // The first-ranked effect is named, with the confidence it has given the other.
+    let of = |e: &str| given.iter().find(|g| g["effect"] == e).expect("scored");
+    let offset = of("current_offset");
+    assert_eq!(offset["given"], "asymmetric_coulomb", "{t}");
+    assert_eq!(offset["needed"], true, "{t}");
+    assert!(
+        offset["delta_bic"].as_f64().unwrap() > offset["threshold"].as_f64().unwrap(),
+        "{t}"
+    );
+    assert_eq!(of("asymmetric_coulomb")["needed"], false, "{t}");
+    // The needed effect is named, with the confidence it has given the other.
     assert_eq!(it["verdict"]["kind"], "effect", "{it}");
-    assert_eq!(it["verdict"]["effect"], given[0]["effect"], "{it}");
-    assert_eq!(it["verdict"]["confidence"], given[0]["confidence"], "{it}");
-    // Both are in the final model, named within two iterations.
-    let effects = rep["effects"].as_array().expect("effects");
-    assert_eq!(effects.len(), 2, "{}", rep["conclusion"]);
-    for e in effects {
-        assert!(e["iteration"].as_u64().unwrap() <= 2, "{e}");
-    }
+    assert_eq!(it["verdict"]["effect"], "current_offset", "{it}");
+    assert_eq!(it["verdict"]["confidence"], offset["confidence"], "{it}");
+    assert_eq!(
+        rep["effects"].as_array().map(Vec::len),
+        Some(1),
+        "{}",
+        rep["conclusion"]
+    );
 }
 
 /// Row 69 of the full design: a half-size gyro bias on a 60 s `frictionloss` session with noise ×2.
