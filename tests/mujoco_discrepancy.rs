@@ -26,7 +26,7 @@ fn mujoco_session_split(
     let (id, val) = ds.split(split);
     let prep = prep_for(&rig);
     let p = Prepared::new(&id, &prep).expect("prepare");
-    let pv = Prepared::new(&val, &prep).expect("prepare validation");
+    let pv = Prepared::new(&val, &prep.with_knee_cutoff_of(&p)).expect("prepare validation");
     let mut s = DiscrepancySettings {
         diagnostics: false,
         ..DiscrepancySettings::default()

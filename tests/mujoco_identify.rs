@@ -35,7 +35,14 @@ fn mujoco_session_is_identified_within_the_documented_errors() {
     let mut st = IdentifySettings::default();
     st.prep.coulomb_smoothing_rad_s = rig.simulation.coulomb_smoothing_rad_s;
     let p = Prepared::new(&id, &st.prep).expect("prepare");
-    let pv = Prepared::new(&val, &st.prep).expect("prepare validation");
+    let pv = Prepared::new(&val, &st.prep.with_knee_cutoff_of(&p)).expect("prepare validation");
+    // The multisine moves the knee hard: the encoder's noise is far below its acceleration, and
+    // the wide-band cut-off stays at its highest.
+    assert_eq!(
+        p.knee_wide_cutoff_hz, 80.0,
+        "noise share {:e}",
+        p.knee_noise_ratio
+    );
     let vs = ValidateSettings {
         coulomb_smoothing_rad_s: rig.simulation.coulomb_smoothing_rad_s,
         ..ValidateSettings::default()
@@ -162,5 +169,72 @@ fn a_pivot_whose_friction_switches_sharper_than_the_knees_gets_a_width_of_its_ow
     assert!(
         own6 + own8 < sh6 + sh8,
         "the pivot's own width did not bring its friction closer"
+    );
+}
+
+/// A slowly excited knee: a position-mode session (the drive's PD loop on the quantized encoder
+/// tracks a Fourier trajectory of 5 s period, eight harmonics) moves the knee with a few rad/s² rms,
+/// against about 20 under the multisine. Through the 80 Hz wide-band filter the encoder's
+/// quantization is then a noticeable share of the knee acceleration the latent ML treats as known,
+/// and biases the knee's inertia β2 towards zero (errors in variables). The cut-off chosen from the
+/// session is lower, its noise share within `DEFAULT_MAX_NOISE_RATIO`, and β2 comes out closer to
+/// MuJoCo's than at the fixed 80 Hz; the multisine session of the first test keeps 80 Hz.
+#[test]
+fn on_a_slowly_excited_knee_the_wide_band_cutoff_is_lowered_and_the_knee_inertia_comes_closer() {
+    use leg_estimator::identify::PrepSettings;
+    use leg_estimator::identify::knee_cutoff::DEFAULT_MAX_NOISE_RATIO;
+    use leg_estimator::identify::latent::{LatentSettings, ml_latent};
+
+    let rig = RigConfig::default();
+    let l = &rig.leg;
+    let b2 = l.m2_kg * l.lc2_m.powi(2) + l.i2_kg_m2;
+    let rows = leg_tests::mujoco_leg_session(
+        &rig,
+        40.0,
+        31,
+        serde_json::json!({"position_mode": {
+            "wf": std::f64::consts::TAU * 0.2,
+            "a": [0.2, -0.25, 0.18, 0.22, -0.15, 0.2, -0.12, 0.16],
+            "b": [0.15, 0.2, -0.22, 0.1, 0.25, -0.18, 0.2, 0.1],
+            "kp": 20.0, "kd": 0.4, "seconds": 40.0, "tau_max": 2.0, "velocity_cutoff_hz": 50.0,
+        }}),
+    );
+    let ds = Dataset::from_rows(&rows, &rig).expect("dataset");
+    let chosen_prep = PrepSettings {
+        coulomb_smoothing_rad_s: rig.simulation.coulomb_smoothing_rad_s,
+        ..PrepSettings::default()
+    };
+    let fixed_prep = PrepSettings {
+        knee_wide_max_noise_ratio: None,
+        ..chosen_prep.clone()
+    };
+    let chosen = Prepared::new(&ds, &chosen_prep).expect("prepare");
+    let fixed = Prepared::new(&ds, &fixed_prep).expect("prepare");
+    eprintln!(
+        "cut-off {:.0} Hz, noise share {:.2e} (at 80 Hz: {:.2e})",
+        chosen.knee_wide_cutoff_hz, chosen.knee_noise_ratio, fixed.knee_noise_ratio
+    );
+    assert_eq!(fixed.knee_wide_cutoff_hz, 80.0);
+    assert!(fixed.knee_noise_ratio > DEFAULT_MAX_NOISE_RATIO);
+    assert!(chosen.knee_wide_cutoff_hz < 80.0);
+    assert!(chosen.knee_noise_ratio <= DEFAULT_MAX_NOISE_RATIO);
+
+    let latent = LatentSettings::default();
+    let err2 = |p: &Prepared| {
+        let e = ml_latent(p, &latent).expect("identification");
+        ((e.beta[1] - b2) / b2, e.sigma[1] / b2)
+    };
+    let (at_chosen, s_chosen) = err2(&chosen);
+    let (at_fixed, s_fixed) = err2(&fixed);
+    eprintln!(
+        "β2 error: chosen cut-off {:+.3} % (σ {:.3} %), 80 Hz {:+.3} % (σ {:.3} %)",
+        100.0 * at_chosen,
+        100.0 * s_chosen,
+        100.0 * at_fixed,
+        100.0 * s_fixed
+    );
+    assert!(
+        at_chosen.abs() < 0.5 * at_fixed.abs(),
+        "β2 error {at_chosen:+.4} at the chosen cut-off against {at_fixed:+.4} at 80 Hz"
     );
 }

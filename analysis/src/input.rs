@@ -187,6 +187,24 @@ pub fn coulomb_smoothing(spec: &str, rig: &RigConfig) -> Result<Option<f64>> {
     }
 }
 
+/// Apply a `--knee-cutoff` value to `prep`: `auto` lets the wide-band knee cut-off be lowered from
+/// its highest (80 Hz) until the encoder's noise is a small share of the knee acceleration
+/// (`leg_estimator::identify::knee_cutoff`); a number fixes it [Hz].
+pub fn knee_cutoff(spec: &str, prep: &mut leg_estimator::identify::PrepSettings) -> Result<()> {
+    if spec == "auto" {
+        return Ok(());
+    }
+    let v: f64 = spec
+        .parse()
+        .with_context(|| format!("--knee-cutoff `{spec}`: `auto` or a number [Hz]"))?;
+    if !(v > 0.0) || !v.is_finite() {
+        anyhow::bail!("--knee-cutoff {v}: must be a positive frequency [Hz]");
+    }
+    prep.knee_wide_cutoff_hz = v;
+    prep.knee_wide_max_noise_ratio = None;
+    Ok(())
+}
+
 /// With `auto` (`fixed` is `None`): choose the Coulomb width of the model from the identification
 /// data `p` (`leg_estimator::discrepancy::friction`) and give it to `p` and `pv`; returns the
 /// choice. A fixed width is left as it is.
@@ -243,6 +261,32 @@ pub fn coulomb_law_line(
         ),
         None => format!("Coulomb friction law: {} (as given)", law(vs)),
     }
+}
+
+/// The line saying which wide-band knee cut-off the data were formed with, and a warning when even
+/// the lowest leaves the encoder's noise a sizeable part of the knee acceleration (the knee's
+/// inertial parameters are then biased towards zero by about that fraction, beyond their σ).
+pub fn knee_filter_line(p: &leg_estimator::identify::Prepared) -> String {
+    use leg_estimator::identify::knee_cutoff::DEFAULT_MAX_NOISE_RATIO;
+    let r = p.knee_noise_ratio;
+    let share = if r.is_finite() {
+        format!("{:.2} %", 100.0 * r)
+    } else {
+        "all".into()
+    };
+    let mut line = format!(
+        "Knee acceleration: wide-band cut-off {:.0} Hz (the encoder's noise: {share} of its power)",
+        p.knee_wide_cutoff_hz
+    );
+    if !(r <= DEFAULT_MAX_NOISE_RATIO) {
+        line.push_str(
+            "\nwarning: the encoder's noise is more than 0.1 % of the knee acceleration's power: \
+             the knee's inertial parameters are biased towards zero by about that share, beyond \
+             their σ; excite the leg harder, or lower the cut-off (--knee-cutoff; \
+             docs/discrepancy.md, \"Weak excitation\")",
+        );
+    }
+    line
 }
 
 /// The validation window from a `--window` value (0 = one open-loop run).

@@ -109,6 +109,10 @@ pub enum StudyCommand {
         /// --stick-phase` does.
         #[arg(long, requires = "families")]
         stick_phase: bool,
+        /// With `--families`: the wide-band knee cut-off, `auto` or a number [Hz], as `leg
+        /// discrepancy --knee-cutoff`.
+        #[arg(long, requires = "families", default_value = "auto")]
+        knee_cutoff: String,
         /// Rig configuration; defaults to the embedded `configs/rig.toml`.
         #[arg(long)]
         rig: Option<PathBuf>,
@@ -187,6 +191,7 @@ pub fn run(a: &StudyArgs) -> Result<()> {
             rows,
             keep,
             stick_phase,
+            knee_cutoff,
             json,
             overwrite,
             ..
@@ -196,6 +201,13 @@ pub fn run(a: &StudyArgs) -> Result<()> {
                 rows: rows.clone(),
                 keep: keep.clone(),
                 stick_phase: *stick_phase,
+                knee_cutoff_hz: {
+                    let mut prep = leg_estimator::identify::PrepSettings::default();
+                    crate::input::knee_cutoff(knee_cutoff, &mut prep)?;
+                    prep.knee_wide_max_noise_ratio
+                        .is_none()
+                        .then_some(prep.knee_wide_cutoff_hz)
+                },
             },
             *jobs,
             JsonOutput {

@@ -506,10 +506,22 @@ fn hidden_stribeck_is_named_though_the_baseline_chooses_its_coulomb_width() {
 /// Row 110 of the full design: a clean 60 s MuJoCo session with `frictionloss`, whose stick phase
 /// no law of the baseline follows. A named candidate that fits that misfit at the reversals raises
 /// χ² where both joints move; it is contradicted there, and nothing is named. Every candidate's
-/// flag agrees with its own figures.
+/// flag agrees with its own figures. The knee cut-off is fixed at 80 Hz, where the row was built:
+/// the 57 Hz chosen from its slow first half leaves the same verdict, but the cogging's gain where
+/// the joints move is then only just negative (−5 ± 27 against an energy of 108), too small a
+/// margin to test the contradiction on.
 #[test]
 fn on_a_clean_frictionloss_session_a_candidate_that_fits_only_the_reversals_is_contradicted() {
-    let (_, v) = family_study_of("full", "discrepancy", &["--rows".as_ref(), "110".as_ref()]);
+    let (_, v) = family_study_of(
+        "full",
+        "discrepancy",
+        &[
+            "--rows".as_ref(),
+            "110".as_ref(),
+            "--knee-cutoff".as_ref(),
+            "80".as_ref(),
+        ],
+    );
     let runs = v["runs"].as_array().expect("runs");
     assert_eq!(runs.len(), 1);
     let r = &runs[0];

@@ -13,6 +13,7 @@ use leg_estimator::config::EffectsConfig;
 use leg_estimator::discrepancy::json::null_as_nan;
 use leg_estimator::discrepancy::workflow::{DiscrepancyReport, SCHEMA, SignalGap};
 use leg_estimator::discrepancy::{DiscrepancySettings, run_with_traces};
+use leg_estimator::identify::knee_cutoff::KneeCutoff;
 use leg_estimator::identify::physical::KnownGeometry;
 use leg_estimator::identify::report::ValidationSource;
 use leg_estimator::identify::{PrepSettings, Prepared};
@@ -23,8 +24,8 @@ use super::report::{ReportInput, render};
 use leg_estimator::discrepancy::friction::simulation_width;
 
 use crate::input::{
-    LoadedInput, SessionInput, coulomb_law_line, coulomb_smoothing, resolve_coulomb, window_s,
-    write_output,
+    LoadedInput, SessionInput, coulomb_law_line, coulomb_smoothing, knee_cutoff, knee_filter_line,
+    resolve_coulomb, window_s, write_output,
 };
 
 /// Shortest identification or held-out part accepted, as recorded [s].
@@ -98,6 +99,14 @@ pub struct DocumentSettings {
     /// The baseline's friction law in words.
     #[serde(default)]
     pub friction_law: String,
+    /// The wide-band knee cut-off the latent ML's knee acceleration was formed with [Hz]
+    /// (`identify::knee_cutoff`; absent in reports written before it was chosen).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub knee_wide_cutoff_hz: Option<f64>,
+    /// The optical encoder's estimated noise power in that knee acceleration over the
+    /// acceleration's own (null: the knee does not accelerate).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub knee_noise_ratio: Option<f64>,
     /// Most add-and-re-identify iterations.
     pub max_iterations: usize,
     /// Seed of the block bootstrap.
@@ -127,11 +136,13 @@ pub struct RigCheck {
 
 impl DocumentSettings {
     /// The settings of a run with preprocessing `prep`, the baseline's own pivot width `pivot_vs`
-    /// (`None`: the knee's), its stick band `stick_band` and workflow settings `s`.
+    /// (`None`: the knee's), its stick band `stick_band`, the knee cut-off `knee` chosen on the
+    /// identification data (`None`: not known) and workflow settings `s`.
     pub fn new(
         prep: &PrepSettings,
         pivot_vs: Option<f64>,
         stick_band: f64,
+        knee: Option<KneeCutoff>,
         s: &DiscrepancySettings,
     ) -> Self {
         Self {
@@ -146,6 +157,8 @@ impl DocumentSettings {
                 pivot_vs,
                 stick_band,
             ),
+            knee_wide_cutoff_hz: knee.map(|k| k.cutoff_hz),
+            knee_noise_ratio: knee.and_then(|k| k.noise_ratio.is_finite().then_some(k.noise_ratio)),
             max_iterations: s.max_iterations,
             seed: s.seed,
             window_s: s
@@ -213,6 +226,12 @@ pub struct DiscrepancyArgs {
     /// Butterworth cut-off of the preprocessing [Hz].
     #[arg(long, default_value_t = 10.0)]
     pub cutoff: f64,
+    /// Cut-off of the wide-band knee signals of the latent ML [Hz]: `auto` lowers it from 80 Hz
+    /// until the encoder's noise is at most 0.1 % of the knee acceleration's power (a slowly
+    /// excited knee; docs/identification-methods.md, "The wide-band knee cut-off"); a number fixes
+    /// it (not below `--cutoff`).
+    #[arg(long, default_value = "auto")]
+    pub knee_cutoff: String,
     /// Butterworth order.
     #[arg(long, default_value_t = 4)]
     pub order: usize,
@@ -258,13 +277,14 @@ pub fn run(args: &DiscrepancyArgs) -> Result<()> {
             Ok(())
         },
     )?;
-    let prep = PrepSettings {
+    let mut prep = PrepSettings {
         cutoff_hz: args.cutoff,
         order: args.order,
         n_cd: args.n_cd,
         coulomb_smoothing_rad_s: coulomb.unwrap_or(0.0),
         ..PrepSettings::default()
     };
+    knee_cutoff(&args.knee_cutoff, &mut prep)?;
     for (what, x) in [("identification", &ident), ("held-out", &valid)] {
         let secs = x.len() as f64 * x.ts;
         if secs < MIN_PART_SECONDS {
@@ -276,7 +296,8 @@ pub fn run(args: &DiscrepancyArgs) -> Result<()> {
     }
     spinner.set_message("preprocessing");
     let mut p = Prepared::new(&ident, &prep).context("preprocessing the identification data")?;
-    let mut pv = Prepared::new(&valid, &prep).context("preprocessing the held-out data")?;
+    let mut pv = Prepared::new(&valid, &prep.with_knee_cutoff_of(&p))
+        .context("preprocessing the held-out data")?;
     for (what, x) in [("identification", &p), ("held-out", &pv)] {
         let secs = x.len() as f64 * x.ts;
         if secs < MIN_PREPARED_SECONDS {
@@ -314,12 +335,19 @@ pub fn run(args: &DiscrepancyArgs) -> Result<()> {
     spinner.finish_and_clear();
 
     println!("{}", coulomb_law_line(p.coulomb_vs, choice.as_ref(), false));
+    println!("{}", knee_filter_line(&p));
     print_summary(&report);
     let doc = DiscrepancyDocument {
         report,
         session: input.session.display().to_string(),
         validation_source,
-        settings: DocumentSettings::new(&prep, p.pivot_coulomb_vs, p.stick_band_rad_s, &settings),
+        settings: DocumentSettings::new(
+            &prep,
+            p.pivot_coulomb_vs,
+            p.stick_band_rad_s,
+            Some(p.knee_cutoff()),
+            &settings,
+        ),
     };
     if let Some(out) = &input.json {
         // Non-finite floats (e.g. an undefined σ) are written as null.
@@ -518,7 +546,7 @@ mod tests {
             report,
             session: "sim.mcap".into(),
             validation_source: ValidationSource::Split { fraction: 0.6 },
-            settings: DocumentSettings::new(&prep_for(&rig), None, 0.0, &s.workflow),
+            settings: DocumentSettings::new(&prep_for(&rig), None, 0.0, None, &s.workflow),
         }
     }
 

@@ -38,6 +38,9 @@ pub struct IdentifyRun {
     pub pivot_coulomb_vs_rad_s: Option<f64>,
     /// The chosen stick band [rad/s] (0: none).
     pub stick_band_rad_s: f64,
+    /// The wide-band knee cut-off chosen from the session [Hz] (`identify::knee_cutoff`).
+    #[serde(default)]
+    pub knee_wide_cutoff_hz: f64,
     /// The generator's β.
     pub beta_true: Vec<f64>,
     /// β̂.
@@ -116,7 +119,7 @@ fn identify_one(
     let truth = leg_of(row.params);
     let beta_true: Vec<f64> = truth.leg.params().beta().iter().copied().collect();
     let seed = super::FIRST_SEED + 500 + index as u64;
-    let result = (|| -> Result<(Law, Estimate)> {
+    let result = (|| -> Result<(Law, f64, Estimate)> {
         let rows = generator.session(row, seed, dir)?;
         let ds = Dataset::from_rows(&rows, &sparse_rig(&truth)).context("reading the session")?;
         let prep = PrepSettings {
@@ -134,20 +137,22 @@ fn identify_one(
             Some(s) => e.with_law_sigma(s),
             None => e,
         };
-        Ok((law, e))
+        Ok((law, p.knee_wide_cutoff_hz, e))
     })();
     let nan = || vec![f64::NAN; N_BETA];
     let list = |b: &Beta| b.iter().copied().collect::<Vec<f64>>();
     let (
         (coulomb_vs_rad_s, pivot_coulomb_vs_rad_s, stick_band_rad_s),
+        knee_wide_cutoff_hz,
         sigma_law,
         beta,
         sigma,
         sigma_model,
         error,
     ) = match result {
-        Ok((v, e)) => (
+        Ok((v, knee, e)) => (
             v,
+            knee,
             e.sigma_law.as_ref().map_or_else(nan, list),
             list(&e.beta),
             list(&e.sigma),
@@ -156,6 +161,7 @@ fn identify_one(
         ),
         Err(e) => (
             (f64::NAN, None, f64::NAN),
+            f64::NAN,
             nan(),
             nan(),
             nan(),
@@ -169,6 +175,7 @@ fn identify_one(
         coulomb_vs_rad_s,
         pivot_coulomb_vs_rad_s,
         stick_band_rad_s,
+        knee_wide_cutoff_hz,
         beta_true,
         beta,
         sigma,
@@ -252,6 +259,29 @@ impl IdentifyReport {
             self.runs.len() - ok.len(),
             self.jobs,
             self.wall_time_s
+        ));
+        let lowered: Vec<f64> = ok
+            .iter()
+            .map(|r| r.knee_wide_cutoff_hz)
+            .filter(|fc| *fc < PrepSettings::default().knee_wide_cutoff_hz)
+            .collect();
+        s.push_str(&format!(
+            "the wide-band knee cut-off was lowered from {:.0} Hz in {} of {} sessions{}\n",
+            PrepSettings::default().knee_wide_cutoff_hz,
+            lowered.len(),
+            ok.len(),
+            if lowered.is_empty() {
+                String::new()
+            } else {
+                format!(
+                    " (to {})",
+                    lowered
+                        .iter()
+                        .map(|fc| format!("{fc:.0} Hz"))
+                        .collect::<Vec<_>>()
+                        .join(", ")
+                )
+            }
         ));
         if self.stick_phase {
             let banded = ok.iter().filter(|r| r.stick_band_rad_s > 0.0).count();

@@ -46,6 +46,7 @@ pub fn run_row(
     dir: &std::path::Path,
     keep: Option<&std::path::Path>,
     stick_phase: bool,
+    knee_cutoff_hz: Option<f64>,
 ) -> FamilyRun {
     let started = Instant::now();
     let seed = FIRST_SEED + index as u64;
@@ -60,11 +61,17 @@ pub fn run_row(
     let prepared = session.and_then(|rows| {
         let ds = Dataset::from_rows(&rows, &rig).context("reading the generated session")?;
         let (id, val) = ds.split(row.split);
-        let prep = PrepSettings {
+        let mut prep = PrepSettings {
             coulomb_smoothing_rad_s: 0.0,
             ..PrepSettings::default()
         };
-        Ok((Prepared::new(&id, &prep)?, Prepared::new(&val, &prep)?))
+        if let Some(fc) = knee_cutoff_hz {
+            prep.knee_wide_cutoff_hz = fc;
+            prep.knee_wide_max_noise_ratio = None;
+        }
+        let p = Prepared::new(&id, &prep)?;
+        let pv = Prepared::new(&val, &prep.with_knee_cutoff_of(&p))?;
+        Ok((p, pv))
     });
     let s = StudySettings {
         choose_coulomb: true,
@@ -91,6 +98,8 @@ pub struct Selection {
     pub keep: Option<std::path::PathBuf>,
     /// Let the baseline also choose a stick band (`--stick-phase`).
     pub stick_phase: bool,
+    /// A fixed wide-band knee cut-off [Hz] (`--knee-cutoff`; `None`: chosen from each session).
+    pub knee_cutoff_hz: Option<f64>,
 }
 
 /// Run the rows of `slice` chosen by `select` on `jobs` threads; `progress` gets the number of
@@ -128,7 +137,15 @@ pub fn run_matrix(
         }
     }
     let runs = in_parallel(&rows, jobs, progress, |i, r, dir| {
-        run_row(generator, chosen[i].0, r, dir, keep, select.stick_phase)
+        run_row(
+            generator,
+            chosen[i].0,
+            r,
+            dir,
+            keep,
+            select.stick_phase,
+            select.knee_cutoff_hz,
+        )
     })?;
     Ok(FamiliesReport {
         rows: rows.len(),
@@ -203,14 +220,28 @@ fn tempdir() -> Result<std::path::PathBuf> {
 impl FamiliesReport {
     /// The printed result: totals, per-level tables, confusion matrix, runtime.
     pub fn markdown(&self) -> String {
+        let highest = PrepSettings::default().knee_wide_cutoff_hz;
+        let lowered: Vec<String> = self
+            .runs
+            .iter()
+            .filter(|r| r.outcome.knee_wide_cutoff_hz < highest)
+            .map(|r| format!("row {}: {:.0} Hz", r.index, r.outcome.knee_wide_cutoff_hz))
+            .collect();
         format!(
-            "{}\n{}\n**Hidden effect → first answer**\n\n{}\n{} rows on {} jobs in {:.0} s\n",
+            "{}\n{}\n**Hidden effect → first answer**\n\n{}\n{} rows on {} jobs in {:.0} s; the \
+             wide-band knee cut-off lowered from {highest:.0} Hz in {} of them{}\n",
             tally::totals_markdown(&tally::totals(&self.runs)),
             tally::per_level_markdown(&self.runs),
             tally::confusion_markdown(&self.runs),
             self.rows,
             self.jobs,
-            self.wall_time_s
+            self.wall_time_s,
+            lowered.len(),
+            if lowered.is_empty() {
+                String::new()
+            } else {
+                format!(" ({})", lowered.join(", "))
+            }
         )
     }
 }

@@ -17,8 +17,8 @@ use super::results::{MethodResult, PhysicalSummary, best_method};
 use leg_estimator::discrepancy::friction::{CoulombChoice, simulation_width};
 
 use crate::input::{
-    LoadedInput, SessionInput, coulomb_law_line, coulomb_smoothing, resolve_coulomb, window_s,
-    write_output,
+    LoadedInput, SessionInput, coulomb_law_line, coulomb_smoothing, knee_cutoff, knee_filter_line,
+    resolve_coulomb, window_s, write_output,
 };
 
 /// Version tag of the JSON report (`schema` field).
@@ -58,6 +58,12 @@ pub struct IdentifyArgs {
     /// Butterworth cut-off of the preprocessing [Hz].
     #[arg(long, default_value_t = 10.0)]
     pub cutoff: f64,
+    /// Cut-off of the wide-band knee signals of the latent ML [Hz]: `auto` lowers it from 80 Hz
+    /// until the encoder's noise is at most 0.1 % of the knee acceleration's power (a slowly
+    /// excited knee; docs/identification-methods.md, "The wide-band knee cut-off"); a number fixes
+    /// it (not below `--cutoff`).
+    #[arg(long, default_value = "auto")]
+    pub knee_cutoff: String,
     /// Butterworth order.
     #[arg(long, default_value_t = 4)]
     pub order: usize,
@@ -119,13 +125,14 @@ pub fn run(args: &IdentifyArgs) -> Result<()> {
     settings.prep.order = args.order;
     settings.prep.n_cd = args.n_cd;
     settings.prep.decimate = args.decimate.max(1);
+    knee_cutoff(&args.knee_cutoff, &mut settings.prep)?;
     let fixed = coulomb_smoothing(&args.coulomb_smoothing, &rig)?;
     settings.prep.coulomb_smoothing_rad_s = fixed.unwrap_or(0.0);
     settings.latent.gyro_bias = !args.no_gyro_bias;
     let mut p_id =
         Prepared::new(&ident, &settings.prep).context("preprocessing the identification data")?;
-    let mut p_val =
-        Prepared::new(&valid, &settings.prep).context("preprocessing the validation data")?;
+    let mut p_val = Prepared::new(&valid, &settings.prep.with_knee_cutoff_of(&p_id))
+        .context("preprocessing the validation data")?;
     let choice = resolve_coulomb(
         fixed,
         args.stick_phase,
@@ -138,6 +145,7 @@ pub fn run(args: &IdentifyArgs) -> Result<()> {
         "{}",
         coulomb_law_line(p_id.coulomb_vs, choice.as_ref(), true)
     );
+    println!("{}", knee_filter_line(&p_id));
     let vset = ValidateSettings {
         window_s: window_s(args.window),
         coulomb_smoothing_rad_s: simulation_width(
@@ -224,6 +232,8 @@ pub fn run(args: &IdentifyArgs) -> Result<()> {
                 p_id.pivot_coulomb_vs,
                 p_id.stick_band_rad_s,
             ),
+            knee_wide_cutoff_hz: Some(p_id.knee_wide_cutoff_hz),
+            knee_noise_ratio: leg_estimator::identify::report::finite(p_id.knee_noise_ratio),
             gyro_bias: settings.latent.gyro_bias,
             window_s: vset.window_s.is_finite().then_some(vset.window_s),
         });

@@ -173,6 +173,9 @@ pub struct RunOutcome {
     pub pivot_coulomb_vs_rad_s: Option<f64>,
     /// The baseline's stick band [rad/s] (0: none).
     pub stick_band_rad_s: f64,
+    /// The wide-band knee cut-off chosen on the identification data [Hz]
+    /// (`identify::knee_cutoff`; NaN if the run failed before).
+    pub knee_wide_cutoff_hz: f64,
     /// Wall-clock time [s].
     pub runtime_s: f64,
     /// Error, if the workflow failed.
@@ -222,7 +225,10 @@ pub fn simulate_case(
     let rows = simulate_session(&hidden, s.seconds, seed, true)?;
     let p = Prepared::new(&Dataset::from_rows(&rows, rig)?, &prep)?;
     let vrows = simulate_validation_session(&hidden, s.validation_seconds, seed + 7_777_777)?;
-    let pv = Prepared::new(&Dataset::from_rows(&vrows, rig)?, &prep)?;
+    let pv = Prepared::new(
+        &Dataset::from_rows(&vrows, rig)?,
+        &prep.with_knee_cutoff_of(&p),
+    )?;
     Ok((p, pv))
 }
 
@@ -297,6 +303,7 @@ pub fn analyse(
             coulomb_vs_rad_s: p.coulomb_vs,
             pivot_coulomb_vs_rad_s: p.pivot_coulomb_vs,
             stick_band_rad_s: p.stick_band_rad_s,
+            knee_wide_cutoff_hz: p.knee_wide_cutoff_hz,
             runtime_s: started.elapsed().as_secs_f64(),
             error: None,
             supported: rep
@@ -335,6 +342,7 @@ pub fn failed(label: &str, seed: u64, e: &dyn std::fmt::Display, started: Instan
         coulomb_vs_rad_s: f64::NAN,
         pivot_coulomb_vs_rad_s: None,
         stick_band_rad_s: f64::NAN,
+        knee_wide_cutoff_hz: f64::NAN,
         runtime_s: started.elapsed().as_secs_f64(),
         error: Some(e.to_string()),
         supported: Vec::new(),

@@ -1061,6 +1061,8 @@ pub fn shift_imu(p: &Prepared, d: i64) -> Prepared {
         q2: o(&p.q2),
         qd2: o(&p.qd2),
         qdd2: o(&p.qdd2),
+        knee_wide_cutoff_hz: p.knee_wide_cutoff_hz,
+        knee_noise_ratio: p.knee_noise_ratio,
         q2_w: o(&p.q2_w),
         qd2_w: o(&p.qd2_w),
         qdd2_w: o(&p.qdd2_w),

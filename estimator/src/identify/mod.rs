@@ -24,6 +24,7 @@ mod error;
 mod estimate;
 pub mod filter;
 pub mod hekf;
+pub mod knee_cutoff;
 pub mod latent;
 mod method;
 pub mod mle_imu;

@@ -5,6 +5,7 @@ use super::dataset::Dataset;
 use super::diff::{central_difference, decimate, fcd, valid_range};
 use super::error::IdentifyError;
 use super::filter::{TransferFunction, butter_lowpass, filtfilt, filtfilt_or_pass};
+use super::knee_cutoff;
 use super::regressor::{Sample, coulomb};
 
 /// Preprocessing settings.
@@ -32,6 +33,11 @@ pub struct PrepSettings {
     pub knee_wide_cutoff_hz: f64,
     /// Central-difference half-width of the wide-band knee signals [samples].
     pub knee_wide_n_cd: usize,
+    /// `Some(r)`: `knee_wide_cutoff_hz` is the highest candidate, and the cut-off is lowered by
+    /// steps of √2 (not below `cutoff_hz`) until the optical encoder's noise power in `qdd2_w` is at
+    /// most `r` times the knee acceleration's (`identify::knee_cutoff`); `None`: the cut-off is
+    /// `knee_wide_cutoff_hz`.
+    pub knee_wide_max_noise_ratio: Option<f64>,
 }
 
 impl Default for PrepSettings {
@@ -45,6 +51,20 @@ impl Default for PrepSettings {
             coulomb_smoothing_rad_s: 0.0,
             knee_wide_cutoff_hz: 80.0,
             knee_wide_n_cd: 1,
+            knee_wide_max_noise_ratio: Some(knee_cutoff::DEFAULT_MAX_NOISE_RATIO),
+        }
+    }
+}
+
+impl PrepSettings {
+    /// These settings with the wide-band knee cut-off fixed at the one `p` was formed with: for
+    /// the held-out part of a session, which must see the knee through the same filter as the part
+    /// the model was identified on.
+    pub fn with_knee_cutoff_of(&self, p: &Prepared) -> Self {
+        Self {
+            knee_wide_cutoff_hz: p.knee_wide_cutoff_hz,
+            knee_wide_max_noise_ratio: None,
+            ..self.clone()
         }
     }
 }
@@ -80,6 +100,13 @@ pub struct Prepared {
     pub qd2: Vec<f64>,
     /// q̈2 by filtered central differences [rad/s²].
     pub qdd2: Vec<f64>,
+    /// The wide-band cut-off the knee signals `q2_w`, `qd2_w`, `qdd2_w` were formed with [Hz]
+    /// (`PrepSettings::knee_wide_cutoff_hz`, or lower as chosen by `knee_wide_max_noise_ratio`).
+    pub knee_wide_cutoff_hz: f64,
+    /// The optical encoder's estimated noise power in `qdd2_w` over the power of the narrow-band
+    /// `qdd2` (infinite when the knee does not accelerate): about the fraction by which that noise
+    /// biases the knee's inertial parameters towards zero (`identify::knee_cutoff`).
+    pub knee_noise_ratio: f64,
     /// Knee angle (optical) low-passed at the wide-band cut-off `knee_wide_cutoff_hz` [rad].
     pub q2_w: Vec<f64>,
     /// q̇2 from `q2_w` by central differences (half-width `knee_wide_n_cd`) [rad/s].
@@ -141,6 +168,14 @@ impl Prepared {
         }
     }
 
+    /// The wide-band knee cut-off these data were formed with, and its noise ratio.
+    pub fn knee_cutoff(&self) -> knee_cutoff::KneeCutoff {
+        knee_cutoff::KneeCutoff {
+            cutoff_hz: self.knee_wide_cutoff_hz,
+            noise_ratio: self.knee_noise_ratio,
+        }
+    }
+
     /// The pivot's Coulomb shape v_s (0 = sign()) [rad/s]: its own, or the knee's.
     pub fn pivot_vs(&self) -> f64 {
         self.pivot_coulomb_vs.unwrap_or(self.coulomb_vs)
@@ -165,11 +200,6 @@ impl Prepared {
         let ts = data.ts * s.decimate.max(1) as f64;
         let q2 = f(&data.q2_opt)?;
         let (qd2, qdd2) = fcd(&q2, s.n_cd, ts);
-        let fs_dec = 1.0 / ts;
-        let wide_cut = s.knee_wide_cutoff_hz.min(0.45 * fs_dec).max(s.cutoff_hz);
-        let tf_w = butter_lowpass(s.order, wide_cut, fs)?;
-        let q2_w = decimate(&filtfilt(&tf_w, &data.q2_opt)?, s.decimate);
-        let (qd2_w, qdd2_w) = fcd(&q2_w, s.knee_wide_n_cd, ts);
         let q1_hall = f(&data.q1_hall)?;
         let (qd1_hall, qdd1_hall) = fcd(&q1_hall, s.n_cd, ts);
         let q2_hall = f(&data.q2_hall)?;
@@ -201,6 +231,35 @@ impl Prepared {
                 s.n_cd
             )));
         }
+        let fs_dec = 1.0 / ts;
+        let highest = s.knee_wide_cutoff_hz.min(0.45 * fs_dec).max(s.cutoff_hz);
+        let noise_var = knee_cutoff::encoder_noise_variance(&data.q2_opt);
+        let gain = |fc: f64, n_cd: usize| -> Result<f64, IdentifyError> {
+            Ok(knee_cutoff::acceleration_noise_gain(
+                &butter_lowpass(s.order, fc, fs)?,
+                s.decimate,
+                n_cd,
+                ts,
+            ))
+        };
+        // The knee acceleration's power, below the narrow cut-off, without its own noise.
+        let narrow_power = qdd2[r.clone()].iter().map(|a| a * a).sum::<f64>() / r.len() as f64;
+        let signal = narrow_power - noise_var * gain(s.cutoff_hz.min(0.45 * fs_dec), s.n_cd)?;
+        let ratio_at = |fc: f64| match gain(fc, s.knee_wide_n_cd) {
+            Ok(g) if signal > 0.0 => noise_var * g / signal,
+            _ => f64::INFINITY,
+        };
+        let chosen = match s.knee_wide_max_noise_ratio {
+            Some(max) => knee_cutoff::choose(highest, s.cutoff_hz, max, ratio_at),
+            None => knee_cutoff::KneeCutoff {
+                cutoff_hz: highest,
+                noise_ratio: ratio_at(highest),
+            },
+        };
+        let wide_cut = chosen.cutoff_hz;
+        let tf_w = butter_lowpass(s.order, wide_cut, fs)?;
+        let q2_w = decimate(&filtfilt(&tf_w, &data.q2_opt)?, s.decimate);
+        let (qd2_w, qdd2_w) = fcd(&q2_w, s.knee_wide_n_cd, ts);
         let cut = |v: Vec<f64>| v[r.clone()].to_vec();
         Ok(Self {
             ts,
@@ -215,6 +274,8 @@ impl Prepared {
             q2: cut(q2),
             qd2: cut(qd2),
             qdd2: cut(qdd2),
+            knee_wide_cutoff_hz: wide_cut,
+            knee_noise_ratio: chosen.noise_ratio,
             q2_w: cut(q2_w),
             qd2_w: cut(qd2_w),
             qdd2_w: cut(qdd2_w),

@@ -66,6 +66,14 @@ pub struct ReportSettings {
     /// The friction law in words, e.g. `tanh(q̇/0.02 rad/s)`.
     #[serde(default)]
     pub friction_law: String,
+    /// The wide-band knee cut-off the wide-band knee signals were formed with [Hz]
+    /// (`identify::knee_cutoff`; absent in reports written before it was chosen).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub knee_wide_cutoff_hz: Option<f64>,
+    /// The optical encoder's estimated noise power in the wide-band knee acceleration over the
+    /// acceleration's own (absent: not known, or the knee does not accelerate).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub knee_noise_ratio: Option<f64>,
     /// Whether the latent-q1 ML estimated a gyro bias.
     pub gyro_bias: bool,
     /// Validation window W [s]; `None`: one open-loop run.
@@ -400,6 +408,8 @@ mod tests {
             pivot_coulomb_smoothing_rad_s: None,
             stick_band_rad_s: 0.0,
             friction_law: "sign(q̇)".into(),
+            knee_wide_cutoff_hz: Some(57.0),
+            knee_noise_ratio: Some(4e-4),
             gyro_bias: true,
             window_s: None,
         });

@@ -220,7 +220,10 @@ pub fn run_one(rig: &RigConfig, s: &StudySettings, run: usize) -> Result<RunResu
     let rows = simulate_session(rig, s.seconds, seed, true)?;
     let p = Prepared::new(&Dataset::from_rows(&rows, rig)?, &s.identify.prep)?;
     let vrows = simulate_validation_session(rig, s.validation_seconds, seed + 7_777_777)?;
-    let pv = Prepared::new(&Dataset::from_rows(&vrows, rig)?, &s.identify.prep)?;
+    let pv = Prepared::new(
+        &Dataset::from_rows(&vrows, rig)?,
+        &s.identify.prep.with_knee_cutoff_of(&p),
+    )?;
     let methods = s
         .methods
         .iter()
