@@ -187,12 +187,12 @@ pub fn coulomb_smoothing(spec: &str, rig: &RigConfig) -> Result<Option<f64>> {
     }
 }
 
-/// Apply a `--knee-cutoff` value to `prep`: `auto` lets the wide-band knee cut-off be lowered from
-/// its highest (80 Hz) until the encoder's noise is a small share of the knee acceleration
+/// A `--knee-cutoff` value: `auto` (`None`) lets the wide-band knee cut-off be lowered from its
+/// highest (80 Hz) until the encoder's noise is a small share of the knee acceleration
 /// (`leg_estimator::identify::knee_cutoff`); a number fixes it [Hz].
-pub fn knee_cutoff(spec: &str, prep: &mut leg_estimator::identify::PrepSettings) -> Result<()> {
+pub fn knee_cutoff(spec: &str) -> Result<Option<f64>> {
     if spec == "auto" {
-        return Ok(());
+        return Ok(None);
     }
     let v: f64 = spec
         .parse()
@@ -200,9 +200,15 @@ pub fn knee_cutoff(spec: &str, prep: &mut leg_estimator::identify::PrepSettings)
     if !(v > 0.0) || !v.is_finite() {
         anyhow::bail!("--knee-cutoff {v}: must be a positive frequency [Hz]");
     }
-    prep.knee_wide_cutoff_hz = v;
-    prep.knee_wide_max_noise_ratio = None;
-    Ok(())
+    Ok(Some(v))
+}
+
+/// `prep` with the knee cut-off of [`knee_cutoff`]: fixed at `fixed`, or (`None`) chosen.
+pub fn apply_knee_cutoff(prep: &mut leg_estimator::identify::PrepSettings, fixed: Option<f64>) {
+    if let Some(fc) = fixed {
+        prep.knee_wide_cutoff_hz = fc;
+        prep.knee_wide_max_noise_ratio = None;
+    }
 }
 
 /// With `auto` (`fixed` is `None`): choose the Coulomb width of the model from the identification

@@ -201,13 +201,7 @@ pub fn run(a: &StudyArgs) -> Result<()> {
                 rows: rows.clone(),
                 keep: keep.clone(),
                 stick_phase: *stick_phase,
-                knee_cutoff_hz: {
-                    let mut prep = leg_estimator::identify::PrepSettings::default();
-                    crate::input::knee_cutoff(knee_cutoff, &mut prep)?;
-                    prep.knee_wide_max_noise_ratio
-                        .is_none()
-                        .then_some(prep.knee_wide_cutoff_hz)
-                },
+                knee_cutoff_hz: crate::input::knee_cutoff(knee_cutoff)?,
             },
             *jobs,
             JsonOutput {

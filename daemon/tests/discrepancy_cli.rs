@@ -142,7 +142,18 @@ fn bad_input_is_rejected_with_a_clear_message() {
     let err = run(&[csv.as_os_str(), "--split".as_ref(), "1.5".as_ref()]);
     assert!(err.contains("--split"), "{err}");
 
+    // Checked before the session is read: the session named here does not exist.
     let missing = dir.path().join("nope.mcap");
+    for bad in ["fast", "0", "-40", "inf"] {
+        let arg = format!("--knee-cutoff={bad}");
+        let err = run(&[missing.as_os_str(), arg.as_ref()]);
+        assert!(err.contains("--knee-cutoff"), "{bad}: {err}");
+        assert!(
+            !err.contains("nope.mcap"),
+            "{bad}: read before checked: {err}"
+        );
+    }
+
     let err = run(&[missing.as_os_str()]);
     assert!(err.contains(&missing.display().to_string()), "{err}");
 

@@ -111,6 +111,22 @@ fn identify_rejects_unknown_methods_and_formats() {
     let out = leg().arg("identify").arg(&txt).output().expect("run");
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("unsupported session format"));
+    // A bad --knee-cutoff is refused before the session is read (here: one that is not there).
+    for bad in ["fast", "0", "-40", "nan"] {
+        let out = leg()
+            .arg("identify")
+            .arg(dir.path().join("absent.csv"))
+            .arg(format!("--knee-cutoff={bad}"))
+            .output()
+            .expect("run");
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(!out.status.success());
+        assert!(err.contains("--knee-cutoff"), "{bad}: {err}");
+        assert!(
+            !err.contains("absent.csv"),
+            "{bad}: read before checked: {err}"
+        );
+    }
 }
 
 #[test]

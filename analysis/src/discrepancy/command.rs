@@ -24,8 +24,8 @@ use super::report::{ReportInput, render};
 use leg_estimator::discrepancy::friction::simulation_width;
 
 use crate::input::{
-    LoadedInput, SessionInput, coulomb_law_line, coulomb_smoothing, knee_cutoff, knee_filter_line,
-    resolve_coulomb, window_s, write_output,
+    LoadedInput, SessionInput, apply_knee_cutoff, coulomb_law_line, coulomb_smoothing, knee_cutoff,
+    knee_filter_line, resolve_coulomb, window_s, write_output,
 };
 
 /// Shortest identification or held-out part accepted, as recorded [s].
@@ -258,6 +258,7 @@ pub fn run(args: &DiscrepancyArgs) -> Result<()> {
     if !(args.window >= 0.0) {
         bail!("--window must be 0 or positive, got {}", args.window);
     }
+    let fixed_knee_cutoff = knee_cutoff(&args.knee_cutoff)?;
     let spinner = indicatif::ProgressBar::new_spinner();
     spinner.enable_steady_tick(Duration::from_millis(120));
     let mut coulomb = None;
@@ -284,7 +285,7 @@ pub fn run(args: &DiscrepancyArgs) -> Result<()> {
         coulomb_smoothing_rad_s: coulomb.unwrap_or(0.0),
         ..PrepSettings::default()
     };
-    knee_cutoff(&args.knee_cutoff, &mut prep)?;
+    apply_knee_cutoff(&mut prep, fixed_knee_cutoff);
     for (what, x) in [("identification", &ident), ("held-out", &valid)] {
         let secs = x.len() as f64 * x.ts;
         if secs < MIN_PART_SECONDS {

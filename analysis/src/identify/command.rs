@@ -17,8 +17,8 @@ use super::results::{MethodResult, PhysicalSummary, best_method};
 use leg_estimator::discrepancy::friction::{CoulombChoice, simulation_width};
 
 use crate::input::{
-    LoadedInput, SessionInput, coulomb_law_line, coulomb_smoothing, knee_cutoff, knee_filter_line,
-    resolve_coulomb, window_s, write_output,
+    LoadedInput, SessionInput, apply_knee_cutoff, coulomb_law_line, coulomb_smoothing, knee_cutoff,
+    knee_filter_line, resolve_coulomb, window_s, write_output,
 };
 
 /// Version tag of the JSON report (`schema` field).
@@ -114,6 +114,7 @@ pub fn run(args: &IdentifyArgs) -> Result<()> {
     let input = &args.input;
     // Before anything is read or computed.
     input.check_outputs(&[args.urdf.as_deref()])?;
+    let fixed_knee_cutoff = knee_cutoff(&args.knee_cutoff)?;
     let LoadedInput {
         rig,
         ident,
@@ -125,7 +126,7 @@ pub fn run(args: &IdentifyArgs) -> Result<()> {
     settings.prep.order = args.order;
     settings.prep.n_cd = args.n_cd;
     settings.prep.decimate = args.decimate.max(1);
-    knee_cutoff(&args.knee_cutoff, &mut settings.prep)?;
+    apply_knee_cutoff(&mut settings.prep, fixed_knee_cutoff);
     let fixed = coulomb_smoothing(&args.coulomb_smoothing, &rig)?;
     settings.prep.coulomb_smoothing_rad_s = fixed.unwrap_or(0.0);
     settings.latent.gyro_bias = !args.no_gyro_bias;
