@@ -39,9 +39,9 @@ fn mujoco_session_is_identified_within_the_documented_errors() {
     // The multisine moves the knee hard: the encoder's noise is far below its acceleration, and
     // the wide-band cut-off stays at its highest.
     assert_eq!(
-        p.knee_wide_cutoff_hz, 80.0,
+        p.knee_cutoff.cutoff_hz, 80.0,
         "noise share {:e}",
-        p.knee_noise_ratio
+        p.knee_cutoff.noise_ratio
     );
     let vs = ValidateSettings {
         coulomb_smoothing_rad_s: rig.simulation.coulomb_smoothing_rad_s,
@@ -212,12 +212,12 @@ fn on_a_slowly_excited_knee_the_wide_band_cutoff_is_lowered_and_the_knee_inertia
     let fixed = Prepared::new(&ds, &fixed_prep).expect("prepare");
     eprintln!(
         "cut-off {:.0} Hz, noise share {:.2e} (at 80 Hz: {:.2e})",
-        chosen.knee_wide_cutoff_hz, chosen.knee_noise_ratio, fixed.knee_noise_ratio
+        chosen.knee_cutoff.cutoff_hz, chosen.knee_cutoff.noise_ratio, fixed.knee_cutoff.noise_ratio
     );
-    assert_eq!(fixed.knee_wide_cutoff_hz, 80.0);
-    assert!(fixed.knee_noise_ratio > DEFAULT_MAX_NOISE_RATIO);
-    assert!(chosen.knee_wide_cutoff_hz < 80.0);
-    assert!(chosen.knee_noise_ratio <= DEFAULT_MAX_NOISE_RATIO);
+    assert_eq!(fixed.knee_cutoff.cutoff_hz, 80.0);
+    assert!(fixed.knee_cutoff.noise_ratio > DEFAULT_MAX_NOISE_RATIO);
+    assert!(chosen.knee_cutoff.cutoff_hz < 80.0);
+    assert!(chosen.knee_cutoff.noise_ratio <= DEFAULT_MAX_NOISE_RATIO);
 
     let latent = LatentSettings::default();
     let err2 = |p: &Prepared| {

@@ -203,14 +203,6 @@ pub fn knee_cutoff(spec: &str) -> Result<Option<f64>> {
     Ok(Some(v))
 }
 
-/// `prep` with the knee cut-off of [`knee_cutoff`]: fixed at `fixed`, or (`None`) chosen.
-pub fn apply_knee_cutoff(prep: &mut leg_estimator::identify::PrepSettings, fixed: Option<f64>) {
-    if let Some(fc) = fixed {
-        prep.knee_wide_cutoff_hz = fc;
-        prep.knee_wide_max_noise_ratio = None;
-    }
-}
-
 /// With `auto` (`fixed` is `None`): choose the Coulomb width of the model from the identification
 /// data `p` (`leg_estimator::discrepancy::friction`) and give it to `p` and `pv`; returns the
 /// choice. A fixed width is left as it is.
@@ -274,7 +266,7 @@ pub fn coulomb_law_line(
 /// inertial parameters are then biased towards zero by about that fraction, beyond their σ).
 pub fn knee_filter_line(p: &leg_estimator::identify::Prepared) -> String {
     use leg_estimator::identify::knee_cutoff::DEFAULT_MAX_NOISE_RATIO;
-    let r = p.knee_noise_ratio;
+    let r = p.knee_cutoff.noise_ratio;
     let share = if r.is_finite() {
         format!("{:.2} %", 100.0 * r)
     } else {
@@ -282,7 +274,7 @@ pub fn knee_filter_line(p: &leg_estimator::identify::Prepared) -> String {
     };
     let mut line = format!(
         "Knee acceleration: wide-band cut-off {:.0} Hz (the encoder's noise: {share} of its power)",
-        p.knee_wide_cutoff_hz
+        p.knee_cutoff.cutoff_hz
     );
     if !(r <= DEFAULT_MAX_NOISE_RATIO) {
         line.push_str(

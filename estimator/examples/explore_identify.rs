@@ -27,8 +27,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     st.prep.cutoff_hz = cutoff;
     st.prep.n_cd = ncd;
     if let Some(v) = a.get(7) {
-        st.prep.knee_wide_cutoff_hz = v.parse()?;
-        st.prep.knee_wide_max_noise_ratio = None;
+        st.prep = st.prep.with_fixed_knee_cutoff(Some(v.parse()?));
     }
     if let Some(v) = a.get(8) {
         st.prep.knee_wide_n_cd = v.parse()?;

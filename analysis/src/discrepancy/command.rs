@@ -24,8 +24,8 @@ use super::report::{ReportInput, render};
 use leg_estimator::discrepancy::friction::simulation_width;
 
 use crate::input::{
-    LoadedInput, SessionInput, apply_knee_cutoff, coulomb_law_line, coulomb_smoothing, knee_cutoff,
-    knee_filter_line, resolve_coulomb, window_s, write_output,
+    LoadedInput, SessionInput, coulomb_law_line, coulomb_smoothing, knee_cutoff, knee_filter_line,
+    resolve_coulomb, window_s, write_output,
 };
 
 /// Shortest identification or held-out part accepted, as recorded [s].
@@ -158,7 +158,8 @@ impl DocumentSettings {
                 stick_band,
             ),
             knee_wide_cutoff_hz: knee.map(|k| k.cutoff_hz),
-            knee_noise_ratio: knee.and_then(|k| k.noise_ratio.is_finite().then_some(k.noise_ratio)),
+            knee_noise_ratio: knee
+                .and_then(|k| leg_estimator::identify::report::finite(k.noise_ratio)),
             max_iterations: s.max_iterations,
             seed: s.seed,
             window_s: s
@@ -278,14 +279,14 @@ pub fn run(args: &DiscrepancyArgs) -> Result<()> {
             Ok(())
         },
     )?;
-    let mut prep = PrepSettings {
+    let prep = PrepSettings {
         cutoff_hz: args.cutoff,
         order: args.order,
         n_cd: args.n_cd,
         coulomb_smoothing_rad_s: coulomb.unwrap_or(0.0),
         ..PrepSettings::default()
-    };
-    apply_knee_cutoff(&mut prep, fixed_knee_cutoff);
+    }
+    .with_fixed_knee_cutoff(fixed_knee_cutoff);
     for (what, x) in [("identification", &ident), ("held-out", &valid)] {
         let secs = x.len() as f64 * x.ts;
         if secs < MIN_PART_SECONDS {
@@ -346,7 +347,7 @@ pub fn run(args: &DiscrepancyArgs) -> Result<()> {
             &prep,
             p.pivot_coulomb_vs,
             p.stick_band_rad_s,
-            Some(p.knee_cutoff()),
+            Some(p.knee_cutoff),
             &settings,
         ),
     };

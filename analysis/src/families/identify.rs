@@ -137,7 +137,7 @@ fn identify_one(
             Some(s) => e.with_law_sigma(s),
             None => e,
         };
-        Ok((law, p.knee_wide_cutoff_hz, e))
+        Ok((law, p.knee_cutoff.cutoff_hz, e))
     })();
     let nan = || vec![f64::NAN; N_BETA];
     let list = |b: &Beta| b.iter().copied().collect::<Vec<f64>>();

@@ -61,14 +61,11 @@ pub fn run_row(
     let prepared = session.and_then(|rows| {
         let ds = Dataset::from_rows(&rows, &rig).context("reading the generated session")?;
         let (id, val) = ds.split(row.split);
-        let mut prep = PrepSettings {
+        let prep = PrepSettings {
             coulomb_smoothing_rad_s: 0.0,
             ..PrepSettings::default()
-        };
-        if let Some(fc) = knee_cutoff_hz {
-            prep.knee_wide_cutoff_hz = fc;
-            prep.knee_wide_max_noise_ratio = None;
         }
+        .with_fixed_knee_cutoff(knee_cutoff_hz);
         let p = Prepared::new(&id, &prep)?;
         let pv = Prepared::new(&val, &prep.with_knee_cutoff_of(&p))?;
         Ok((p, pv))

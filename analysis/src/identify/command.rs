@@ -17,8 +17,8 @@ use super::results::{MethodResult, PhysicalSummary, best_method};
 use leg_estimator::discrepancy::friction::{CoulombChoice, simulation_width};
 
 use crate::input::{
-    LoadedInput, SessionInput, apply_knee_cutoff, coulomb_law_line, coulomb_smoothing, knee_cutoff,
-    knee_filter_line, resolve_coulomb, window_s, write_output,
+    LoadedInput, SessionInput, coulomb_law_line, coulomb_smoothing, knee_cutoff, knee_filter_line,
+    resolve_coulomb, window_s, write_output,
 };
 
 /// Version tag of the JSON report (`schema` field).
@@ -126,7 +126,7 @@ pub fn run(args: &IdentifyArgs) -> Result<()> {
     settings.prep.order = args.order;
     settings.prep.n_cd = args.n_cd;
     settings.prep.decimate = args.decimate.max(1);
-    apply_knee_cutoff(&mut settings.prep, fixed_knee_cutoff);
+    settings.prep = settings.prep.with_fixed_knee_cutoff(fixed_knee_cutoff);
     let fixed = coulomb_smoothing(&args.coulomb_smoothing, &rig)?;
     settings.prep.coulomb_smoothing_rad_s = fixed.unwrap_or(0.0);
     settings.latent.gyro_bias = !args.no_gyro_bias;
@@ -233,8 +233,8 @@ pub fn run(args: &IdentifyArgs) -> Result<()> {
                 p_id.pivot_coulomb_vs,
                 p_id.stick_band_rad_s,
             ),
-            knee_wide_cutoff_hz: Some(p_id.knee_wide_cutoff_hz),
-            knee_noise_ratio: leg_estimator::identify::report::finite(p_id.knee_noise_ratio),
+            knee_wide_cutoff_hz: Some(p_id.knee_cutoff.cutoff_hz),
+            knee_noise_ratio: leg_estimator::identify::report::finite(p_id.knee_cutoff.noise_ratio),
             gyro_bias: settings.latent.gyro_bias,
             window_s: vset.window_s.is_finite().then_some(vset.window_s),
         });

@@ -303,7 +303,7 @@ pub fn analyse(
             coulomb_vs_rad_s: p.coulomb_vs,
             pivot_coulomb_vs_rad_s: p.pivot_coulomb_vs,
             stick_band_rad_s: p.stick_band_rad_s,
-            knee_wide_cutoff_hz: p.knee_wide_cutoff_hz,
+            knee_wide_cutoff_hz: p.knee_cutoff.cutoff_hz,
             runtime_s: started.elapsed().as_secs_f64(),
             error: None,
             supported: rep

@@ -755,22 +755,20 @@ pub fn run_with_traces(
         // parameter and the Coulomb width are searched with it (or β re-linearized), a fit that
         // turns implausible (a Stribeck "excess" below the Coulomb level) was the friction law's
         // shape, not the effect — a structured residual the library does not name. (An IMU delay's
-        // θ is only the remainder after the whole-sample shift; its size was checked before.)
+        // θ is only the remainder after the whole-sample shift; its size was checked before.) The
+        // rig check applies to every effect, the IMU delay's included: it judges β, not θ.
         let last = list.len() - 1;
-        let (z, mut plausible, mut note) = super::evidence::plausibility(
+        let (z, plausible, note) = super::evidence::plausibility(
             &list[last],
             fitted.theta(last),
             &fitted.theta_sigma(last),
         );
-        // The rig check applies to every effect, the IMU delay's included: it judges β, not θ.
-        let rig = super::evidence::rig_contradiction(&model, &fitted, s.geometry.as_ref());
-        if let Some(why) = rig
-            .as_ref()
-            .filter(|_| plausible || effect == EffectId::ImuDelay)
-        {
-            (plausible, note) = (false, why.clone());
-        }
-        if !plausible && (effect != EffectId::ImuDelay || rig.is_some()) {
+        let why_not = if plausible || effect == EffectId::ImuDelay {
+            super::evidence::rig_contradiction(&model, &fitted, s.geometry.as_ref())
+        } else {
+            Some(note)
+        };
+        if let Some(note) = why_not {
             (pd, pvd) = (before.pd, before.pvd);
             // An effect that settled an ambiguity was not the only evidence: the other one was
             // supported too, so the data are left where the ambiguity left them.
@@ -1061,8 +1059,7 @@ pub fn shift_imu(p: &Prepared, d: i64) -> Prepared {
         q2: o(&p.q2),
         qd2: o(&p.qd2),
         qdd2: o(&p.qdd2),
-        knee_wide_cutoff_hz: p.knee_wide_cutoff_hz,
-        knee_noise_ratio: p.knee_noise_ratio,
+        knee_cutoff: p.knee_cutoff,
         q2_w: o(&p.q2_w),
         qd2_w: o(&p.qd2_w),
         qdd2_w: o(&p.qdd2_w),

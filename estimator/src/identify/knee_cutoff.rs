@@ -27,15 +27,15 @@ pub fn encoder_noise_variance(q: &[f64]) -> f64 {
     if q.len() < 6 {
         return 0.0;
     }
-    let d4: Vec<f64> = q
+    let (sum, count) = q
         .windows(5)
         .map(|w| w[0] - 4.0 * w[1] + 6.0 * w[2] - 4.0 * w[3] + w[4])
         .filter(|x| x.is_finite())
-        .collect();
-    let white = if d4.is_empty() {
+        .fold((0.0, 0usize), |(s, n), x| (s + x * x, n + 1));
+    let white = if count == 0 {
         0.0
     } else {
-        d4.iter().map(|x| x * x).sum::<f64>() / d4.len() as f64 / 70.0
+        sum / count as f64 / 70.0
     };
     let step = q
         .windows(2)

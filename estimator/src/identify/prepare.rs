@@ -57,15 +57,23 @@ impl Default for PrepSettings {
 }
 
 impl PrepSettings {
+    /// These settings with the wide-band knee cut-off fixed at `fixed` [Hz]; `None`: unchanged.
+    pub fn with_fixed_knee_cutoff(&self, fixed: Option<f64>) -> Self {
+        match fixed {
+            Some(fc) => Self {
+                knee_wide_cutoff_hz: fc,
+                knee_wide_max_noise_ratio: None,
+                ..self.clone()
+            },
+            None => self.clone(),
+        }
+    }
+
     /// These settings with the wide-band knee cut-off fixed at the one `p` was formed with: for
     /// the held-out part of a session, which must see the knee through the same filter as the part
     /// the model was identified on.
     pub fn with_knee_cutoff_of(&self, p: &Prepared) -> Self {
-        Self {
-            knee_wide_cutoff_hz: p.knee_wide_cutoff_hz,
-            knee_wide_max_noise_ratio: None,
-            ..self.clone()
-        }
+        self.with_fixed_knee_cutoff(Some(p.knee_cutoff.cutoff_hz))
     }
 }
 
@@ -100,14 +108,12 @@ pub struct Prepared {
     pub qd2: Vec<f64>,
     /// q̈2 by filtered central differences [rad/s²].
     pub qdd2: Vec<f64>,
-    /// The wide-band cut-off the knee signals `q2_w`, `qd2_w`, `qdd2_w` were formed with [Hz]
-    /// (`PrepSettings::knee_wide_cutoff_hz`, or lower as chosen by `knee_wide_max_noise_ratio`).
-    pub knee_wide_cutoff_hz: f64,
-    /// The optical encoder's estimated noise power in `qdd2_w` over the power of the narrow-band
-    /// `qdd2` (infinite when the knee does not accelerate): about the fraction by which that noise
-    /// biases the knee's inertial parameters towards zero (`identify::knee_cutoff`).
-    pub knee_noise_ratio: f64,
-    /// Knee angle (optical) low-passed at the wide-band cut-off `knee_wide_cutoff_hz` [rad].
+    /// The wide-band cut-off the knee signals `q2_w`, `qd2_w`, `qdd2_w` were formed with
+    /// (`PrepSettings::knee_wide_cutoff_hz`, or lower as chosen by `knee_wide_max_noise_ratio`),
+    /// and the optical encoder's estimated noise share of `qdd2_w` there: about the fraction by
+    /// which that noise biases the knee's inertial parameters towards zero.
+    pub knee_cutoff: knee_cutoff::KneeCutoff,
+    /// Knee angle (optical) low-passed at the wide-band cut-off `knee_cutoff` [rad].
     pub q2_w: Vec<f64>,
     /// q̇2 from `q2_w` by central differences (half-width `knee_wide_n_cd`) [rad/s].
     pub qd2_w: Vec<f64>,
@@ -165,14 +171,6 @@ impl Prepared {
         Self {
             pivot_coulomb_vs: vs,
             ..self.clone()
-        }
-    }
-
-    /// The wide-band knee cut-off these data were formed with, and its noise ratio.
-    pub fn knee_cutoff(&self) -> knee_cutoff::KneeCutoff {
-        knee_cutoff::KneeCutoff {
-            cutoff_hz: self.knee_wide_cutoff_hz,
-            noise_ratio: self.knee_noise_ratio,
         }
     }
 
@@ -249,14 +247,14 @@ impl Prepared {
             Ok(g) if signal > 0.0 => noise_var * g / signal,
             _ => f64::INFINITY,
         };
-        let chosen = match s.knee_wide_max_noise_ratio {
+        let knee_cutoff = match s.knee_wide_max_noise_ratio {
             Some(max) => knee_cutoff::choose(highest, s.cutoff_hz, max, ratio_at),
             None => knee_cutoff::KneeCutoff {
                 cutoff_hz: highest,
                 noise_ratio: ratio_at(highest),
             },
         };
-        let wide_cut = chosen.cutoff_hz;
+        let wide_cut = knee_cutoff.cutoff_hz;
         let tf_w = butter_lowpass(s.order, wide_cut, fs)?;
         let q2_w = decimate(&filtfilt(&tf_w, &data.q2_opt)?, s.decimate);
         let (qd2_w, qdd2_w) = fcd(&q2_w, s.knee_wide_n_cd, ts);
@@ -274,8 +272,7 @@ impl Prepared {
             q2: cut(q2),
             qd2: cut(qd2),
             qdd2: cut(qdd2),
-            knee_wide_cutoff_hz: wide_cut,
-            knee_noise_ratio: chosen.noise_ratio,
+            knee_cutoff,
             q2_w: cut(q2_w),
             qd2_w: cut(qd2_w),
             qdd2_w: cut(qdd2_w),
