@@ -533,15 +533,23 @@ fn on_a_clean_frictionloss_session_a_candidate_that_fits_only_the_reversals_is_c
             "80".as_ref(),
         ],
     );
-    let runs = v["runs"].as_array().expect("runs");
-    assert_eq!(runs.len(), 1);
-    let r = &runs[0];
-    assert_eq!(r["row"]["hidden"]["kind"], "clean", "{r}");
-    assert_eq!(r["row"]["friction"]["law"], "frictionloss", "{r}");
+    let r = clean_frictionloss_row(&v);
     let o = &r["outcome"];
-    assert!(o["error"].is_null(), "{r}");
-    assert_eq!(o["named"].as_array().map(Vec::len), Some(0), "{r}");
-    assert_eq!(o["final_verdict"]["kind"], "unexplained_residual", "{r}");
+    // The one iteration ends in "unexplained residual"; the stick band asked then
+    // (`residual_band`) turns it into "no significant missing effect" only if it joined the model.
+    assert_eq!(o["iterations"], 1, "{r}");
+    let first = &o["first_verdict"];
+    assert_eq!(first["kind"], "unexplained_residual", "{r}");
+    let banded = o["residual_band_rad_s"].as_f64().unwrap() > 0.0;
+    assert_eq!(
+        o["final_verdict"]["kind"],
+        if banded {
+            "no_significant_missing_effect"
+        } else {
+            "unexplained_residual"
+        },
+        "{r}"
+    );
     let supported = o["supported"].as_array().expect("supported");
     let mut contradicted = 0;
     for c in supported {
@@ -563,13 +571,49 @@ fn on_a_clean_frictionloss_session_a_candidate_that_fits_only_the_reversals_is_c
     }
     assert!(contradicted >= 1, "{r}");
     assert_eq!(
-        o["final_verdict"]["best_named"],
+        first["best_named"],
         supported
             .iter()
             .find(|c| c["contradicted"] == true)
             .unwrap()["effect"],
         "{r}"
     );
+}
+
+/// Row 107 of the full design: a clean 30 s MuJoCo multisine session with `frictionloss` (set B,
+/// split 0.5). No tanh width follows a friction that holds the knee near its reversals, so the
+/// generic detector finds a structured residual against knee velocity and no library effect is
+/// supported: the first iteration ends in "unexplained residual". Asked then, a stick band fits
+/// far better (its likelihood pays for the density it spreads over ±F_c) and leaves nothing
+/// significant, so the band joins the model, the verdict is "no significant missing effect", and
+/// nothing is named. The first iteration's verdict is the answer without the band, so the band is
+/// what changes it.
+#[test]
+fn on_a_clean_frictionloss_session_the_structured_residual_is_the_knee_sticking() {
+    let (_, v) = family_study_of("full", "discrepancy", &["--rows".as_ref(), "107".as_ref()]);
+    let r = clean_frictionloss_row(&v);
+    let o = &r["outcome"];
+    // No band in the baseline: it is asked only before "unexplained residual".
+    assert_eq!(o["stick_band_rad_s"].as_f64(), Some(0.0), "{r}");
+    assert_eq!(o["first_verdict"]["kind"], "unexplained_residual", "{r}");
+    assert!(o["residual_band_rad_s"].as_f64().unwrap() > 0.0, "{r}");
+    assert_eq!(
+        o["final_verdict"]["kind"], "no_significant_missing_effect",
+        "{r}"
+    );
+}
+
+/// The one row of a `--rows I` study: a clean `frictionloss` session that ran and named nothing.
+fn clean_frictionloss_row(v: &serde_json::Value) -> &serde_json::Value {
+    let runs = v["runs"].as_array().expect("runs");
+    assert_eq!(runs.len(), 1);
+    let r = &runs[0];
+    assert_eq!(r["row"]["hidden"]["kind"], "clean", "{r}");
+    assert_eq!(r["row"]["friction"]["law"], "frictionloss", "{r}");
+    let o = &r["outcome"];
+    assert!(o["error"].is_null(), "{r}");
+    assert_eq!(o["named"].as_array().map(Vec::len), Some(0), "{r}");
+    r
 }
 
 #[test]

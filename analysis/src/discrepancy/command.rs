@@ -11,6 +11,7 @@ use anyhow::{Context, Result, bail};
 use clap::Args;
 use leg_estimator::config::EffectsConfig;
 use leg_estimator::discrepancy::json::null_as_nan;
+use leg_estimator::discrepancy::residual_band::ResidualBand;
 use leg_estimator::discrepancy::workflow::{DiscrepancyReport, SCHEMA, SignalGap};
 use leg_estimator::discrepancy::{DiscrepancySettings, run_with_traces};
 use leg_estimator::identify::knee_cutoff::KneeCutoff;
@@ -416,6 +417,9 @@ fn print_summary(r: &DiscrepancyReport) {
         }
         println!("  → {}", verdict_detail(&it.verdict));
     }
+    if let Some(b) = &r.residual_band {
+        println!("{}", residual_band_line(b));
+    }
     println!();
     if r.effects.is_empty() {
         println!("Final model: baseline (no effect added)");
@@ -476,6 +480,28 @@ fn print_summary(r: &DiscrepancyReport) {
     println!("{}", r.conclusion);
 }
 
+/// What the stick band asked before "unexplained residual" found (`DiscrepancyReport::residual_band`).
+fn residual_band_line(b: &ResidualBand) -> String {
+    let head = "Before \"unexplained residual\", a stick band:";
+    match &b.verdict {
+        None => format!("{head} none fits better than the slip law alone; the verdict stands"),
+        Some(v) if b.adopted => format!(
+            "{head} {} rad/s (knee width {} rad/s) gains {:.1} in the negative log-likelihood and \
+             leaves {}: it joins the model",
+            b.stick_band_rad_s,
+            b.coulomb_vs_rad_s,
+            b.cost_gain,
+            v.describe()
+        ),
+        Some(v) => format!(
+            "{head} {} rad/s gains {:.1}, but with it: {}; the model and the verdict stay as they were",
+            b.stick_band_rad_s,
+            b.cost_gain,
+            v.describe()
+        ),
+    }
+}
+
 fn print_gaps(title: &str, rows: &[(String, SignalGap)]) {
     println!("{title}");
     println!(
@@ -514,12 +540,54 @@ fn moving_text(c: &leg_estimator::discrepancy::evidence::CandidateScore) -> Stri
 #[cfg(test)]
 mod tests {
     use leg_estimator::config::RigConfig;
-    use leg_estimator::discrepancy::EffectId;
     use leg_estimator::discrepancy::study::{Case, Hidden, StudySettings, prep_for, simulate_case};
+    use leg_estimator::discrepancy::{EffectId, Verdict};
     use serde_json::Value;
 
     use super::*;
     use leg_estimator::discrepancy::json::floats_to_null;
+
+    #[test]
+    fn the_stick_band_line_says_whether_the_band_joined_and_why() {
+        let none = ResidualBand {
+            stick_band_rad_s: 0.0,
+            coulomb_vs_rad_s: 0.01,
+            cost_gain: f64::NAN,
+            verdict: None,
+            adopted: false,
+        };
+        assert!(residual_band_line(&none).contains("the verdict stands"));
+        let joined = ResidualBand {
+            stick_band_rad_s: 0.1,
+            cost_gain: 812.5,
+            verdict: Some(Verdict::NoSignificantMissingEffect),
+            adopted: true,
+            ..none.clone()
+        };
+        let line = residual_band_line(&joined);
+        assert!(
+            line.contains("0.1 rad/s") && line.contains("812.5"),
+            "{line}"
+        );
+        assert!(
+            line.contains("no significant missing effect: it joins the model"),
+            "{line}"
+        );
+        let kept = ResidualBand {
+            verdict: Some(Verdict::Effect {
+                effect: EffectId::RotorInertia,
+                confidence: 0.5,
+                high_confidence: false,
+            }),
+            adopted: false,
+            ..joined
+        };
+        let line = residual_band_line(&kept);
+        assert!(
+            line.contains("rotor_inertia") && line.contains("stay as they were"),
+            "{line}"
+        );
+    }
 
     /// A document of the workflow run on short simulated sessions with a hidden current offset,
     /// judged by one open-loop simulation (no window: `window_s` is `None`).

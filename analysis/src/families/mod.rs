@@ -224,9 +224,24 @@ impl FamiliesReport {
             .filter(|r| r.outcome.knee_wide_cutoff_hz < highest)
             .map(|r| format!("row {}: {:.0} Hz", r.index, r.outcome.knee_wide_cutoff_hz))
             .collect();
+        let banded: Vec<String> = self
+            .runs
+            .iter()
+            .filter(|r| r.outcome.residual_band_rad_s > 0.0)
+            .map(|r| format!("row {}: {} rad/s", r.index, r.outcome.residual_band_rad_s))
+            .collect();
+        let banded = if banded.is_empty() {
+            String::new()
+        } else {
+            format!(
+                "; a stick band joined before \"unexplained residual\" in {} ({})",
+                banded.len(),
+                banded.join(", ")
+            )
+        };
         format!(
             "{}\n{}\n**Hidden effect → first answer**\n\n{}\n{} rows on {} jobs in {:.0} s; the \
-             wide-band knee cut-off lowered from {highest:.0} Hz in {} of them{}\n",
+             wide-band knee cut-off lowered from {highest:.0} Hz in {} of them{}{banded}\n",
             tally::totals_markdown(&tally::totals(&self.runs)),
             tally::per_level_markdown(&self.runs),
             tally::confusion_markdown(&self.runs),

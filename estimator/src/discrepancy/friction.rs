@@ -43,12 +43,16 @@ use crate::model::leg::{Beta, N_BETA};
 /// part of a slow swing.
 pub const COULOMB_WIDTHS_RAD_S: [f64; 6] = [0.0, 0.003, 0.01, 0.03, 0.1, 0.3];
 
-/// The stick bands [rad/s] the baseline chooses from, at the chosen width: 0 (no stick phase: the
-/// friction is a function of q̇ everywhere) and bands from about the sensors' velocity resolution
-/// to a slow creep. While a joint's measured velocity (gyro for the pivot, encoder for the knee) is
-/// inside the band, its friction holds the joint with any value up to its Coulomb level (Karnopp's
-/// stick phase; [`crate::identify::latent::band_sample_cost`] says how a band is paid for).
-pub const STICK_BANDS_RAD_S: [f64; 4] = [0.0, 0.01, 0.03, 0.1];
+/// The stick bands [rad/s] the friction law chooses from, at the chosen width: 0 (no stick phase:
+/// the friction is a function of q̇ everywhere) and bands from about the sensors' velocity
+/// resolution to the widest transition of [`COULOMB_WIDTHS_RAD_S`] (a soft dry-friction
+/// constraint, such as MuJoCo's `frictionloss`, holds a joint over a velocity range that grows with
+/// its load and shrinks with its inertia). While a joint's measured velocity (gyro for the pivot,
+/// encoder for the knee) is inside the band, its friction holds the joint with any value up to its
+/// Coulomb level (Karnopp's stick phase; [`crate::identify::latent::band_sample_cost`] says how a
+/// band is paid for). Asked in the baseline with `--stick-phase`, and by default only before the
+/// workflow would end in "unexplained residual" ([`super::residual_band`]).
+pub const STICK_BANDS_RAD_S: [f64; 5] = [0.0, 0.01, 0.03, 0.1, 0.3];
 
 /// The stick bands the law is chosen among: [`STICK_BANDS_RAD_S`] with a stick phase
 /// (`--stick-phase`), none (the data's own band only) without.

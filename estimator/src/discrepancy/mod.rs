@@ -23,6 +23,7 @@ pub mod friction;
 pub mod json;
 pub mod library;
 pub mod locate;
+pub mod residual_band;
 pub mod simulate;
 pub mod study;
 pub mod workflow;

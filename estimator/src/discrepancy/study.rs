@@ -173,6 +173,10 @@ pub struct RunOutcome {
     pub pivot_coulomb_vs_rad_s: Option<f64>,
     /// The baseline's stick band [rad/s] (0: none).
     pub stick_band_rad_s: f64,
+    /// The stick band that joined the model before "unexplained residual"
+    /// ([`super::residual_band`]; 0: none).
+    #[serde(default)]
+    pub residual_band_rad_s: f64,
     /// The wide-band knee cut-off chosen on the identification data [Hz]
     /// (`identify::knee_cutoff`; NaN if the run failed before).
     pub knee_wide_cutoff_hz: f64,
@@ -303,6 +307,11 @@ pub fn analyse(
             coulomb_vs_rad_s: p.coulomb_vs,
             pivot_coulomb_vs_rad_s: p.pivot_coulomb_vs,
             stick_band_rad_s: p.stick_band_rad_s,
+            residual_band_rad_s: rep
+                .residual_band
+                .as_ref()
+                .filter(|b| b.adopted)
+                .map_or(0.0, |b| b.stick_band_rad_s),
             knee_wide_cutoff_hz: p.knee_cutoff.cutoff_hz,
             runtime_s: started.elapsed().as_secs_f64(),
             error: None,
@@ -342,6 +351,7 @@ pub fn failed(label: &str, seed: u64, e: &dyn std::fmt::Display, started: Instan
         coulomb_vs_rad_s: f64::NAN,
         pivot_coulomb_vs_rad_s: None,
         stick_band_rad_s: f64::NAN,
+        residual_band_rad_s: f64::NAN,
         knee_wide_cutoff_hz: f64::NAN,
         runtime_s: started.elapsed().as_secs_f64(),
         error: Some(e.to_string()),

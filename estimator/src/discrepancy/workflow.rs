@@ -18,6 +18,7 @@ use super::fit::{
 use super::json::null_as_nan;
 use super::library::{Candidate, EffectId, G_KNEE, cogging_wavenumbers};
 use super::locate::{Diagnostics, locate};
+use super::residual_band::{ResidualBand, try_band};
 use super::simulate::validate_model;
 use crate::identify::latent::{LatentSettings, NR};
 use crate::identify::physical::KnownGeometry;
@@ -48,6 +49,9 @@ pub struct DiscrepancySettings {
     /// With `rechoose_coulomb`: also choose the stick band again
     /// ([`super::friction::STICK_BANDS_RAD_S`]; `--stick-phase`).
     pub stick_phase: bool,
+    /// Before ending in "unexplained residual", ask whether the joints merely stick
+    /// ([`super::residual_band`]; not with `stick_phase`, whose band is in the baseline already).
+    pub stick_band_on_residual: bool,
     /// The rig's masses and lengths: an effect whose model contradicts them
     /// ([`crate::identify::physical::contradiction`]) is not physical. `None`: not checked.
     pub geometry: Option<KnownGeometry>,
@@ -66,6 +70,7 @@ impl Default for DiscrepancySettings {
             diagnostics: true,
             rechoose_coulomb: false,
             stick_phase: false,
+            stick_band_on_residual: true,
             geometry: None,
         }
     }
@@ -248,6 +253,10 @@ pub struct DiscrepancyReport {
     /// [`super::friction::STICK_BANDS_RAD_S`].
     #[serde(default, deserialize_with = "null_as_nan")]
     pub stick_band_final_rad_s: f64,
+    /// The stick band tried before "unexplained residual" ([`super::residual_band`]; absent when
+    /// the workflow did not end there or the band was not asked).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub residual_band: Option<ResidualBand>,
     /// Residual diagnostics of the baseline and of the final model (identification data).
     pub diagnostics: Option<DiagnosticsPair>,
     /// Wall-clock time [s].
@@ -817,6 +826,30 @@ pub fn run_with_traces(
             final_verdict = Verdict::IterationLimit;
         }
     }
+    // Before "unexplained residual": the joints may merely stick (the baseline's own friction force
+    // at rest), which no library effect is.
+    let mut residual_band = None;
+    if s.stick_band_on_residual
+        && !s.stick_phase
+        && pd.stick_band_rad_s <= 0.0
+        && matches!(final_verdict, Verdict::UnexplainedResidual { .. })
+    {
+        let seed = (s.seed + 1000 * (iterations.len() as u64 + 1)).wrapping_add(700);
+        let (record, adopted) = try_band(
+            &pd,
+            &pvd,
+            &s.latent,
+            s.rechoose_coulomb,
+            &model,
+            |p, pv, m, h| score_candidates(p, pv, s, m, h, seed),
+        )?;
+        if let Some(a) = adopted {
+            (pd, pvd, model, held) = (a.pd, a.pvd, a.model, a.held);
+            final_verdict = Verdict::NoSignificantMissingEffect;
+        }
+        residual_band = Some(record);
+    }
+    let band_adopted = residual_band.as_ref().is_some_and(|b| b.adopted);
     // Final parameters of every effect from the final model.
     for (i, fe) in effects.iter_mut().enumerate() {
         let th = model.theta(i);
@@ -834,6 +867,10 @@ pub fn run_with_traces(
     // A named effect after which the residual still shows structure explains only part of it: its
     // confidence is scaled by the share of the χ² gain it accounts for.
     for (i, it) in iterations.iter().enumerate().skip(1) {
+        // With the stick band the structure is explained: the effect was not partial.
+        if band_adopted {
+            break;
+        }
         if let Verdict::UnexplainedResidual { detector, .. } = &it.verdict
             && let Some(fe) = effects.iter_mut().find(|e| e.iteration == i)
             && let Some(g) = it.candidates.iter().find(|c| c.effect == *detector)
@@ -865,7 +902,7 @@ pub fn run_with_traces(
     } else {
         None
     };
-    let conclusion = conclude(&effects, &final_verdict, &gaps);
+    let conclusion = conclude(&effects, &final_verdict, &gaps, residual_band.as_ref());
     let sigma = model.fit.estimate.sigma;
     let traces = if traces {
         let vb = validate_model(&baseline, pv, &s.validate);
@@ -917,6 +954,7 @@ pub fn run_with_traces(
         coulomb_vs_final_rad_s: pd.coulomb_vs,
         pivot_coulomb_vs_final_rad_s: pd.pivot_coulomb_vs,
         stick_band_final_rad_s: pd.stick_band_rad_s,
+        residual_band,
         unidentifiable,
         runtime_s: start.elapsed().as_secs_f64(),
     };
@@ -1011,7 +1049,12 @@ fn gaps(
     })
 }
 
-fn conclude(effects: &[FittedEffect], v: &Verdict, g: &Gaps) -> String {
+fn conclude(
+    effects: &[FittedEffect],
+    v: &Verdict,
+    g: &Gaps,
+    band: Option<&ResidualBand>,
+) -> String {
     let named: Vec<String> = effects
         .iter()
         .map(|e| format!("{} ({:.0} %)", e.effect.id(), 100.0 * e.confidence))
@@ -1026,8 +1069,16 @@ fn conclude(effects: &[FittedEffect], v: &Verdict, g: &Gaps) -> String {
     } else {
         "no gap to close".to_string()
     };
+    let stick = match band {
+        Some(b) if b.adopted => format!(
+            " The structured residual the generic detectors found is the friction holding the \
+             joints near rest: with a stick band of {} rad/s nothing is left.",
+            b.stick_band_rad_s
+        ),
+        _ => String::new(),
+    };
     format!(
-        "{head} Then: {}. Held-out gap (χ² above the final model refitted on the held-out part) {:.4e} → {:.4e} ({change}).",
+        "{head}{stick} Then: {}. Held-out gap (χ² above the final model refitted on the held-out part) {:.4e} → {:.4e} ({change}).",
         v.describe(),
         g.gap.before,
         g.gap.after,
