@@ -516,8 +516,11 @@ fn hidden_stribeck_is_named_though_the_baseline_chooses_its_coulomb_width() {
 /// reaches the study's verdict.
 /// Row 110 of the full design: a clean 60 s MuJoCo session with `frictionloss`, whose stick phase
 /// no law of the baseline follows. A named candidate that fits that misfit at the reversals raises
-/// χ² where both joints move; it is contradicted there, and nothing is named. Every candidate's
-/// flag agrees with its own figures. The knee cut-off is fixed at 80 Hz, where the row was built:
+/// χ² where both joints move; it is contradicted there, and nothing is named: the one iteration
+/// ends in "unexplained residual" with it as the best partial candidate. (The stick band asked
+/// then may turn the final verdict into "no significant missing effect" only by joining the model;
+/// measured, none fits better on this row.) Every candidate's flag agrees with its own figures.
+/// The knee cut-off is fixed at 80 Hz, where the row was built:
 /// the 57 Hz chosen from its slow first half leaves the same verdict, but the cogging's gain where
 /// the joints move is then only just negative (−5 ± 27 against an energy of 108), too small a
 /// margin to test the contradiction on.

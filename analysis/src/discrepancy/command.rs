@@ -421,10 +421,16 @@ fn print_summary(r: &DiscrepancyReport) {
         println!("{}", residual_band_line(b));
     }
     println!();
+    let band = r
+        .residual_band
+        .as_ref()
+        .filter(|b| b.adopted)
+        .map(|b| format!(" with a stick band of {} rad/s", b.stick_band_rad_s))
+        .unwrap_or_default();
     if r.effects.is_empty() {
-        println!("Final model: baseline (no effect added)");
+        println!("Final model: baseline{band} (no effect added)");
     } else {
-        println!("Final model effects:");
+        println!("Final model{band}, effects:");
         for e in &r.effects {
             let grid = e
                 .grid
@@ -492,6 +498,10 @@ fn residual_band_line(b: &ResidualBand) -> String {
             b.coulomb_vs_rad_s,
             b.cost_gain,
             v.describe()
+        ),
+        Some(_) if b.cost_gain.is_nan() || b.cost_gain <= 0.0 => format!(
+            "{head} {} rad/s fits no better than the model without it ({:.1}); the verdict stands",
+            b.stick_band_rad_s, b.cost_gain
         ),
         Some(v) => format!(
             "{head} {} rad/s gains {:.1}, but with it: {}; the model and the verdict stay as they were",
@@ -585,6 +595,16 @@ mod tests {
         let line = residual_band_line(&kept);
         assert!(
             line.contains("rotor_inertia") && line.contains("stay as they were"),
+            "{line}"
+        );
+        let worse = ResidualBand {
+            cost_gain: -3.0,
+            verdict: Some(Verdict::NoSignificantMissingEffect),
+            ..kept
+        };
+        let line = residual_band_line(&worse);
+        assert!(
+            line.contains("no better") && line.contains("the verdict stands"),
             "{line}"
         );
     }

@@ -36,7 +36,8 @@ pub struct ResidualBand {
     /// The knee's Coulomb width chosen with it [rad/s] (0: sign()).
     #[serde(deserialize_with = "null_as_nan")]
     pub coulomb_vs_rad_s: f64,
-    /// Negative log-likelihood gained by the band (the model without it minus with it).
+    /// Negative log-likelihood gained by the law with the band (the model before minus the model
+    /// with it; the width chosen with the band included).
     #[serde(deserialize_with = "null_as_nan")]
     pub cost_gain: f64,
     /// The decision on the model with the band (absent when no band was chosen).
@@ -59,8 +60,9 @@ pub(super) struct Adopted {
 }
 
 /// Try a stick band on `model` (fitted on `pd`, held-out data `pvd`, with `latent`); `score`
-/// scores every candidate against a model (the workflow's `score_candidates`). The widths are the
-/// family's when the workflow chooses the width again (`rechoose_coulomb`), else the data's own.
+/// scores every candidate against a model (the workflow's `score_candidates`). When the workflow
+/// chooses the width again (`rechoose_coulomb`) the law is chosen again whole, bands included;
+/// otherwise the width stays and only the band is chosen.
 pub(super) fn try_band(
     pd: &Prepared,
     pvd: &Prepared,
@@ -74,33 +76,48 @@ pub(super) fn try_band(
         &HeldOut,
     ) -> Result<Vec<CandidateScore>, IdentifyError>,
 ) -> Result<(ResidualBand, Option<Adopted>), IdentifyError> {
-    let own = [pd.coulomb_vs];
-    let widths: &[f64] = if rechoose_coulomb {
-        &COULOMB_WIDTHS_RAD_S
+    let (mut pb, mut pvb) = (pd.clone(), pvd.clone());
+    if rechoose_coulomb {
+        // The width (and, with no effect in the model, the pivot's own) chosen again with the
+        // bands, as after every added effect.
+        let c = choose_coulomb_width_with(
+            pd,
+            latent,
+            &model.effects,
+            model.beta(),
+            &COULOMB_WIDTHS_RAD_S,
+            &STICK_BANDS_RAD_S,
+        )?;
+        c.apply(&mut pb);
+        c.apply(&mut pvb);
     } else {
-        &own
-    };
-    let c = choose_coulomb_width_with(
-        pd,
-        latent,
-        &model.effects,
-        model.beta(),
-        widths,
-        &STICK_BANDS_RAD_S,
-    )?;
+        // The width is the user's: only the band is chosen, at that width.
+        let mut best = (model.fit.cost(), 0.0);
+        for &b in STICK_BANDS_RAD_S.iter().filter(|b| **b > 0.0) {
+            let f = fit_model(
+                &pd.with_stick_band(b),
+                latent,
+                &model.effects,
+                model.beta(),
+                Some(model),
+            )?;
+            if f.fit.cost() < best.0 {
+                best = (f.fit.cost(), b);
+            }
+        }
+        pb.stick_band_rad_s = best.1;
+        pvb.stick_band_rad_s = best.1;
+    }
     let mut record = ResidualBand {
-        stick_band_rad_s: c.stick_band_rad_s,
-        coulomb_vs_rad_s: c.coulomb_vs_rad_s,
+        stick_band_rad_s: pb.stick_band_rad_s,
+        coulomb_vs_rad_s: pb.coulomb_vs,
         cost_gain: f64::NAN,
         verdict: None,
         adopted: false,
     };
-    if c.stick_band_rad_s <= 0.0 {
+    if pb.stick_band_rad_s <= 0.0 {
         return Ok((record, None));
     }
-    let (mut pb, mut pvb) = (pd.clone(), pvd.clone());
-    c.apply(&mut pb);
-    c.apply(&mut pvb);
     let first = fit_model(&pb, latent, &model.effects, model.beta(), Some(model))?;
     let fitted = fit_model(&pb, latent, &model.effects, first.beta(), Some(&first))?;
     record.cost_gain = model.fit.cost() - fitted.fit.cost();

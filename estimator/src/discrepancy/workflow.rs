@@ -50,7 +50,9 @@ pub struct DiscrepancySettings {
     /// ([`super::friction::STICK_BANDS_RAD_S`]; `--stick-phase`).
     pub stick_phase: bool,
     /// Before ending in "unexplained residual", ask whether the joints merely stick
-    /// ([`super::residual_band`]; not with `stick_phase`, whose band is in the baseline already).
+    /// ([`super::residual_band`]; not with `stick_phase` and `rechoose_coulomb`, whose band is
+    /// chosen in the baseline and after every effect already). On by default; no command-line
+    /// option switches it off.
     pub stick_band_on_residual: bool,
     /// The rig's masses and lengths: an effect whose model contradicts them
     /// ([`crate::identify::physical::contradiction`]) is not physical. `None`: not checked.
@@ -830,7 +832,7 @@ pub fn run_with_traces(
     // at rest), which no library effect is.
     let mut residual_band = None;
     if s.stick_band_on_residual
-        && !s.stick_phase
+        && !(s.stick_phase && s.rechoose_coulomb)
         && pd.stick_band_rad_s <= 0.0
         && matches!(final_verdict, Verdict::UnexplainedResidual { .. })
     {
@@ -1015,8 +1017,15 @@ fn gaps(
     fin: &ModelFit,
     fin_held: &HeldOut,
 ) -> Result<Gaps, IdentifyError> {
-    // The floor: the final model's form refitted on the held-out part (with its IMU shift).
-    let floor = held_out_floor(pv_final, &s.latent, fin)?;
+    // The floor: the final model's form refitted on the held-out part (with its IMU shift). The
+    // final model itself is one member of that form, so the floor is at most its own score: a
+    // refit that ends above it (with a stick band the band's price depends on the Coulomb level,
+    // which the Gauss–Newton steps do not see) has not found the form's best, and the final
+    // model's score is the floor instead.
+    let mut floor = held_out_floor(pv_final, &s.latent, fin)?;
+    if fin_held.chi2() < floor.held.chi2() {
+        floor.held = fin_held.clone();
+    }
     let gb = base_held.gap(&floor.held);
     let gf = fin_held.gap(&floor.held);
     let vb = validate_model(base, pv, &s.validate);
@@ -1206,6 +1215,13 @@ mod tests {
         }
         // Not the default, so a field read as its default would show.
         r.imu_shift_samples = -2;
+        r.residual_band = Some(ResidualBand {
+            stick_band_rad_s: 0.1,
+            coulomb_vs_rad_s: 0.03,
+            cost_gain: f64::NAN,
+            verdict: Some(Verdict::NoSignificantMissingEffect),
+            adopted: true,
+        });
         r
     }
 
