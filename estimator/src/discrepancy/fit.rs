@@ -96,6 +96,18 @@ pub fn build_columns(
     Ok((ExtraColumns::from_columns(&cols, ctx.p.len())?, widths))
 }
 
+/// `effects` fitted on `p` from `start` (linearized at its β), then once more with the β-dependent
+/// columns re-linearized at the new β, so the model is self-consistent.
+pub fn refit_relinearized(
+    p: &Prepared,
+    settings: &LatentSettings,
+    effects: &[Candidate],
+    start: &ModelFit,
+) -> Result<ModelFit, IdentifyError> {
+    let first = fit_model(p, settings, effects, start.beta(), Some(start))?;
+    fit_model(p, settings, effects, first.beta(), Some(&first))
+}
+
 /// Fit β, the latent q1 and the effects' θ on `p`, starting from `start` (a previous fit of a
 /// prefix of `effects`, whose θ are kept as starting values; new θ start at 0).
 pub fn fit_model(

@@ -14,14 +14,16 @@
 //! [`crate::identify::latent::band_sample_cost`]). If a band is chosen and, with it, the decision
 //! rules find nothing left — no named effect supported and no generic detector significant — the
 //! model is complete with the band, and the verdict is "no significant missing effect". Otherwise
-//! the model stays as it was and so does the verdict. So the band never names an effect and never
-//! takes one's place: it can only turn "unexplained residual" into "no significant missing effect".
+//! the model stays as it was and so does the verdict. So the band never names an effect, never
+//! removes one and never changes a first answer: it can only turn "unexplained residual" into "no
+//! significant missing effect" (where an effect was found not physical in the model it would have
+//! joined, the band may explain what that effect stood in for).
 
 use serde::{Deserialize, Serialize};
 
 use super::decide::{Verdict, decide};
 use super::evidence::CandidateScore;
-use super::fit::{HeldOut, ModelFit, fit_model, held_out};
+use super::fit::{HeldOut, ModelFit, fit_model, held_out, refit_relinearized};
 use super::friction::{COULOMB_WIDTHS_RAD_S, STICK_BANDS_RAD_S, choose_coulomb_width_with};
 use super::json::null_as_nan;
 use crate::identify::latent::LatentSettings;
@@ -118,8 +120,7 @@ pub(super) fn try_band(
     if pb.stick_band_rad_s <= 0.0 {
         return Ok((record, None));
     }
-    let first = fit_model(&pb, latent, &model.effects, model.beta(), Some(model))?;
-    let fitted = fit_model(&pb, latent, &model.effects, first.beta(), Some(&first))?;
+    let fitted = refit_relinearized(&pb, latent, &model.effects, model)?;
     record.cost_gain = model.fit.cost() - fitted.fit.cost();
     let held = held_out(&pvb, latent, &fitted)?;
     let candidates = score(&pb, &pvb, &fitted, &held)?;

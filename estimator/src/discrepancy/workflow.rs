@@ -14,6 +14,7 @@ use super::evidence::{
 };
 use super::fit::{
     HeldOut, ModelFit, contains, fit_model, held_out, held_out_floor, model_residuals,
+    refit_relinearized,
 };
 use super::json::null_as_nan;
 use super::library::{Candidate, EffectId, G_KNEE, cogging_wavenumbers};
@@ -759,8 +760,7 @@ pub fn run_with_traces(
             )?;
             c.apply(&mut pd);
             c.apply(&mut pvd);
-            let first = fit_model(&pd, &s.latent, &list, fitted.beta(), Some(&fitted))?;
-            fitted = fit_model(&pd, &s.latent, &list, first.beta(), Some(&first))?;
+            fitted = refit_relinearized(&pd, &s.latent, &list, &fitted)?;
         }
         // The effect is added only if it stays physical in the model it joins: once its shape
         // parameter and the Coulomb width are searched with it (or β re-linearized), a fit that
@@ -868,11 +868,13 @@ pub fn run_with_traces(
     }
     // A named effect after which the residual still shows structure explains only part of it: its
     // confidence is scaled by the share of the χ² gain it accounts for.
-    for (i, it) in iterations.iter().enumerate().skip(1) {
-        // With the stick band the structure is explained: the effect was not partial.
-        if band_adopted {
-            break;
-        }
+    // (With a stick band adopted the structure is explained: no effect was partial.)
+    let partial_checks = if band_adopted {
+        &[][..]
+    } else {
+        &iterations[..]
+    };
+    for (i, it) in partial_checks.iter().enumerate().skip(1) {
         if let Verdict::UnexplainedResidual { detector, .. } = &it.verdict
             && let Some(fe) = effects.iter_mut().find(|e| e.iteration == i)
             && let Some(g) = it.candidates.iter().find(|c| c.effect == *detector)
