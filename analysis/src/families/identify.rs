@@ -10,7 +10,8 @@ use anyhow::{Context, Result};
 use leg_estimator::discrepancy::friction::{
     COULOMB_WIDTHS_RAD_S, choose_coulomb_width, stick_bands,
 };
-use leg_estimator::identify::latent::{LatentSettings, ml_latent};
+use leg_estimator::identify::latent::LatentSettings;
+use leg_estimator::identify::pivot_noise::ml_latent_at_chosen_pivot;
 use leg_estimator::identify::{Dataset, Estimate, PrepSettings, Prepared};
 use leg_estimator::model::leg::{BETA_NAMES, Beta, N_BETA};
 use serde::Serialize;
@@ -132,7 +133,7 @@ fn identify_one(
             choose_coulomb_width(&p, &latent, &COULOMB_WIDTHS_RAD_S, stick_bands(stick_phase))?;
         choice.apply(&mut p);
         let law = (p.coulomb_vs, p.pivot_coulomb_vs, p.stick_band_rad_s);
-        let e = ml_latent(&p, &latent)?;
+        let e = ml_latent_at_chosen_pivot(&p, &latent)?;
         let e = match choice.beta_sigma() {
             Some(s) => e.with_law_sigma(s),
             None => e,

@@ -137,6 +137,7 @@ pub fn dense_mle_imu(p: &Prepared, s: &DenseSettings) -> Result<Estimate, Identi
         iterations,
         cost,
         gyro_bias_rad_s: None,
+        pivot_sigma_nm: None,
         consistency: Consistency::check(&beta_v, p),
     })
 }

@@ -318,6 +318,7 @@ pub fn hekf(p: &Prepared, s: &HekfSettings) -> Result<Estimate, IdentifyError> {
         iterations: 1,
         cost,
         gyro_bias_rad_s: None,
+        pivot_sigma_nm: None,
         consistency: Consistency::default(),
     })
 }

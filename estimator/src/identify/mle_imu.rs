@@ -489,6 +489,7 @@ pub fn mle_imu(p: &Prepared, s: &MleImuSettings) -> Result<Estimate, IdentifyErr
         iterations,
         cost: final_cost,
         gyro_bias_rad_s: None,
+        pivot_sigma_nm: None,
         consistency: Consistency::default(),
     })
 }

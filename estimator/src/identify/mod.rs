@@ -29,6 +29,7 @@ pub mod latent;
 mod method;
 pub mod mle_imu;
 pub mod physical;
+pub mod pivot_noise;
 pub mod prepare;
 pub mod regressor;
 pub mod report;

@@ -227,6 +227,10 @@ pub struct FitReport {
     pub cost: Option<f64>,
     /// Estimated gyro bias [rad/s] (latent-q1 ML with a bias).
     pub gyro_bias_rad_s: Option<f64>,
+    /// The pivot row's noise level chosen by the marginal likelihood [N·m] (latent-q1 ML; `null`
+    /// otherwise, absent in reports written before it existed).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub pivot_sigma_nm: Option<f64>,
     /// Physical-consistency check of β̂.
     pub consistency: ConsistencyReport,
     /// Validation against the Hall benchmark.
@@ -244,6 +248,7 @@ impl FitReport {
             iterations: e.iterations,
             cost: finite(e.cost),
             gyro_bias_rad_s: e.gyro_bias_rad_s,
+            pivot_sigma_nm: e.pivot_sigma_nm,
             consistency: ConsistencyReport::from(&e.consistency),
             validation: ValidationReport::from(v),
         }
@@ -371,6 +376,7 @@ mod tests {
             iterations: 7,
             cost: f64::NAN,
             gyro_bias_rad_s: Some(0.011),
+            pivot_sigma_nm: None,
             consistency: Consistency {
                 d_positive_definite: true,
                 min_det_d: 1.5e-4,

@@ -150,6 +150,7 @@ pub fn rls(p: &Prepared, s: &RlsSettings) -> Result<Estimate, IdentifyError> {
         iterations: 1,
         cost: 0.5 * chi2,
         gyro_bias_rad_s: None,
+        pivot_sigma_nm: None,
         consistency: Consistency::default(),
     })
 }

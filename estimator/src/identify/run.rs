@@ -8,7 +8,7 @@ use super::estimate::Estimate;
 use super::method::Method;
 use super::prepare::Prepared;
 use super::settings::IdentifySettings;
-use super::{hekf, latent, mle_imu, rls, wls};
+use super::{hekf, mle_imu, pivot_noise, rls, wls};
 use crate::model::leg::{Beta, N_BETA};
 
 /// Run `method` on prepared data.
@@ -21,7 +21,7 @@ pub fn run_method(
     let mut est = match method {
         Method::WlsHall => wls::wls_hall(data)?,
         Method::WlsImu => wls::wls_imu(data)?,
-        Method::MlLatent => latent::ml_latent(data, &settings.latent)?,
+        Method::MlLatent => pivot_noise::ml_latent_at_chosen_pivot(data, &settings.latent)?,
         Method::MleImu => mle_imu::mle_imu(data, &settings.mle_imu)?,
         Method::Rls => rls::rls(data, &settings.rls)?,
         Method::Hekf => hekf::hekf(data, &settings.hekf)?,

@@ -135,6 +135,7 @@ pub fn wls(
         iterations: 2,
         cost: 0.5 * chi2,
         gyro_bias_rad_s: None,
+        pivot_sigma_nm: None,
         consistency: Consistency::default(),
     })
 }

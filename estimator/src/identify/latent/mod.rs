@@ -37,6 +37,8 @@
 // obscure the linear algebra.
 #![allow(clippy::needless_range_loop)]
 
+mod marginal;
+
 use super::consistency::Consistency;
 use super::error::IdentifyError;
 use super::estimate::Estimate;
@@ -119,6 +121,14 @@ pub struct LatentSettings {
     pub full_newton: bool,
     /// Noise standard deviation of the pivot torque row [N·m]; `None` = that of the knee torque.
     pub pivot_sigma_nm: Option<f64>,
+    /// Fit β to the marginal likelihood with the latent q1 integrated out (Laplace; module
+    /// `marginal`) instead of the joint likelihood over (q1, β).
+    pub marginal: bool,
+    /// Without a `pivot_sigma_nm`: choose the pivot row's noise level by the marginal likelihood
+    /// and fit β marginally at it (`identify::pivot_noise`; read by the `ml_latent` method of
+    /// `identify::run_method`, not by the estimators here: the discrepancy workflow compares
+    /// models at fixed noise levels).
+    pub choose_pivot_sigma: bool,
 }
 
 impl Default for LatentSettings {
@@ -129,6 +139,8 @@ impl Default for LatentSettings {
             tolerance: 1e-2,
             full_newton: false,
             pivot_sigma_nm: None,
+            marginal: false,
+            choose_pivot_sigma: true,
         }
     }
 }
@@ -200,6 +212,20 @@ struct Stuck {
 
 /// The torque rows (residual index, Coulomb global) of the pivot and the knee.
 const STICK_ROWS: [(usize, usize); 2] = [(3, 7), (4, 8)];
+/// Residual indices of the torque rows (pivot, knee).
+const G_ROWS: [usize; 2] = [STICK_ROWS[0].0, STICK_ROWS[1].0];
+
+/// Central-difference weights of q̇1 (× 1/T_s) and q̈1 (× 1/T_s²) on the stencil k−1, k, k+1.
+const DV: [f64; 3] = [-0.5, 0.0, 0.5];
+const DA: [f64; 3] = [1.0, -2.0, 1.0];
+
+/// Derivatives at one interior sample with respect to the latent q1.
+struct Stencil {
+    /// ∂r_g/∂q_{k−1+u} for each residual group g and u = 0, 1, 2.
+    jq: [[f64; 3]; NR],
+    /// ∂(Zβ)/∂(q1, q̇1, q̈1) of the pivot and the knee row.
+    d: [[f64; 3]; 2],
+}
 
 /// Residuals of one interior sample and the pivot-variable derivatives of the torque rows.
 struct Local {
@@ -338,6 +364,53 @@ impl<const G: usize> Problem<'_, G> {
         }
     }
 
+    /// The residuals' derivatives with respect to the stencil q_{k−1}, q_k, q_{k+1} at interior
+    /// sample k (`l` = [`Self::local`] there), and those of the torque rows' Zβ with respect to
+    /// (q1, q̇1, q̈1).
+    #[inline(always)]
+    fn stencil_jacobian(&self, l: &Local, b: &[f64; G], k: usize) -> Stencil {
+        let p = self.p;
+        let h = p.ts;
+        let (g, ls) = (p.g, p.l_s);
+        let cs1 = l.cf[1];
+        let qd2 = p.qd2_w[k];
+        let d1 = [
+            b[3] * g * l.c1 + b[4] * g * l.c12,
+            -2.0 * b[2] * l.s2 * qd2 + b[5] + b[7] * cs1,
+            b[0] + b[1] + 2.0 * b[2] * l.c2,
+        ];
+        let d2 = [
+            b[4] * g * l.c12,
+            2.0 * b[2] * l.s2 * l.v,
+            b[1] + b[2] * l.c2,
+        ];
+        let mut jq = [[0.0; 3]; NR];
+        for u in 0..3 {
+            let e = if u == 1 { 1.0 } else { 0.0 };
+            let (dv, da) = (DV[u] / h, DA[u] / (h * h));
+            jq[0][u] = -dv;
+            jq[1][u] = -ls * da - g * l.c1 * e;
+            jq[2][u] = -2.0 * ls * l.v * dv + g * l.s1 * e;
+            jq[3][u] = -(d1[0] * e + d1[1] * dv + d1[2] * da);
+            jq[4][u] = -(d2[0] * e + d2[1] * dv + d2[2] * da);
+        }
+        Stencil { jq, d: [d1, d2] }
+    }
+
+    /// [`Self::local`] at interior sample k and the groups' weights there: a torque row whose
+    /// friction is free in the stick band weighs nothing.
+    #[inline(always)]
+    fn weights_at(&self, q: &[f64], glob: &[f64; G], k: usize) -> ([f64; NR], Local) {
+        let l = self.local(q, glob, k);
+        let mut w = self.w;
+        for (st, &(row, _)) in l.stuck.iter().zip(&STICK_ROWS) {
+            if st.free {
+                w[row] = 0.0;
+            }
+        }
+        (w, l)
+    }
+
     /// Sums of squared raw residuals per group and the weighted cost ½ Σ w r².
     fn sums(&self, q: &[f64], glob: &[f64; G]) -> ([f64; NR], f64) {
         let mut s = [0.0; NR];
@@ -399,45 +472,18 @@ impl<const G: usize> Problem<'_, G> {
         let dv = [-1.0 / (2.0 * h), 0.0, 1.0 / (2.0 * h)];
         let da = [1.0 / (h * h), -2.0 / (h * h), 1.0 / (h * h)];
         let b = glob;
-        let w = self.w;
         let mut cost = 0.0;
         for k in 1..n - 1 {
             // Without `blocks` this pass copies nothing per sample.
             let gg_before = if blocks.is_some() { Some(ne.gg) } else { None };
-            let l = self.local(q, glob, k);
-            let mut w = w;
-            for (st, &(row, _)) in l.stuck.iter().zip(&STICK_ROWS) {
-                if st.free {
-                    w[row] = 0.0;
-                }
-            }
+            let (w, l) = self.weights_at(q, glob, k);
             let r = l.r;
             for gi in 0..NR {
                 cost += w[gi] * r[gi] * r[gi];
             }
-            // Derivatives of the torque rows Zβ with respect to (q1, q̇1, q̈1).
             let cs1 = l.cf[1];
             let qd2 = p.qd2_w[k];
-            let d1 = [
-                b[3] * g * l.c1 + b[4] * g * l.c12,
-                -2.0 * b[2] * l.s2 * qd2 + b[5] + b[7] * cs1,
-                b[0] + b[1] + 2.0 * b[2] * l.c2,
-            ];
-            let d2 = [
-                b[4] * g * l.c12,
-                2.0 * b[2] * l.s2 * l.v,
-                b[1] + b[2] * l.c2,
-            ];
-            // Residual Jacobians with respect to the stencil q_{k-1}, q_k, q_{k+1}.
-            let mut jq = [[0.0; 3]; NR];
-            for u in 0..3 {
-                let e = if u == 1 { 1.0 } else { 0.0 };
-                jq[0][u] = -dv[u];
-                jq[1][u] = -ls * da[u] - g * l.c1 * e;
-                jq[2][u] = -2.0 * ls * l.v * dv[u] + g * l.s1 * e;
-                jq[3][u] = -(d1[0] * e + d1[1] * dv[u] + d1[2] * da[u]);
-                jq[4][u] = -(d2[0] * e + d2[1] * dv[u] + d2[2] * da[u]);
-            }
+            let jq = self.stencil_jacobian(&l, glob, k).jq;
             // Local 3×3 q-block, gradient.
             let mut hl = [[0.0; 3]; 3];
             let mut gl = [0.0; 3];
@@ -651,6 +697,24 @@ pub(crate) fn dense_spd_solve<const K: usize>(a: &[[f64; K]; K], b: &[f64; K]) -
     let v = nalgebra::SVector::<f64, K>::from_column_slice(b);
     let x = m.cholesky()?.solve(&v);
     Some(std::array::from_fn(|i| x[i]))
+}
+
+/// Work buffers of the marginal likelihood's Laplace terms (module `marginal`; allocated once per
+/// run).
+struct MarginalWork {
+    /// H_qq's band, then its Cholesky factor.
+    band: Vec<[f64; 3]>,
+    /// H_qq⁻¹ within the band: Σ(i, i−d) for d = 0, 1, 2.
+    inverse: Vec<[f64; 3]>,
+}
+
+impl MarginalWork {
+    fn new(n: usize) -> Self {
+        Self {
+            band: vec![[0.0; 3]; n],
+            inverse: vec![[0.0; 3]; n],
+        }
+    }
 }
 
 /// Work buffers of the step computation (allocated once per run).
@@ -880,6 +944,9 @@ pub fn band_sample_cost(held: f64, fc: f64, sigma: f64) -> f64 {
 }
 
 /// Run the latent-q1 ML estimator.
+///
+/// This is the fit at the noise levels of `s`; `identify::pivot_noise::ml_latent_at_chosen_pivot`
+/// chooses the pivot row's level first (what the `ml_latent` method of `leg identify` runs).
 pub fn ml_latent(p: &Prepared, s: &LatentSettings) -> Result<Estimate, IdentifyError> {
     let mut active = [true; NG];
     active[BIAS] = s.gyro_bias;
@@ -928,14 +995,17 @@ pub struct LatentFit {
     /// What the stick band adds to ½ Σ w r² to make the negative log-likelihood (see
     /// [`band_sample_cost`]).
     pub stick_penalty: f64,
+    /// With [`LatentSettings::marginal`], the Laplace terms of the marginal likelihood at the
+    /// solution (½ ln det H_qq − Σ ln |∂w/∂q1|, module `marginal`); 0 without.
+    pub marginal_terms: f64,
 }
 
 impl LatentFit {
     /// The negative log-likelihood at the solution, up to a constant common to every model of the
-    /// same data: ½ Σ w r², plus the stick band's [`stick_penalty`](Self::stick_penalty). What
-    /// models are compared by.
+    /// same data: ½ Σ w r², plus the stick band's [`stick_penalty`](Self::stick_penalty) and the
+    /// [`marginal_terms`](Self::marginal_terms). What models are compared by.
     pub fn cost(&self) -> f64 {
-        self.estimate.cost + self.stick_penalty
+        self.estimate.cost + self.stick_penalty + self.marginal_terms
     }
 }
 
@@ -1059,12 +1129,27 @@ fn solve<const G: usize>(
     prob.w = weights.unwrap_or(sd.map(|v| 1.0 / (v * v).max(1e-18)));
     let mut ne = Normal::<G>::new(n);
     let mut wk = Work::<G>::new(n);
+    let mut mw = s.marginal.then(|| MarginalWork::new(n));
+    // The objective at (q, glob) and its normal equations: ½χ², plus the marginal likelihood's
+    // Laplace terms (their gradient in β only) when they are on.
+    let assemble = |q: &[f64],
+                    glob: &[f64; G],
+                    full: bool,
+                    ne: &mut Normal<G>,
+                    mw: &mut Option<MarginalWork>|
+     -> Result<f64, IdentifyError> {
+        let c = prob.normal(q, glob, full, ne, None);
+        match mw {
+            Some(mw) => Ok(c + prob.marginal_terms(q, glob, mw, Some(&mut ne.gg))?),
+            None => Ok(c),
+        }
+    };
     let mut iterations = 0;
     let mut lambda = 1e-8;
     while iterations < s.max_iterations {
         iterations += 1;
         let mut full = s.full_newton;
-        let c0 = prob.normal(&q, &glob, full, &mut ne, None);
+        let c0 = assemble(&q, &glob, full, &mut ne, &mut mw)?;
         let mut accepted = None;
         for _ in 0..12 {
             let step = solve_step(&ne, lambda, &active, &mut wk);
@@ -1073,7 +1158,7 @@ fn solve<const G: usize>(
                 // this iteration, then to damping.
                 if full {
                     full = false;
-                    prob.normal(&q, &glob, false, &mut ne, None);
+                    assemble(&q, &glob, false, &mut ne, &mut mw)?;
                 } else {
                     lambda = (lambda * 10.0).max(1e-6);
                 }
@@ -1086,7 +1171,13 @@ fn solve<const G: usize>(
             for (g, d) in tg.iter_mut().zip(&dg) {
                 *g += d;
             }
-            let c1 = prob.cost(&wk.trial, &tg);
+            let mut c1 = prob.cost(&wk.trial, &tg);
+            if let Some(mw) = mw.as_mut() {
+                // A trial where the latent band is not positive definite is rejected.
+                c1 += prob
+                    .marginal_terms(&wk.trial, &tg, mw, None)
+                    .unwrap_or(f64::INFINITY);
+            }
             if c1.is_finite() && c1 <= c0 {
                 std::mem::swap(&mut q, &mut wk.trial);
                 glob = tg;
@@ -1105,6 +1196,10 @@ fn solve<const G: usize>(
     // for the robust covariance.
     let mut blocks = ScoreBlocks::<G>::new(n, p.ts);
     let final_cost = prob.normal(&q, &glob, false, &mut ne, Some(&mut blocks));
+    let marginal_terms = match mw.as_mut() {
+        Some(mw) => prob.marginal_terms(&q, &glob, mw, None)?,
+        None => 0.0,
+    };
     let schur = solve_step(&ne, 0.0, &active, &mut wk)
         .map(|(_, sc)| sc)
         .unwrap_or([[f64::NAN; G]; G]);
@@ -1149,6 +1244,7 @@ fn solve<const G: usize>(
             iterations,
             cost: final_cost,
             gyro_bias_rad_s: active[BIAS].then_some(glob[BIAS]),
+            pivot_sigma_nm: None,
             consistency: Consistency::default(),
         },
         covariance: take(&cov),
@@ -1162,6 +1258,7 @@ fn solve<const G: usize>(
         stick_free,
         stick_samples,
         stick_penalty,
+        marginal_terms,
     })
 }
 
