@@ -24,6 +24,7 @@ fn simulate(dir: &Path, seconds: &str, seed: &str) -> PathBuf {
     csv
 }
 
+/// Run `leg identify` on `csv`; returns what it printed on stdout.
 fn identify(csv: &Path, extra: &[&str]) -> String {
     let out = leg()
         .arg("identify")
@@ -37,7 +38,7 @@ fn identify(csv: &Path, extra: &[&str]) -> String {
         "stderr: {}",
         String::from_utf8_lossy(&out.stderr)
     );
-    String::from_utf8_lossy(&out.stderr).into_owned()
+    String::from_utf8_lossy(&out.stdout).into_owned()
 }
 
 /// The numbers of attribute `attr` of every `<tag ` element, in document order.
@@ -92,7 +93,7 @@ fn report_and_urdf_from_a_simulated_session() {
         dir.path().join("r.html"),
         dir.path().join("r.urdf"),
     );
-    identify(
+    let printed = identify(
         &csv,
         &[
             "--methods",
@@ -108,6 +109,20 @@ fn report_and_urdf_from_a_simulated_session() {
     let report: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(&json).expect("json")).expect("JSON");
     let methods = report["methods"].as_array().expect("methods");
+    // The latent ML says which pivot-row noise level it chose; the others choose none.
+    for m in methods {
+        let chosen = m["pivot_sigma_nm"].as_f64();
+        if m["id"] == "ml_latent" {
+            let s = chosen.expect("ml_latent's pivot_sigma_nm");
+            assert!(s > 0.0 && s.is_finite(), "pivot_sigma_nm {s}");
+            assert!(
+                printed.contains("ML-latent-q1: the pivot row's noise level σ_p = "),
+                "{printed}"
+            );
+        } else {
+            assert!(chosen.is_none(), "{}: {chosen:?}", m["id"]);
+        }
+    }
     let best = methods
         .iter()
         .min_by(|a, b| {

@@ -455,4 +455,19 @@ fn print_table(results: &[MethodResult], vset: &ValidateSettings, n_val: usize, 
             }
         }
     }
+    for (m, r) in results {
+        if let Ok((e, _)) = r
+            && let Some(sigma) = e.pivot_sigma_nm
+        {
+            println!("{}", pivot_sigma_line(m.label(), sigma));
+        }
+    }
+}
+
+/// The line saying which pivot-row noise level a method chose (the latent ML).
+fn pivot_sigma_line(label: &str, sigma_nm: f64) -> String {
+    format!(
+        "{label}: the pivot row's noise level σ_p = {sigma_nm:.2e} N·m, chosen by the marginal \
+         likelihood"
+    )
 }

@@ -7,25 +7,25 @@
 //! satisfy the row exactly, and σ_p falls to zero); the marginal one can, because integrating q1
 //! out charges every unit of freedom the row gives up:
 //!
-//! −ln p(data | β, σ_p) ≈ ½χ²(q̂1, β; σ_p) + (n_p/2)·ln σ_p² + [Laplace terms](super::marginal)
+//! −ln p(data | β, σ_p) ≈ ½χ²(q̂1, β; σ_p) + (n_p/2)·ln σ_p² + the Laplace terms
+//! (`identify::latent::laplace_terms`)
 //!
 //! with n_p the pivot-row samples (the normalization of their density, which the joint cost leaves
-//! out as a constant at a fixed σ_p). Borrowing the knee torque's level instead overstated it
-//! about threefold on the test sessions and biased the pivot inertia where the pivot hardly
-//! accelerates (docs/identification-methods.md, "The pivot row's noise level").
+//! out as a constant at a fixed σ_p). Borrowing the knee torque's level instead overstated it on
+//! the test sessions and biased the pivot inertia where the pivot hardly accelerates
+//! (docs/identification-methods.md, "The pivot row's noise level").
 //!
-//! [`ml_latent_at_chosen_pivot`] is the `ml_latent` method of `leg identify`.
-//!
-//! The search: marginal fits at σ_knee·2^−j, j = 0, 1, …, each warm-started from the last, until
-//! the marginal NLL has risen past its smallest value (at most [`MAX_HALVINGS`] halvings; up to
-//! [`MAX_DOUBLINGS`] doublings instead where the first halving is worse), then one fit at the
-//! vertex of the parabola in ln σ_p through the best grid point and its neighbours.
+//! The search ([`choose_pivot_sigma`]): joint fits at σ_knee·4^−j, j = 0, 1, …, each warm-started
+//! from the last and scored by the marginal NLL at its optimum, until a step lowers it by less than
+//! [`FLAT_NLL`] (that step kept) or raises it (that step not kept); at most [`MAX_STEPS_DOWN`]
+//! steps, or up to [`MAX_STEPS_UP`] steps up instead where the first step down is worse. [`ml_latent_at_chosen_pivot`], the `ml_latent` method of
+//! `leg identify`, then fits β to the marginal likelihood at the chosen level.
 
 use super::error::IdentifyError;
 use super::estimate::Estimate;
 use super::latent::{
-    ExtraColumns, LatentFit, LatentSettings, LatentStart, ml_latent, ml_latent_extended,
-    noise_levels,
+    ExtraColumns, LatentFit, LatentSettings, LatentStart, laplace_terms, ml_latent,
+    ml_latent_extended, noise_levels,
 };
 use super::prepare::Prepared;
 use crate::model::leg::N_BETA;
@@ -33,31 +33,35 @@ use crate::model::leg::N_BETA;
 /// Globals of the plain latent ML: β1…β9 and the gyro bias.
 const NG: usize = N_BETA + 1;
 
-/// Most halvings of σ_p below the knee torque's level. Where the model fits, the marginal NLL
-/// falls towards the strong-constraint limit (the pivot row exact) as σ_p shrinks and flattens
-/// out: on the test sessions it changed by less than 1 over the last two halvings.
-pub const MAX_HALVINGS: usize = 7;
-/// Most doublings above it.
-pub const MAX_DOUBLINGS: usize = 3;
+/// Step of the search in σ_p: a factor 4.
+const STEP: f64 = 4.0;
+/// Most steps of σ_p below the knee torque's level (down to σ_knee/4⁴).
+pub const MAX_STEPS_DOWN: usize = 4;
+/// Most steps above it.
+pub const MAX_STEPS_UP: usize = 2;
+/// A step down that lowers the marginal NLL by less than this ends the search there: where the
+/// model fits, the NLL falls towards the strong-constraint limit (the pivot row exact) as σ_p
+/// shrinks and flattens out, and a likelihood ratio of e is no evidence for a smaller level.
+pub const FLAT_NLL: f64 = 1.0;
 
-/// The chosen pivot noise level and the marginal fit there.
+/// The chosen pivot noise level and the fit there.
 #[derive(Debug, Clone, PartialEq)]
 pub struct PivotSigmaChoice {
     /// σ_p [N·m].
     pub sigma_nm: f64,
     /// The knee torque's noise level it started from [N·m].
     pub knee_sigma_nm: f64,
-    /// (σ_p, marginal negative log-likelihood) of every fit, in the order fitted.
+    /// (σ_p, marginal negative log-likelihood) of every fit of the search, in the order fitted.
     pub trials: Vec<(f64, f64)>,
-    /// The marginal fit at σ_p.
+    /// The fit at σ_p.
     pub fit: LatentFit,
 }
 
-/// The marginal negative log-likelihood of a marginal fit at pivot noise `sigma` (up to a
-/// constant common to every σ_p on the same data).
-fn marginal_nll(fit: &LatentFit, sigma: f64) -> f64 {
+/// The marginal negative log-likelihood of `fit` at pivot noise `sigma`, its Laplace terms
+/// `laplace` (up to a constant common to every σ_p on the same data).
+fn marginal_nll(fit: &LatentFit, laplace: f64, sigma: f64) -> f64 {
     let pivot_samples = fit.samples as f64;
-    fit.cost() + 0.5 * pivot_samples * (sigma * sigma).ln()
+    fit.cost() + laplace + 0.5 * pivot_samples * (sigma * sigma).ln()
 }
 
 /// Choose the pivot row's noise level of `p` by the marginal likelihood (module doc) with the
@@ -70,85 +74,55 @@ pub fn choose_pivot_sigma(
     let mut flags = [true; NG];
     flags[NG - 1] = s.gyro_bias;
     let extra = ExtraColumns::none();
-    let fit_at = |sigma: f64, start: Option<&LatentStart>| {
+    // Joint fits at each level, scored by the marginal NLL at their optimum.
+    let fit_at = |sigma: f64, start: Option<&LatentFit>| {
         let settings = LatentSettings {
             pivot_sigma_nm: Some(sigma),
-            marginal: true,
+            marginal: false,
             ..s.clone()
         };
-        ml_latent_extended(p, &settings, &extra, &flags, start, None)
+        let start = start.map(|f| LatentStart {
+            q1: f.q1.clone(),
+            globals: f.globals.clone(),
+        });
+        let fit = ml_latent_extended(p, &settings, &extra, &flags, start.as_ref(), None)?;
+        let nll = marginal_nll(&fit, laplace_terms(p, &extra, &fit)?, sigma);
+        Ok::<_, IdentifyError>((sigma, nll, fit))
     };
-    // The grid, ordered from the largest σ_p to the smallest.
-    let mut grid: Vec<(f64, f64, LatentFit)> = Vec::new();
-    let start_of = |f: &LatentFit| LatentStart {
-        q1: f.q1.clone(),
-        globals: f.globals.clone(),
-    };
-    for j in 0..=MAX_HALVINGS {
-        let sigma = knee * 0.5f64.powi(j as i32);
-        let start = grid.last().map(|(_, _, f)| start_of(f));
-        let fit = fit_at(sigma, start.as_ref())?;
-        let nll = marginal_nll(&fit, sigma);
-        grid.push((sigma, nll, fit));
-        let best = argmin(&grid);
-        if nll.is_finite() && best + 1 < grid.len() && nll > grid[best].1 {
-            break;
-        }
-    }
-    // Where the knee's level already beats its half, the row may be noisier than the knee's
-    // torque (a model error of the pivot's own): double until the NLL rises.
-    if argmin(&grid) == 0 {
-        for _ in 0..MAX_DOUBLINGS {
-            let sigma = 2.0 * grid[0].0;
-            let fit = fit_at(sigma, Some(&start_of(&grid[0].2)))?;
-            let nll = marginal_nll(&fit, sigma);
-            let rose = !(nll < grid[0].1);
-            grid.insert(0, (sigma, nll, fit));
-            if rose {
+    let mut trials = Vec::new();
+    let mut best = fit_at(knee, None)?;
+    trials.push((best.0, best.1));
+    for dir in [1.0 / STEP, STEP] {
+        let steps = if dir < 1.0 {
+            MAX_STEPS_DOWN
+        } else {
+            MAX_STEPS_UP
+        };
+        let mut moved = false;
+        for _ in 0..steps {
+            let next = fit_at(best.0 * dir, Some(&best.2))?;
+            trials.push((next.0, next.1));
+            let gain = best.1 - next.1;
+            if !(gain > 0.0) {
+                break;
+            }
+            moved = true;
+            best = next;
+            if dir < 1.0 && gain < FLAT_NLL {
                 break;
             }
         }
-    }
-    let best = argmin(&grid);
-    let mut trials: Vec<(f64, f64)> = grid.iter().map(|(s, v, _)| (*s, *v)).collect();
-    // The parabola's vertex in ln σ (equal steps of ln 2) through the best point and its
-    // neighbours, where both exist.
-    let mut chosen = best;
-    if best > 0 && best + 1 < grid.len() {
-        let (a, b, c) = (grid[best - 1].1, grid[best].1, grid[best + 1].1);
-        let curvature = a - 2.0 * b + c;
-        if curvature > 0.0 {
-            // Offset in halvings from the best point (towards smaller σ is positive).
-            let t = (0.5 * (a - c) / curvature).clamp(-0.5, 0.5);
-            let sigma = grid[best].0 * 0.5f64.powf(t);
-            let start = LatentStart {
-                q1: grid[best].2.q1.clone(),
-                globals: grid[best].2.globals.clone(),
-            };
-            let fit = fit_at(sigma, Some(&start))?;
-            let nll = marginal_nll(&fit, sigma);
-            trials.push((sigma, nll));
-            if nll < grid[best].1 {
-                grid.push((sigma, nll, fit));
-                chosen = grid.len() - 1;
-            }
+        if moved {
+            break;
         }
     }
-    let (sigma_nm, _, fit) = grid.swap_remove(chosen);
+    let (sigma_nm, _, fit) = best;
     Ok(PivotSigmaChoice {
         sigma_nm,
         knee_sigma_nm: knee,
         trials,
         fit,
     })
-}
-
-/// Index of the smallest finite NLL of `grid` (0 when none is finite).
-fn argmin(grid: &[(f64, f64, LatentFit)]) -> usize {
-    (0..grid.len())
-        .filter(|&i| grid[i].1.is_finite())
-        .min_by(|&a, &b| grid[a].1.total_cmp(&grid[b].1))
-        .unwrap_or(0)
 }
 
 /// The latent-q1 ML with the pivot row's noise level chosen by the marginal likelihood
@@ -162,7 +136,27 @@ pub fn ml_latent_at_chosen_pivot(
         return ml_latent(p, s);
     }
     let choice = choose_pivot_sigma(p, s)?;
-    let mut e = choice.fit.estimate;
+    // The β of the marginal likelihood at the chosen level, from the joint fit there.
+    let settings = LatentSettings {
+        pivot_sigma_nm: Some(choice.sigma_nm),
+        marginal: true,
+        ..s.clone()
+    };
+    let mut flags = [true; NG];
+    flags[NG - 1] = s.gyro_bias;
+    let start = LatentStart {
+        q1: choice.fit.q1,
+        globals: choice.fit.globals,
+    };
+    let mut e = ml_latent_extended(
+        p,
+        &settings,
+        &ExtraColumns::none(),
+        &flags,
+        Some(&start),
+        None,
+    )?
+    .estimate;
     e.pivot_sigma_nm = Some(choice.sigma_nm);
     Ok(e)
 }

@@ -1063,6 +1063,26 @@ pub fn ml_latent_extended(
     }
 }
 
+/// The marginal likelihood's Laplace terms (module `marginal`) at the solution of `fit`, a fit of
+/// `p` with the extra columns `extra`, at its own weights (what [`LatentFit::marginal_terms`]
+/// holds for a fit made with [`LatentSettings::marginal`]).
+pub fn laplace_terms(
+    p: &Prepared,
+    extra: &ExtraColumns,
+    fit: &LatentFit,
+) -> Result<f64, IdentifyError> {
+    if fit.q1.len() != p.len() || fit.globals.len() > NG_EXT || p.len() < 3 {
+        return Err(IdentifyError::Settings(
+            "laplace_terms: the fit does not match the data".into(),
+        ));
+    }
+    let mut g = [0.0; NG_EXT];
+    g[..fit.globals.len()].copy_from_slice(&fit.globals);
+    let mut prob = Problem::<NG_EXT>::new(p, [true; NG_EXT], extra);
+    prob.w = fit.weights;
+    prob.marginal_terms(&fit.q1, &g, &mut MarginalWork::new(p.len()), None)
+}
+
 /// Residuals (gyro, a_x, a_y, pivot, knee) at every interior sample of `p` (k = 1…n−2) for a latent
 /// trajectory and globals, e.g. those of a [`LatentFit`].
 pub fn residuals(
