@@ -261,6 +261,31 @@ fn report_and_urdf_from_a_simulated_session() {
 }
 
 #[test]
+fn with_the_knee_s_pivot_noise_the_latent_ml_chooses_no_level() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let csv = simulate(dir.path(), "6", "8");
+    let json = dir.path().join("r.json");
+    let printed = identify(
+        &csv,
+        &[
+            "--methods",
+            "ml_latent",
+            "--pivot-noise",
+            "knee",
+            "--json",
+            json.to_str().expect("utf-8"),
+        ],
+    );
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&json).expect("json")).expect("JSON");
+    let m = &report["methods"][0];
+    assert_eq!(m["id"], "ml_latent");
+    assert!(m["beta"].is_array(), "{m}");
+    assert!(m.get("pivot_sigma_nm").is_none(), "{m}");
+    assert!(!printed.contains("pivot row's noise level"), "{printed}");
+}
+
+#[test]
 fn urdf_method_choice_loads_in_pinocchio_and_mujoco() {
     let dir = tempfile::tempdir().expect("tempdir");
     let csv = simulate(dir.path(), "6", "8");

@@ -87,6 +87,11 @@ pub struct IdentifyArgs {
     /// Do not estimate a gyro bias in ml_latent.
     #[arg(long)]
     pub no_gyro_bias: bool,
+    /// The noise level of ml_latent's pivot row: `auto` chooses it by the marginal likelihood (up
+    /// to four fits); `knee` takes the knee torque's (one fit, faster; biased where the pivot
+    /// hardly accelerates).
+    #[arg(long, value_enum, default_value_t = PivotNoise::Auto)]
+    pub pivot_noise: PivotNoise,
     /// Constrain every estimate to physical consistency: the nearest consistent β in the estimate's
     /// own σ metric (positive inertias, D positive definite over the visited knee range, non-negative
     /// mass moments and friction). Validation then uses the constrained β; the JSON keeps the
@@ -130,6 +135,7 @@ pub fn run(args: &IdentifyArgs) -> Result<()> {
     let fixed = coulomb_smoothing(&args.coulomb_smoothing, &rig)?;
     settings.prep.coulomb_smoothing_rad_s = fixed.unwrap_or(0.0);
     settings.latent.gyro_bias = !args.no_gyro_bias;
+    settings.latent.choose_pivot_sigma = args.pivot_noise == PivotNoise::Auto;
     let mut p_id =
         Prepared::new(&ident, &settings.prep).context("preprocessing the identification data")?;
     let mut p_val = Prepared::new(&valid, &settings.prep.with_knee_cutoff_of(&p_id))
@@ -462,6 +468,15 @@ fn print_table(results: &[MethodResult], vset: &ValidateSettings, n_val: usize, 
             println!("{}", pivot_sigma_line(m.label(), sigma));
         }
     }
+}
+
+/// How ml_latent's pivot row is weighted (`--pivot-noise`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum PivotNoise {
+    /// Chosen by the marginal likelihood.
+    Auto,
+    /// The knee torque's noise level.
+    Knee,
 }
 
 /// The line saying which pivot-row noise level a method chose (the latent ML).

@@ -35,14 +35,20 @@ const NG: usize = N_BETA + 1;
 
 /// Step of the search in σ_p: a factor 4.
 const STEP: f64 = 4.0;
-/// Most steps of σ_p below the knee torque's level (down to σ_knee/4⁴).
-pub const MAX_STEPS_DOWN: usize = 4;
+/// Most steps of σ_p below the knee torque's level (down to σ_knee/16). On the test sessions two
+/// more steps gained 2.8 and 0.3 in NLL and moved β1–β5 by at most 0.06 % of their values, at twice
+/// and five times the first fit's iterations (the pivot row all but a hard constraint).
+pub const MAX_STEPS_DOWN: usize = 2;
 /// Most steps above it.
 pub const MAX_STEPS_UP: usize = 2;
 /// A step down that lowers the marginal NLL by less than this ends the search there: where the
 /// model fits, the NLL falls towards the strong-constraint limit (the pivot row exact) as σ_p
 /// shrinks and flattens out, and a likelihood ratio of e is no evidence for a smaller level.
 pub const FLAT_NLL: f64 = 1.0;
+
+/// Convergence tolerance of the search's fits [½χ²]: they are compared by an NLL difference of
+/// [`FLAT_NLL`], so a tenth of it suffices (the final marginal fit converges to the caller's).
+pub const SEARCH_TOLERANCE: f64 = 0.1;
 
 /// The chosen pivot noise level and the fit there.
 #[derive(Debug, Clone, PartialEq)]
@@ -79,6 +85,7 @@ pub fn choose_pivot_sigma(
         let settings = LatentSettings {
             pivot_sigma_nm: Some(sigma),
             marginal: false,
+            tolerance: s.tolerance.max(SEARCH_TOLERANCE),
             ..s.clone()
         };
         let start = start.map(|f| LatentStart {
