@@ -316,6 +316,9 @@ fn ml_latent_newton_and_gauss_newton_agree() {
     let ds = Dataset::from_rows(&rows, &rig).unwrap();
     let mut st = matched(&rig);
     st.latent.tolerance = 1e-6;
+    // The optimizer at one pivot level: the search over levels compares fits converged only to
+    // its own tolerance, so the two step kinds need not end it at the same point.
+    st.latent.choose_pivot_sigma = false;
     let p = Prepared::new(&ds, &st.prep).unwrap();
     let gn = run_method(Method::MlLatent, &p, &st).unwrap();
     st.latent.full_newton = true;

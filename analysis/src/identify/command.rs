@@ -88,7 +88,7 @@ pub struct IdentifyArgs {
     #[arg(long)]
     pub no_gyro_bias: bool,
     /// The noise level of ml_latent's pivot row: `auto` chooses it by the marginal likelihood (up
-    /// to four fits); `knee` takes the knee torque's (one fit, faster; biased where the pivot
+    /// to five fits); `knee` takes the knee torque's (one fit, faster; biased where the pivot
     /// hardly accelerates).
     #[arg(long, value_enum, default_value_t = PivotNoise::Auto)]
     pub pivot_noise: PivotNoise,

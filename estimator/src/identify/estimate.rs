@@ -32,7 +32,7 @@ pub struct Estimate {
     /// Estimated gyro bias [rad/s] (latent ML with bias enabled).
     pub gyro_bias_rad_s: Option<f64>,
     /// The pivot row's noise level chosen by the marginal likelihood [N·m] (the latent ML,
-    /// `identify::latent::choose_pivot_sigma`); `None` where it was not chosen.
+    /// `identify::pivot_noise::choose_pivot_sigma`); `None` where it was not chosen.
     pub pivot_sigma_nm: Option<f64>,
     /// Physical-consistency check of β̂.
     pub consistency: Consistency,

@@ -16,10 +16,11 @@
 //! (docs/identification-methods.md, "The pivot row's noise level").
 //!
 //! The search ([`choose_pivot_sigma`]): joint fits at σ_knee·4^−j, j = 0, 1, …, each warm-started
-//! from the last and scored by the marginal NLL at its optimum, until a step lowers it by less than
-//! [`FLAT_NLL`] (that step kept) or raises it (that step not kept); at most [`MAX_STEPS_DOWN`]
-//! steps, or up to [`MAX_STEPS_UP`] steps up instead where the first step down is worse. [`ml_latent_at_chosen_pivot`], the `ml_latent` method of
-//! `leg identify`, then fits β to the marginal likelihood at the chosen level.
+//! from the last and scored by the marginal NLL at its optimum. Steps down go on while they lower
+//! it, at most [`MAX_STEPS_DOWN`]; one that lowers it by less than [`FLAT_NLL`] is kept and ends
+//! the search. Where the first step down is worse, up to [`MAX_STEPS_UP`] steps up, kept while
+//! they lower it. A step whose fit fails counts as worse. [`ml_latent_at_chosen_pivot`], the
+//! `ml_latent` method of `leg identify`, then fits β to the marginal likelihood at the chosen level.
 
 use super::error::IdentifyError;
 use super::estimate::Estimate;
@@ -55,11 +56,7 @@ pub const SEARCH_TOLERANCE: f64 = 0.1;
 pub struct PivotSigmaChoice {
     /// σ_p [N·m].
     pub sigma_nm: f64,
-    /// The knee torque's noise level it started from [N·m].
-    pub knee_sigma_nm: f64,
-    /// (σ_p, marginal negative log-likelihood) of every fit of the search, in the order fitted.
-    pub trials: Vec<(f64, f64)>,
-    /// The fit at σ_p.
+    /// The joint fit at σ_p.
     pub fit: LatentFit,
 }
 
@@ -96,9 +93,7 @@ pub fn choose_pivot_sigma(
         let nll = marginal_nll(&fit, laplace_terms(p, &extra, &fit)?, sigma);
         Ok::<_, IdentifyError>((sigma, nll, fit))
     };
-    let mut trials = Vec::new();
     let mut best = fit_at(knee, None)?;
-    trials.push((best.0, best.1));
     for dir in [1.0 / STEP, STEP] {
         let steps = if dir < 1.0 {
             MAX_STEPS_DOWN
@@ -107,8 +102,10 @@ pub fn choose_pivot_sigma(
         };
         let mut moved = false;
         for _ in 0..steps {
-            let next = fit_at(best.0 * dir, Some(&best.2))?;
-            trials.push((next.0, next.1));
+            // A level whose fit fails (its band not positive definite) loses, like a worse one.
+            let Ok(next) = fit_at(best.0 * dir, Some(&best.2)) else {
+                break;
+            };
             let gain = best.1 - next.1;
             if !(gain > 0.0) {
                 break;
@@ -124,12 +121,7 @@ pub fn choose_pivot_sigma(
         }
     }
     let (sigma_nm, _, fit) = best;
-    Ok(PivotSigmaChoice {
-        sigma_nm,
-        knee_sigma_nm: knee,
-        trials,
-        fit,
-    })
+    Ok(PivotSigmaChoice { sigma_nm, fit })
 }
 
 /// The latent-q1 ML with the pivot row's noise level chosen by the marginal likelihood

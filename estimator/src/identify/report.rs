@@ -227,8 +227,8 @@ pub struct FitReport {
     pub cost: Option<f64>,
     /// Estimated gyro bias [rad/s] (latent-q1 ML with a bias).
     pub gyro_bias_rad_s: Option<f64>,
-    /// The pivot row's noise level chosen by the marginal likelihood [N·m] (latent-q1 ML; `null`
-    /// otherwise, absent in reports written before it existed).
+    /// The pivot row's noise level chosen by the marginal likelihood [N·m] (latent-q1 ML with
+    /// `--pivot-noise auto`; absent otherwise).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub pivot_sigma_nm: Option<f64>,
     /// Physical-consistency check of β̂.

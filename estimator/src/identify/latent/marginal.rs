@@ -35,7 +35,7 @@ use crate::model::leg::N_BETA;
 /// linear in β): `[row][j][i]`.
 fn d_beta(s: &Sample) -> [[[f64; N_BETA]; 3]; 2] {
     let mut m = [[[0.0; N_BETA]; 3]; 2];
-    // Pivot row: d0 = β4 g c1 + β5 g c12, d1 = −2β3 s2 q̇2 + β6 + β9' C', d2 = β1 + β2 + 2β3 c2.
+    // Pivot row: d0 = β4 g c1 + β5 g c12, d1 = −2β3 s2 q̇2 + β6 + β8 C', d2 = β1 + β2 + 2β3 c2.
     m[0][0][3] = s.g * s.c1;
     m[0][0][4] = s.g * s.c12;
     m[0][1][2] = -2.0 * s.s2 * s.qd2;
@@ -124,7 +124,8 @@ impl<const G: usize> Problem<'_, G> {
                 if w[gi] == 0.0 {
                     continue;
                 }
-                // y = Σ_k jq over the stencil, then its projections on (e, dv, da).
+                // y = S_k·jq (S_k the stencil's 3 × 3 block of H⁻¹), then its projections on
+                // (e, dv, da).
                 let y: [f64; 3] = std::array::from_fn(|u| {
                     (0..3)
                         .map(|v| sigma(k - 1 + u, k - 1 + v) * st.jq[gi][v])

@@ -122,7 +122,9 @@ pub struct LatentSettings {
     /// Noise standard deviation of the pivot torque row [N·m]; `None` = that of the knee torque.
     pub pivot_sigma_nm: Option<f64>,
     /// Fit β to the marginal likelihood with the latent q1 integrated out (Laplace; module
-    /// `marginal`) instead of the joint likelihood over (q1, β).
+    /// `marginal`) instead of the joint likelihood over (q1, β): q1 at the joint optimum, β at the
+    /// marginal one (the Laplace terms' dependence on q1 is left out of the steps). σ(β̂) leaves
+    /// out the Laplace terms' curvature in β.
     pub marginal: bool,
     /// Without a `pivot_sigma_nm`: choose the pivot row's noise level by the marginal likelihood
     /// and fit β marginally at it (`identify::pivot_noise`; read by the `ml_latent` method of
@@ -1071,7 +1073,11 @@ pub fn laplace_terms(
     extra: &ExtraColumns,
     fit: &LatentFit,
 ) -> Result<f64, IdentifyError> {
-    if fit.q1.len() != p.len() || fit.globals.len() > NG_EXT || p.len() < 3 {
+    if fit.q1.len() != p.len()
+        || fit.globals.len() > NG_EXT
+        || p.len() < 3
+        || extra.values.len() != extra.m * p.len()
+    {
         return Err(IdentifyError::Settings(
             "laplace_terms: the fit does not match the data".into(),
         ));
@@ -1193,9 +1199,11 @@ fn solve<const G: usize>(
             }
             let mut c1 = prob.cost(&wk.trial, &tg);
             if let Some(mw) = mw.as_mut() {
-                // A trial where the latent band is not positive definite is rejected.
+                // The step follows the Laplace terms in β only (their q1 dependence is left out),
+                // so the trial is judged by them at the current q1 and the trial β. A trial where
+                // the band is not positive definite is rejected.
                 c1 += prob
-                    .marginal_terms(&wk.trial, &tg, mw, None)
+                    .marginal_terms(&q, &tg, mw, None)
                     .unwrap_or(f64::INFINITY);
             }
             if c1.is_finite() && c1 <= c0 {
