@@ -260,7 +260,7 @@ impl EffectId {
         let pair =
             |a: EffectId, b: EffectId| (self == a && other == b) || (self == b && other == a);
         if pair(AsymmetricCoulomb, CurrentOffset) {
-            "read the current sensor with the drive disabled (zero current): an offset reads there, asymmetric friction cannot (wherever the knee moves, or sticks under a held torque, the two are one constant torque)".into()
+            "hold the knee still at several angles with the motor enabled: an offset reads at rest, asymmetric friction does not".into()
         } else if pair(KneeSpring, CurrentOffset) {
             "read the current sensor with the drive disabled (zero current): what it reads is the offset; a spring's preload is the rest of the constant torque".into()
         } else if pair(StribeckFriction, AsymmetricCoulomb) || pair(StribeckFriction, Backlash) {
