@@ -588,6 +588,7 @@ mod tests {
                 effect: EffectId::RotorInertia,
                 confidence: 0.5,
                 high_confidence: false,
+                alias: None,
             }),
             adopted: false,
             ..joined

@@ -27,15 +27,22 @@ pub fn value_sigma(p: &Parameter) -> String {
 pub fn verdict_detail(v: &Verdict) -> String {
     match v {
         Verdict::Effect {
-            high_confidence, ..
+            effect,
+            high_confidence,
+            alias,
+            ..
         } => format!(
-            "{}{}",
+            "{}{}{}",
             v.describe(),
             if *high_confidence {
                 ", high confidence"
             } else {
                 ""
-            }
+            },
+            alias.map_or(String::new(), |a| format!(
+                "; the two are one torque wherever the knee moves, to separate them: {}",
+                effect.separating_experiment(a)
+            ))
         ),
         Verdict::Ambiguous {
             posteriors,

@@ -2,9 +2,10 @@
 //!
 //! The decision ([`super::decide`], rule 4) calls two supported effects ambiguous when neither
 //! leads the other firmly across the session. That has two causes with opposite answers:
-//! - the two fit the *same* part of the residual (a current offset and an asymmetric Coulomb level
-//!   under a sign-like law are one constant wherever the knee moves): whichever is added, the other
-//!   is no longer needed, and the data cannot tell them apart;
+//! - the two fit the *same* part of the residual (a current offset and a knee spring's preload,
+//!   on a session whose knee angle hardly varies): whichever is added, the other is no longer
+//!   needed, and the data cannot tell them apart (a pair that is one torque wherever the knee
+//!   moves, an *alias*, never gets here: [`EffectId::is_alias_of`], decision rule 4);
 //! - the two fit *different* parts and both are there (a knee spring and an IMU delay hidden
 //!   together): each explains much of the residual alone, by unrelated routes, so their lead over
 //!   each other varies from block to block, but each is still needed with the other in the model.
@@ -65,6 +66,17 @@ pub struct AmbiguityTest {
 }
 
 impl AmbiguityTest {
+    /// When each of the two was needed given the other, the one that is not `answer`, with its
+    /// confidence: the effect to add should `answer` not stay physical in the model it joins (the
+    /// workflow's step 5), as the evidence for it did not rest on `answer`. None otherwise.
+    pub fn fallback(&self, answer: EffectId) -> Option<(EffectId, f64)> {
+        let all_needed = self.given_other.iter().all(|g| g.needed);
+        self.given_other
+            .iter()
+            .find(|g| all_needed && g.effect != answer)
+            .map(|g| (g.effect, g.confidence))
+    }
+
     /// The verdict after the test: the first effect needed given the other, else the ambiguity.
     pub fn verdict(&self) -> Verdict {
         self.given_other.iter().find(|g| g.needed).map_or_else(
@@ -73,6 +85,7 @@ impl AmbiguityTest {
                 effect: g.effect,
                 confidence: g.confidence,
                 high_confidence: g.confidence >= HIGH_CONFIDENCE,
+                alias: None,
             },
         )
     }
@@ -194,6 +207,22 @@ mod tests {
                 given(CurrentOffset, KneeSpring, b_needed, 0.5),
             ],
         }
+    }
+
+    #[test]
+    fn the_other_effect_is_a_fallback_only_when_both_were_needed() {
+        use EffectId::{CurrentOffset, KneeSpring};
+        let t = test_of;
+        assert_eq!(
+            t(true, true).fallback(KneeSpring),
+            Some((CurrentOffset, 0.5))
+        );
+        assert_eq!(
+            t(true, true).fallback(CurrentOffset),
+            Some((KneeSpring, 0.95))
+        );
+        assert_eq!(t(true, false).fallback(KneeSpring), None);
+        assert_eq!(t(false, true).fallback(CurrentOffset), None);
     }
 
     fn named(v: &Verdict) -> Option<(EffectId, bool)> {

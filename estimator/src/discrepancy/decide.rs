@@ -19,7 +19,12 @@
 //!    it is not firm across the session (its [`preference_z`](super::evidence::preference_z) below
 //!    [`PREFERENCE_Z`]), the verdict is "ambiguous" with an experiment that separates the two.
 //!    The workflow then tests each of the two given the other (the `ambiguity` module) before it
-//!    reports the ambiguity.
+//!    reports the ambiguity. A supported *alias* of the answer
+//!    ([`EffectId::is_alias_of`]: the same torque wherever the knee moves) is no rival: the data
+//!    cannot choose between the two, whatever their ΔBIC says about the friction law's shape near
+//!    the reversals. The answer is named with the alias beside it, and the two share the pair's
+//!    posterior evenly, so such a naming is never high-confidence; the runner-up that decides an
+//!    ambiguity is then the best supported effect that is not an alias.
 //! 5. Across two iterations ([`made_structure`]): a follow-up (an effect added to a model that
 //!    already holds one) after which the next iteration ends in "unexplained residual", with its
 //!    detector gaining more than any generic detector did before the follow-up joined, made
@@ -54,6 +59,10 @@ pub enum Verdict {
         confidence: f64,
         /// confidence ≥ [`HIGH_CONFIDENCE`].
         high_confidence: bool,
+        /// A supported alias of the effect ([`EffectId::is_alias_of`]), which the data cannot tell
+        /// from it; the effect's confidence is then at most half the pair's posterior.
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        alias: Option<EffectId>,
     },
     /// Two effects explain the data about equally well.
     Ambiguous {
@@ -85,8 +94,22 @@ impl Verdict {
     pub fn describe(&self) -> String {
         match self {
             Verdict::Effect {
-                effect, confidence, ..
+                effect,
+                confidence,
+                alias: None,
+                ..
             } => format!("{} (confidence {:.0} %)", effect.id(), 100.0 * confidence),
+            Verdict::Effect {
+                effect,
+                confidence,
+                alias: Some(alias),
+                ..
+            } => format!(
+                "{} (confidence {:.0} %; or its alias {})",
+                effect.id(),
+                100.0 * confidence,
+                alias.id()
+            ),
             Verdict::Ambiguous { effects, .. } => format!(
                 "ambiguous {{{}}}",
                 effects
@@ -110,6 +133,13 @@ fn supported(candidates: &[CandidateScore]) -> Vec<&CandidateScore> {
         .iter()
         .filter(|c| c.named && c.significant)
         .collect()
+}
+
+/// The index in `supported` (sorted, best first) of the answer's runner-up: the best supported
+/// effect after the first that is not an alias of it (rule 4).
+fn rival(supported: &[&CandidateScore]) -> Option<usize> {
+    let top = supported.first()?;
+    (1..supported.len()).find(|&i| !top.effect.is_alias_of(supported[i].effect))
 }
 
 /// The significant generic detector of largest Δχ², if any.
@@ -213,19 +243,25 @@ pub fn decide(candidates: &[CandidateScore]) -> Verdict {
     }
     // BIC posteriors among the supported effects and "nothing missing".
     let post = posteriors(&supported);
-    let unfirm = top.preference_z.is_some_and(|z| z < PREFERENCE_Z);
-    if supported.len() > 1 && (post[1] > AMBIGUOUS_POSTERIOR || unfirm) {
-        return Verdict::Ambiguous {
-            effects: vec![top.effect, supported[1].effect],
-            posteriors: vec![post[0], post[1]],
-            experiment: top.effect.separating_experiment(supported[1].effect),
-        };
+    let alias = (1..supported.len()).find(|&i| top.effect.is_alias_of(supported[i].effect));
+    if let Some(r) = rival(&supported) {
+        let unfirm = top.preference_z.is_some_and(|z| z < PREFERENCE_Z);
+        if post[r] > AMBIGUOUS_POSTERIOR || unfirm {
+            return Verdict::Ambiguous {
+                effects: vec![top.effect, supported[r].effect],
+                posteriors: vec![post[0], post[r]],
+                experiment: top.effect.separating_experiment(supported[r].effect),
+            };
+        }
     }
-    let confidence = post[0] * top.bootstrap_inclusion * explained;
+    // An alias shares the pair's posterior evenly: the session holds no evidence between them.
+    let posterior = alias.map_or(post[0], |a| 0.5 * (post[0] + post[a]));
+    let confidence = posterior * top.bootstrap_inclusion * explained;
     Verdict::Effect {
         effect: top.effect,
         confidence,
         high_confidence: confidence >= HIGH_CONFIDENCE,
+        alias: alias.map(|a| supported[a].effect),
     }
 }
 
@@ -338,9 +374,11 @@ mod tests {
                 effect,
                 confidence,
                 high_confidence,
+                alias,
             } => {
                 assert_eq!(effect, EffectId::CurrentOffset);
                 assert!(confidence > 0.99 && high_confidence);
+                assert_eq!(alias, None);
             }
             v => panic!("{v:?}"),
         }
@@ -349,7 +387,7 @@ mod tests {
     #[test]
     fn two_close_candidates_are_ambiguous_with_an_experiment() {
         let c = sorted(vec![
-            cand(EffectId::AsymmetricCoulomb, 3000.0, 1, true),
+            cand(EffectId::KneeSpring, 3000.0, 1, true),
             cand(EffectId::CurrentOffset, 2999.0, 1, true),
         ]);
         match decide(&c) {
@@ -358,11 +396,65 @@ mod tests {
                 experiment,
                 ..
             } => {
-                assert_eq!(
-                    effects,
-                    vec![EffectId::AsymmetricCoulomb, EffectId::CurrentOffset]
-                );
-                assert!(experiment.contains("rest"), "{experiment}");
+                assert_eq!(effects, vec![EffectId::KneeSpring, EffectId::CurrentOffset]);
+                assert!(experiment.contains("drive disabled"), "{experiment}");
+            }
+            v => panic!("{v:?}"),
+        }
+    }
+
+    #[test]
+    fn an_alias_is_named_beside_the_answer_and_halves_its_confidence() {
+        // ΔBIC decisive for the offset (the friction law's shape near the reversals), and the
+        // lead firm: still the data cannot choose between aliases.
+        let c = sorted(vec![
+            cand(EffectId::CurrentOffset, 9000.0, 1, true),
+            cand(EffectId::AsymmetricCoulomb, 3000.0, 1, true),
+        ]);
+        let Verdict::Effect {
+            effect,
+            confidence,
+            high_confidence,
+            alias,
+        } = decide(&c)
+        else {
+            panic!("not a named effect");
+        };
+        assert_eq!(effect, EffectId::CurrentOffset);
+        assert_eq!(alias, Some(EffectId::AsymmetricCoulomb));
+        assert!((confidence - 0.5).abs() < 0.01, "{confidence}");
+        assert!(!high_confidence);
+        // Even when their lead is not firm, aliases are no ambiguity.
+        let mut c = sorted(vec![
+            cand(EffectId::AsymmetricCoulomb, 3000.0, 1, true),
+            cand(EffectId::CurrentOffset, 2999.0, 1, true),
+        ]);
+        c[0].preference_z = Some(0.3);
+        assert!(matches!(
+            decide(&c),
+            Verdict::Effect {
+                effect: EffectId::AsymmetricCoulomb,
+                alias: Some(EffectId::CurrentOffset),
+                ..
+            }
+        ));
+    }
+
+    #[test]
+    fn beside_an_alias_the_runner_up_is_the_best_effect_that_is_not_one() {
+        let c = sorted(vec![
+            cand(EffectId::CurrentOffset, 3000.0, 1, true),
+            cand(EffectId::AsymmetricCoulomb, 2999.5, 1, true),
+            cand(EffectId::KneeSpring, 2999.0, 1, true),
+        ]);
+        match decide(&c) {
+            Verdict::Ambiguous {
+                effects,
+                posteriors,
+                ..
+            } => {
+                assert_eq!(effects, vec![EffectId::CurrentOffset, EffectId::KneeSpring]);
+                assert!(posteriors[1] > AMBIGUOUS_POSTERIOR, "{posteriors:?}");
             }
             v => panic!("{v:?}"),
         }
@@ -371,7 +463,7 @@ mod tests {
     #[test]
     fn a_lead_that_is_not_firm_across_the_session_is_ambiguous() {
         let mut a = cand(EffectId::CurrentOffset, 3040.0, 1, true);
-        let b = cand(EffectId::AsymmetricCoulomb, 3000.0, 1, true);
+        let b = cand(EffectId::KneeSpring, 3000.0, 1, true);
         // Decisive by BIC alone (posterior of b ≈ e⁻²⁰) ...
         assert!(matches!(
             decide(&sorted(vec![a.clone(), b.clone()])),
@@ -381,10 +473,7 @@ mod tests {
         a.preference_z = Some(1.5);
         match decide(&sorted(vec![a.clone(), b.clone()])) {
             Verdict::Ambiguous { effects, .. } => {
-                assert_eq!(
-                    effects,
-                    vec![EffectId::CurrentOffset, EffectId::AsymmetricCoulomb]
-                )
+                assert_eq!(effects, vec![EffectId::CurrentOffset, EffectId::KneeSpring])
             }
             v => panic!("{v:?}"),
         }

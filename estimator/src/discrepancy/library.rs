@@ -254,13 +254,30 @@ impl EffectId {
         }
     }
 
+    /// Whether this effect and `other` are one torque wherever the knee moves, so that a session
+    /// can tell them apart only by how the knee's friction law turns over near its reversals —
+    /// the part of the baseline least like a real joint (docs/discrepancy.md, "Aliases").
+    ///
+    /// One pair: an asymmetric Coulomb level D·|c(q̇2)| and a current offset. Under a sign-like law
+    /// |c| = 1 wherever the knee moves, and where it sticks the friction takes up whatever torque
+    /// holds it, an offset's as well as an asymmetry's: the knee's equation of motion is the same
+    /// for both, and the pivot's holds neither (both act between the links). Only the current
+    /// read with the drive disabled separates them ([`EffectId::separating_experiment`]).
+    pub fn is_alias_of(self, other: EffectId) -> bool {
+        use EffectId::*;
+        matches!(
+            (self, other),
+            (AsymmetricCoulomb, CurrentOffset) | (CurrentOffset, AsymmetricCoulomb)
+        )
+    }
+
     /// An experiment that separates this effect from `other` when the data cannot.
     pub fn separating_experiment(self, other: EffectId) -> String {
         use EffectId::*;
         let pair =
             |a: EffectId, b: EffectId| (self == a && other == b) || (self == b && other == a);
         if pair(AsymmetricCoulomb, CurrentOffset) {
-            "hold the knee still at several angles with the motor enabled: an offset reads at rest, asymmetric friction does not".into()
+            "read the current sensor with the drive disabled (`leg board check` reports the shunt offset): an offset reads there, asymmetric friction cannot; wherever the knee moves, or sticks under a held torque, the two are one constant torque".into()
         } else if pair(KneeSpring, CurrentOffset) {
             "read the current sensor with the drive disabled (zero current): what it reads is the offset; a spring's preload is the rest of the constant torque".into()
         } else if pair(StribeckFriction, AsymmetricCoulomb) || pair(StribeckFriction, Backlash) {

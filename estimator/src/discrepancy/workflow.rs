@@ -7,7 +7,7 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use super::ambiguity::{AmbiguityTest, settle_ambiguity};
-use super::decide::{Verdict, decide, largest_generic_gain, made_structure};
+use super::decide::{HIGH_CONFIDENCE, Verdict, decide, largest_generic_gain, made_structure};
 use super::diagnostics::angle_periodogram;
 use super::evidence::{
     COLLINEAR, CandidateScore, Parameter, block_gains, moving_support, preference_z, score,
@@ -360,11 +360,16 @@ pub fn score_candidates(
         }
         out.sort_by(|a, b| b.0.delta_bic.total_cmp(&a.0.delta_bic));
     }
+    // The answer's lead must be firm over its runner-up: the best supported effect after it that
+    // is not its alias (decision rule 4).
     let supported: Vec<usize> = (0..out.len())
         .filter(|&i| out[i].0.named && out[i].0.significant)
-        .take(2)
         .collect();
-    if let [a, b] = supported[..] {
+    if let Some((&a, rest)) = supported.split_first()
+        && let Some(&b) = rest
+            .iter()
+            .find(|&&i| !out[a].0.effect.is_alias_of(out[i].0.effect))
+    {
         let z = preference_z(&out[a].0, &out[b].0, &out[a].1, &out[b].1);
         out[a].0.preference_z = Some(z);
     }
@@ -639,7 +644,7 @@ pub fn run_with_traces(
     let mut final_verdict = Verdict::NoSignificantMissingEffect;
     // The loop's state before the last follow-up joined the model.
     let mut before_follow_up: Option<Before> = None;
-    for index in 1..=s.max_iterations {
+    'iterations: for index in 1..=s.max_iterations {
         let candidates =
             score_candidates(&pd, &pvd, s, &model, &held, s.seed + 1000 * index as u64)?;
         let decided = decide(&candidates);
@@ -706,126 +711,159 @@ pub fn run_with_traces(
         else {
             break;
         };
-        let Some(best) = candidates.iter().find(|c| c.effect == effect) else {
-            break;
-        };
-        let before = Before {
-            model: model.clone(),
-            pd: pd.clone(),
-            pvd: pvd.clone(),
-            imu_shift,
-            held: held.clone(),
-            generic_gain: largest_generic_gain(&candidates),
-        };
-        let follow_up = !effects.is_empty();
-        let joined = join_effect(&pd, &pvd, &s.latent, &model, best.candidate())?;
-        let mut fitted = joined.fitted;
-        let mut list = joined.effects;
-        if let Some((a, b, d)) = joined.shifted {
-            (pd, pvd) = (a, b);
-            imu_shift += d;
-        }
-        let mut grid = best.grid.clone();
-        if s.rechoose_coulomb {
-            // The width and the new effect's shape parameter trade against each other (a sharper
-            // Coulomb transition takes part of a Stribeck peak), so they are searched jointly: every
-            // width of the family with every grid value, then the width refined at the best value.
-            let last = list.len() - 1;
-            if let Some(spec) = effect.info().grid {
-                let mut best_fit: Option<(f64, f64)> = None;
-                for &w in &super::friction::COULOMB_WIDTHS_RAD_S {
-                    let pw = pd.with_coulomb_vs(w);
-                    for &v in spec.values {
-                        let mut trial = list.clone();
-                        trial[last].setting = Some(v);
-                        let f = fit_model(&pw, &s.latent, &trial, fitted.beta(), Some(&fitted))?;
-                        let cost = f.fit.cost();
-                        if cost.is_finite() && best_fit.is_none_or(|(c, _)| cost < c) {
-                            best_fit = Some((cost, v));
+        // The effects to try, in order: the answer; then, when the ambiguity test found each of
+        // the two needed given the other, the other one, should the answer not stay physical in
+        // the model it joins (below) — the evidence for the other did not rest on the answer.
+        let mut tries: Vec<(EffectId, f64)> = vec![(effect, confidence)];
+        tries.extend(
+            iterations
+                .last()
+                .and_then(|it| it.ambiguity.as_ref())
+                .and_then(|t| t.fallback(effect)),
+        );
+        for (attempt, &(effect, confidence)) in tries.iter().enumerate() {
+            let last_try = attempt + 1 == tries.len();
+            let Some(best) = candidates.iter().find(|c| c.effect == effect) else {
+                break 'iterations;
+            };
+            let before = Before {
+                model: model.clone(),
+                pd: pd.clone(),
+                pvd: pvd.clone(),
+                imu_shift,
+                held: held.clone(),
+                generic_gain: largest_generic_gain(&candidates),
+            };
+            let follow_up = !effects.is_empty();
+            let joined = join_effect(&pd, &pvd, &s.latent, &model, best.candidate())?;
+            let mut fitted = joined.fitted;
+            let mut list = joined.effects;
+            if let Some((a, b, d)) = joined.shifted {
+                (pd, pvd) = (a, b);
+                imu_shift += d;
+            }
+            let mut grid = best.grid.clone();
+            if s.rechoose_coulomb {
+                // The width and the new effect's shape parameter trade against each other (a
+                // sharper Coulomb transition takes part of a Stribeck peak), so they are searched
+                // jointly: every width of the family with every grid value, then the width refined
+                // at the best value.
+                let last = list.len() - 1;
+                if let Some(spec) = effect.info().grid {
+                    let mut best_fit: Option<(f64, f64)> = None;
+                    for &w in &super::friction::COULOMB_WIDTHS_RAD_S {
+                        let pw = pd.with_coulomb_vs(w);
+                        for &v in spec.values {
+                            let mut trial = list.clone();
+                            trial[last].setting = Some(v);
+                            let f =
+                                fit_model(&pw, &s.latent, &trial, fitted.beta(), Some(&fitted))?;
+                            let cost = f.fit.cost();
+                            if cost.is_finite() && best_fit.is_none_or(|(c, _)| cost < c) {
+                                best_fit = Some((cost, v));
+                            }
                         }
                     }
+                    if let Some((_, v)) = best_fit {
+                        list[last].setting = Some(v);
+                        grid = Some((spec.name.to_string(), v));
+                    }
                 }
-                if let Some((_, v)) = best_fit {
-                    list[last].setting = Some(v);
-                    grid = Some((spec.name.to_string(), v));
+                let c = super::friction::choose_coulomb_width_with(
+                    &pd,
+                    &s.latent,
+                    &list,
+                    fitted.beta(),
+                    &super::friction::COULOMB_WIDTHS_RAD_S,
+                    super::friction::stick_bands(s.stick_phase),
+                )?;
+                c.apply(&mut pd);
+                c.apply(&mut pvd);
+                fitted = refit_relinearized(&pd, &s.latent, &list, &fitted)?;
+            }
+            // The effect is added only if it stays physical in the model it joins: once its
+            // shape parameter and the Coulomb width are searched with it (or β re-linearized), a
+            // fit that turns implausible (a Stribeck "excess" below the Coulomb level) was the
+            // friction law's shape, not the effect — a structured residual the library does not
+            // name. (An IMU delay's θ is only the remainder after the whole-sample shift; its size
+            // was checked before.) The rig check applies to every effect, the IMU delay's
+            // included: it judges β, not θ. Should another effect remain to try, it is tried.
+            let last = list.len() - 1;
+            let (z, plausible, note) = super::evidence::plausibility(
+                &list[last],
+                fitted.theta(last),
+                &fitted.theta_sigma(last),
+            );
+            let why_not = if plausible || effect == EffectId::ImuDelay {
+                super::evidence::rig_contradiction(&model, &fitted, s.geometry.as_ref())
+            } else {
+                Some(note)
+            };
+            if let Some(note) = why_not {
+                (pd, pvd, imu_shift) = (before.pd, before.pvd, before.imu_shift);
+                if !last_try {
+                    continue;
+                }
+                // An effect that settled an ambiguity was not the only evidence: the other one was
+                // supported too, so the data are left where the ambiguity left them.
+                if let Some(t) = iterations.last().and_then(|it| it.ambiguity.as_ref()) {
+                    final_verdict = t.ambiguous.clone();
+                    break 'iterations;
+                }
+                // Without a significant generic detector the candidate was the only evidence of a
+                // missing effect, and it turned out to be the friction law's shape, which is the
+                // baseline's, or a model that is no leg of the rig's: nothing is missing.
+                let Some(detector) = candidates
+                    .iter()
+                    .filter(|c| !c.named && c.significant)
+                    .max_by(|a, b| a.delta_chi2.total_cmp(&b.delta_chi2))
+                    .map(|c| c.effect)
+                else {
+                    final_verdict = Verdict::NoSignificantMissingEffect;
+                    break 'iterations;
+                };
+                final_verdict = Verdict::UnexplainedResidual {
+                    detector,
+                    best_named: Some(effect),
+                    note: format!(
+                        "{} was supported, but in the model it would join (its shape parameter \
+                         and the Coulomb width refitted with it) it is not physical: {note} \
+                         (|θ|/σ = {z:.1})",
+                        effect.id()
+                    ),
+                };
+                break 'iterations;
+            }
+            effects.push(FittedEffect {
+                effect,
+                name: effect.info().name.to_string(),
+                grid,
+                parameters: Vec::new(),
+                iteration: index,
+                confidence,
+                delta_chi2: best.delta_chi2,
+                partial: None,
+            });
+            held = held_out(&pvd, &s.latent, &fitted)?;
+            model = fitted;
+            // A follow-up is judged once more in the next iteration (decide rule 5).
+            before_follow_up = follow_up.then_some(before);
+            if attempt > 0 {
+                // The other of the pair joined: that is this iteration's answer.
+                final_verdict = Verdict::Effect {
+                    effect,
+                    confidence,
+                    high_confidence: confidence >= HIGH_CONFIDENCE,
+                    alias: None,
+                };
+                if let Some(it) = iterations.last_mut() {
+                    it.verdict = final_verdict.clone();
                 }
             }
-            let c = super::friction::choose_coulomb_width_with(
-                &pd,
-                &s.latent,
-                &list,
-                fitted.beta(),
-                &super::friction::COULOMB_WIDTHS_RAD_S,
-                super::friction::stick_bands(s.stick_phase),
-            )?;
-            c.apply(&mut pd);
-            c.apply(&mut pvd);
-            fitted = refit_relinearized(&pd, &s.latent, &list, &fitted)?;
-        }
-        // The effect is added only if it stays physical in the model it joins: once its shape
-        // parameter and the Coulomb width are searched with it (or β re-linearized), a fit that
-        // turns implausible (a Stribeck "excess" below the Coulomb level) was the friction law's
-        // shape, not the effect — a structured residual the library does not name. (An IMU delay's
-        // θ is only the remainder after the whole-sample shift; its size was checked before.) The
-        // rig check applies to every effect, the IMU delay's included: it judges β, not θ.
-        let last = list.len() - 1;
-        let (z, plausible, note) = super::evidence::plausibility(
-            &list[last],
-            fitted.theta(last),
-            &fitted.theta_sigma(last),
-        );
-        let why_not = if plausible || effect == EffectId::ImuDelay {
-            super::evidence::rig_contradiction(&model, &fitted, s.geometry.as_ref())
-        } else {
-            Some(note)
-        };
-        if let Some(note) = why_not {
-            (pd, pvd) = (before.pd, before.pvd);
-            // An effect that settled an ambiguity was not the only evidence: the other one was
-            // supported too, so the data are left where the ambiguity left them.
-            if let Some(t) = iterations.last().and_then(|it| it.ambiguity.as_ref()) {
-                final_verdict = t.ambiguous.clone();
-                break;
+            if index == s.max_iterations {
+                final_verdict = Verdict::IterationLimit;
             }
-            // Without a significant generic detector the candidate was the only evidence of a
-            // missing effect, and it turned out to be the friction law's shape, which is the
-            // baseline's, or a model that is no leg of the rig's: nothing is missing.
-            let Some(detector) = candidates
-                .iter()
-                .filter(|c| !c.named && c.significant)
-                .max_by(|a, b| a.delta_chi2.total_cmp(&b.delta_chi2))
-                .map(|c| c.effect)
-            else {
-                final_verdict = Verdict::NoSignificantMissingEffect;
-                break;
-            };
-            final_verdict = Verdict::UnexplainedResidual {
-                detector,
-                best_named: Some(effect),
-                note: format!(
-                    "{} was supported, but in the model it would join (its shape parameter and the \
-                     Coulomb width refitted with it) it is not physical: {note} (|θ|/σ = {z:.1})",
-                    effect.id()
-                ),
-            };
             break;
-        }
-        effects.push(FittedEffect {
-            effect,
-            name: effect.info().name.to_string(),
-            grid,
-            parameters: Vec::new(),
-            iteration: index,
-            confidence,
-            delta_chi2: best.delta_chi2,
-            partial: None,
-        });
-        held = held_out(&pvd, &s.latent, &fitted)?;
-        model = fitted;
-        // A follow-up is judged once more in the next iteration (decide rule 5).
-        before_follow_up = follow_up.then_some(before);
-        if index == s.max_iterations {
-            final_verdict = Verdict::IterationLimit;
         }
     }
     // Before "unexplained residual": the joints may merely stick (the baseline's own friction force
@@ -1186,6 +1224,7 @@ mod tests {
                 effect: EffectId::Backlash,
                 confidence: 0.93,
                 high_confidence: true,
+                alias: None,
             },
             Verdict::Ambiguous {
                 effects: vec![EffectId::AsymmetricCoulomb, EffectId::CurrentOffset],

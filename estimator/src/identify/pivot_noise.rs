@@ -91,9 +91,21 @@ pub fn choose_pivot_sigma(
         });
         let fit = ml_latent_extended(p, &settings, &extra, &flags, start.as_ref(), None)?;
         let nll = marginal_nll(&fit, laplace_terms(p, &extra, &fit)?, sigma);
-        Ok::<_, IdentifyError>((sigma, nll, fit))
+        Ok::<_, IdentifyError>((nll, fit))
     };
-    let mut best = fit_at(knee, None)?;
+    let (sigma_nm, fit) = search_levels(knee, fit_at)?;
+    Ok(PivotSigmaChoice { sigma_nm, fit })
+}
+
+/// The search's stop rules (module doc) over any scored level: `score(σ, start)` fits at σ from
+/// the fit `start` of the level before (None at `first`) and returns its marginal NLL and fit.
+/// Returns the chosen level and its fit; Err only when the fit at `first` fails.
+fn search_levels<T, E>(
+    first: f64,
+    mut score: impl FnMut(f64, Option<&T>) -> Result<(f64, T), E>,
+) -> Result<(f64, T), E> {
+    let (nll, fit) = score(first, None)?;
+    let mut best = (first, nll, fit);
     for dir in [1.0 / STEP, STEP] {
         let steps = if dir < 1.0 {
             MAX_STEPS_DOWN
@@ -102,16 +114,17 @@ pub fn choose_pivot_sigma(
         };
         let mut moved = false;
         for _ in 0..steps {
+            let sigma = best.0 * dir;
             // A level whose fit fails (its band not positive definite) loses, like a worse one.
-            let Ok(next) = fit_at(best.0 * dir, Some(&best.2)) else {
+            let Ok((nll, fit)) = score(sigma, Some(&best.2)) else {
                 break;
             };
-            let gain = best.1 - next.1;
+            let gain = best.1 - nll;
             if !(gain > 0.0) {
                 break;
             }
             moved = true;
-            best = next;
+            best = (sigma, nll, fit);
             if dir < 1.0 && gain < FLAT_NLL {
                 break;
             }
@@ -120,8 +133,7 @@ pub fn choose_pivot_sigma(
             break;
         }
     }
-    let (sigma_nm, _, fit) = best;
-    Ok(PivotSigmaChoice { sigma_nm, fit })
+    Ok((best.0, best.2))
 }
 
 /// The latent-q1 ML with the pivot row's noise level chosen by the marginal likelihood
@@ -158,4 +170,83 @@ pub fn ml_latent_at_chosen_pivot(
     .estimate;
     e.pivot_sigma_nm = Some(choice.sigma_nm);
     Ok(e)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Runs the search from σ = 1 over a table of NLL by level exponent j (σ = 4^j; None: the fit
+    /// fails) and returns the chosen exponent and the exponents tried, in order.
+    fn run(nll: impl Fn(i32) -> Option<f64>) -> (Result<i32, ()>, Vec<i32>) {
+        let mut tried = Vec::new();
+        let exponent = |sigma: f64| sigma.log(STEP).round() as i32;
+        let chosen = search_levels(1.0, |sigma, start: Option<&i32>| {
+            let j = exponent(sigma);
+            tried.push(j);
+            // Each fit after the first starts from the level before it.
+            if let Some(&from) = start {
+                assert_eq!((j - from).abs(), 1, "warm start from a neighbour");
+            }
+            nll(j).map(|v| (v, j)).ok_or(())
+        })
+        .map(|(sigma, j)| {
+            assert_eq!(exponent(sigma), j);
+            j
+        });
+        (chosen, tried)
+    }
+
+    #[test]
+    fn a_steadily_falling_nll_stops_at_the_floor() {
+        let (chosen, tried) = run(|j| Some(100.0 * j as f64));
+        assert_eq!(chosen, Ok(-(MAX_STEPS_DOWN as i32)));
+        assert_eq!(tried, vec![0, -1, -2]);
+    }
+
+    #[test]
+    fn a_step_that_gains_less_than_flat_is_kept_and_ends_the_search() {
+        let table = [(0, 50.0), (-1, 10.0), (-2, 10.0 - 0.5 * FLAT_NLL)];
+        let (chosen, tried) = run(|j| table.iter().find(|e| e.0 == j).map(|e| e.1));
+        assert_eq!(chosen, Ok(-2));
+        let table = [(0, 50.0), (-1, 50.0 - 0.5 * FLAT_NLL), (-2, 0.0)];
+        let (chosen, tried_flat) = run(|j| table.iter().find(|e| e.0 == j).map(|e| e.1));
+        assert_eq!(
+            chosen,
+            Ok(-1),
+            "the flat first step is kept and ends the search"
+        );
+        assert_eq!(tried_flat, vec![0, -1]);
+        assert_eq!(tried, vec![0, -1, -2]);
+    }
+
+    #[test]
+    fn a_worse_level_below_turns_the_search_upwards() {
+        // Minimum at σ = 4 (j = 1): down loses, up gains once, then loses.
+        let (chosen, tried) = run(|j| Some(((j - 1) * (j - 1)) as f64 * 10.0));
+        assert_eq!(chosen, Ok(1));
+        assert_eq!(tried, vec![0, -1, 1, 2]);
+        // Rising everywhere but at the knee: the knee's level stays.
+        let (chosen, tried) = run(|j| Some((j * j) as f64));
+        assert_eq!(chosen, Ok(0));
+        assert_eq!(tried, vec![0, -1, 1]);
+        // Up steps are not stopped by a small gain, only by a loss or the cap.
+        let (chosen, _) = run(|j| Some(if j < 0 { 10.0 } else { -0.1 * j as f64 }));
+        assert_eq!(chosen, Ok(MAX_STEPS_UP as i32));
+    }
+
+    #[test]
+    fn a_level_whose_fit_fails_counts_as_a_loss() {
+        // The fit below the knee fails: the search goes up instead of failing.
+        let (chosen, tried) = run(|j| (j >= 0).then_some(10.0 - j as f64 * 2.0));
+        assert_eq!(chosen, Ok(2));
+        assert_eq!(tried, vec![0, -1, 1, 2]);
+        // A failure after a gain keeps the last good level.
+        let (chosen, _) = run(|j| (j >= -1).then_some(100.0 * j as f64));
+        assert_eq!(chosen, Ok(-1));
+        // Only a failure at the first level fails the search.
+        let (chosen, tried) = run(|j| (j != 0).then_some(0.0));
+        assert_eq!(chosen, Err(()));
+        assert_eq!(tried, vec![0]);
+    }
 }

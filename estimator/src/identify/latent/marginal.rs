@@ -28,40 +28,29 @@
 //! recursion, O(N). The dependence of the terms on q1 (through sin q1, q̇1) is left out of the
 //! q1-gradient: the fit is the joint optimum in q1 and the marginal one in β.
 
-use super::{DA, DV, G_ROWS, IdentifyError, MarginalWork, NR, Problem, band_cholesky};
+use super::{DA, DV, G_ROWS, IdentifyError, Local, MarginalWork, NR, Problem, band_cholesky};
 use crate::model::leg::N_BETA;
 
 /// ∂d_j/∂β_i of the torque rows' derivatives d = ∂(Zβ)/∂(q1, q̇1, q̈1) at one sample (they are
-/// linear in β): `[row][j][i]`.
-fn d_beta(s: &Sample) -> [[[f64; N_BETA]; 3]; 2] {
+/// linear in β): `[row][j][i]`, from the sample's local terms `s`, gravity `g` and the knee
+/// velocity `qd2`.
+fn d_beta(s: &Local, g: f64, qd2: f64) -> [[[f64; N_BETA]; 3]; 2] {
     let mut m = [[[0.0; N_BETA]; 3]; 2];
     // Pivot row: d0 = β4 g c1 + β5 g c12, d1 = −2β3 s2 q̇2 + β6 + β8 C', d2 = β1 + β2 + 2β3 c2.
-    m[0][0][3] = s.g * s.c1;
-    m[0][0][4] = s.g * s.c12;
-    m[0][1][2] = -2.0 * s.s2 * s.qd2;
+    m[0][0][3] = g * s.c1;
+    m[0][0][4] = g * s.c12;
+    m[0][1][2] = -2.0 * s.s2 * qd2;
     m[0][1][5] = 1.0;
-    m[0][1][7] = s.cs1;
+    m[0][1][7] = s.cf[1];
     m[0][2][0] = 1.0;
     m[0][2][1] = 1.0;
     m[0][2][2] = 2.0 * s.c2;
     // Knee row: d0 = β5 g c12, d1 = 2β3 s2 q̇1, d2 = β2 + β3 c2.
-    m[1][0][4] = s.g * s.c12;
+    m[1][0][4] = g * s.c12;
     m[1][1][2] = 2.0 * s.s2 * s.v;
     m[1][2][1] = 1.0;
     m[1][2][2] = s.c2;
     m
-}
-
-/// What the β-derivatives of one sample's torque-row Jacobians need.
-struct Sample {
-    g: f64,
-    c1: f64,
-    c12: f64,
-    s2: f64,
-    c2: f64,
-    qd2: f64,
-    v: f64,
-    cs1: f64,
 }
 
 impl<const G: usize> Problem<'_, G> {
@@ -109,17 +98,7 @@ impl<const G: usize> Problem<'_, G> {
         for k in 1..n - 1 {
             let (w, l) = self.weights_at(q, glob, k);
             let st = self.stencil_jacobian(&l, glob, k);
-            let sample = Sample {
-                g: p.g,
-                c1: l.c1,
-                c12: l.c12,
-                s2: l.s2,
-                c2: l.c2,
-                qd2: p.qd2_w[k],
-                v: l.v,
-                cs1: l.cf[1],
-            };
-            let db = d_beta(&sample);
+            let db = d_beta(&l, p.g, p.qd2_w[k]);
             for (row, &gi) in G_ROWS.iter().enumerate() {
                 if w[gi] == 0.0 {
                     continue;
