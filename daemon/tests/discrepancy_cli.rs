@@ -737,12 +737,13 @@ fn the_family_matrix_slice_names_what_is_hidden_and_nothing_else() {
 }
 
 /// Row 38 of the full design: a half-size current offset on a 30 s chirp session (tanh 0.004,
-/// noise ×2, split 0.5). The offset and an asymmetric Coulomb level fit the same residual wherever
-/// the knee moves, so the first iteration's candidates are ambiguous between them. Tested each given
-/// the other, the offset is still needed (it also reads at rest) and the asymmetry is not, so the
-/// offset is named, with the confidence it has given the asymmetry, and nothing else is.
+/// noise ×2, split 0.5). The offset and an asymmetric Coulomb level are one torque wherever the knee
+/// moves (aliases), and both are supported. The data cannot choose between them, so they are no
+/// ambiguity to test: the offset, of larger ΔBIC, is named with the asymmetry beside it as its
+/// alias, at no more than half the pair's posterior (never high-confidence), and nothing else is
+/// added.
 #[test]
-fn an_ambiguity_is_settled_by_the_effect_still_needed_given_the_other() {
+fn an_alias_is_named_beside_the_answer_without_high_confidence() {
     let keep = tempfile::tempdir().expect("tempdir");
     let (_, v) = family_study_of(
         "full",
@@ -766,26 +767,32 @@ fn an_ambiguity_is_settled_by_the_effect_still_needed_given_the_other() {
         .map(|n| n[0].as_str().unwrap())
         .collect();
     assert_eq!(named, ["current_offset"], "{r}");
-    // The report of the same session says how the first iteration was settled.
+    assert!(
+        r["outcome"]["gap_reduction_percent"].as_f64().unwrap() >= 50.0,
+        "{r}"
+    );
+    // The report of the same session: both supported, the offset named with its alias.
     let rep = rerun_kept(keep.path(), r, &[]);
     let it = &rep["iterations"][0];
-    let t = &it["ambiguity"];
-    assert_eq!(t["ambiguous"]["kind"], "ambiguous", "{it}");
-    let given = t["given_other"].as_array().expect("given_other");
-    assert_eq!(given.len(), 2, "{t}");
-    let of = |e: &str| given.iter().find(|g| g["effect"] == e).expect("scored");
-    let offset = of("current_offset");
-    assert_eq!(offset["given"], "asymmetric_coulomb", "{t}");
-    assert_eq!(offset["needed"], true, "{t}");
+    let supported = |e: &str| {
+        it["candidates"]
+            .as_array()
+            .expect("candidates")
+            .iter()
+            .any(|c| c["effect"] == e && c["significant"] == true)
+    };
     assert!(
-        offset["delta_bic"].as_f64().unwrap() > offset["threshold"].as_f64().unwrap(),
-        "{t}"
+        supported("current_offset") && supported("asymmetric_coulomb"),
+        "{it}"
     );
-    assert_eq!(of("asymmetric_coulomb")["needed"], false, "{t}");
-    // The needed effect is named, with the confidence it has given the other.
-    assert_eq!(it["verdict"]["kind"], "effect", "{it}");
-    assert_eq!(it["verdict"]["effect"], "current_offset", "{it}");
-    assert_eq!(it["verdict"]["confidence"], offset["confidence"], "{it}");
+    assert!(it["ambiguity"].is_null(), "aliases are no ambiguity: {it}");
+    let verdict = &it["verdict"];
+    assert_eq!(verdict["kind"], "effect", "{it}");
+    assert_eq!(verdict["effect"], "current_offset", "{it}");
+    assert_eq!(verdict["alias"], "asymmetric_coulomb", "{it}");
+    let confidence = verdict["confidence"].as_f64().unwrap();
+    assert!(confidence <= 0.5 + 1e-9, "{confidence}");
+    assert_eq!(verdict["high_confidence"], false, "{it}");
     assert_eq!(
         rep["effects"].as_array().map(Vec::len),
         Some(1),
@@ -795,29 +802,38 @@ fn an_ambiguity_is_settled_by_the_effect_still_needed_given_the_other() {
 }
 
 /// Row 69 of the full design: a half-size gyro bias on a 60 s `frictionloss` session with noise ×2.
-/// The first iteration is ambiguous between Stribeck friction and the gyro bias; given the bias,
-/// Stribeck friction is still needed, but in the model it would join (its shape and the Coulomb
-/// width searched with it) it is not physical. The gyro bias was evidence too, so the verdict is
-/// the ambiguity, not "no significant missing effect", and nothing is added.
+/// The first iteration is ambiguous between Stribeck friction (ranked first: it fits the baseline's
+/// misfit at the reversals) and the gyro bias, and each is needed given the other. In the model it
+/// would join (its shape and the Coulomb width searched with it) the Stribeck term is not physical,
+/// so the gyro bias, whose evidence did not rest on it, joins in its place and is the iteration's
+/// answer; the gap closes, and nothing else is added.
 #[test]
-fn an_effect_that_settled_an_ambiguity_but_is_not_physical_leaves_the_ambiguity() {
+fn when_the_first_of_two_needed_effects_is_not_physical_the_other_joins() {
     let (_, v) = family_study_of("full", "discrepancy", &["--rows".as_ref(), "69".as_ref()]);
     let o = &v["runs"][0]["outcome"];
     assert!(o["error"].is_null(), "{o}");
-    assert_eq!(o["first_verdict"]["kind"], "effect", "{o}");
-    assert_eq!(o["named"].as_array().map(Vec::len), Some(0), "{o}");
-    assert_eq!(o["final_verdict"]["kind"], "ambiguous", "{o}");
-    let amb: Vec<&str> = o["final_verdict"]["effects"]
-        .as_array()
-        .expect("effects")
-        .iter()
-        .map(|e| e.as_str().unwrap())
-        .collect();
-    assert!(amb.contains(&"gyro_bias"), "{o}");
-    assert!(
-        amb.contains(&o["first_verdict"]["effect"].as_str().unwrap()),
+    assert_eq!(
+        v["runs"][0]["row"]["hidden"]["effect"]["library"], "gyro_bias",
         "{o}"
     );
+    assert_eq!(o["first_verdict"]["kind"], "effect", "{o}");
+    assert_eq!(o["first_verdict"]["effect"], "gyro_bias", "{o}");
+    let named: Vec<&str> = o["named"]
+        .as_array()
+        .expect("named")
+        .iter()
+        .map(|n| n[0].as_str().unwrap())
+        .collect();
+    assert_eq!(named, ["gyro_bias"], "{o}");
+    assert!(o["gap_reduction_percent"].as_f64().unwrap() >= 50.0, "{o}");
+    // Stribeck friction was supported beside it and ranked first.
+    let first = o["supported"]
+        .as_array()
+        .expect("supported")
+        .iter()
+        .find(|c| c["iteration"] == 1)
+        .expect("a supported candidate");
+    assert_eq!(first["effect"], "stribeck_friction", "{o}");
 }
 
 /// `leg discrepancy` on the session and rig a family study kept for run `r` (its split and seed),
