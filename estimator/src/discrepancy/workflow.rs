@@ -551,6 +551,104 @@ struct Before {
     generic_gain: f64,
 }
 
+/// An effect that stays physical in the model it joins (step 5), with the data the loop goes on
+/// with.
+struct Accepted {
+    /// The model with the effect, last.
+    fitted: ModelFit,
+    /// The effect's shape parameter, searched with the Coulomb width.
+    grid: Option<(String, f64)>,
+    /// Identification data: the Coulomb width chosen again, the IMU streams shifted.
+    pd: Prepared,
+    /// Held-out data, likewise.
+    pvd: Prepared,
+    /// Whole samples the IMU streams were shifted by (an IMU delay's).
+    shift: i64,
+}
+
+/// Step 5 for candidate `best`: join it to `model` on `pd`/`pvd`, search its shape parameter and the
+/// Coulomb width with it, and check that it stays physical and a leg of the rig. Ok(Err((why, z)))
+/// when it does not (z: |θ|/σ of its main parameter there); the data are then untouched.
+fn join_checked(
+    pd: &Prepared,
+    pvd: &Prepared,
+    s: &DiscrepancySettings,
+    model: &ModelFit,
+    best: &CandidateScore,
+) -> Result<Result<Accepted, (String, f64)>, IdentifyError> {
+    let effect = best.effect;
+    let (mut pd, mut pvd) = (pd.clone(), pvd.clone());
+    let mut shift = 0;
+    let joined = join_effect(&pd, &pvd, &s.latent, model, best.candidate())?;
+    let mut fitted = joined.fitted;
+    let mut list = joined.effects;
+    if let Some((a, b, d)) = joined.shifted {
+        (pd, pvd) = (a, b);
+        shift = d;
+    }
+    let mut grid = best.grid.clone();
+    if s.rechoose_coulomb {
+        // The width and the new effect's shape parameter trade against each other (a sharper
+        // Coulomb transition takes part of a Stribeck peak), so they are searched jointly: every
+        // width of the family with every grid value, then the width refined at the best value.
+        let last = list.len() - 1;
+        if let Some(spec) = effect.info().grid {
+            let mut best_fit: Option<(f64, f64)> = None;
+            for &w in &super::friction::COULOMB_WIDTHS_RAD_S {
+                let pw = pd.with_coulomb_vs(w);
+                for &v in spec.values {
+                    let mut trial = list.clone();
+                    trial[last].setting = Some(v);
+                    let f = fit_model(&pw, &s.latent, &trial, fitted.beta(), Some(&fitted))?;
+                    let cost = f.fit.cost();
+                    if cost.is_finite() && best_fit.is_none_or(|(c, _)| cost < c) {
+                        best_fit = Some((cost, v));
+                    }
+                }
+            }
+            if let Some((_, v)) = best_fit {
+                list[last].setting = Some(v);
+                grid = Some((spec.name.to_string(), v));
+            }
+        }
+        let c = super::friction::choose_coulomb_width_with(
+            &pd,
+            &s.latent,
+            &list,
+            fitted.beta(),
+            &super::friction::COULOMB_WIDTHS_RAD_S,
+            super::friction::stick_bands(s.stick_phase),
+        )?;
+        c.apply(&mut pd);
+        c.apply(&mut pvd);
+        fitted = refit_relinearized(&pd, &s.latent, &list, &fitted)?;
+    }
+    // The effect is added only if it stays physical in the model it joins: once its shape
+    // parameter and the Coulomb width are searched with it (or β re-linearized), a fit that turns
+    // implausible (a Stribeck "excess" below the Coulomb level) was the friction law's shape, not
+    // the effect — a structured residual the library does not name. (An IMU delay's θ is only the
+    // remainder after the whole-sample shift; its size was checked before.) The rig check applies
+    // to every effect, the IMU delay's included: it judges β, not θ.
+    let last = list.len() - 1;
+    let (z, plausible, note) =
+        super::evidence::plausibility(&list[last], fitted.theta(last), &fitted.theta_sigma(last));
+    let why_not = if plausible || effect == EffectId::ImuDelay {
+        super::evidence::rig_contradiction(model, &fitted, s.geometry.as_ref())
+    } else {
+        Some(note)
+    };
+    Ok(match why_not {
+        Some(note) => Err((note, z)),
+        None => Ok(Accepted {
+            fitted,
+            grid,
+            pd,
+            pvd,
+            shift,
+        }),
+    })
+}
+
 /// A model with one effect more, fitted as the loop adds it.
 struct Joined {
     /// The model.
@@ -726,114 +824,54 @@ pub fn run_with_traces(
             let Some(best) = candidates.iter().find(|c| c.effect == effect) else {
                 break 'iterations;
             };
+            let accepted = match join_checked(&pd, &pvd, s, &model, best)? {
+                Ok(a) => a,
+                // Another effect remains to try.
+                Err(_) if !last_try => continue,
+                Err((note, z)) => {
+                    // An effect that settled an ambiguity was not the only evidence: the other one
+                    // was supported too, so the data are left where the ambiguity left them.
+                    if let Some(t) = iterations.last().and_then(|it| it.ambiguity.as_ref()) {
+                        final_verdict = t.ambiguous.clone();
+                        break 'iterations;
+                    }
+                    // Without a significant generic detector the candidate was the only evidence
+                    // of a missing effect, and it turned out to be the friction law's shape, which
+                    // is the baseline's, or a model that is no leg of the rig's: nothing is
+                    // missing.
+                    let Some(detector) = candidates
+                        .iter()
+                        .filter(|c| !c.named && c.significant)
+                        .max_by(|a, b| a.delta_chi2.total_cmp(&b.delta_chi2))
+                        .map(|c| c.effect)
+                    else {
+                        final_verdict = Verdict::NoSignificantMissingEffect;
+                        break 'iterations;
+                    };
+                    final_verdict = Verdict::UnexplainedResidual {
+                        detector,
+                        best_named: Some(effect),
+                        note: format!(
+                            "{} was supported, but in the model it would join (its shape parameter \
+                             and the Coulomb width refitted with it) it is not physical: {note} \
+                             (|θ|/σ = {z:.1})",
+                            effect.id()
+                        ),
+                    };
+                    break 'iterations;
+                }
+            };
+            let follow_up = !effects.is_empty();
             let before = Before {
                 model: model.clone(),
-                pd: pd.clone(),
-                pvd: pvd.clone(),
+                pd: std::mem::replace(&mut pd, accepted.pd),
+                pvd: std::mem::replace(&mut pvd, accepted.pvd),
                 imu_shift,
                 held: held.clone(),
                 generic_gain: largest_generic_gain(&candidates),
             };
-            let follow_up = !effects.is_empty();
-            let joined = join_effect(&pd, &pvd, &s.latent, &model, best.candidate())?;
-            let mut fitted = joined.fitted;
-            let mut list = joined.effects;
-            if let Some((a, b, d)) = joined.shifted {
-                (pd, pvd) = (a, b);
-                imu_shift += d;
-            }
-            let mut grid = best.grid.clone();
-            if s.rechoose_coulomb {
-                // The width and the new effect's shape parameter trade against each other (a
-                // sharper Coulomb transition takes part of a Stribeck peak), so they are searched
-                // jointly: every width of the family with every grid value, then the width refined
-                // at the best value.
-                let last = list.len() - 1;
-                if let Some(spec) = effect.info().grid {
-                    let mut best_fit: Option<(f64, f64)> = None;
-                    for &w in &super::friction::COULOMB_WIDTHS_RAD_S {
-                        let pw = pd.with_coulomb_vs(w);
-                        for &v in spec.values {
-                            let mut trial = list.clone();
-                            trial[last].setting = Some(v);
-                            let f =
-                                fit_model(&pw, &s.latent, &trial, fitted.beta(), Some(&fitted))?;
-                            let cost = f.fit.cost();
-                            if cost.is_finite() && best_fit.is_none_or(|(c, _)| cost < c) {
-                                best_fit = Some((cost, v));
-                            }
-                        }
-                    }
-                    if let Some((_, v)) = best_fit {
-                        list[last].setting = Some(v);
-                        grid = Some((spec.name.to_string(), v));
-                    }
-                }
-                let c = super::friction::choose_coulomb_width_with(
-                    &pd,
-                    &s.latent,
-                    &list,
-                    fitted.beta(),
-                    &super::friction::COULOMB_WIDTHS_RAD_S,
-                    super::friction::stick_bands(s.stick_phase),
-                )?;
-                c.apply(&mut pd);
-                c.apply(&mut pvd);
-                fitted = refit_relinearized(&pd, &s.latent, &list, &fitted)?;
-            }
-            // The effect is added only if it stays physical in the model it joins: once its
-            // shape parameter and the Coulomb width are searched with it (or β re-linearized), a
-            // fit that turns implausible (a Stribeck "excess" below the Coulomb level) was the
-            // friction law's shape, not the effect — a structured residual the library does not
-            // name. (An IMU delay's θ is only the remainder after the whole-sample shift; its size
-            // was checked before.) The rig check applies to every effect, the IMU delay's
-            // included: it judges β, not θ. Should another effect remain to try, it is tried.
-            let last = list.len() - 1;
-            let (z, plausible, note) = super::evidence::plausibility(
-                &list[last],
-                fitted.theta(last),
-                &fitted.theta_sigma(last),
-            );
-            let why_not = if plausible || effect == EffectId::ImuDelay {
-                super::evidence::rig_contradiction(&model, &fitted, s.geometry.as_ref())
-            } else {
-                Some(note)
-            };
-            if let Some(note) = why_not {
-                (pd, pvd, imu_shift) = (before.pd, before.pvd, before.imu_shift);
-                if !last_try {
-                    continue;
-                }
-                // An effect that settled an ambiguity was not the only evidence: the other one was
-                // supported too, so the data are left where the ambiguity left them.
-                if let Some(t) = iterations.last().and_then(|it| it.ambiguity.as_ref()) {
-                    final_verdict = t.ambiguous.clone();
-                    break 'iterations;
-                }
-                // Without a significant generic detector the candidate was the only evidence of a
-                // missing effect, and it turned out to be the friction law's shape, which is the
-                // baseline's, or a model that is no leg of the rig's: nothing is missing.
-                let Some(detector) = candidates
-                    .iter()
-                    .filter(|c| !c.named && c.significant)
-                    .max_by(|a, b| a.delta_chi2.total_cmp(&b.delta_chi2))
-                    .map(|c| c.effect)
-                else {
-                    final_verdict = Verdict::NoSignificantMissingEffect;
-                    break 'iterations;
-                };
-                final_verdict = Verdict::UnexplainedResidual {
-                    detector,
-                    best_named: Some(effect),
-                    note: format!(
-                        "{} was supported, but in the model it would join (its shape parameter \
-                         and the Coulomb width refitted with it) it is not physical: {note} \
-                         (|θ|/σ = {z:.1})",
-                        effect.id()
-                    ),
-                };
-                break 'iterations;
-            }
+            imu_shift += accepted.shift;
+            let (fitted, grid) = (accepted.fitted, accepted.grid);
             effects.push(FittedEffect {
                 effect,
                 name: effect.info().name.to_string(),
