@@ -96,19 +96,13 @@ impl Verdict {
             Verdict::Effect {
                 effect,
                 confidence,
-                alias: None,
-                ..
-            } => format!("{} (confidence {:.0} %)", effect.id(), 100.0 * confidence),
-            Verdict::Effect {
-                effect,
-                confidence,
-                alias: Some(alias),
+                alias,
                 ..
             } => format!(
-                "{} (confidence {:.0} %; or its alias {})",
+                "{} (confidence {:.0} %{})",
                 effect.id(),
                 100.0 * confidence,
-                alias.id()
+                alias.map_or(String::new(), |a| format!("; or its alias {}", a.id()))
             ),
             Verdict::Ambiguous { effects, .. } => format!(
                 "ambiguous {{{}}}",
@@ -136,8 +130,9 @@ fn supported(candidates: &[CandidateScore]) -> Vec<&CandidateScore> {
 }
 
 /// The index in `supported` (sorted, best first) of the answer's runner-up: the best supported
-/// effect after the first that is not an alias of it (rule 4).
-fn rival(supported: &[&CandidateScore]) -> Option<usize> {
+/// effect after the first that is not an alias of it (rule 4; the workflow's `preference_z` is
+/// taken against it too).
+pub(crate) fn rival(supported: &[&CandidateScore]) -> Option<usize> {
     let top = supported.first()?;
     (1..supported.len()).find(|&i| !top.effect.is_alias_of(supported[i].effect))
 }

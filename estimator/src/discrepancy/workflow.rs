@@ -7,7 +7,9 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use super::ambiguity::{AmbiguityTest, settle_ambiguity};
-use super::decide::{HIGH_CONFIDENCE, Verdict, decide, largest_generic_gain, made_structure};
+use super::decide::{
+    HIGH_CONFIDENCE, Verdict, decide, largest_generic_gain, made_structure, rival,
+};
 use super::diagnostics::angle_periodogram;
 use super::evidence::{
     COLLINEAR, CandidateScore, Parameter, block_gains, moving_support, preference_z, score,
@@ -365,11 +367,9 @@ pub fn score_candidates(
     let supported: Vec<usize> = (0..out.len())
         .filter(|&i| out[i].0.named && out[i].0.significant)
         .collect();
-    if let Some((&a, rest)) = supported.split_first()
-        && let Some(&b) = rest
-            .iter()
-            .find(|&&i| !out[a].0.effect.is_alias_of(out[i].0.effect))
-    {
+    let scores: Vec<&CandidateScore> = supported.iter().map(|&i| &out[i].0).collect();
+    if let Some(r) = rival(&scores) {
+        let (a, b) = (supported[0], supported[r]);
         let z = preference_z(&out[a].0, &out[b].0, &out[a].1, &out[b].1);
         out[a].0.preference_z = Some(z);
     }
